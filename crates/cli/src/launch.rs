@@ -1,0 +1,240 @@
+//! `ptswarm launch`: spawns the plant, the leader and one process per follower as children,
+//! supervises them, forwards Ctrl-C/SIGTERM, and leaves nothing behind.
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use clap::Args;
+
+use crate::{load_scenario, shutdown_flag};
+
+/// Arguments of `ptswarm launch`.
+#[derive(Debug, Clone, Args)]
+pub struct LaunchArgs {
+    /// Scenario file (TOML).
+    pub topology: PathBuf,
+    /// Output directory.
+    #[arg(long, default_value = "runs/launch")]
+    pub out: PathBuf,
+    /// Run id (default: generated, unique per launch).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Wait strategy of every process: spin, yield, block or hybrid[:µs].
+    #[arg(long)]
+    pub wait: Option<String>,
+    /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
+    #[arg(long, default_value = "max")]
+    pub rate: String,
+    /// Fault to inject, `kill:F2@10s`, `stop:F3@12000` (tick) or `kill:leader@5s`; repeatable.
+    #[arg(long = "fault")]
+    pub faults: Vec<String>,
+    /// Declare a follower hung after this many ms without its command (default: scenario).
+    #[arg(long)]
+    pub tick_timeout_ms: Option<f64>,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Do not write the plots and report.md at the end of the run.
+    #[arg(long)]
+    pub no_report: bool,
+}
+
+/// A unique run id: `r<pid>-<ns since epoch, hex>`.
+pub fn fresh_run_id() -> String {
+    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    format!("r{}-{:x}", std::process::id(), ns & 0xffff_ffff_ffff)
+}
+
+struct Proc {
+    role: String,
+    child: Child,
+}
+
+fn spawn(role: &str, args: &[String]) -> std::io::Result<Proc> {
+    let exe = std::env::current_exe()?;
+    let mut cmd = Command::new(exe);
+    cmd.args(args).stdin(Stdio::null());
+    // SAFETY: prctl is async-signal-safe; it only asks the kernel to SIGTERM the child when
+    // the launcher dies, so no orphan outlives it.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    Ok(Proc { role: role.to_string(), child: cmd.spawn()? })
+}
+
+fn signal(p: &Proc, sig: i32) {
+    // SAFETY: kill(2) on the PID of a child we spawned and have not reaped.
+    unsafe {
+        libc::kill(p.child.id() as i32, sig);
+    }
+}
+
+/// `ptswarm launch`.
+pub fn launch(args: LaunchArgs) -> ExitCode {
+    let scenario = match load_scenario(&args.topology) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    if let Err(c) = crate::roles::parse_rate(&args.rate) {
+        return c;
+    }
+    let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: --fault: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
+    if let Err(e) = ptswarm_msgs::ServiceNames::new(&run_id) {
+        eprintln!("error: --run-id {run_id:?}: {e}");
+        return ExitCode::from(2);
+    }
+    ptswarm_transport::cleanup_stale_nodes();
+    let shutdown = shutdown_flag();
+    let topo = args.topology.display().to_string();
+    let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
+    if let Some(w) = &args.wait {
+        common.extend(["--wait".into(), w.clone()]);
+    }
+    if let Some(d) = args.duration {
+        common.extend(["--duration".into(), d.to_string()]);
+    }
+    let mut procs: Vec<Proc> = Vec::new();
+    let kill_all = |procs: &mut Vec<Proc>| {
+        for p in procs.iter() {
+            signal(p, libc::SIGKILL);
+        }
+        for p in procs.iter_mut() {
+            let _ = p.child.wait();
+        }
+    };
+    // Leader and followers first: the plant injects faults by PID and records every PID.
+    let mut specs: Vec<(String, Vec<String>)> = vec![("leader".into(), [vec!["leader".to_string()], common.clone()].concat())];
+    for f in &scenario.followers {
+        specs.push((f.name.clone(), [vec!["follower".to_string()], common.clone(), vec!["--id".into(), f.name.clone()]].concat()));
+    }
+    for (role, a) in &specs {
+        match spawn(role, a) {
+            Ok(p) => procs.push(p),
+            Err(e) => {
+                eprintln!("error: cannot start {role}: {e}");
+                kill_all(&mut procs);
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    let mut processes = serde_json::Map::new();
+    processes.insert("launcher".into(), serde_json::json!({ "pid": std::process::id() }));
+    for p in &procs {
+        processes.insert(p.role.clone(), serde_json::json!({ "pid": p.child.id() }));
+    }
+    let fault_pids: Vec<String> = faults
+        .iter()
+        .map(|f| {
+            let pid = procs.iter().find(|p| p.role == f.target).map(|p| p.child.id()).unwrap_or(0);
+            format!("{}={pid}", f.spec)
+        })
+        .collect();
+    let mut plant_args = [vec!["plant".to_string()], common.clone(), vec!["--out".into(), args.out.display().to_string(), "--rate".into(), args.rate.clone()]].concat();
+    if let Some(t) = args.tick_timeout_ms {
+        plant_args.extend(["--tick-timeout-ms".into(), t.to_string()]);
+    }
+    for f in &fault_pids {
+        plant_args.extend(["--fault".into(), f.clone()]);
+    }
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        plant_args.push("--progress".into());
+    }
+    // The plant's own PID is added by the plant itself.
+    let extra = serde_json::json!({ "processes": processes });
+    plant_args.extend(["--extra-json".into(), extra.to_string()]);
+    let plant = match spawn("plant", &plant_args) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: cannot start plant: {e}");
+            kill_all(&mut procs);
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("launch: run id {run_id}, plant pid {}, leader + {} followers", plant.child.id(), scenario.followers.len());
+    procs.insert(0, plant);
+    let started = Instant::now();
+    let mut term_at: Option<Instant> = None;
+    let mut plant_done_at: Option<Instant> = None;
+    let mut plant_status = None;
+    loop {
+        if shutdown.load(Ordering::SeqCst) && term_at.is_none() {
+            // Ctrl-C / SIGTERM: stop everyone (SIGCONT first, for stopped processes).
+            term_at = Some(Instant::now());
+            for p in &procs {
+                signal(p, libc::SIGCONT);
+                signal(p, libc::SIGTERM);
+            }
+        }
+        if plant_status.is_none() {
+            if let Ok(Some(st)) = procs[0].child.try_wait() {
+                plant_status = Some(st);
+                plant_done_at = Some(Instant::now());
+            }
+        }
+        if procs.iter_mut().all(|p| matches!(p.child.try_wait(), Ok(Some(_)))) {
+            break;
+        }
+        // The plant is done: the others exit on its END message; SIGTERM stragglers after 2 s.
+        if let (Some(t), None) = (plant_done_at, term_at) {
+            if t.elapsed() > Duration::from_secs(2) {
+                term_at = Some(Instant::now());
+                for p in procs.iter_mut() {
+                    if !matches!(p.child.try_wait(), Ok(Some(_))) {
+                        signal(p, libc::SIGCONT);
+                        signal(p, libc::SIGTERM);
+                    }
+                }
+            }
+        }
+        // Whatever has not stopped 0.8 s after SIGTERM is killed, by PID.
+        if term_at.is_some_and(|t| t.elapsed() > Duration::from_millis(800)) {
+            for p in procs.iter_mut() {
+                if !matches!(p.child.try_wait(), Ok(Some(_))) {
+                    eprintln!("launch: {} (pid {}) did not stop; killing it", p.role, p.child.id());
+                    signal(p, libc::SIGKILL);
+                    let _ = p.child.wait();
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let statuses: Vec<(String, Option<i32>)> = procs.iter_mut().map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code()))).collect();
+    // Processes killed by a fault leave dead nodes behind: clean them up now.
+    ptswarm_transport::cleanup_stale_nodes();
+    let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
+    if !nodes.is_empty() || !services.is_empty() {
+        eprintln!("launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services", nodes.len(), services.len());
+    }
+    let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
+    println!("launch: {} processes finished in {:.2} s wall", statuses.len(), started.elapsed().as_secs_f64());
+    for (role, code) in &statuses {
+        if *code != Some(0) {
+            println!("  {role}: exit {}", code.map(|c| c.to_string()).unwrap_or_else(|| "by signal".into()));
+        }
+    }
+    if args.out.join("summary.json").exists() {
+        crate::maybe_report(&args.out, args.no_report);
+    }
+    if shutdown.load(Ordering::SeqCst) {
+        return ExitCode::from(130);
+    }
+    if plant_ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
+}

@@ -1,0 +1,278 @@
+//! The `ptswarm` command line: thin wrappers around the library crates.
+//!
+//! # Layout
+//! - `lib.rs`: argument parsing (clap) and dispatch.
+//! - [`launch`]: the launcher that spawns and supervises plant, leader and followers.
+//! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2.
+#![warn(missing_docs)]
+
+pub mod launch;
+pub mod roles;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use ptswarm_topology::Scenario;
+
+/// Zero-copy multi-process quadrotor swarm runtime (Wang et al., Drones 2025).
+#[derive(Debug, Parser)]
+#[command(name = "ptswarm", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Load and validate a scenario file; print the graph's summary.
+    Check {
+        /// Scenario file (TOML).
+        topology: PathBuf,
+        /// Print only the follower names, one per line (for scripts).
+        #[arg(long)]
+        list_followers: bool,
+    },
+    /// Run a scenario in one process (the reference run).
+    Sim {
+        /// Scenario file (TOML).
+        topology: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "runs/sim")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: CommonRun,
+    },
+    /// Run a scenario as a multi-process swarm: plant, leader and one process per follower.
+    Launch(launch::LaunchArgs),
+    /// The clock/plant process (steps the whole swarm, writes the run's outputs).
+    Plant(roles::PlantArgs),
+    /// The virtual-leader process.
+    Leader(roles::PeerArgs),
+    /// One follower process.
+    Follower(roles::FollowerArgs),
+    /// Write plots and report.md for a finished run directory.
+    Report {
+        /// Run directory (holds trace.bin and summary.json).
+        run_dir: PathBuf,
+    },
+    /// Scenario-file tools.
+    Topology {
+        #[command(subcommand)]
+        command: TopologyCommand,
+    },
+    /// Raw iceoryx2 ping-pong server (used by `bench`).
+    #[command(hide = true)]
+    PingPongServer {
+        /// Run id.
+        #[arg(long)]
+        run_id: String,
+        /// Wait strategy.
+        #[arg(long, default_value = "spin")]
+        wait: String,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum TopologyCommand {
+    /// Write a valid generated scenario file.
+    Generate {
+        /// Graph shape.
+        #[arg(long, value_enum)]
+        kind: Kind,
+        /// Number of followers.
+        #[arg(long)]
+        n: usize,
+        /// Seed (random graphs).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Kind {
+    Chain,
+    Ring,
+    Star,
+    Tree,
+    Random,
+}
+
+/// Options shared by `sim` and `launch`.
+#[derive(Debug, Clone, Args)]
+pub struct CommonRun {
+    /// Do not write the plots and report.md at the end of the run.
+    #[arg(long)]
+    pub no_report: bool,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Loads a scenario or prints the error (file:line: field: message) and returns exit code 2.
+pub fn load_scenario(path: &Path) -> Result<Scenario, ExitCode> {
+    Scenario::load(path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })
+}
+
+/// Applies `--duration`.
+pub fn apply_common(scenario: &mut Scenario, common: &CommonRun) -> Result<(), ExitCode> {
+    if let Some(d) = common.duration {
+        let ticks = d / scenario.dt;
+        if !(d > 0.0 && d.is_finite()) || (ticks - ticks.round()).abs() > 1e-6 {
+            eprintln!("error: --duration {d}: must be a positive multiple of dt = {}", scenario.dt);
+            return Err(ExitCode::from(2));
+        }
+        scenario.duration = d;
+    }
+    Ok(())
+}
+
+/// A flag set by Ctrl-C or SIGTERM (ctrlc with the `termination` feature).
+pub fn shutdown_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+    flag
+}
+
+/// A progress bar over `ticks` when stderr is a terminal, hidden otherwise.
+pub fn progress_bar(ticks: u64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(ticks);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks ({per_sec}, eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+/// Writes the report of `dir` unless disabled, printing where it went.
+pub fn maybe_report(dir: &Path, disabled: bool) {
+    if disabled {
+        return;
+    }
+    match write_report(dir) {
+        Ok(files) => println!("report: {} files, see {}", files.len(), dir.join("report.md").display()),
+        Err(e) => eprintln!("warning: report not written: {e}"),
+    }
+}
+
+/// Writes the plots and report.md of a run directory.
+pub fn write_report(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let _ = dir;
+    Err("REPORT-TODO".to_string())
+}
+
+/// Prints the summary table of a finished run.
+pub fn print_summary(summary: &ptswarm_trace::summary::Summary) {
+    print!("{}", summary.print_table());
+}
+
+/// Entry point of the `ptswarm` binary.
+pub fn main() -> ExitCode {
+    // iceoryx2 warns on every start that it runs with its default config; keep errors only
+    // unless the user asks for more (IOX2_LOG_LEVEL).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { topology, list_followers } => match load_scenario(&topology) {
+            Ok(s) if list_followers => {
+                for f in &s.followers {
+                    println!("{}", f.name);
+                }
+                ExitCode::SUCCESS
+            }
+            Ok(s) => {
+                println!("{}: ok ({} followers, {} ticks of {} s, protocol {})", topology.display(), s.followers.len(), s.ticks(), s.dt, s.protocol.as_str());
+                println!("{}", s.graph_summary());
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+        Command::Sim { topology, out, common } => {
+            let mut scenario = match load_scenario(&topology) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            if let Err(code) = apply_common(&mut scenario, &common) {
+                return code;
+            }
+            let pb = progress_bar(scenario.ticks());
+            let started = std::time::Instant::now();
+            let result = ptswarm_runtime::sim::run_sim(&scenario, &out, |k| {
+                if k % 100 == 0 {
+                    pb.set_position(k);
+                }
+            });
+            pb.finish_and_clear();
+            match result {
+                Ok(summary) => {
+                    print_summary(&summary);
+                    println!("sim: {} ticks in {:.2} s wall; results in {}", scenario.ticks(), started.elapsed().as_secs_f64(), out.display());
+                    maybe_report(&out, common.no_report);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: sim failed: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Launch(args) => launch::launch(args),
+        Command::Plant(args) => roles::plant(args),
+        Command::Leader(args) => roles::leader(args),
+        Command::Follower(args) => roles::follower(args),
+        Command::Report { run_dir } => match write_report(&run_dir) {
+            Ok(files) => {
+                for f in &files {
+                    println!("{}", f.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: report of {}: {e}", run_dir.display());
+                ExitCode::from(2)
+            }
+        },
+        Command::Topology { command: TopologyCommand::Generate { kind, n, seed, out } } => {
+            let kind = match kind {
+                Kind::Chain => ptswarm_topology::GraphKind::Chain,
+                Kind::Ring => ptswarm_topology::GraphKind::Ring,
+                Kind::Star => ptswarm_topology::GraphKind::Star,
+                Kind::Tree => ptswarm_topology::GraphKind::Tree,
+                Kind::Random => ptswarm_topology::GraphKind::Random,
+            };
+            if n == 0 || n > ptswarm_topology::MAX_FOLLOWERS {
+                eprintln!("error: --n {n}: must be 1..={}", ptswarm_topology::MAX_FOLLOWERS);
+                return ExitCode::from(2);
+            }
+            let text = ptswarm_topology::generate(kind, n, seed);
+            if let Err(e) = std::fs::write(&out, text) {
+                eprintln!("error: cannot write {}: {e}", out.display());
+                return ExitCode::from(2);
+            }
+            match Scenario::load(&out) {
+                Ok(_) => {
+                    println!("wrote {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: generated file does not validate (a bug): {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::PingPongServer { run_id, wait } => roles::ping_pong_server(&run_id, &wait),
+    }
+}

@@ -1,0 +1,277 @@
+//! The `plant`, `leader` and `follower` subcommands: one role per OS process over iceoryx2.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Args;
+use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
+use ptswarm_runtime::RunError;
+use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_transport::{IceoryxFollower, IceoryxLeader, IceoryxPlant, WaitStrategy};
+
+use crate::{load_scenario, shutdown_flag};
+
+/// Options of every role process.
+#[derive(Debug, Clone, Args)]
+pub struct PeerArgs {
+    /// Scenario file (TOML).
+    pub topology: PathBuf,
+    /// Run id: the namespace `ptswarm/<run-id>/` of every service of the run.
+    #[arg(long)]
+    pub run_id: String,
+    /// Wait strategy: spin, yield, block or hybrid[:µs] (default: the scenario's `[run] wait`).
+    #[arg(long)]
+    pub wait: Option<String>,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// Options of the plant process.
+#[derive(Debug, Clone, Args)]
+pub struct PlantArgs {
+    /// Options every role has.
+    #[command(flatten)]
+    pub peer: PeerArgs,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
+    #[arg(long, default_value = "max")]
+    pub rate: String,
+    /// Declare a follower hung after this many ms without its command (default: scenario).
+    #[arg(long)]
+    pub tick_timeout_ms: Option<f64>,
+    /// JSON object merged into summary.json (used by the launcher).
+    #[arg(long, hide = true)]
+    pub extra_json: Option<String>,
+    /// Show a progress bar (when stderr is a terminal).
+    #[arg(long)]
+    pub progress: bool,
+    /// Fault to inject, `kill:F2@10s=PID` (the launcher passes the target's PID).
+    #[arg(long = "fault")]
+    pub faults: Vec<String>,
+}
+
+/// Options of a follower process.
+#[derive(Debug, Clone, Args)]
+pub struct FollowerArgs {
+    /// Options every role has.
+    #[command(flatten)]
+    pub peer: PeerArgs,
+    /// Follower name, as in the scenario file (e.g. F3).
+    #[arg(long)]
+    pub id: String,
+    /// Attach to a running swarm (re-initialise the observers from the current measurement).
+    #[arg(long)]
+    pub rejoin: bool,
+}
+
+/// The scenario of a role process, with `--duration` applied.
+pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
+    let mut s = load_scenario(&peer.topology)?;
+    crate::apply_common(&mut s, &crate::CommonRun { no_report: true, duration: peer.duration })?;
+    if let Err(e) = ptswarm_msgs::ServiceNames::new(&peer.run_id) {
+        eprintln!("error: --run-id {:?}: {e}", peer.run_id);
+        return Err(ExitCode::from(2));
+    }
+    Ok(s)
+}
+
+/// The wait strategy of `--wait`, or the scenario's.
+pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCode> {
+    match &peer.wait {
+        Some(w) => w.parse().map_err(|e| {
+            eprintln!("error: --wait {w}: {e}");
+            ExitCode::from(2)
+        }),
+        None => Ok(match s.run.wait {
+            ptswarm_topology::WaitStrategy::Spin => WaitStrategy::Spin,
+            ptswarm_topology::WaitStrategy::Yield => WaitStrategy::Yield,
+            ptswarm_topology::WaitStrategy::Block => WaitStrategy::Block,
+            ptswarm_topology::WaitStrategy::Hybrid => WaitStrategy::Hybrid { spin: Duration::from_micros(s.run.hybrid_spin_us) },
+        }),
+    }
+}
+
+/// Parses `--rate`.
+pub fn parse_rate(rate: &str) -> Result<Option<f64>, ExitCode> {
+    if rate == "max" {
+        return Ok(None);
+    }
+    match rate.parse::<f64>() {
+        Ok(r) if r.is_finite() && r > 0.0 && r <= 100_000.0 => Ok(Some(r)),
+        _ => {
+            eprintln!("error: --rate {rate}: expected `max` or a rate in Hz in (0, 100000]");
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
+fn exit_for(role: &str, e: &RunError) -> ExitCode {
+    match e {
+        RunError::Interrupted => {
+            eprintln!("ptswarm {role}: interrupted");
+            ExitCode::from(130)
+        }
+        _ => {
+            eprintln!("ptswarm {role}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// `ptswarm plant`.
+pub fn plant(args: PlantArgs) -> ExitCode {
+    let s = match role_scenario(&args.peer) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let wait = match wait_strategy(&args.peer, &s) {
+        Ok(w) => w,
+        Err(c) => return c,
+    };
+    let rate_hz = match parse_rate(&args.rate) {
+        Ok(r) => r.or(s.run.rate_hz),
+        Err(c) => return c,
+    };
+    let extra = match args.extra_json.as_deref().map(serde_json::from_str::<serde_json::Value>) {
+        None => serde_json::json!({}),
+        Some(Ok(v @ serde_json::Value::Object(_))) => v,
+        Some(_) => {
+            eprintln!("error: --extra-json: expected a JSON object");
+            return ExitCode::from(2);
+        }
+    };
+    let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &s) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: --fault: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut extra = extra;
+    if let Some(p) = extra.get_mut("processes").and_then(|p| p.as_object_mut()) {
+        p.insert("plant".into(), serde_json::json!({ "pid": std::process::id() }));
+    } else if let serde_json::Value::Object(m) = &mut extra {
+        m.insert("processes".into(), serde_json::json!({ "plant": { "pid": std::process::id() } }));
+    }
+    ptswarm_transport::cleanup_stale_nodes();
+    let shutdown = shutdown_flag();
+    let mut tp = match IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("ptswarm plant: error: cannot open the run's services: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    use ptswarm_transport::PlantTransport;
+    tp.set_shutdown_flag(shutdown.clone());
+    let opts = PlantOptions {
+        run_id: args.peer.run_id.clone(),
+        rate_hz,
+        tick_timeout: Duration::from_secs_f64(args.tick_timeout_ms.unwrap_or(s.run.tick_timeout_ms) / 1e3),
+        startup_timeout: Duration::from_secs(30),
+        shutdown,
+        extra,
+        faults,
+    };
+    let started = std::time::Instant::now();
+    match run_plant(&s, &args.out, &opts, &mut tp) {
+        Ok(summary) => {
+            crate::print_summary(&summary);
+            let wall = started.elapsed().as_secs_f64();
+            println!("plant: {} ticks in {wall:.2} s wall ({:.0} ticks/s); results in {}", s.ticks(), s.ticks() as f64 / wall, args.out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => exit_for("plant", &e),
+    }
+}
+
+/// `ptswarm leader`.
+pub fn leader(args: PeerArgs) -> ExitCode {
+    let s = match role_scenario(&args) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let wait = match wait_strategy(&args, &s) {
+        Ok(w) => w,
+        Err(c) => return c,
+    };
+    let shutdown = shutdown_flag();
+    let outs = s.leader_out_neighbours();
+    let mut tp = match IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("ptswarm leader: error: cannot open the run's services: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    use ptswarm_transport::LeaderTransport;
+    tp.set_shutdown_flag(shutdown.clone());
+    let opts = PeerOptions { run_id: args.run_id.clone(), shutdown, idle_timeout: Duration::from_secs(60), rejoin: false };
+    match run_leader(&s, &opts, &mut tp) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => exit_for("leader", &e),
+    }
+}
+
+/// `ptswarm follower`.
+pub fn follower(args: FollowerArgs) -> ExitCode {
+    let s = match role_scenario(&args.peer) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let wait = match wait_strategy(&args.peer, &s) {
+        Ok(w) => w,
+        Err(c) => return c,
+    };
+    let Some(index) = s.follower_index(&args.id) else {
+        let names: Vec<&str> = s.followers.iter().map(|f| f.name.as_str()).collect();
+        eprintln!("error: --id {}: no such follower in {} (known: {})", args.id, args.peer.topology.display(), names.join(", "));
+        return ExitCode::from(2);
+    };
+    let shutdown = shutdown_flag();
+    let ins: Vec<Option<usize>> = s.followers[index]
+        .neighbours
+        .iter()
+        .map(|n| match n {
+            Neighbour::Leader => None,
+            Neighbour::Follower(j) => Some(*j),
+        })
+        .collect();
+    let outs = s.out_neighbours(index);
+    let mut tp = match IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("ptswarm follower {}: error: cannot open the run's services: {e}", args.id);
+            return ExitCode::FAILURE;
+        }
+    };
+    use ptswarm_transport::FollowerTransport;
+    tp.set_shutdown_flag(shutdown.clone());
+    let opts = PeerOptions { run_id: args.peer.run_id.clone(), shutdown, idle_timeout: Duration::from_secs(60), rejoin: args.rejoin };
+    match run_follower(&s, index, &opts, &mut tp) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => exit_for(&format!("follower {}", args.id), &e),
+    }
+}
+
+/// Hidden `ping-pong-server`: the echo side of the raw iceoryx2 round-trip benchmark.
+pub fn ping_pong_server(run_id: &str, wait: &str) -> ExitCode {
+    let wait: WaitStrategy = match wait.parse() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("error: --wait {wait}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match ptswarm_transport::ping_pong_server(run_id, wait) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ping-pong-server: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! The role logic shared by every execution mode: what the plant, the leader and a follower
+//! compute at one tick. `sim` calls these directly; the process roles call them between
+//! transport operations. Same code, same operation order: bit-identical traces.
+
+use ptswarm_control::{FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory, OuterOutput, Share};
+use ptswarm_model::{Input, Quadrotor, VehicleState};
+use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_trace::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
+
+/// Simulated time of tick `k`: `t = k dt`, computed the same way everywhere.
+pub fn tick_time(tick: u64, dt: f64) -> f64 {
+    tick as f64 * dt
+}
+
+/// The virtual leader: publishes `P_d`, `P_d'` as its share.
+#[derive(Debug, Clone, Copy)]
+pub struct LeaderRole {
+    trajectory: LeaderTrajectory,
+}
+
+impl LeaderRole {
+    /// The leader of `scenario`.
+    pub fn new(scenario: &Scenario) -> Self {
+        Self { trajectory: LeaderTrajectory::new(scenario.leader) }
+    }
+
+    /// Share at time `t`.
+    pub fn share(&self, t: f64) -> Share {
+        self.trajectory.share(t)
+    }
+}
+
+/// One follower's per-tick logic around its [`FollowerController`].
+#[derive(Debug, Clone)]
+pub struct FollowerRole {
+    /// Vehicle index.
+    pub index: usize,
+    /// In-neighbours in file order (the leader may be one of them).
+    pub in_neighbours: Vec<Neighbour>,
+    controller: FollowerController,
+}
+
+impl FollowerRole {
+    /// Follower `index` of `scenario`.
+    pub fn new(scenario: &Scenario, index: usize) -> Self {
+        let f = &scenario.followers[index];
+        let slot = FormationSlot { delta0: f.delta0, delta_inf: f.delta_inf };
+        Self {
+            index,
+            in_neighbours: f.neighbours.clone(),
+            controller: FollowerController::new(&scenario.controller, &scenario.quad, slot, f.position),
+        }
+    }
+
+    /// The follower's share for this tick's measurement.
+    pub fn share(&self, t: f64, meas: &VehicleState) -> Share {
+        self.controller.share(t, meas)
+    }
+
+    /// Outer loop (consensus, ESO, attitude command). `neighbours` are the follower
+    /// in-neighbours' shares in `in_neighbours` order (absent ones skipped), `leader` the
+    /// leader's share if the leader is an in-neighbour and present.
+    pub fn outer(&mut self, t: f64, meas: &VehicleState, own: &Share, neighbours: &[Share], leader: Option<&Share>) -> OuterOutput {
+        self.controller.outer(t, meas, own, neighbours, leader)
+    }
+
+    /// Inner loop (filter, PTSMAC) and the observer update over the step.
+    pub fn inner(&mut self, t: f64, dt: f64, meas: &VehicleState, outer: &OuterOutput) -> FollowerOutput {
+        self.controller.inner(t, dt, meas, outer)
+    }
+
+    /// Forget observer states (rejoin).
+    pub fn reinitialise(&mut self) {
+        self.controller.reinitialise();
+    }
+
+    /// Whether the leader is an in-neighbour.
+    pub fn hears_leader(&self) -> bool {
+        self.in_neighbours.contains(&Neighbour::Leader)
+    }
+}
+
+/// The plant: the 6-DOF state of every vehicle and the RK4 step of the whole swarm.
+#[derive(Debug, Clone)]
+pub struct PlantCore {
+    dt: f64,
+    quad: Quadrotor,
+    leader: LeaderTrajectory,
+    spacing: Vec<FormationSpacing>,
+    /// Current state of every vehicle (at the start of the current tick).
+    pub states: Vec<VehicleState>,
+    /// Current tick.
+    pub tick: u64,
+}
+
+impl PlantCore {
+    /// All vehicles of `scenario` at rest at their initial positions.
+    pub fn new(scenario: &Scenario) -> Self {
+        let states = scenario.followers.iter().map(|f| VehicleState::at_rest(f.p0, f.yaw0)).collect();
+        let spacing = scenario
+            .followers
+            .iter()
+            .map(|f| FormationSpacing::new(FormationSlot { delta0: f.delta0, delta_inf: f.delta_inf }, scenario.controller.formation))
+            .collect();
+        Self {
+            dt: scenario.dt,
+            quad: Quadrotor::new(scenario.quad, scenario.disturbance),
+            leader: LeaderTrajectory::new(scenario.leader),
+            spacing,
+            states,
+            tick: 0,
+        }
+    }
+
+    /// Simulated time of the current tick.
+    pub fn t(&self) -> f64 {
+        tick_time(self.tick, self.dt)
+    }
+
+    /// Integrates every vehicle over `[t, t + dt]` with its command held and returns the tick's
+    /// record (states at the start of the tick, commands, diagnostics). `status[i]` says how the
+    /// command of vehicle `i` was obtained; `stamps[i]` are its stage stamps.
+    pub fn step(&mut self, cmds: &[FollowerOutput], status: &[VehicleStatus], stamps: &[[u64; STAGE_COUNT]]) -> TickRecord {
+        let t = self.t();
+        let (leader_p, leader_v) = self.leader.at(t);
+        let mut vehicles = Vec::with_capacity(self.states.len());
+        for (i, x) in self.states.iter_mut().enumerate() {
+            let c = &cmds[i];
+            let step = self.quad.step(t, self.dt, x, &Input { thrust: c.thrust, tau: c.tau });
+            let (d, _, _) = self.spacing[i].at(t);
+            vehicles.push(VehicleRecord {
+                p: x.p,
+                v: x.v,
+                theta: x.theta,
+                omega: x.omega,
+                target: [leader_p[0] + d[0], leader_p[1] + d[1], leader_p[2] + d[2]],
+                thrust: step.applied.thrust,
+                tau: step.applied.tau,
+                tau_cmd: c.tau_cmd,
+                us: c.us,
+                x2: c.x2,
+                x3: c.x3,
+                x4: c.x4,
+                s: c.s,
+                att_cmd: c.att_cmd,
+                rotor_w2: step.rotor_w2,
+                status: status[i],
+                stamps: stamps[i],
+            });
+            *x = step.state;
+        }
+        let record = TickRecord { tick: self.tick, t, leader_p, leader_v, tick_start_ns: 0, vehicles };
+        self.tick += 1;
+        record
+    }
+
+    /// The failsafe command for a lost vehicle.
+    pub fn failsafe(&self, policy: ptswarm_topology::Failsafe, last: &FollowerOutput) -> FollowerOutput {
+        let mut out = *last;
+        match policy {
+            ptswarm_topology::Failsafe::Hold => {}
+            ptswarm_topology::Failsafe::Cut => {
+                out.thrust = 0.0;
+                out.tau = [0.0; 3];
+            }
+            ptswarm_topology::Failsafe::Hover => {
+                let q = self.quad.params();
+                out.thrust = q.mass * q.g;
+                out.tau = [0.0; 3];
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,142 @@
+//! What every run writes into its output directory, fed one tick at a time by `sim` or by the
+//! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
+
+use std::path::{Path, PathBuf};
+
+use ptswarm_topology::Scenario;
+use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
+use ptswarm_trace::summary::{Summary, SummaryBuilder, SummaryConfig};
+use ptswarm_trace::latency::LatencyBuilder;
+use ptswarm_trace::{TraceDigest, TraceWriter};
+
+use crate::RunError;
+
+/// Identity of a run, as written into its header and summary.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// "sim" or "launch".
+    pub mode: String,
+    /// Run id (service namespace), "sim" for single-process runs.
+    pub run_id: String,
+}
+
+/// The writers of one run directory.
+pub struct RunOutputs {
+    dir: PathBuf,
+    writer: TraceWriter,
+    digest: TraceDigest,
+    summary: SummaryBuilder,
+    latency: Option<LatencyBuilder>,
+    record_every: u64,
+    faults: Vec<FaultRecord>,
+}
+
+impl RunOutputs {
+    /// Creates `dir` and starts `trace.bin`.
+    pub fn create(scenario: &Scenario, dir: &Path, info: &RunInfo) -> Result<Self, RunError> {
+        std::fs::create_dir_all(dir).map_err(|e| RunError::Io(format!("cannot create {}: {e}", dir.display())))?;
+        let followers: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
+        let header = TraceHeader {
+            layout_version: TRACE_LAYOUT_VERSION,
+            scenario: scenario.name.clone(),
+            mode: info.mode.clone(),
+            protocol: scenario.protocol.as_str().to_string(),
+            run_id: info.run_id.clone(),
+            dt: scenario.dt,
+            duration_s: scenario.duration,
+            record_every: scenario.run.record_every,
+            followers: followers.clone(),
+        };
+        let writer = TraceWriter::create(dir.join("trace.bin"), &header)?;
+        let a = &scenario.controller.attitude;
+        let p = &scenario.controller.position;
+        let cfg = SummaryConfig {
+            scenario: scenario.name.clone(),
+            mode: info.mode.clone(),
+            protocol: scenario.protocol.as_str().to_string(),
+            dt: scenario.dt,
+            duration_s: scenario.duration,
+            followers: followers.clone(),
+            umax: p.umax,
+            vmax: p.vmax,
+            tau_max: a.tau_max,
+            t_a: a.t_a,
+            t_as: a.t_as,
+            ..SummaryConfig::default()
+        };
+        let latency = (info.mode != "sim").then(|| LatencyBuilder::new(followers));
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            writer,
+            digest: TraceDigest::new(),
+            summary: SummaryBuilder::new(cfg),
+            latency,
+            record_every: scenario.run.record_every.max(1),
+            faults: Vec::new(),
+        })
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Feeds one integrated tick: digest and summary always, the trace file every
+    /// `record_every` ticks.
+    pub fn observe(&mut self, record: &TickRecord) -> Result<(), RunError> {
+        self.digest.update(record);
+        self.summary.observe(record);
+        if let Some(l) = self.latency.as_mut() {
+            l.observe(record);
+        }
+        if record.tick % self.record_every == 0 {
+            self.writer.write_tick(record)?;
+        }
+        Ok(())
+    }
+
+    /// Tick-start pacing figures (paced real-time runs).
+    pub fn observe_pacing(&mut self, scheduled_ns: u64, actual_ns: u64, round_ns: u64, period_ns: u64) {
+        if let Some(l) = self.latency.as_mut() {
+            l.observe_pacing(scheduled_ns, actual_ns, round_ns, period_ns);
+        }
+    }
+
+    /// Records a fault (written and flushed at once).
+    pub fn fault(&mut self, fault: FaultRecord) -> Result<(), RunError> {
+        self.writer.write_fault(&fault)?;
+        self.faults.push(fault);
+        Ok(())
+    }
+
+    /// Flushes the trace to the OS.
+    pub fn flush(&mut self) -> Result<(), RunError> {
+        self.writer.flush()?;
+        Ok(())
+    }
+
+    /// Ends the trace, writes `summary.json` (with `extra` merged in), `latency.json` and
+    /// `trace.csv`; returns the summary.
+    pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<Summary, RunError> {
+        let digest = self.digest.finish();
+        self.writer.finish(ticks, &digest)?;
+        if let serde_json::Value::Object(m) = &mut extra {
+            m.entry("faults").or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
+        }
+        let summary = self.summary.finish(ticks, &digest, extra);
+        let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;
+        write_json(&self.dir.join("summary.json"), &json)?;
+        if let Some(l) = self.latency {
+            write_json(&self.dir.join("latency.json"), &l.finish())?;
+        }
+        let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
+        ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+        Ok(summary)
+    }
+}
+
+/// Writes pretty JSON to `path`.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), RunError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| RunError::Io(e.to_string()))?;
+    std::fs::write(path, text + "\n").map_err(|e| RunError::Io(format!("cannot write {}: {e}", path.display())))
+}

@@ -1,0 +1,557 @@
+//! The three process roles of a multi-process run: plant (clock, dynamics, barrier, faults,
+//! trace), leader and follower. Each is a loop over a transport; the per-tick computation is
+//! the shared code of [`crate::core`], so the trace equals that of `sim` bit for bit.
+//!
+//! Protocol of one tick `k` (see `shared/ARCHITECTURE.md`): the plant publishes `state_i[k]`
+//! to every follower and `clock[k]` to the leader; each follower publishes `share_i[k]`, waits
+//! for its in-neighbours' `share_j[k]`, computes, publishes `cmd_i[k]`; the plant waits for
+//! every command (or declares the follower lost) and integrates.
+//!
+//! Startup and lost samples are handled by retransmission: while the plant waits, it
+//! re-publishes `state[k]` every [`RETRANSMIT`]; a follower (or the leader) that already
+//! answered tick `k` re-publishes its cached share and command, without recomputing.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ptswarm_control::{FollowerOutput, Share};
+use ptswarm_model::VehicleState;
+use ptswarm_msgs::{health, state_flags, stamp, ClockMsg, CmdMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION, LEADER_INDEX};
+use ptswarm_topology::{reachable_from_leader, Neighbour, Scenario};
+use ptswarm_trace::record::{FaultRecord, VehicleStatus, STAGE_COUNT};
+use ptswarm_transport::{now_ns, FollowerTransport, LeaderTransport, PlantTransport, RecvError};
+
+use crate::core::{tick_time, FollowerRole, LeaderRole, PlantCore};
+use crate::output::{RunInfo, RunOutputs};
+use crate::RunError;
+
+/// Interval after which a waiting plant re-publishes the current tick's states.
+pub const RETRANSMIT: Duration = Duration::from_millis(20);
+
+/// How often a waiting follower or leader checks that the plant is still alive.
+pub const PLANT_CHECK: Duration = Duration::from_millis(100);
+
+/// Options of the plant process.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// Run id (service namespace).
+    pub run_id: String,
+    /// Paced real-time rate (ticks per second); `None` = lock-step as fast as possible.
+    pub rate_hz: Option<f64>,
+    /// A follower that has not answered within this time is declared hung.
+    pub tick_timeout: Duration,
+    /// Maximum wait for the first tick (processes starting up).
+    pub startup_timeout: Duration,
+    /// Set to stop the run (Ctrl-C / SIGTERM).
+    pub shutdown: Arc<AtomicBool>,
+    /// Extra JSON merged into `summary.json` (e.g. the launcher's process map).
+    pub extra: serde_json::Value,
+    /// Faults to inject at the start of their tick (with the target's PID).
+    pub faults: Vec<crate::faults::FaultSpec>,
+}
+
+fn set_bit(mask: &mut [u64; 2], i: usize) {
+    mask[i / 64] |= 1 << (i % 64);
+}
+
+fn bit(mask: &[u64; 2], i: usize) -> bool {
+    mask[i / 64] & (1 << (i % 64)) != 0
+}
+
+fn cmd_to_output(c: &CmdMsg) -> FollowerOutput {
+    FollowerOutput {
+        thrust: c.thrust,
+        tau: c.tau,
+        tau_cmd: c.tau_cmd,
+        us: c.us,
+        x2: c.x2,
+        x3: c.x3,
+        x4: c.x4,
+        s: c.s,
+        att_cmd: c.att_cmd,
+    }
+}
+
+/// Runs the plant: the clock, the dynamics of every vehicle, the barrier, fault detection and
+/// the run's outputs in `out`. Returns the summary.
+pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions, tp: &mut dyn PlantTransport) -> Result<ptswarm_trace::summary::Summary, RunError> {
+    let n = scenario.followers.len();
+    let tag = ptswarm_msgs::run_tag(&opts.run_id);
+    let info = RunInfo { mode: "launch".into(), run_id: opts.run_id.clone() };
+    let mut outputs = RunOutputs::create(scenario, out, &info)?;
+    let mut core = PlantCore::new(scenario);
+    let names: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
+    let service_names = ptswarm_msgs::ServiceNames::new(&opts.run_id).map_err(|e| RunError::Transport(e.to_string()))?;
+    let node_names: Vec<String> = (0..n).map(|i| service_names.node_name(ptswarm_msgs::Role::Follower(i))).collect();
+    let mut lost = vec![false; n];
+    let mut node_dead = vec![false; n];
+    let mut injected_at: Vec<Option<Instant>> = vec![None; n];
+    let mut lost_mask = [0u64; 2];
+    let mut last_seen = vec![Instant::now(); n];
+    let mut last_cmd = vec![FollowerOutput::default(); n];
+    let mut cmds = vec![CmdMsg::default(); n];
+    let mut outs = vec![FollowerOutput::default(); n];
+    let mut status = vec![VehicleStatus::Active; n];
+    let mut stamps = vec![[0u64; STAGE_COUNT]; n];
+    let mut pending = vec![false; n];
+    let ticks = scenario.ticks();
+    let period_ns = opts.rate_hz.map(|r| (1e9 / r) as u64);
+    let mut t0_ns = 0u64;
+    let wall0 = Instant::now();
+    let mut completed = true;
+    for tick in 0..ticks {
+        if opts.shutdown.load(Ordering::Relaxed) {
+            completed = false;
+            break;
+        }
+        let t = core.t();
+        for f in opts.faults.iter().filter(|f| f.tick == tick) {
+            if let Some(pid) = f.pid.filter(|p| *p > 0) {
+                eprintln!("ptswarm plant: tick {tick}: injecting {} (pid {pid})", f.spec);
+                // SAFETY: kill(2) on a PID the launcher spawned for this run.
+                unsafe {
+                    libc::kill(pid, f.kind.signal());
+                }
+                if let Some(i) = scenario.follower_index(&f.target) {
+                    injected_at[i] = Some(Instant::now());
+                }
+            }
+        }
+        // Paced mode: tick k starts at t0 + k / rate (absolute deadlines, sleep then spin).
+        let scheduled = match period_ns {
+            Some(p) if tick > 0 => {
+                let due = t0_ns + tick * p;
+                sleep_until_ns(due);
+                Some(due)
+            }
+            _ => None,
+        };
+        let start_ns = now_ns();
+        if tick == 0 {
+            t0_ns = start_ns;
+        }
+        let publish = |tp: &mut dyn PlantTransport, core: &PlantCore, lost_mask: &[u64; 2]| -> Result<u64, RunError> {
+            let stamp_ns = now_ns();
+            for (i, x) in core.states.iter().enumerate() {
+                let msg = StateMsg {
+                    layout_version: LAYOUT_VERSION,
+                    vehicle: i as u32,
+                    run_tag: tag,
+                    tick,
+                    t,
+                    p: x.p,
+                    v: x.v,
+                    theta: x.theta,
+                    omega: x.omega,
+                    flags: if bit(lost_mask, i) { state_flags::REJOIN_ALLOWED } else { 0 },
+                    lost_mask: *lost_mask,
+                    stamp_published_ns: stamp_ns,
+                    ..StateMsg::default()
+                };
+                tp.publish_state(i, &msg).map_err(|e| RunError::Transport(e.to_string()))?;
+            }
+            tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick, t, stamp_published_ns: stamp_ns, ..ClockMsg::default() })
+                .map_err(|e| RunError::Transport(e.to_string()))?;
+            Ok(stamp_ns)
+        };
+        let state_stamp = publish(tp, &core, &lost_mask)?;
+        for i in 0..n {
+            // Lost vehicles are still offered the state (REJOIN_ALLOWED) and may answer.
+            pending[i] = true;
+        }
+        let tick_deadline = Instant::now() + if tick == 0 { opts.startup_timeout } else { opts.tick_timeout };
+        loop {
+            let waiting_for_live = (0..n).any(|i| pending[i] && !lost[i]);
+            if !waiting_for_live {
+                break;
+            }
+            let slice = (Instant::now() + RETRANSMIT).min(tick_deadline);
+            // Only live followers hold up the barrier; lost ones are collected opportunistically.
+            match tp.collect_cmds(tick, &mut pending, &mut cmds, slice) {
+                Ok(()) => break,
+                Err(RecvError::Timeout) => {}
+                Err(RecvError::Shutdown) => {
+                    completed = false;
+                    break;
+                }
+                Err(e) => return Err(RunError::Transport(e.to_string())),
+            }
+            for d in tp.dead_peers() {
+                if let Some(i) = node_names.iter().position(|n| *n == d) {
+                    node_dead[i] = true;
+                }
+            }
+            let now = Instant::now();
+            for i in 0..n {
+                let hung = now >= tick_deadline;
+                if pending[i] && !lost[i] && (node_dead[i] || hung) {
+                    lost[i] = true;
+                    set_bit(&mut lost_mask, i);
+                    let fault = FaultRecord {
+                        tick,
+                        t,
+                        target: names[i].clone(),
+                        kind: if node_dead[i] { "dead".into() } else { "hung".into() },
+                        // From the injection when the plant injected it, else from the last command.
+                        detected_after_ms: now.duration_since(injected_at[i].take().unwrap_or(last_seen[i])).as_secs_f64() * 1e3,
+                        policy: format!("{:?}", scenario.run.failsafe).to_lowercase(),
+                    };
+                    eprintln!("ptswarm plant: tick {tick}: follower {} {} (after {:.1} ms), failsafe {}", fault.target, fault.kind, fault.detected_after_ms, fault.policy);
+                    outputs.fault(fault)?;
+                }
+            }
+            if now >= tick_deadline && tick == 0 && lost.iter().all(|l| *l) {
+                return Err(RunError::Fatal(format!("no follower answered tick 0 within {:?}", opts.startup_timeout)));
+            }
+            // Re-offer the tick (startup, lost samples, updated lost mask).
+            publish(tp, &core, &lost_mask)?;
+        }
+        if !completed {
+            break;
+        }
+        let barrier_ns = now_ns();
+        for i in 0..n {
+            if !pending[i] {
+                if lost[i] {
+                    // A restarted follower answered: take it back.
+                    lost[i] = false;
+                    node_dead[i] = false;
+                    lost_mask[i / 64] &= !(1 << (i % 64));
+                    let fault = FaultRecord { tick, t, target: names[i].clone(), kind: "rejoined".into(), detected_after_ms: 0.0, policy: "rejoin".into() };
+                    eprintln!("ptswarm plant: tick {tick}: follower {} rejoined", names[i]);
+                    outputs.fault(fault)?;
+                }
+                outs[i] = cmd_to_output(&cmds[i]);
+                last_cmd[i] = outs[i];
+                last_seen[i] = Instant::now();
+                status[i] = if cmds[i].health & health::CUT_OFF_FROM_LEADER != 0 { VehicleStatus::CutOff } else { VehicleStatus::Active };
+                stamps[i] = cmds[i].stamps;
+                stamps[i][stamp::STATE_PUBLISHED] = state_stamp;
+                stamps[i][stamp::BARRIER_COMPLETE] = barrier_ns;
+            } else {
+                outs[i] = core.failsafe(scenario.run.failsafe, &last_cmd[i]);
+                status[i] = VehicleStatus::Lost;
+                stamps[i] = [0; STAGE_COUNT];
+            }
+        }
+        let mut record = core.step(&outs, &status, &stamps);
+        record.tick_start_ns = start_ns;
+        outputs.observe(&record)?;
+        if let (Some(p), Some(s)) = (period_ns, scheduled) {
+            outputs.observe_pacing(s, start_ns, barrier_ns.saturating_sub(state_stamp), p);
+        }
+        if scenario.run.telemetry_every > 0 && tick % scenario.run.telemetry_every == 0 {
+            let _ = tp.publish_telemetry(&telemetry(tag, &record, wall0, &lost));
+        }
+    }
+    // Tell every follower and the leader that the run is over.
+    let end_tick = core.tick;
+    for i in 0..n {
+        let msg = StateMsg { layout_version: LAYOUT_VERSION, vehicle: i as u32, run_tag: tag, tick: end_tick, t: core.t(), flags: state_flags::END, stamp_published_ns: now_ns(), ..StateMsg::default() };
+        let _ = tp.publish_state(i, &msg);
+    }
+    let _ = tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick: u64::MAX, t: core.t(), stamp_published_ns: now_ns(), ..ClockMsg::default() });
+    let mut extra = opts.extra.clone();
+    if let serde_json::Value::Object(m) = &mut extra {
+        m.insert("completed".into(), completed.into());
+        let d = tp.drops();
+        m.insert(
+            "dropped_samples".into(),
+            serde_json::json!({ "foreign_run": d.foreign_run, "stale_tick": d.stale_tick, "future_tick": d.future_tick, "non_finite": d.non_finite, "bad_layout": d.bad_layout, "wrong_sender": d.wrong_sender }),
+        );
+        m.insert("wall_time_s".into(), wall0.elapsed().as_secs_f64().into());
+    }
+    let summary = outputs.finish(core.tick, extra)?;
+    if !completed {
+        return Err(RunError::Interrupted);
+    }
+    Ok(summary)
+}
+
+fn telemetry(tag: u64, record: &ptswarm_trace::record::TickRecord, wall0: Instant, lost: &[bool]) -> TelemetryMsg {
+    let mut m = TelemetryMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick: record.tick, t: record.t, ..TelemetryMsg::default() };
+    let wall = wall0.elapsed().as_secs_f64();
+    m.real_time_factor = if wall > 0.0 { record.t / wall } else { 0.0 };
+    m.n = record.vehicles.len().min(ptswarm_msgs::MAX_TELEMETRY_VEHICLES) as u32;
+    for (i, v) in record.vehicles.iter().take(ptswarm_msgs::MAX_TELEMETRY_VEHICLES).enumerate() {
+        m.p[i] = v.p;
+        let e: f64 = (0..3).map(|a| (v.p[a] - v.target[a]).powi(2)).sum();
+        m.formation_error[i] = e.sqrt();
+        m.status[i] = if lost[i] { ptswarm_msgs::vehicle_status::LOST } else { v.status as u8 };
+    }
+    let r = record.vehicles.iter().filter_map(|v| {
+        let (a, b) = (v.stamps[stamp::STATE_PUBLISHED], v.stamps[stamp::BARRIER_COMPLETE]);
+        (a > 0 && b >= a).then(|| (b - a) as f64 / 1e3)
+    });
+    m.round_p99_us = r.fold(0.0, f64::max);
+    m
+}
+
+/// Sleeps until CLOCK_MONOTONIC reaches `due_ns`: a coarse sleep, then a spin for the last
+/// 100 µs.
+pub fn sleep_until_ns(due_ns: u64) {
+    loop {
+        let now = now_ns();
+        if now >= due_ns {
+            return;
+        }
+        let left = due_ns - now;
+        if left > 150_000 {
+            std::thread::sleep(Duration::from_nanos(left - 100_000));
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// Options of a follower or leader process.
+#[derive(Debug, Clone)]
+pub struct PeerOptions {
+    /// Run id.
+    pub run_id: String,
+    /// Set to stop (Ctrl-C / SIGTERM).
+    pub shutdown: Arc<AtomicBool>,
+    /// Give up when no state arrives for this long although the plant looks alive.
+    pub idle_timeout: Duration,
+    /// Join a running swarm (re-initialise observers from the first measurement received).
+    pub rejoin: bool,
+}
+
+/// Before the first state arrives the plant may not exist yet: wait up to this long for it.
+pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
+fn wait_state(tp: &mut dyn FollowerTransport, at_least: u64, opts: &PeerOptions, started: bool) -> Result<StateMsg, RunError> {
+    let start = Instant::now();
+    loop {
+        if opts.shutdown.load(Ordering::Relaxed) {
+            return Err(RunError::Interrupted);
+        }
+        match tp.recv_state(at_least, Instant::now() + PLANT_CHECK) {
+            Ok(s) => return Ok(s),
+            Err(RecvError::Timeout) => {
+                if !started {
+                    if start.elapsed() > STARTUP_TIMEOUT {
+                        return Err(RunError::Fatal(format!("no plant appeared within {STARTUP_TIMEOUT:?}; exiting")));
+                    }
+                    continue;
+                }
+                if !tp.plant_alive() {
+                    return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                }
+                if start.elapsed() > opts.idle_timeout {
+                    return Err(RunError::Fatal(format!("no state from the plant for {:?}; exiting", opts.idle_timeout)));
+                }
+            }
+            Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
+            Err(e) => return Err(RunError::Transport(e.to_string())),
+        }
+    }
+}
+
+/// Runs follower `index`: its ESO, PTESO and PTSMAC, one tick per state received.
+/// Returns the number of ticks computed.
+pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &mut dyn FollowerTransport) -> Result<u64, RunError> {
+    let tag = ptswarm_msgs::run_tag(&opts.run_id);
+    let dt = scenario.dt;
+    let mut role = FollowerRole::new(scenario, index);
+    let slots = role.in_neighbours.clone();
+    let neighbour_lists: Vec<Vec<Neighbour>> = scenario.followers.iter().map(|f| f.neighbours.clone()).collect();
+    let mut pending = vec![false; slots.len()];
+    let mut got = vec![ShareMsg::default(); slots.len()];
+    let mut neighbour_buf: Vec<Share> = Vec::with_capacity(slots.len());
+    let mut cached: Option<(ShareMsg, CmdMsg)> = None;
+    let mut at_least = 0u64;
+    let mut computed = 0u64;
+    let mut first = true;
+    let mut last_plant_check = Instant::now();
+    loop {
+        let st = wait_state(tp, at_least, opts, computed > 0 || !first)?;
+        if st.flags & state_flags::END != 0 {
+            return Ok(computed);
+        }
+        if let Some((share, cmd)) = cached.as_ref().filter(|(s, _)| s.tick == st.tick) {
+            // Retransmission of a tick already answered: repeat, do not recompute.
+            let (share, cmd) = (*share, *cmd);
+            tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
+            tp.publish_cmd(&cmd).map_err(|e| RunError::Transport(e.to_string()))?;
+            at_least = st.tick;
+            continue;
+        }
+        if first && opts.rejoin {
+            role.reinitialise();
+        }
+        first = false;
+        let mut stamps = [0u64; STAGE_COUNT];
+        stamps[stamp::STATE_RECEIVED] = now_ns();
+        let tick = st.tick;
+        let t = tick_time(tick, dt);
+        let meas = VehicleState { p: st.p, v: st.v, theta: st.theta, omega: st.omega };
+        let own = role.share(t, &meas);
+        // Edges from lost followers are dropped; if no path to the leader remains, hold.
+        let alive: Vec<bool> = (0..scenario.followers.len()).map(|j| !bit(&st.lost_mask, j)).collect();
+        let reach = reachable_from_leader(&neighbour_lists, &alive);
+        let cut_off = !reach[index];
+        let share = ShareMsg {
+            layout_version: LAYOUT_VERSION,
+            sender: index as u32,
+            run_tag: tag,
+            tick,
+            x1: own.x1,
+            x2: own.x2,
+            health: if cut_off { health::CUT_OFF_FROM_LEADER } else { 0 },
+            stamp_published_ns: now_ns(),
+            ..ShareMsg::default()
+        };
+        tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
+        stamps[stamp::SHARE_PUBLISHED] = share.stamp_published_ns;
+        let mut lost_mask = st.lost_mask;
+        for (k, nb) in slots.iter().enumerate() {
+            pending[k] = match nb {
+                Neighbour::Leader => true,
+                Neighbour::Follower(j) => !bit(&lost_mask, *j),
+            };
+        }
+        // Wait for the in-neighbours' shares; meanwhile watch for a re-offer of this tick
+        // with an updated lost mask (a neighbour died while we waited).
+        loop {
+            match tp.collect_shares(tick, &mut pending, &mut got, Instant::now() + Duration::from_millis(5)) {
+                Ok(()) => break,
+                Err(RecvError::Timeout) => {
+                    if opts.shutdown.load(Ordering::Relaxed) {
+                        return Err(RunError::Interrupted);
+                    }
+                    match tp.recv_state(tick, Instant::now()) {
+                        Ok(s) if s.flags & state_flags::END != 0 => return Ok(computed),
+                        Ok(s) if s.tick == tick => {
+                            lost_mask = s.lost_mask;
+                            for (k, nb) in slots.iter().enumerate() {
+                                if let Neighbour::Follower(j) = nb {
+                                    if bit(&lost_mask, *j) {
+                                        pending[k] = false;
+                                    }
+                                }
+                            }
+                            tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
+                        }
+                        Ok(s) if s.tick > tick => {
+                            // The plant moved on without us (we were declared lost): drop this tick.
+                            at_least = s.tick;
+                            break;
+                        }
+                        _ if last_plant_check.elapsed() >= PLANT_CHECK => {
+                            last_plant_check = Instant::now();
+                            if !tp.plant_alive() {
+                                return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
+                Err(e) => return Err(RunError::Transport(e.to_string())),
+            }
+        }
+        if at_least > tick {
+            continue;
+        }
+        stamps[stamp::LAST_SHARE_RECEIVED] = now_ns();
+        neighbour_buf.clear();
+        let mut leader_share = None;
+        for (k, nb) in slots.iter().enumerate() {
+            match nb {
+                Neighbour::Leader => leader_share = Some(Share { x1: got[k].x1, x2: got[k].x2 }),
+                Neighbour::Follower(j) => {
+                    if !bit(&lost_mask, *j) {
+                        neighbour_buf.push(Share { x1: got[k].x1, x2: got[k].x2 });
+                    }
+                }
+            }
+        }
+        let outer = role.outer(t, &meas, &own, &neighbour_buf, leader_share.as_ref());
+        stamps[stamp::OUTER_DONE] = now_ns();
+        let fo = role.inner(t, dt, &meas, &outer);
+        stamps[stamp::CMD_PUBLISHED] = now_ns();
+        let cmd = CmdMsg {
+            layout_version: LAYOUT_VERSION,
+            run_tag: tag,
+            tick,
+            vehicle: index as u32,
+            thrust: fo.thrust,
+            tau: fo.tau,
+            tau_cmd: fo.tau_cmd,
+            us: fo.us,
+            x2: fo.x2,
+            x3: fo.x3,
+            x4: fo.x4,
+            s: fo.s,
+            att_cmd: fo.att_cmd,
+            health: share.health,
+            stamps,
+            ..CmdMsg::default()
+        };
+        tp.publish_cmd(&cmd).map_err(|e| RunError::Transport(e.to_string()))?;
+        cached = Some((share, cmd));
+        computed += 1;
+        at_least = tick;
+    }
+}
+
+/// Runs the virtual leader: publishes `P_d`, `P_d'` for every clock tick.
+pub fn run_leader(scenario: &Scenario, opts: &PeerOptions, tp: &mut dyn LeaderTransport) -> Result<u64, RunError> {
+    let tag = ptswarm_msgs::run_tag(&opts.run_id);
+    let leader = LeaderRole::new(scenario);
+    let mut at_least = 0u64;
+    let mut last: Option<ShareMsg> = None;
+    let mut count = 0u64;
+    let start = Instant::now();
+    let mut last_clock = Instant::now();
+    loop {
+        if opts.shutdown.load(Ordering::Relaxed) {
+            return Err(RunError::Interrupted);
+        }
+        let clock = match tp.recv_clock(at_least, Instant::now() + PLANT_CHECK) {
+            Ok(c) => c,
+            Err(RecvError::Timeout) => {
+                if count == 0 {
+                    if start.elapsed() > STARTUP_TIMEOUT {
+                        return Err(RunError::Fatal(format!("no plant appeared within {STARTUP_TIMEOUT:?}; exiting")));
+                    }
+                    continue;
+                }
+                if !tp.plant_alive() {
+                    return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                }
+                if last_clock.elapsed() > opts.idle_timeout {
+                    return Err(RunError::Fatal(format!("no clock from the plant for {:?}; exiting", opts.idle_timeout)));
+                }
+                continue;
+            }
+            Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
+            Err(e) => return Err(RunError::Transport(e.to_string())),
+        };
+        last_clock = Instant::now();
+        if clock.tick == u64::MAX {
+            return Ok(count);
+        }
+        if let Some(s) = last.filter(|s| s.tick == clock.tick) {
+            tp.publish_share(&s).map_err(|e| RunError::Transport(e.to_string()))?;
+            continue;
+        }
+        let share = leader.share(tick_time(clock.tick, scenario.dt));
+        let msg = ShareMsg {
+            layout_version: LAYOUT_VERSION,
+            sender: LEADER_INDEX,
+            run_tag: tag,
+            tick: clock.tick,
+            x1: share.x1,
+            x2: share.x2,
+            stamp_published_ns: now_ns(),
+            ..ShareMsg::default()
+        };
+        tp.publish_share(&msg).map_err(|e| RunError::Transport(e.to_string()))?;
+        last = Some(msg);
+        at_least = clock.tick;
+        count += 1;
+    }
+}

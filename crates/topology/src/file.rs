@@ -1,0 +1,85 @@
+//! The scenario file exactly as written (serde structs), before names are resolved and values
+//! checked. Every table rejects unknown keys; every table but `[scenario]` and `[[follower]]`
+//! defaults to the paper's values.
+
+use serde::Deserialize;
+
+use ptswarm_control::params::{
+    AttitudeGains, EsoGains, FixedTimeGains, FormationParams, LeaderParams, PositionGains,
+    Protocol, PtesoGains, Readings,
+};
+use ptswarm_model::params::{DisturbanceParams, QuadParams};
+
+use crate::run::RunSettings;
+
+/// The whole file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawFile {
+    pub(crate) scenario: RawScenario,
+    #[serde(default)]
+    pub(crate) leader: LeaderParams,
+    #[serde(default)]
+    pub(crate) plant: QuadParams,
+    #[serde(default)]
+    pub(crate) disturbance: DisturbanceParams,
+    #[serde(default)]
+    pub(crate) formation: FormationParams,
+    #[serde(default)]
+    pub(crate) position: PositionGains,
+    #[serde(default)]
+    pub(crate) eso: EsoGains,
+    #[serde(default)]
+    pub(crate) attitude: AttitudeGains,
+    #[serde(default)]
+    pub(crate) pteso: PtesoGains,
+    #[serde(default)]
+    pub(crate) fixed_time: FixedTimeGains,
+    #[serde(default)]
+    pub(crate) readings: Readings,
+    #[serde(default)]
+    pub(crate) run: RunSettings,
+    #[serde(default)]
+    pub(crate) follower: Vec<RawFollower>,
+}
+
+/// `[scenario]`: `name` is required, the rest defaults to the paper scenario.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawScenario {
+    pub(crate) name: String,
+    #[serde(default)]
+    pub(crate) protocol: Protocol,
+    #[serde(default = "default_dt")]
+    pub(crate) dt: f64,
+    #[serde(default = "default_duration")]
+    pub(crate) duration: f64,
+}
+
+/// Paper / spec default step: 1 ms (spec section 1).
+pub(crate) const DEFAULT_DT: f64 = 0.001;
+/// Paper default duration: 30 s (Sec. 4.1).
+pub(crate) const DEFAULT_DURATION: f64 = 30.0;
+
+fn default_dt() -> f64 {
+    DEFAULT_DT
+}
+
+fn default_duration() -> f64 {
+    DEFAULT_DURATION
+}
+
+/// One `[[follower]]`: everything but `yaw0` and `k` is required.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawFollower {
+    pub(crate) name: String,
+    pub(crate) p0: [f64; 3],
+    #[serde(default)]
+    pub(crate) yaw0: f64,
+    pub(crate) delta0: [f64; 3],
+    pub(crate) delta_inf: [f64; 3],
+    pub(crate) neighbours: Vec<String>,
+    #[serde(default)]
+    pub(crate) k: Option<f64>,
+}

@@ -1,0 +1,82 @@
+//! [`RunSettings`]: the `[run]` table, runtime behaviour that is not part of the paper.
+
+use serde::{Deserialize, Serialize};
+
+/// How a process waits for the next tick of the lock-step barrier.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitStrategy {
+    /// Busy-poll without ever giving up the core: lowest latency, burns a core per process.
+    Spin,
+    /// Poll, calling `sched_yield` between polls: lets other processes run on a shared core.
+    Yield,
+    /// Block on an event notification until woken: cheapest, adds a wake-up latency per tick.
+    Block,
+    /// Spin for `hybrid_spin_us` microseconds, then block (the default).
+    #[default]
+    Hybrid,
+}
+
+/// What the plant applies to a follower it has declared hung (no command within
+/// `tick_timeout_ms`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Failsafe {
+    /// Keep applying the last thrust and torques received from the follower (the default).
+    #[default]
+    Hold,
+    /// Cut the motors: zero thrust and torque; the vehicle falls.
+    Cut,
+    /// Level hover: thrust `m g`, zero torques.
+    Hover,
+}
+
+/// What a follower uses as the leader's state when leader samples stop arriving.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeaderLoss {
+    /// Keep the last received leader position, with zero velocity (the default).
+    #[default]
+    Hold,
+    /// Propagate the last received leader position with its last velocity.
+    Extrapolate,
+}
+
+/// The `[run]` table: how the runtime paces, records and supervises a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSettings {
+    /// How every process waits at the tick barrier (default [`WaitStrategy::Hybrid`]).
+    pub wait: WaitStrategy,
+    /// Spin time before blocking with [`WaitStrategy::Hybrid`], in microseconds (default 50).
+    pub hybrid_spin_us: u64,
+    /// Record every n-th tick to the trace (default 1 = every tick; must be >= 1).
+    pub record_every: u64,
+    /// The plant declares a follower hung when its command for a tick has not arrived after
+    /// this many milliseconds (default 500; must be > 0), and applies `failsafe`.
+    pub tick_timeout_ms: f64,
+    /// What the plant applies to a hung follower (default [`Failsafe::Hold`]).
+    pub failsafe: Failsafe,
+    /// What followers do when the leader stops publishing (default [`LeaderLoss::Hold`]).
+    pub leader_loss: LeaderLoss,
+    /// Publish a telemetry sample every n-th tick (default 50; 0 = no telemetry).
+    pub telemetry_every: u64,
+    /// Pace the run at this tick rate in Hz (must be > 0); absent = lock-step as fast as
+    /// possible (the default).
+    pub rate_hz: Option<f64>,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        Self {
+            wait: WaitStrategy::Hybrid,
+            hybrid_spin_us: 50,
+            record_every: 1,
+            tick_timeout_ms: 500.0,
+            failsafe: Failsafe::Hold,
+            leader_loss: LeaderLoss::Hold,
+            telemetry_every: 50,
+            rate_hz: None,
+        }
+    }
+}

@@ -1,0 +1,16 @@
+//! Tests of `ptswarm-topology`, one module per area.
+
+/// Shared fixtures: a small valid scenario and assertion helpers.
+mod common;
+/// The loader never panics, whatever the input.
+mod fuzz;
+/// The generator's output loads and validates for every kind, size and several seeds.
+mod generate;
+/// Graph queries and the spanning-tree check against an independent closure.
+mod graph;
+/// Every file of the scenario library loads.
+mod library;
+/// The paper scenario files load with exactly the spec's numbers.
+mod paper;
+/// `Scenario::load` refusals: one test per validation rule, each checking file, line and field.
+mod validation;

@@ -1,0 +1,565 @@
+//! [`LatencyBuilder`]: per-stage latency histograms from the stage stamps of every tick, the
+//! critical path, and (for paced runs) tick-start jitter and deadline misses; written as
+//! `latency.json`.
+//!
+//! # latency.json
+//!
+//! All durations in microseconds (`"unit": "us"`), from `hdrhistogram` histograms of nanoseconds
+//! with 3 significant digits (`mean`, `min` and `max` are exact).
+//!
+//! ```text
+//! {
+//!   "unit": "us",
+//!   "stages": ["state_hop", "share_publish", "share_wait", "outer", "inner", "cmd_hop",
+//!              "follower_total", "round"],
+//!   "definitions": {"state_hop": "StateReceived - StatePublished", ...},
+//!   "ticks_observed": n, "ticks_with_stamps": n,
+//!   "overall":   {"<stage>": STATS, ...},
+//!   "cdf":       {"<stage>": [[us, fraction of samples <= us], ...]},   overall, for plots
+//!   "followers": {"<name>": {"<stage>": STATS, ...}, ...},
+//!   "follower_order": ["F1", ...],
+//!   "inverted": {"<stage>": n},     samples skipped because the later stamp was earlier
+//!   "critical_path": {
+//!     "ticks": n,                    ticks with at least one CmdReceived stamp
+//!     "last_cmd": {"<name>": n},     whose command reached the plant last
+//!     "longest_stage": {"<stage>": n},   the longest chain stage of that follower
+//!     "by_follower": {"<name>": {"<stage>": n}}
+//!   },
+//!   "pacing": null | {
+//!     "ticks": n, "period_us": last period given,
+//!     "start_late": STATS (actual - scheduled, ticks that started on time or late),
+//!     "start_late_histogram": [[lo_us, hi_us, count], ...]  (bins doubling from 1 us),
+//!     "early_starts": n, "max_early_us": x,
+//!     "round": STATS, "deadline_misses": n, "deadline_miss_ratio": x
+//!   }
+//! }
+//! STATS = {"count": n, "mean": us, "min": us, "p50": us, "p90": us, "p99": us, "p999": us,
+//!          "max": us}   (all but count null when count is 0)
+//! ```
+//!
+//! Per follower, `round` is BarrierDone - StatePublished of that vehicle; overall, it is one
+//! sample per tick, the latest BarrierDone minus the earliest StatePublished. A duration is
+//! recorded only when both of its stamps are non-zero (sim runs have none). A deadline is
+//! missed when `actual + round > scheduled + period`.
+
+use hdrhistogram::Histogram;
+use serde_json::{json, Map, Value};
+
+use crate::record::{Stage, TickRecord, VehicleRecord};
+
+/// A measured span between two [`Stage`] stamps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LatencyStage {
+    /// StateReceived - StatePublished: plant → follower hop.
+    StateHop,
+    /// SharePublished - StateReceived: the follower publishes its share.
+    SharePublish,
+    /// SharesReceived - SharePublished: waiting for the in-neighbours' shares.
+    ShareWait,
+    /// OuterDone - SharesReceived: ESO, consensus, attitude command.
+    Outer,
+    /// CmdPublished - OuterDone: PTESO, PTSMAC, publish.
+    Inner,
+    /// CmdReceived - CmdPublished: follower → plant hop.
+    CmdHop,
+    /// CmdPublished - StateReceived: everything the follower does in one tick.
+    FollowerTotal,
+    /// BarrierDone - StatePublished: the whole lock-step round.
+    Round,
+}
+
+impl LatencyStage {
+    /// Every stage, in the order of latency.json.
+    pub const ALL: [Self; 8] = [
+        Self::StateHop,
+        Self::SharePublish,
+        Self::ShareWait,
+        Self::Outer,
+        Self::Inner,
+        Self::CmdHop,
+        Self::FollowerTotal,
+        Self::Round,
+    ];
+
+    /// The consecutive stages from StatePublished to CmdReceived (the critical-path chain).
+    pub const CHAIN: [Self; 6] = [
+        Self::StateHop,
+        Self::SharePublish,
+        Self::ShareWait,
+        Self::Outer,
+        Self::Inner,
+        Self::CmdHop,
+    ];
+
+    /// Name in latency.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::StateHop => "state_hop",
+            Self::SharePublish => "share_publish",
+            Self::ShareWait => "share_wait",
+            Self::Outer => "outer",
+            Self::Inner => "inner",
+            Self::CmdHop => "cmd_hop",
+            Self::FollowerTotal => "follower_total",
+            Self::Round => "round",
+        }
+    }
+
+    /// The stamps it spans: (from, to).
+    pub fn span(self) -> (Stage, Stage) {
+        match self {
+            Self::StateHop => (Stage::StatePublished, Stage::StateReceived),
+            Self::SharePublish => (Stage::StateReceived, Stage::SharePublished),
+            Self::ShareWait => (Stage::SharePublished, Stage::SharesReceived),
+            Self::Outer => (Stage::SharesReceived, Stage::OuterDone),
+            Self::Inner => (Stage::OuterDone, Stage::CmdPublished),
+            Self::CmdHop => (Stage::CmdPublished, Stage::CmdReceived),
+            Self::FollowerTotal => (Stage::StateReceived, Stage::CmdPublished),
+            Self::Round => (Stage::StatePublished, Stage::BarrierDone),
+        }
+    }
+
+    /// "To - From" in words, as in latency.json's `definitions`.
+    pub fn definition(self) -> String {
+        let (from, to) = self.span();
+        format!("{to:?} - {from:?}")
+    }
+
+    /// The duration (ns) in `v`'s stamps: None if a stamp is 0, `Err(())` if inverted.
+    fn duration(self, v: &VehicleRecord) -> Option<Result<u64, ()>> {
+        let (from, to) = self.span();
+        let (a, b) = (v.stamps[from as usize], v.stamps[to as usize]);
+        if a == 0 || b == 0 {
+            None
+        } else {
+            Some(b.checked_sub(a).ok_or(()))
+        }
+    }
+}
+
+/// A histogram of nanoseconds with an exact sum, min and max.
+#[derive(Debug, Clone)]
+struct Hist {
+    h: Histogram<u64>,
+    sum: u128,
+    min: u64,
+    max: u64,
+}
+
+impl Hist {
+    fn new() -> Self {
+        Self {
+            h: Histogram::new(3).expect("3 significant digits is a valid precision"),
+            sum: 0,
+            min: u64::MAX,
+            max: 0,
+        }
+    }
+
+    fn record(&mut self, ns: u64) {
+        // Auto-resizing: record() grows the histogram as needed (saturating_record would not).
+        if self.h.record(ns).is_err() {
+            self.h.saturating_record(ns);
+        }
+        self.sum += u128::from(ns);
+        self.min = self.min.min(ns);
+        self.max = self.max.max(ns);
+    }
+
+    fn stats(&self) -> Value {
+        let n = self.h.len();
+        if n == 0 {
+            return json!({"count": 0, "mean": null, "min": null, "p50": null, "p90": null,
+                          "p99": null, "p999": null, "max": null});
+        }
+        let us = |ns: u64| ns as f64 / 1e3;
+        // hdrhistogram answers the highest value equivalent to the bucket; never beyond the
+        // exact extremes.
+        let q = |q: f64| us(self.h.value_at_quantile(q).clamp(self.min, self.max));
+        json!({
+            "count": n,
+            "mean": self.sum as f64 / n as f64 / 1e3,
+            "min": us(self.min),
+            "p50": q(0.5),
+            "p90": q(0.9),
+            "p99": q(0.99),
+            "p999": q(0.999),
+            "max": us(self.max),
+        })
+    }
+}
+
+impl Hist {
+    /// Points `[us, fraction of samples <= us]` of the distribution, denser in the tail.
+    fn cdf(&self) -> Value {
+        let pts: Vec<[f64; 2]> = if self.h.is_empty() {
+            Vec::new()
+        } else {
+            self.h
+                .iter_quantiles(4)
+                .map(|v| {
+                    let ns = v.value_iterated_to().clamp(self.min, self.max);
+                    [ns as f64 / 1e3, v.quantile()]
+                })
+                .collect()
+        };
+        json!(pts)
+    }
+
+    /// Bins `[lo_us, hi_us, count]` doubling in width from 1 us (the first bin is 0..1 us).
+    fn log_bins(&self) -> Value {
+        let mut lo = 0.0;
+        let mut bins = Vec::new();
+        if !self.h.is_empty() {
+            for v in self.h.iter_log(1000, 2.0) {
+                let hi = v.value_iterated_to() as f64 / 1e3;
+                bins.push(json!([lo, hi, v.count_since_last_iteration()]));
+                lo = hi;
+            }
+        }
+        Value::Array(bins)
+    }
+}
+
+fn stage_map(hists: &[Hist]) -> Value {
+    let mut m = Map::new();
+    for (s, h) in LatencyStage::ALL.iter().zip(hists) {
+        m.insert(s.name().into(), h.stats());
+    }
+    Value::Object(m)
+}
+
+#[derive(Debug, Clone)]
+struct Pacing {
+    ticks: u64,
+    period_ns: u64,
+    late: Hist,
+    early: u64,
+    max_early_ns: u64,
+    round: Hist,
+    misses: u64,
+}
+
+/// Accumulates latency over a run: [`LatencyBuilder::observe`] every tick (recorded or not),
+/// [`LatencyBuilder::observe_pacing`] every paced tick, then [`LatencyBuilder::finish`].
+#[derive(Debug, Clone)]
+pub struct LatencyBuilder {
+    followers: Vec<String>,
+    per: Vec<Vec<Hist>>,
+    overall: Vec<Hist>,
+    inverted: [u64; LatencyStage::ALL.len()],
+    ticks: u64,
+    ticks_with_stamps: u64,
+    critical_ticks: u64,
+    last_cmd: Vec<u64>,
+    longest: Vec<[u64; LatencyStage::CHAIN.len()]>,
+    pacing: Option<Pacing>,
+}
+
+fn hists() -> Vec<Hist> {
+    LatencyStage::ALL.iter().map(|_| Hist::new()).collect()
+}
+
+impl LatencyBuilder {
+    /// A builder for vehicles named `followers` (in vehicle-index order).
+    pub fn new(followers: Vec<String>) -> Self {
+        let n = followers.len();
+        Self {
+            followers,
+            per: (0..n).map(|_| hists()).collect(),
+            overall: hists(),
+            inverted: [0; LatencyStage::ALL.len()],
+            ticks: 0,
+            ticks_with_stamps: 0,
+            critical_ticks: 0,
+            last_cmd: vec![0; n],
+            longest: vec![[0; LatencyStage::CHAIN.len()]; n],
+            pacing: None,
+        }
+    }
+
+    fn grow(&mut self, n: usize) {
+        while self.per.len() < n {
+            let i = self.per.len();
+            self.per.push(hists());
+            self.last_cmd.push(0);
+            self.longest.push([0; LatencyStage::CHAIN.len()]);
+            if self.followers.len() <= i {
+                self.followers.push(format!("V{i}"));
+            }
+        }
+    }
+
+    /// Adds the stamps of one tick.
+    pub fn observe(&mut self, tick: &TickRecord) {
+        self.ticks += 1;
+        self.grow(tick.vehicles.len());
+        let mut any = false;
+        let round = LatencyStage::ALL.len() - 1;
+        for (i, v) in tick.vehicles.iter().enumerate() {
+            for (k, stage) in LatencyStage::ALL.iter().enumerate() {
+                match stage.duration(v) {
+                    None => {}
+                    Some(Err(())) => self.inverted[k] += 1,
+                    Some(Ok(ns)) => {
+                        any = true;
+                        self.per[i][k].record(ns);
+                        if k != round {
+                            self.overall[k].record(ns);
+                        }
+                    }
+                }
+            }
+        }
+        if any {
+            self.ticks_with_stamps += 1;
+        }
+        // Overall round: latest barrier minus earliest state publication.
+        let first = tick
+            .vehicles
+            .iter()
+            .map(|v| v.stamps[Stage::StatePublished as usize])
+            .filter(|&s| s != 0)
+            .min();
+        let last = tick
+            .vehicles
+            .iter()
+            .map(|v| v.stamps[Stage::BarrierDone as usize])
+            .max()
+            .filter(|&s| s != 0);
+        if let (Some(a), Some(b)) = (first, last) {
+            if b >= a {
+                self.overall[round].record(b - a);
+            }
+        }
+        // Critical path: the follower whose command arrived last, and its longest stage.
+        let last_cmd = tick
+            .vehicles
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.stamps[Stage::CmdReceived as usize] != 0)
+            .max_by_key(|(_, v)| v.stamps[Stage::CmdReceived as usize]);
+        if let Some((i, v)) = last_cmd {
+            self.critical_ticks += 1;
+            self.last_cmd[i] += 1;
+            let longest = LatencyStage::CHAIN
+                .iter()
+                .enumerate()
+                .filter_map(|(k, s)| s.duration(v).and_then(Result::ok).map(|d| (k, d)))
+                .max_by_key(|&(_, d)| d);
+            if let Some((k, _)) = longest {
+                self.longest[i][k] += 1;
+            }
+        }
+    }
+
+    /// Adds one paced tick: when it was due (`scheduled_ns`) and started (`actual_ns`), how long
+    /// its round took (`round_ns`), and the tick period (`period_ns`), all CLOCK_MONOTONIC ns.
+    pub fn observe_pacing(&mut self, scheduled_ns: u64, actual_ns: u64, round_ns: u64, period_ns: u64) {
+        let p = self.pacing.get_or_insert_with(|| Pacing {
+            ticks: 0,
+            period_ns,
+            late: Hist::new(),
+            early: 0,
+            max_early_ns: 0,
+            round: Hist::new(),
+            misses: 0,
+        });
+        p.ticks += 1;
+        p.period_ns = period_ns;
+        match actual_ns.checked_sub(scheduled_ns) {
+            Some(late) => p.late.record(late),
+            None => {
+                p.early += 1;
+                p.max_early_ns = p.max_early_ns.max(scheduled_ns - actual_ns);
+            }
+        }
+        p.round.record(round_ns);
+        if actual_ns.saturating_add(round_ns) > scheduled_ns.saturating_add(period_ns) {
+            p.misses += 1;
+        }
+    }
+
+    /// Ticks given to [`LatencyBuilder::observe`].
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// latency.json (see the module docs for the layout).
+    pub fn finish(&self) -> Value {
+        let mut followers = Map::new();
+        let mut last_cmd = Map::new();
+        let mut by_follower = Map::new();
+        let mut longest_total = [0u64; LatencyStage::CHAIN.len()];
+        for (i, name) in self.followers.iter().enumerate().take(self.per.len()) {
+            followers.insert(name.clone(), stage_map(&self.per[i]));
+            last_cmd.insert(name.clone(), json!(self.last_cmd[i]));
+            let mut m = Map::new();
+            for (k, s) in LatencyStage::CHAIN.iter().enumerate() {
+                m.insert(s.name().into(), json!(self.longest[i][k]));
+                longest_total[k] += self.longest[i][k];
+            }
+            by_follower.insert(name.clone(), Value::Object(m));
+        }
+        let mut longest = Map::new();
+        for (k, s) in LatencyStage::CHAIN.iter().enumerate() {
+            longest.insert(s.name().into(), json!(longest_total[k]));
+        }
+        let mut cdf = Map::new();
+        for (s, h) in LatencyStage::ALL.iter().zip(&self.overall) {
+            cdf.insert(s.name().into(), h.cdf());
+        }
+        let mut definitions = Map::new();
+        let mut inverted = Map::new();
+        for (k, s) in LatencyStage::ALL.iter().enumerate() {
+            definitions.insert(s.name().into(), json!(s.definition()));
+            inverted.insert(s.name().into(), json!(self.inverted[k]));
+        }
+        let pacing = self.pacing.as_ref().map_or(Value::Null, |p| {
+            json!({
+                "ticks": p.ticks,
+                "period_us": p.period_ns as f64 / 1e3,
+                "start_late": p.late.stats(),
+                "early_starts": p.early,
+                "max_early_us": p.max_early_ns as f64 / 1e3,
+                "round": p.round.stats(),
+                "start_late_histogram": p.late.log_bins(),
+                "deadline_misses": p.misses,
+                "deadline_miss_ratio": if p.ticks == 0 { 0.0 } else { p.misses as f64 / p.ticks as f64 },
+            })
+        });
+        json!({
+            "unit": "us",
+            "stages": LatencyStage::ALL.iter().map(|s| s.name()).collect::<Vec<_>>(),
+            "definitions": definitions,
+            "ticks_observed": self.ticks,
+            "ticks_with_stamps": self.ticks_with_stamps,
+            "overall": stage_map(&self.overall),
+            "cdf": cdf,
+            "followers": followers,
+            "follower_order": self.followers,
+            "inverted": inverted,
+            "critical_path": {
+                "ticks": self.critical_ticks,
+                "last_cmd": last_cmd,
+                "longest_stage": longest,
+                "by_follower": by_follower,
+            },
+            "pacing": pacing,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::STAGE_COUNT;
+
+    /// Stamps of a vehicle with the given stage durations (ns), starting at `t0`.
+    fn stamped(t0: u64, d: [u64; STAGE_COUNT - 1]) -> VehicleRecord {
+        let mut stamps = [0; STAGE_COUNT];
+        stamps[0] = t0;
+        for k in 1..STAGE_COUNT {
+            stamps[k] = stamps[k - 1] + d[k - 1];
+        }
+        VehicleRecord {
+            stamps,
+            ..Default::default()
+        }
+    }
+
+    fn names(n: usize) -> Vec<String> {
+        (1..=n).map(|i| format!("F{i}")).collect()
+    }
+
+    #[test]
+    fn latency_stage_durations_and_quantiles_works() {
+        let mut sut = LatencyBuilder::new(names(2));
+        for k in 0..1000u64 {
+            let base = 1_000_000_000 + k * 1_000_000;
+            // F1: outer takes k ns + 10 us; F2: everything 2 us, cmd hop 50 us (always last).
+            let f1 = stamped(base, [3_000, 1_000, 4_000, 10_000 + k, 5_000, 2_000, 1_000]);
+            let f2 = stamped(base + 500, [2_000, 2_000, 2_000, 2_000, 2_000, 50_000, 1_000]);
+            sut.observe(&TickRecord {
+                tick: k,
+                vehicles: vec![f1, f2],
+                ..Default::default()
+            });
+        }
+        let j = sut.finish();
+        assert_eq!(j["unit"], "us");
+        assert_eq!(j["ticks_with_stamps"], 1000);
+        let f1_outer = &j["followers"]["F1"]["outer"];
+        assert_eq!(f1_outer["count"], 1000);
+        assert_eq!(f1_outer["min"], 10.0);
+        assert_eq!(f1_outer["max"], 10.999);
+        let p50 = f1_outer["p50"].as_f64().unwrap();
+        assert!((p50 - 10.5).abs() < 0.02, "{p50}");
+        let mean = f1_outer["mean"].as_f64().unwrap();
+        assert!((mean - 10.4995).abs() < 1e-9, "{mean}");
+        assert_eq!(j["followers"]["F1"]["state_hop"]["p99"], 3.0);
+        assert_eq!(j["followers"]["F2"]["cmd_hop"]["p50"], 50.0);
+        assert_eq!(j["overall"]["state_hop"]["count"], 2000);
+        // follower total = share publish + share wait + outer + inner.
+        let total = j["followers"]["F2"]["follower_total"]["max"].as_f64().unwrap();
+        assert_eq!(total, 8.0);
+        // Overall round: one per tick, latest barrier minus earliest state publication.
+        assert_eq!(j["overall"]["round"]["count"], 1000);
+        assert_eq!(j["overall"]["round"]["min"], 61.5);
+        assert_eq!(j["critical_path"]["last_cmd"]["F2"], 1000);
+        assert_eq!(j["critical_path"]["longest_stage"]["cmd_hop"], 1000);
+        assert_eq!(j["critical_path"]["by_follower"]["F1"]["outer"], 0);
+        assert!(j["pacing"].is_null());
+        let cdf = j["cdf"]["outer"].as_array().unwrap();
+        assert!(cdf.len() > 5);
+        assert_eq!(cdf.last().unwrap()[1], 1.0);
+        assert_eq!(cdf.last().unwrap()[0], 10.999);
+    }
+
+    #[test]
+    fn latency_skips_zero_and_inverted_stamps_works() {
+        let mut sut = LatencyBuilder::new(names(1));
+        sut.observe(&TickRecord {
+            vehicles: vec![VehicleRecord::default()],
+            ..Default::default()
+        });
+        let mut v = stamped(1000, [1, 1, 1, 1, 1, 1, 1]);
+        v.stamps[Stage::OuterDone as usize] = 1; // before SharesReceived
+        sut.observe(&TickRecord {
+            vehicles: vec![v],
+            ..Default::default()
+        });
+        let j = sut.finish();
+        assert_eq!(j["ticks_observed"], 2);
+        assert_eq!(j["ticks_with_stamps"], 1);
+        assert_eq!(j["inverted"]["outer"], 1);
+        assert_eq!(j["followers"]["F1"]["outer"]["count"], 0);
+        assert!(j["followers"]["F1"]["outer"]["p50"].is_null());
+        assert_eq!(j["followers"]["F1"]["state_hop"]["count"], 1);
+    }
+
+    #[test]
+    fn latency_pacing_counts_jitter_and_misses_works() {
+        let mut sut = LatencyBuilder::new(names(1));
+        let period = 1_000_000;
+        for k in 0..100u64 {
+            let scheduled = 10_000_000 + k * period;
+            let late = if k == 50 { 0 } else { 20_000 + k };
+            let actual = if k == 99 { scheduled - 5_000 } else { scheduled + late };
+            let round = if k % 10 == 0 { 1_200_000 } else { 300_000 };
+            sut.observe_pacing(scheduled, actual, round, period);
+        }
+        let p = &sut.finish()["pacing"];
+        assert_eq!(p["ticks"], 100);
+        assert_eq!(p["period_us"], 1000.0);
+        assert_eq!(p["early_starts"], 1);
+        assert_eq!(p["max_early_us"], 5.0);
+        assert_eq!(p["start_late"]["count"], 99);
+        assert_eq!(p["start_late"]["min"], 0.0);
+        assert_eq!(p["deadline_misses"], 10);
+        assert_eq!(p["round"]["max"], 1200.0);
+        let bins = p["start_late_histogram"].as_array().unwrap();
+        let counted: u64 = bins.iter().map(|b| b[2].as_u64().unwrap()).sum();
+        assert_eq!(counted, 99);
+    }
+}

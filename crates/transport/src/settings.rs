@@ -1,0 +1,222 @@
+//! Service settings derived from the swarm size, identical in every process of a run.
+//!
+//! iceoryx2 fixes a service's capacities when the first process creates it; every later
+//! `open_or_create` must ask for at most what exists, or it fails. So every process (plant,
+//! leader, followers, monitors, a C client) derives the settings from the same number, the swarm
+//! size, through [`SwarmServiceSettings::for_swarm`], and opens services only through
+//! [`open_publish_subscribe`] and [`open_event`].
+
+use core::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::prelude::{ServiceName, ZeroCopySend};
+use iceoryx2::service::ipc;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::TransportError;
+
+/// Capacities of one publish-subscribe service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubSettings {
+    /// Publishers the service admits at once.
+    pub max_publishers: usize,
+    /// Subscribers the service admits at once.
+    pub max_subscribers: usize,
+    /// Nodes that may have the service open at once.
+    pub max_nodes: usize,
+    /// Samples a subscriber's queue holds per publisher; the oldest is overwritten on overflow.
+    pub subscriber_buffer_size: usize,
+    /// Samples a subscriber may hold (borrow) at once.
+    pub subscriber_max_borrowed_samples: usize,
+    /// Samples a publisher keeps to deliver to subscribers that connect later.
+    pub history_size: usize,
+}
+
+/// Capacities of one event (wake-up) service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventSettings {
+    /// Notifiers the service admits at once.
+    pub max_notifiers: usize,
+    /// Listeners the service admits at once.
+    pub max_listeners: usize,
+    /// Nodes that may have the service open at once.
+    pub max_nodes: usize,
+}
+
+/// The settings of every service of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SwarmServiceSettings {
+    /// `uav/<i>/state`: plant → follower *i*.
+    pub state: PubSubSettings,
+    /// `uav/<i>/cmd`: follower *i* → plant.
+    pub cmd: PubSubSettings,
+    /// `uav/<i>/share` and `leader/share`: one sender → its out-neighbours.
+    pub share: PubSubSettings,
+    /// `clock`: plant → leader.
+    pub clock: PubSubSettings,
+    /// `telemetry`: plant → anyone.
+    pub telemetry: PubSubSettings,
+    /// `bench/ping`, `bench/pong`: benchmark client ↔ server.
+    pub bench: PubSubSettings,
+    /// `<role>/wake`: anyone who sent a process data → that process.
+    pub wake: EventSettings,
+}
+
+impl SwarmServiceSettings {
+    /// The settings of a run with `n_followers` followers.
+    ///
+    /// * `max_publishers = 4` everywhere: the owner, a restarted owner whose dead predecessor
+    ///   is not yet cleaned up, and room for a foreign publisher to be *detected and dropped*
+    ///   (counted in [`DropCounters`](crate::DropCounters)) instead of refused with an open
+    ///   error that would hide it.
+    /// * point-to-point services (state, cmd, clock) admit 4 subscribers (owner, restarted
+    ///   owner, 2 monitors); a share has up to `n - 1` follower out-neighbours, so it admits
+    ///   `n + 3`; telemetry admits 16 readers.
+    /// * `max_nodes = n + 4` everywhere: every follower, the leader, the plant and two more.
+    /// * `subscriber_buffer_size = 4` (safe overflow): lock-step needs 1; the slack absorbs a
+    ///   late reader and a few rogue samples without overwriting the valid one.
+    /// * `history_size = 1`: a subscriber that connects after the sender's last sample (start-up
+    ///   order, a rejoining follower) still gets it; the senders re-deliver it while they wait
+    ///   (see [`crate`] docs), so no start-up barrier is needed.
+    /// * wake events admit `n + 4` notifiers (every possible sender), 4 listeners, `n + 4`
+    ///   nodes.
+    pub fn for_swarm(n_followers: usize) -> Self {
+        let n = n_followers.max(1);
+        let point_to_point = PubSubSettings {
+            max_publishers: 4,
+            max_subscribers: 4,
+            max_nodes: n + 4,
+            subscriber_buffer_size: 4,
+            subscriber_max_borrowed_samples: 2,
+            history_size: 1,
+        };
+        Self {
+            state: point_to_point,
+            cmd: point_to_point,
+            share: PubSubSettings {
+                max_subscribers: n + 3,
+                ..point_to_point
+            },
+            clock: point_to_point,
+            telemetry: PubSubSettings {
+                max_subscribers: 16,
+                ..point_to_point
+            },
+            bench: PubSubSettings {
+                max_nodes: 8,
+                ..point_to_point
+            },
+            wake: EventSettings {
+                max_notifiers: n + 4,
+                max_listeners: 4,
+                max_nodes: n + 4,
+            },
+        }
+    }
+}
+
+/// How long [`open_publish_subscribe`] / [`open_event`] retry while another process is creating
+/// or removing the same service.
+pub const OPEN_RETRY_TIMEOUT: Duration = Duration::from_secs(2);
+
+pub(crate) fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError::Service {
+        name: name.to_owned(),
+        reason: format!("{e:?}"),
+    })
+}
+
+/// Opens (or creates) the publish-subscribe service `name` with payload `T` and `settings`.
+///
+/// Retries for up to [`OPEN_RETRY_TIMEOUT`] while the service is in flux (being created or
+/// removed by another process).
+pub fn open_publish_subscribe<T: Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    settings: &PubSubSettings,
+) -> Result<PubSubFactory<ipc::Service, T, ()>, TransportError> {
+    let service = service_name(name)?;
+    retry(name, || {
+        node.service_builder(&service)
+            .publish_subscribe::<T>()
+            .max_publishers(settings.max_publishers)
+            .max_subscribers(settings.max_subscribers)
+            .max_nodes(settings.max_nodes)
+            .subscriber_max_buffer_size(settings.subscriber_buffer_size)
+            .subscriber_max_borrowed_samples(settings.subscriber_max_borrowed_samples)
+            .history_size(settings.history_size)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| format!("{e:?}"))
+    })
+}
+
+/// Opens (or creates) the event service `name` with `settings`.
+pub fn open_event(
+    node: &Node<ipc::Service>,
+    name: &str,
+    settings: &EventSettings,
+) -> Result<EventFactory<ipc::Service>, TransportError> {
+    let service = service_name(name)?;
+    retry(name, || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(settings.max_notifiers)
+            .max_listeners(settings.max_listeners)
+            .max_nodes(settings.max_nodes)
+            .open_or_create()
+            .map_err(|e| format!("{e:?}"))
+    })
+}
+
+fn retry<T>(
+    name: &str,
+    mut attempt: impl FnMut() -> Result<T, String>,
+) -> Result<T, TransportError> {
+    let give_up = Instant::now() + OPEN_RETRY_TIMEOUT;
+    loop {
+        match attempt() {
+            Ok(v) => return Ok(v),
+            // Incompatible settings or types, exhausted capacity and permissions never heal:
+            // fail at once. Anything else (in flux, being created or removed) is retried.
+            Err(reason) if is_permanent(&reason) || Instant::now() >= give_up => {
+                return Err(TransportError::Service {
+                    name: name.to_owned(),
+                    reason,
+                })
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+fn is_permanent(reason: &str) -> bool {
+    [
+        "Incompatible",
+        "DoesNotSupport",
+        "ExceedsMax",
+        "InsufficientPermissions",
+        "VersionMismatch",
+    ]
+    .iter()
+    .any(|p| reason.contains(p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn for_swarm_scales_with_the_swarm_works() {
+        let sut = SwarmServiceSettings::for_swarm(64);
+        assert!(sut.share.max_subscribers >= 64 + 2);
+        assert!(sut.share.max_publishers >= 2);
+        assert!(sut.state.max_nodes >= 64 + 4);
+        assert!(sut.wake.max_notifiers >= 64 + 4);
+        assert!(sut.wake.max_nodes >= 64 + 4);
+        assert_eq!(sut, SwarmServiceSettings::for_swarm(64));
+        assert_eq!(SwarmServiceSettings::for_swarm(0).state.max_nodes, 5);
+    }
+}

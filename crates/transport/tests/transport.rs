@@ -1,0 +1,650 @@
+//! End-to-end tests of the iceoryx2 transport: real shared memory, real processes where a
+//! fault needs one. Every test has its own run id and checks that nothing of its run remains.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use iceoryx2::port::publisher::Publisher;
+use ptswarm_msgs::{
+    run_tag, ClockMsg, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg, LEADER_INDEX,
+};
+use ptswarm_transport::pingpong::summarize;
+use ptswarm_transport::settings::open_publish_subscribe;
+use ptswarm_transport::*;
+
+/// A unique run id, and cleanup of what a failed test may leave behind.
+struct TestRun {
+    id: String,
+    children: Vec<Child>,
+}
+
+impl TestRun {
+    fn new(what: &str) -> Self {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let id = format!(
+            "t{}-{}-{what}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        );
+        Self {
+            id,
+            children: Vec::new(),
+        }
+    }
+
+    fn names(&self) -> ServiceNames {
+        ServiceNames::new(&self.id).unwrap()
+    }
+
+    fn tag(&self) -> u64 {
+        run_tag(&self.id)
+    }
+
+    /// Polls until nothing of the run remains (another process may be cleaning up concurrently).
+    fn assert_no_resources_left(&self) {
+        let give_up = Instant::now() + Duration::from_secs(3);
+        loop {
+            let (nodes, services) = run_resources(&self.id).unwrap();
+            if nodes.is_empty() && services.is_empty() {
+                return;
+            }
+            if Instant::now() > give_up {
+                panic!("run {} left nodes {nodes:?} and services {services:?}", self.id);
+            }
+            thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for TestRun {
+    fn drop(&mut self) {
+        for child in &mut self.children {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        cleanup_stale_nodes();
+    }
+}
+
+/// Heavy tests (lock-step, ping-pong) run one at a time: the machine has 2 cores.
+fn serial() -> MutexGuard<'static, ()> {
+    static SERIAL: Mutex<()> = Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn soon(ms: u64) -> Instant {
+    Instant::now() + Duration::from_millis(ms)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lock-step: plant + leader + 2 followers on threads, over real iceoryx2.
+// ---------------------------------------------------------------------------------------------
+
+const N: usize = 2;
+/// In-neighbour slots: F0 hears the leader and F1, F1 hears F0.
+fn in_neighbours(i: usize) -> Vec<Option<usize>> {
+    match i {
+        0 => vec![None, Some(1)],
+        _ => vec![Some(0)],
+    }
+}
+fn out_neighbours(i: usize) -> Vec<usize> {
+    match i {
+        0 => vec![1],
+        _ => vec![0],
+    }
+}
+fn leader_x(k: u64) -> f64 {
+    (k % 10) as f64 * 0.5
+}
+fn follower_thrust(p: f64, shares: &[f64]) -> f64 {
+    0.5 * p + 0.25 * shares.iter().sum::<f64>() + 1.0
+}
+
+/// The same numbers computed in one thread with direct calls: what the transport must deliver.
+fn reference(ticks: u64) -> Vec<[f64; N]> {
+    let mut p = [0.0, 1.0];
+    let mut out = Vec::new();
+    for k in 0..ticks {
+        let t0 = follower_thrust(p[0], &[leader_x(k), p[1]]);
+        let t1 = follower_thrust(p[1], &[p[0]]);
+        p = [t0, t1];
+        out.push(p);
+    }
+    out
+}
+
+fn lock_step(wait: WaitStrategy, ticks: u64) {
+    let _serial = serial();
+    let run = TestRun::new("lockstep");
+    let id = run.id.clone();
+    let tag = run.tag();
+    let tick_timeout = Duration::from_secs(10);
+    let started = Instant::now();
+
+    // The plant starts first and publishes tick 0 before anyone subscribed: the transport must
+    // re-deliver it (history + refresh) without a start-up barrier.
+    let plant = {
+        let id = id.clone();
+        thread::spawn(move || -> Result<(Vec<[f64; N]>, DropCounters), String> {
+            let mut sut = IceoryxPlant::new(&id, N, wait).map_err(|e| e.to_string())?;
+            let mut p = [0.0, 1.0];
+            let mut trace = Vec::new();
+            for k in 0..ticks {
+                let t = k as f64 * 0.001;
+                sut.publish_clock(&ClockMsg { run_tag: tag, tick: k, t, ..Default::default() })
+                    .map_err(|e| e.to_string())?;
+                for (i, pi) in p.iter().enumerate() {
+                    let state = StateMsg {
+                        vehicle: i as u32,
+                        run_tag: tag,
+                        tick: k,
+                        t,
+                        p: [*pi, 0.0, 0.0],
+                        stamp_published_ns: now_ns(),
+                        ..Default::default()
+                    };
+                    sut.publish_state(i, &state).map_err(|e| e.to_string())?;
+                }
+                let mut pending = [true; N];
+                let mut cmds = [CmdMsg::default(); N];
+                sut.collect_cmds(k, &mut pending, &mut cmds, Instant::now() + tick_timeout)
+                    .map_err(|e| format!("plant tick {k}: {e} (pending {pending:?})"))?;
+                for i in 0..N {
+                    assert_eq!(cmds[i].tick, k);
+                    assert_eq!(cmds[i].vehicle, i as u32);
+                    p[i] = cmds[i].thrust;
+                }
+                trace.push(p);
+            }
+            Ok((trace, sut.drops()))
+        })
+    };
+    thread::sleep(Duration::from_millis(30));
+
+    let leader = {
+        let id = id.clone();
+        thread::spawn(move || -> Result<DropCounters, String> {
+            let mut sut = IceoryxLeader::new(&id, &[0], N, wait).map_err(|e| e.to_string())?;
+            for k in 0..ticks {
+                let clock = sut
+                    .recv_clock(k, Instant::now() + tick_timeout)
+                    .map_err(|e| format!("leader tick {k}: {e}"))?;
+                if clock.tick != k {
+                    return Err(format!("leader expected clock {k}, got {}", clock.tick));
+                }
+                let share = ShareMsg {
+                    sender: LEADER_INDEX,
+                    run_tag: tag,
+                    tick: k,
+                    x1: [leader_x(k), 0.0, 0.0],
+                    ..Default::default()
+                };
+                sut.publish_share(&share).map_err(|e| e.to_string())?;
+            }
+            Ok(sut.drops())
+        })
+    };
+
+    let followers: Vec<_> = (0..N)
+        .map(|i| {
+            let id = id.clone();
+            thread::spawn(move || -> Result<DropCounters, String> {
+                let ins = in_neighbours(i);
+                let mut sut = IceoryxFollower::new(&id, i, &ins, &out_neighbours(i), N, wait)
+                    .map_err(|e| e.to_string())?;
+                for k in 0..ticks {
+                    let deadline = Instant::now() + tick_timeout;
+                    let state = sut
+                        .recv_state(k, deadline)
+                        .map_err(|e| format!("follower {i} state {k}: {e}"))?;
+                    if state.tick != k {
+                        return Err(format!("follower {i} expected state {k}, got {}", state.tick));
+                    }
+                    let share = ShareMsg {
+                        sender: i as u32,
+                        run_tag: tag,
+                        tick: k,
+                        x1: state.p,
+                        ..Default::default()
+                    };
+                    sut.publish_share(&share).map_err(|e| e.to_string())?;
+                    let mut pending = vec![true; ins.len()];
+                    let mut shares = vec![ShareMsg::default(); ins.len()];
+                    sut.collect_shares(k, &mut pending, &mut shares, deadline)
+                        .map_err(|e| format!("follower {i} shares {k}: {e}"))?;
+                    let x: Vec<f64> = shares.iter().map(|s| s.x1[0]).collect();
+                    for (slot, s) in shares.iter().enumerate() {
+                        assert_eq!(s.tick, k);
+                        let want = ins[slot].map_or(LEADER_INDEX, |j| j as u32);
+                        assert_eq!(s.sender, want);
+                    }
+                    let cmd = CmdMsg {
+                        vehicle: i as u32,
+                        run_tag: tag,
+                        tick: k,
+                        thrust: follower_thrust(state.p[0], &x),
+                        ..Default::default()
+                    };
+                    sut.publish_cmd(&cmd).map_err(|e| e.to_string())?;
+                }
+                Ok(sut.drops())
+            })
+        })
+        .collect();
+
+    let (trace, plant_drops) = plant.join().unwrap().unwrap();
+    let leader_drops = leader.join().unwrap().unwrap();
+    let follower_drops: Vec<DropCounters> =
+        followers.into_iter().map(|f| f.join().unwrap().unwrap()).collect();
+    let elapsed = started.elapsed();
+    println!(
+        "lock-step {wait}: {ticks} ticks in {elapsed:?} ({:.1} µs/tick)",
+        elapsed.as_secs_f64() * 1e6 / ticks as f64
+    );
+
+    let want = reference(ticks);
+    assert_eq!(trace.len(), want.len());
+    for (k, (got, want)) in trace.iter().zip(&want).enumerate() {
+        assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "tick {k}");
+    }
+    assert_eq!(plant_drops.total(), 0, "{plant_drops:?}");
+    assert_eq!(leader_drops.total(), 0, "{leader_drops:?}");
+    for d in follower_drops {
+        assert_eq!(d.total(), 0, "{d:?}");
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves a 1000-tick lock-step over real iceoryx2 computes the single-thread numbers, busy-spin.
+#[test]
+fn lock_step_1000_ticks_spin_works() {
+    lock_step(WaitStrategy::Spin, 1000);
+}
+
+/// Proves the lock-step with yield-polling.
+#[test]
+fn lock_step_1000_ticks_yield_works() {
+    lock_step(WaitStrategy::Yield, 1000);
+}
+
+/// Proves the lock-step with blocking event waits.
+#[test]
+fn lock_step_1000_ticks_block_works() {
+    lock_step(WaitStrategy::Block, 1000);
+}
+
+/// Proves the lock-step with the hybrid (yield, then block) wait.
+#[test]
+fn lock_step_1000_ticks_hybrid_works() {
+    lock_step(
+        WaitStrategy::Hybrid {
+            spin: Duration::from_micros(50),
+        },
+        1000,
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Rogue samples: a second publisher on the run's services sends what a receiver must drop.
+// ---------------------------------------------------------------------------------------------
+
+struct Rogue<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Rogue<T> {
+    fn new(node: &Node<ipc::Service>, name: &str, settings: &settings::PubSubSettings) -> Self {
+        let factory = open_publish_subscribe::<T>(node, name, settings).unwrap();
+        Self {
+            publisher: factory.publisher_builder().create().unwrap(),
+        }
+    }
+
+    fn send(&self, msg: T) {
+        self.publisher.send_copy(msg).unwrap();
+    }
+}
+
+fn rogue_node(run: &TestRun) -> Node<ipc::Service> {
+    NodeBuilder::new()
+        .name(&NodeName::new(&run.names().node_name(Role::Tool("rogue"))).unwrap())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap()
+}
+
+/// Proves a follower drops and counts foreign-run, bad-layout, NaN, wrong-vehicle and stale
+/// states, and still takes the valid one.
+#[test]
+fn recv_state_drops_rogue_samples_works() {
+    let run = TestRun::new("rogue-state");
+    let settings = SwarmServiceSettings::for_swarm(1);
+    let tag = run.tag();
+    {
+        let mut plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
+        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
+            .unwrap();
+        let node = rogue_node(&run);
+        let rogue = Rogue::<StateMsg>::new(&node, &run.names().state(0), &settings.state);
+        let valid = StateMsg {
+            run_tag: tag,
+            tick: 5,
+            ..Default::default()
+        };
+        rogue.send(StateMsg {
+            run_tag: run_tag("another-run"),
+            ..valid
+        });
+        rogue.send(StateMsg {
+            layout_version: 99,
+            ..valid
+        });
+        rogue.send(StateMsg {
+            p: [0.0, f64::NAN, 0.0],
+            ..valid
+        });
+        rogue.send(StateMsg { vehicle: 3, ..valid });
+        assert_eq!(sut.recv_state(5, soon(50)), Err(RecvError::Timeout));
+        assert_eq!(
+            sut.drops(),
+            DropCounters {
+                foreign_run: 1,
+                bad_layout: 1,
+                non_finite: 1,
+                wrong_sender: 1,
+                ..Default::default()
+            }
+        );
+
+        rogue.send(StateMsg { tick: 2, ..valid });
+        plant
+            .publish_state(0, &StateMsg { t: 0.5, ..valid })
+            .unwrap();
+        let got = sut.recv_state(5, soon(1000)).unwrap();
+        assert_eq!(got, StateMsg { t: 0.5, ..valid });
+        assert_eq!(sut.drops().stale_tick, 1);
+        assert_eq!(sut.drops().total(), 5);
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves collect_shares drops foreign, wrong-sender and stale shares, keeps a future-tick share
+/// for the next tick, and fills the slot of the right tick.
+#[test]
+fn collect_shares_drops_rogue_and_keeps_future_samples_works() {
+    let run = TestRun::new("rogue-share");
+    let settings = SwarmServiceSettings::for_swarm(1);
+    let tag = run.tag();
+    {
+        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Yield)
+            .unwrap();
+        let node = rogue_node(&run);
+        let rogue = Rogue::<ShareMsg>::new(&node, &run.names().leader_share(), &settings.share);
+        let at = |tick| ShareMsg {
+            sender: LEADER_INDEX,
+            run_tag: tag,
+            tick,
+            x1: [tick as f64, 0.0, 0.0],
+            ..Default::default()
+        };
+        rogue.send(ShareMsg {
+            run_tag: 7,
+            ..at(3)
+        });
+        rogue.send(ShareMsg { sender: 0, ..at(3) });
+        rogue.send(at(1));
+        let (mut pending, mut out) = ([true], [ShareMsg::default()]);
+        assert_eq!(
+            sut.collect_shares(3, &mut pending, &mut out, soon(50)),
+            Err(RecvError::Timeout)
+        );
+        assert_eq!(pending, [true]);
+        assert_eq!(
+            sut.drops(),
+            DropCounters {
+                foreign_run: 1,
+                wrong_sender: 1,
+                stale_tick: 1,
+                ..Default::default()
+            }
+        );
+
+        rogue.send(at(4));
+        rogue.send(at(3));
+        sut.collect_shares(3, &mut pending, &mut out, soon(1000))
+            .unwrap();
+        assert_eq!((pending, out[0]), ([false], at(3)));
+        // Tick 4 arrived before tick 3 was collected: it was held, not dropped.
+        let (mut pending, mut out) = ([true], [ShareMsg::default()]);
+        sut.collect_shares(4, &mut pending, &mut out, soon(50))
+            .unwrap();
+        assert_eq!(out[0], at(4));
+        assert_eq!(sut.drops().total(), 3);
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves the plant drops foreign, NaN, future and stale commands and collects the valid one.
+#[test]
+fn collect_cmds_drops_rogue_samples_works() {
+    let run = TestRun::new("rogue-cmd");
+    let settings = SwarmServiceSettings::for_swarm(1);
+    let tag = run.tag();
+    {
+        let mut sut = IceoryxPlant::new(&run.id, 1, WaitStrategy::Spin).unwrap();
+        let mut follower =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Spin).unwrap();
+        let node = rogue_node(&run);
+        let rogue = Rogue::<CmdMsg>::new(&node, &run.names().cmd(0), &settings.cmd);
+        let at = |tick| CmdMsg {
+            run_tag: tag,
+            tick,
+            thrust: 9.81,
+            ..Default::default()
+        };
+        rogue.send(CmdMsg {
+            run_tag: 0,
+            ..at(1)
+        });
+        rogue.send(CmdMsg {
+            tau: [f64::INFINITY, 0.0, 0.0],
+            ..at(1)
+        });
+        rogue.send(at(9));
+        rogue.send(at(0));
+        let (mut pending, mut out) = ([true], [CmdMsg::default()]);
+        assert_eq!(
+            sut.collect_cmds(1, &mut pending, &mut out, soon(50)),
+            Err(RecvError::Timeout)
+        );
+        assert_eq!(
+            sut.drops(),
+            DropCounters {
+                foreign_run: 1,
+                non_finite: 1,
+                future_tick: 1,
+                stale_tick: 1,
+                ..Default::default()
+            }
+        );
+        follower.publish_cmd(&at(1)).unwrap();
+        sut.collect_cmds(1, &mut pending, &mut out, soon(1000))
+            .unwrap();
+        assert_eq!((pending, out[0]), ([false], at(1)));
+        assert_eq!(sut.drops().total(), 4);
+    }
+    run.assert_no_resources_left();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Liveness, shutdown, cleanup.
+// ---------------------------------------------------------------------------------------------
+
+fn spawn_killed_follower(run: &mut TestRun, n: usize, index: usize) -> u32 {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_killed_follower_node"))
+        .args([run.id.as_str(), &n.to_string(), &index.to_string()])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("failed to start killed_follower_node");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready", "the fixture did not start");
+    let pid = child.id();
+    run.children.push(child);
+    pid
+}
+
+fn sigkill(run: &mut TestRun, pid: u32) {
+    // SAFETY: kill(2) on the PID of a child this test started and has not reaped yet.
+    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGKILL) }, 0);
+    if let Some(child) = run.children.iter_mut().find(|c| c.id() == pid) {
+        let _ = child.wait();
+    }
+}
+
+/// Proves the plant learns that a follower process died by SIGKILL, and that its stale
+/// resources are removed so that nothing of the run remains.
+#[test]
+fn dead_peers_reports_sigkilled_follower_works() {
+    let mut run = TestRun::new("sigkill");
+    {
+        let mut sut = IceoryxPlant::new(&run.id, 2, WaitStrategy::Block).unwrap();
+        let pid = spawn_killed_follower(&mut run, 2, 1);
+        assert!(sut.dead_peers().is_empty());
+        assert!(sut.follower_connected(1));
+
+        let killed = Instant::now();
+        sigkill(&mut run, pid);
+        let mut lost = Vec::new();
+        while lost.is_empty() && killed.elapsed() < Duration::from_secs(5) {
+            lost = sut.dead_peers();
+            thread::sleep(Duration::from_millis(1));
+        }
+        println!("SIGKILLed follower reported after {:?}", killed.elapsed());
+        assert_eq!(lost, vec![run.names().node_name(Role::Follower(1))]);
+        // Reported once only.
+        assert!(sut.dead_peers().is_empty());
+        // Its subscriber was removed with the stale resources.
+        assert!(!sut.follower_connected(1));
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves cleanup_stale_nodes removes what a SIGKILLed process left in shared memory.
+#[test]
+fn cleanup_stale_nodes_removes_sigkilled_node_works() {
+    let mut run = TestRun::new("stale");
+    let pid = spawn_killed_follower(&mut run, 1, 0);
+    let (nodes, services) = run_resources(&run.id).unwrap();
+    assert_eq!(nodes, vec![run.names().node_name(Role::Follower(0))]);
+    assert!(services.contains(&run.names().state(0)), "{services:?}");
+    sigkill(&mut run, pid);
+    // Another process on the host may clean it up first; either way it must go.
+    let _ = cleanup_stale_nodes();
+    run.assert_no_resources_left();
+}
+
+/// Proves a follower waiting for a state returns PeerLost when the plant goes away.
+#[test]
+fn recv_state_reports_lost_plant_works() {
+    let run = TestRun::new("plant-lost");
+    {
+        let plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
+        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
+            .unwrap();
+        assert!(sut.plant_alive());
+        drop(plant);
+        let started = Instant::now();
+        assert_eq!(
+            sut.recv_state(0, soon(5000)),
+            Err(RecvError::PeerLost(run.names().node_name(Role::Plant)))
+        );
+        assert!(started.elapsed() < Duration::from_secs(1));
+        assert!(!sut.plant_alive());
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves every wait strategy returns Shutdown promptly once the flag is raised.
+#[test]
+fn waits_return_on_shutdown_flag_works() {
+    let run = TestRun::new("shutdown");
+    for wait in [
+        WaitStrategy::Spin,
+        WaitStrategy::Yield,
+        WaitStrategy::Block,
+        WaitStrategy::default(),
+    ] {
+        let mut sut = IceoryxLeader::new(&run.id, &[], 1, wait).unwrap();
+        let flag = Arc::new(AtomicBool::new(false));
+        sut.set_shutdown_flag(flag.clone());
+        let raiser = thread::spawn(move || {
+            thread::sleep(Duration::from_millis(30));
+            flag.store(true, Ordering::Relaxed);
+        });
+        let started = Instant::now();
+        assert_eq!(sut.recv_clock(0, soon(5000)), Err(RecvError::Shutdown));
+        assert!(started.elapsed() < Duration::from_millis(500), "{wait}");
+        raiser.join().unwrap();
+    }
+    run.assert_no_resources_left();
+}
+
+/// Proves bad constructor arguments are refused with an error, not a panic.
+#[test]
+fn constructors_refuse_bad_arguments_works() {
+    let run = TestRun::new("args");
+    let w = WaitStrategy::Block;
+    assert!(matches!(
+        IceoryxPlant::new("bad/id", 1, w),
+        Err(TransportError::InvalidRunId(_))
+    ));
+    assert!(IceoryxPlant::new(&run.id, 0, w).is_err());
+    assert!(IceoryxFollower::new(&run.id, 2, &[None], &[], 2, w).is_err());
+    assert!(IceoryxFollower::new(&run.id, 0, &[Some(0)], &[], 2, w).is_err());
+    assert!(IceoryxFollower::new(&run.id, 0, &[Some(1), Some(1)], &[], 2, w).is_err());
+    assert!(IceoryxFollower::new(&run.id, 0, &[None], &[5], 2, w).is_err());
+    assert!(IceoryxLeader::new(&run.id, &[1, 1], 2, w).is_err());
+    run.assert_no_resources_left();
+}
+
+// ---------------------------------------------------------------------------------------------
+// The latency floor.
+// ---------------------------------------------------------------------------------------------
+
+/// Proves the ping-pong benchmark round-trips every ping for each strategy and prints the
+/// figures (server on a thread here; `examples/pingpong.rs` runs it in a second process).
+#[test]
+fn ping_pong_round_trips_works() {
+    let _serial = serial();
+    let run = TestRun::new("pingpong");
+    for wait in [
+        WaitStrategy::Spin,
+        WaitStrategy::Yield,
+        WaitStrategy::Block,
+        WaitStrategy::default(),
+    ] {
+        let id = run.id.clone();
+        let server = thread::spawn(move || ping_pong_server(&id, wait));
+        let rtts = ping_pong_client(&run.id, wait, 2000).unwrap();
+        let served = server.join().unwrap().unwrap();
+        assert_eq!(rtts.len(), 2000);
+        assert_eq!(served, 2000 + 200);
+        let s = summarize(&rtts);
+        assert!(s.min > 0 && s.p50 <= s.p99 && s.p99 <= s.max);
+        println!(
+            "ping-pong (threads) {wait}: p50 {:.2} µs, p99 {:.2} µs",
+            s.p50 as f64 / 1e3,
+            s.p99 as f64 / 1e3
+        );
+    }
+    run.assert_no_resources_left();
+}

@@ -1,0 +1,87 @@
+//! Fixtures of the end-to-end tests: unique run ids, temporary run directories removed on
+//! drop, the `ptswarm` binary, and a lock that runs multi-process tests one at a time.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// Runs multi-process tests one at a time (they would starve each other on 2 cores).
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A run id no other test (or test run) uses.
+pub fn unique_run_id(prefix: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+    format!("{prefix}-{}-{n}-{:x}", std::process::id(), ns & 0xffffff)
+}
+
+/// A temporary directory, removed when dropped (kept when `PTSWARM_KEEP_TEST_RUNS` is set).
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    /// A fresh directory under the system temp dir.
+    pub fn new(prefix: &str) -> Self {
+        let p = std::env::temp_dir().join(unique_run_id(prefix));
+        std::fs::create_dir_all(&p).unwrap();
+        RunDir(p)
+    }
+
+    /// Path inside the directory.
+    pub fn join(&self, p: &str) -> PathBuf {
+        self.0.join(p)
+    }
+}
+
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        if std::env::var_os("PTSWARM_KEEP_TEST_RUNS").is_none() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A topology file of the library.
+pub fn topology(name: &str) -> PathBuf {
+    repo().join("topologies").join(name)
+}
+
+/// A `ptswarm` command.
+pub fn ptswarm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ptswarm"))
+}
+
+/// Reads a run's `summary.json`.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Writes a copy of a library topology with `edits` applied (TOML text replacements).
+pub fn edited_topology(dir: &RunDir, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(topology(name)).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name} has no {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Nodes and services of `run_id` still present in iceoryx2.
+pub fn leftovers(run_id: &str) -> (Vec<String>, Vec<String>) {
+    ptswarm_transport::run_resources(run_id).expect("list iceoryx2 resources")
+}

@@ -1,0 +1,10 @@
+//! End-to-end tests of ptswarm: real `ptswarm` processes over real iceoryx2 shared memory.
+//! Every test that starts processes takes the [`support::serial`] lock (a swarm is N+2
+//! processes on a 2-core machine), uses its own run id and output directory, and cleans up.
+
+mod support;
+
+/// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.
+mod paper;
+/// Multi-process swarm: launch is bit-identical to sim, shuts down cleanly, leaves nothing behind.
+mod swarm;
