@@ -196,7 +196,19 @@ fn walk_item(item: &Item, key_span: Option<Range<usize>>, path: &FieldPath, out:
     match item {
         Item::None => {}
         Item::Value(v) => walk_value(v, key_span, path, out),
-        Item::Table(t) => walk_table(t, path, out),
+        Item::Table(t) => {
+            // A dotted-key table (`eso.g1 = 1` inside `[position]`) has no header: locate it by
+            // its key.
+            if let (None, Some(k)) = (t.span(), key_span) {
+                out.push(Entry {
+                    path: path.clone(),
+                    anchor: k.clone(),
+                    extent: k,
+                    header: false,
+                });
+            }
+            walk_table(t, path, out)
+        }
         Item::ArrayOfTables(aot) => {
             for (i, t) in aot.iter().enumerate() {
                 walk_table(t, &path.clone().index(i), out);

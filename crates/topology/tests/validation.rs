@@ -617,10 +617,24 @@ fn earliest_error_is_reported_works() {
 fn inline_and_dotted_fields_are_located_works() {
     let text = format!("plant = {{ mass = -1.0 }}\n{BASE}");
     let msg = load(&text).unwrap_err().to_string();
-    assert!(msg.starts_with(&format!("{FILE}:1:18: plant.mass: must be > 0")), "{msg}");
+    assert!(
+        msg.starts_with(&format!("{FILE}:1:18: plant.mass: must be > 0")),
+        "{msg}"
+    );
     let text = format!("{BASE}\n[attitude]\nc1 = 4.0\n\n[run]\nwait = \"spin\"\n");
     let text = edit(&text, &[("[run]\n", "[run]\nfailsafe = \"hover\"\n")]);
     assert!(load(&text).is_ok());
-    let text = edit(BASE, &[("duration = 1.0", "duration = 1.0\n\n[position]\numax = 5.0\neso.g1 = -2.0")]);
-    refused(&text, "eso.g1 = -2.0", "position.eso", "unknown field `eso`");
+    let text = edit(
+        BASE,
+        &[(
+            "duration = 1.0",
+            "duration = 1.0\n\n[position]\numax = 5.0\neso.g1 = -2.0",
+        )],
+    );
+    refused(
+        &text,
+        "eso.g1 = -2.0",
+        "position.eso",
+        "unknown field `eso`",
+    );
 }

@@ -118,7 +118,11 @@ fn push_row(line: &mut String, tick: &TickRecord, i: usize, name: &str, v: &Vehi
     let _ = write!(line, "{},", tick.tick);
     push_f64(line, tick.t);
     let _ = write!(line, ",{name},{i},{}", v.status as u8);
-    for x in vehicle_f64s(v).iter().chain(&tick.leader_p).chain(&tick.leader_v) {
+    for x in vehicle_f64s(v)
+        .iter()
+        .chain(&tick.leader_p)
+        .chain(&tick.leader_v)
+    {
         line.push(',');
         push_f64(line, *x);
     }
@@ -367,7 +371,14 @@ mod tests {
         let header: Vec<&str> = lines[0].split(',').collect();
         assert_eq!(header.len(), CSV_COLUMN_COUNT);
         assert_eq!(&header[..4], &["tick", "t_s", "vehicle", "vehicle_index"]);
-        for col in ["x_m", "vx_mps", "phi_rad", "thrust_N", "tau_phi_Nm", "us_x_mps2"] {
+        for col in [
+            "x_m",
+            "vx_mps",
+            "phi_rad",
+            "thrust_N",
+            "tau_phi_Nm",
+            "us_x_mps2",
+        ] {
             assert!(header.contains(&col), "{col}");
         }
         for col in ["status", "leader_x_m", "stamp_barrier_done_ns"] {
@@ -410,6 +421,9 @@ mod tests {
         assert_eq!(quote("F1"), "F1");
         let q = quote("a,\"b\"");
         assert_eq!(q, "\"a,\"\"b\"\"\"");
-        assert_eq!(split_line(&format!("1,{q},2")).unwrap(), ["1", "a,\"b\"", "2"]);
+        assert_eq!(
+            split_line(&format!("1,{q},2")).unwrap(),
+            ["1", "a,\"b\"", "2"]
+        );
     }
 }

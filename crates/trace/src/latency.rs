@@ -355,7 +355,13 @@ impl LatencyBuilder {
 
     /// Adds one paced tick: when it was due (`scheduled_ns`) and started (`actual_ns`), how long
     /// its round took (`round_ns`), and the tick period (`period_ns`), all CLOCK_MONOTONIC ns.
-    pub fn observe_pacing(&mut self, scheduled_ns: u64, actual_ns: u64, round_ns: u64, period_ns: u64) {
+    pub fn observe_pacing(
+        &mut self,
+        scheduled_ns: u64,
+        actual_ns: u64,
+        round_ns: u64,
+        period_ns: u64,
+    ) {
         let p = self.pacing.get_or_insert_with(|| Pacing {
             ticks: 0,
             period_ns,
@@ -479,7 +485,10 @@ mod tests {
             let base = 1_000_000_000 + k * 1_000_000;
             // F1: outer takes k ns + 10 us; F2: everything 2 us, cmd hop 50 us (always last).
             let f1 = stamped(base, [3_000, 1_000, 4_000, 10_000 + k, 5_000, 2_000, 1_000]);
-            let f2 = stamped(base + 500, [2_000, 2_000, 2_000, 2_000, 2_000, 50_000, 1_000]);
+            let f2 = stamped(
+                base + 500,
+                [2_000, 2_000, 2_000, 2_000, 2_000, 50_000, 1_000],
+            );
             sut.observe(&TickRecord {
                 tick: k,
                 vehicles: vec![f1, f2],
@@ -501,7 +510,9 @@ mod tests {
         assert_eq!(j["followers"]["F2"]["cmd_hop"]["p50"], 50.0);
         assert_eq!(j["overall"]["state_hop"]["count"], 2000);
         // follower total = share publish + share wait + outer + inner.
-        let total = j["followers"]["F2"]["follower_total"]["max"].as_f64().unwrap();
+        let total = j["followers"]["F2"]["follower_total"]["max"]
+            .as_f64()
+            .unwrap();
         assert_eq!(total, 8.0);
         // Overall round: one per tick, latest barrier minus earliest state publication.
         assert_eq!(j["overall"]["round"]["count"], 1000);
@@ -545,7 +556,11 @@ mod tests {
         for k in 0..100u64 {
             let scheduled = 10_000_000 + k * period;
             let late = if k == 50 { 0 } else { 20_000 + k };
-            let actual = if k == 99 { scheduled - 5_000 } else { scheduled + late };
+            let actual = if k == 99 {
+                scheduled - 5_000
+            } else {
+                scheduled + late
+            };
             let round = if k % 10 == 0 { 1_200_000 } else { 300_000 };
             sut.observe_pacing(scheduled, actual, round, period);
         }

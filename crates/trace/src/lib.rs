@@ -51,7 +51,7 @@ mod fields;
 pub mod latency;
 pub mod reader;
 pub mod record;
-//TMP pub mod report;
+pub mod report;
 pub mod summary;
 pub mod writer;
 
@@ -67,6 +67,6 @@ pub use record::{
     FaultRecord, Frame, Stage, TickRecord, TraceHeader, VehicleRecord, VehicleStatus, STAGE_COUNT,
     TRACE_LAYOUT_VERSION,
 };
-//TMP pub use report::{write_report, write_report_with, ReportOptions};
+pub use report::{write_report, write_report_with, ReportOptions};
 pub use summary::{Claim, FollowerSummary, Summary, SummaryBuilder, SummaryConfig};
 pub use writer::{TraceWriter, FLUSH_EVERY_TICKS};

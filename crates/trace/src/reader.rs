@@ -396,7 +396,12 @@ mod tests {
             TraceReader::open(&path),
             Err(TraceError::BadMagic { .. })
         ));
-        for bytes in [&b""[..], &b"PTSW"[..], &b"PTSWTRC1"[..], &b"PTSWTRC1\x05\0\0\0ab"[..]] {
+        for bytes in [
+            &b""[..],
+            &b"PTSW"[..],
+            &b"PTSWTRC1"[..],
+            &b"PTSWTRC1\x05\0\0\0ab"[..],
+        ] {
             std::fs::write(&path, bytes).unwrap();
             assert!(
                 matches!(

@@ -155,8 +155,10 @@ fn norm(x: [f64; 3]) -> f64 {
 
 fn max_abs(x: &[f64; 3]) -> f64 {
     // NaN counts as "not small": the settle checks use `<`, false for NaN.
-    x.iter()
-        .fold(0.0_f64, |m, v| if v.is_nan() { f64::NAN } else { m.max(v.abs()) })
+    x.iter().fold(
+        0.0_f64,
+        |m, v| if v.is_nan() { f64::NAN } else { m.max(v.abs()) },
+    )
 }
 
 #[derive(Debug, Clone, Default)]
@@ -205,7 +207,12 @@ impl FollowerAcc {
             .max_abs_roll_pitch
             .max(v.theta[0].abs())
             .max(v.theta[1].abs());
-        push_window(&mut self.err_window, (t, err * err), t - RMS_WINDOW_S, |s| s.0);
+        push_window(
+            &mut self.err_window,
+            (t, err * err),
+            t - RMS_WINDOW_S,
+            |s| s.0,
+        );
         push_window(
             &mut self.att_window,
             (t, v.theta[0], v.theta[1]),
@@ -325,7 +332,11 @@ impl SummaryBuilder {
             self.acc.resize_with(n, FollowerAcc::default);
         }
         if self.nan.is_none() {
-            let leader_bad = tick.leader_p.iter().chain(&tick.leader_v).any(|x| !x.is_finite());
+            let leader_bad = tick
+                .leader_p
+                .iter()
+                .chain(&tick.leader_v)
+                .any(|x| !x.is_finite());
             if !tick.t.is_finite() || leader_bad {
                 self.nan = Some((tick.tick, tick.t, usize::MAX));
             } else if let Some(i) = tick.vehicles.iter().position(|v| {
@@ -344,7 +355,8 @@ impl SummaryBuilder {
             let pi = tick.vehicles[i].p;
             for j in i + 1..n {
                 let pj = tick.vehicles[j].p;
-                let d2 = (pi[0] - pj[0]).powi(2) + (pi[1] - pj[1]).powi(2) + (pi[2] - pj[2]).powi(2);
+                let d2 =
+                    (pi[0] - pj[0]).powi(2) + (pi[1] - pj[1]).powi(2) + (pi[2] - pj[2]).powi(2);
                 if d2 < best {
                     best = d2;
                     self.min_sep2 = Some((d2, tick.tick, tick.t, i, j));
@@ -703,13 +715,20 @@ fn amax(x: &[f64; 3]) -> (f64, usize) {
     best
 }
 
-/// Formats a number with 3 significant-ish digits.
+/// Formats a number with at most 3 decimals (or 4 significant digits in exponent form for
+/// very small or large values), without trailing zeros: `5`, `0.998`, `3.067e-6`.
 fn num(x: f64) -> String {
     let a = x.abs();
     if !x.is_finite() || (a != 0.0 && !(1e-3..1e4).contains(&a)) {
         format!("{x:.3e}")
     } else {
-        format!("{x:.3}")
+        let s = format!("{x:.3}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        if s == "-0" {
+            "0".into()
+        } else {
+            s.into()
+        }
     }
 }
 
@@ -717,10 +736,10 @@ const XYZ: [&str; 3] = ["x", "y", "z"];
 const ANG: [&str; 3] = ["phi", "theta", "psi"];
 
 /// Worst (largest) per-follower value over followers with samples; `None` metric = infinite.
-fn worst<'a>(
-    fs: &'a [FollowerSummary],
+fn worst(
+    fs: &[FollowerSummary],
     metric: impl Fn(&FollowerSummary) -> Option<f64>,
-) -> Option<(&'a FollowerSummary, Option<f64>)> {
+) -> Option<(&FollowerSummary, Option<f64>)> {
     let mut best: Option<(&FollowerSummary, Option<f64>)> = None;
     for f in fs.iter().filter(|f| f.samples > 0) {
         let m = metric(f).filter(|v| !v.is_nan());
@@ -738,10 +757,10 @@ fn worst<'a>(
 }
 
 /// Worst per-axis array value: (value, follower, axis).
-fn worst_axis<'a>(
-    fs: &'a [FollowerSummary],
+fn worst_axis(
+    fs: &[FollowerSummary],
     metric: impl Fn(&FollowerSummary) -> &[f64; 3],
-) -> Option<(f64, &'a FollowerSummary, usize)> {
+) -> Option<(f64, &FollowerSummary, usize)> {
     let mut best: Option<(f64, &FollowerSummary, usize)> = None;
     for f in fs.iter().filter(|f| f.samples > 0) {
         let (v, k) = amax(metric(f));
@@ -854,7 +873,10 @@ fn claims(s: &Summary, cfg: &SummaryConfig) -> Vec<Claim> {
             });
             out.push(Claim {
                 id: "us_within_umax".into(),
-                claim: format!("intermediate controls U_s within [-{0}, {0}]", num(cfg.umax)),
+                claim: format!(
+                    "intermediate controls U_s within [-{0}, {0}]",
+                    num(cfg.umax)
+                ),
                 figure,
                 holds,
             });
@@ -927,7 +949,10 @@ fn claims(s: &Summary, cfg: &SummaryConfig) -> Vec<Claim> {
             };
             out.push(Claim {
                 id: "speed_within_vmax".into(),
-                claim: format!("speed constraint: |X2| <= vmax = {} m/s per axis", num(cfg.vmax)),
+                claim: format!(
+                    "speed constraint: |X2| <= vmax = {} m/s per axis",
+                    num(cfg.vmax)
+                ),
                 figure,
                 holds,
             });
@@ -1090,7 +1115,10 @@ mod tests {
             "worst 3.00 s (F3)"
         );
         let tau = &sut.claim("tau_within_tau_max").unwrap().figure;
-        assert!(tau.contains("before saturation max 3.000"), "{tau}");
+        assert!(
+            tau.contains("before saturation max 3 N m (F1, tau_phi)"),
+            "{tau}"
+        );
         assert!(!sut.nan);
         assert!(near(sut.min_separation_m, 4.0));
     }
@@ -1117,7 +1145,10 @@ mod tests {
         assert_eq!(surf.figure, "never settles (F3)");
         assert_eq!(sut.followers[2].surface_settle_s, None);
         let us = sut.claim("us_within_umax").unwrap();
-        assert!(!us.holds && us.figure.contains("5.500 (F3, y)"), "{us:?}");
+        assert!(
+            !us.holds && us.figure.contains("5.5 (F3, y) vs umax 5"),
+            "{us:?}"
+        );
         assert!(sut.print_table().contains("DOES NOT HOLD"));
     }
 
@@ -1168,7 +1199,10 @@ mod tests {
         assert!(sut.notes.iter().any(|n| n.contains("F2 was Lost")));
         let formation = sut.claim("formation_final_error").unwrap();
         assert!(formation.holds);
-        assert!(formation.figure.contains("F2 from 10.00 s"), "{formation:?}");
+        assert!(
+            formation.figure.contains("F2 from 10.00 s"),
+            "{formation:?}"
+        );
     }
 
     #[test]
@@ -1178,7 +1212,13 @@ mod tests {
         let sut = run(cfg(1, "fixed-time"), 30.0, |_, t| {
             let mut v = good_vehicle(0, t);
             v.p[0] = v.target[0] + if t < 25.0 - 1e-9 { 0.3 } else { 0.1 };
-            v.theta[0] = if t < 10.0 { 1.0 } else if (t * 100.0).round() as i64 % 2 == 0 { 0.05 } else { -0.05 };
+            v.theta[0] = if t < 10.0 {
+                1.0
+            } else if (t * 100.0).round() as i64 % 2 == 0 {
+                0.05
+            } else {
+                -0.05
+            };
             v.us[2] = if t < 29.0 { 2.0 } else { 40.0 };
             v
         });

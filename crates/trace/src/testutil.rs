@@ -30,8 +30,14 @@ impl TempDir {
 }
 
 impl Drop for TempDir {
+    /// Removes the directory, unless `PTSWARM_TRACE_KEEP_TEST_DIRS` is set (to look at the
+    /// files a test wrote, e.g. the report's PNGs).
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        if std::env::var_os("PTSWARM_TRACE_KEEP_TEST_DIRS").is_some() {
+            eprintln!("kept {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }
 
@@ -57,7 +63,7 @@ pub(crate) fn sample_header(n: usize) -> TraceHeader {
 pub(crate) fn sample_tick(k: u64, n: usize) -> TickRecord {
     let mut seed = k as f64 * 0.731 + 0.123_456_789;
     let mut next = || {
-        seed = (seed * 1.618_033_988_749 + 0.318_309_886).fract() * 7.0 - 3.0;
+        seed = (seed * 1.618_033_988_749 + 0.377_123_457).fract() * 7.0 - 3.0;
         seed
     };
     let vehicles = (0..n)
@@ -70,7 +76,8 @@ pub(crate) fn sample_tick(k: u64, n: usize) -> TickRecord {
             vals[0] += 3.0 * i as f64; // keep vehicles apart
             crate::fields::set_vehicle_f64s(&mut v, &vals);
             v.status = VehicleStatus::Active;
-            v.stamps = std::array::from_fn(|s| 1_000_000 + k * 10_000 + (s as u64) * 100 + i as u64);
+            v.stamps =
+                std::array::from_fn(|s| 1_000_000 + k * 10_000 + (s as u64) * 100 + i as u64);
             let _ = STAGE_COUNT;
             v
         })

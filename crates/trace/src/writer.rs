@@ -102,7 +102,8 @@ impl TraceWriter {
         append_frame(FrameRef::End { ticks, digest }, &mut self.pending)?;
         self.flush()?;
         if let Some(file) = self.file.take() {
-            file.sync_all().map_err(TraceError::io("fsync", &self.path))?;
+            file.sync_all()
+                .map_err(TraceError::io("fsync", &self.path))?;
         }
         Ok(())
     }

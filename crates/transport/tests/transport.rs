@@ -85,55 +85,97 @@ fn soon(ms: u64) -> Instant {
 // Lock-step: plant + leader + 2 followers on threads, over real iceoryx2.
 // ---------------------------------------------------------------------------------------------
 
-const N: usize = 2;
-/// In-neighbour slots: F0 hears the leader and F1, F1 hears F0.
-fn in_neighbours(i: usize) -> Vec<Option<usize>> {
-    match i {
-        0 => vec![None, Some(1)],
-        _ => vec![Some(0)],
+/// A graph for the lock-step tests: in-neighbour slots and out-neighbours of each follower,
+/// and the leader's out-neighbours.
+#[derive(Clone)]
+struct Topology {
+    ins: Vec<Vec<Option<usize>>>,
+    outs: Vec<Vec<usize>>,
+    leader_outs: Vec<usize>,
+}
+
+impl Topology {
+    /// F0 hears the leader and F1, F1 hears F0.
+    fn pair() -> Self {
+        Self::from_ins(vec![vec![None, Some(1)], vec![Some(0)]])
+    }
+
+    /// F0 hears the leader; every other follower hears F0 and its predecessor: F0's share has
+    /// n - 1 subscribers.
+    fn star_chain(n: usize) -> Self {
+        let ins = (0..n)
+            .map(|i| match i {
+                0 => vec![None],
+                1 => vec![Some(0)],
+                _ => vec![Some(0), Some(i - 1)],
+            })
+            .collect();
+        Self::from_ins(ins)
+    }
+
+    fn from_ins(ins: Vec<Vec<Option<usize>>>) -> Self {
+        let n = ins.len();
+        let outs = (0..n)
+            .map(|j| (0..n).filter(|i| ins[*i].contains(&Some(j))).collect())
+            .collect();
+        let leader_outs = (0..n).filter(|i| ins[*i].contains(&None)).collect();
+        Self {
+            ins,
+            outs,
+            leader_outs,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.ins.len()
+    }
+
+    /// The same numbers computed in one thread with direct calls: what the transport must
+    /// deliver.
+    fn reference(&self, ticks: u64) -> Vec<Vec<f64>> {
+        let mut p = initial(self.n());
+        let mut out = Vec::new();
+        for k in 0..ticks {
+            p = (0..self.n())
+                .map(|i| {
+                    let shares: Vec<f64> = self.ins[i]
+                        .iter()
+                        .map(|j| j.map_or(leader_x(k), |j| p[j]))
+                        .collect();
+                    follower_thrust(p[i], &shares)
+                })
+                .collect();
+            out.push(p.clone());
+        }
+        out
     }
 }
-fn out_neighbours(i: usize) -> Vec<usize> {
-    match i {
-        0 => vec![1],
-        _ => vec![0],
-    }
+
+fn initial(n: usize) -> Vec<f64> {
+    (0..n).map(|i| i as f64).collect()
 }
 fn leader_x(k: u64) -> f64 {
     (k % 10) as f64 * 0.5
 }
 fn follower_thrust(p: f64, shares: &[f64]) -> f64 {
-    0.5 * p + 0.25 * shares.iter().sum::<f64>() + 1.0
+    0.5 * p + 0.4 * shares.iter().sum::<f64>() / shares.len() as f64 + 1.0
 }
 
-/// The same numbers computed in one thread with direct calls: what the transport must deliver.
-fn reference(ticks: u64) -> Vec<[f64; N]> {
-    let mut p = [0.0, 1.0];
-    let mut out = Vec::new();
-    for k in 0..ticks {
-        let t0 = follower_thrust(p[0], &[leader_x(k), p[1]]);
-        let t1 = follower_thrust(p[1], &[p[0]]);
-        p = [t0, t1];
-        out.push(p);
-    }
-    out
-}
-
-fn lock_step(wait: WaitStrategy, ticks: u64) {
+fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
     let _serial = serial();
     let run = TestRun::new("lockstep");
     let id = run.id.clone();
     let tag = run.tag();
+    let n = topo.n();
     let tick_timeout = Duration::from_secs(10);
-    let started = Instant::now();
 
     // The plant starts first and publishes tick 0 before anyone subscribed: the transport must
     // re-deliver it (history + refresh) without a start-up barrier.
     let plant = {
         let id = id.clone();
-        thread::spawn(move || -> Result<(Vec<[f64; N]>, DropCounters), String> {
-            let mut sut = IceoryxPlant::new(&id, N, wait).map_err(|e| e.to_string())?;
-            let mut p = [0.0, 1.0];
+        thread::spawn(move || -> Result<(Vec<Vec<f64>>, DropCounters), String> {
+            let mut sut = IceoryxPlant::new(&id, n, wait).map_err(|e| e.to_string())?;
+            let mut p = initial(n);
             let mut trace = Vec::new();
             for k in 0..ticks {
                 let t = k as f64 * 0.001;
@@ -151,26 +193,27 @@ fn lock_step(wait: WaitStrategy, ticks: u64) {
                     };
                     sut.publish_state(i, &state).map_err(|e| e.to_string())?;
                 }
-                let mut pending = [true; N];
-                let mut cmds = [CmdMsg::default(); N];
+                let mut pending = vec![true; n];
+                let mut cmds = vec![CmdMsg::default(); n];
                 sut.collect_cmds(k, &mut pending, &mut cmds, Instant::now() + tick_timeout)
                     .map_err(|e| format!("plant tick {k}: {e} (pending {pending:?})"))?;
-                for i in 0..N {
-                    assert_eq!(cmds[i].tick, k);
-                    assert_eq!(cmds[i].vehicle, i as u32);
-                    p[i] = cmds[i].thrust;
+                for (i, cmd) in cmds.iter().enumerate() {
+                    assert_eq!((cmd.tick, cmd.vehicle), (k, i as u32));
+                    p[i] = cmd.thrust;
                 }
-                trace.push(p);
+                trace.push(p.clone());
             }
             Ok((trace, sut.drops()))
         })
     };
     thread::sleep(Duration::from_millis(30));
+    let started = Instant::now();
 
     let leader = {
         let id = id.clone();
+        let outs = topo.leader_outs.clone();
         thread::spawn(move || -> Result<DropCounters, String> {
-            let mut sut = IceoryxLeader::new(&id, &[0], N, wait).map_err(|e| e.to_string())?;
+            let mut sut = IceoryxLeader::new(&id, &outs, n, wait).map_err(|e| e.to_string())?;
             for k in 0..ticks {
                 let clock = sut
                     .recv_clock(k, Instant::now() + tick_timeout)
@@ -191,13 +234,16 @@ fn lock_step(wait: WaitStrategy, ticks: u64) {
         })
     };
 
-    let followers: Vec<_> = (0..N)
+    let followers: Vec<_> = (0..n)
         .map(|i| {
             let id = id.clone();
+            let ins = topo.ins[i].clone();
+            let outs = topo.outs[i].clone();
             thread::spawn(move || -> Result<DropCounters, String> {
-                let ins = in_neighbours(i);
-                let mut sut = IceoryxFollower::new(&id, i, &ins, &out_neighbours(i), N, wait)
+                let t0 = Instant::now();
+                let mut sut = IceoryxFollower::new(&id, i, &ins, &outs, n, wait)
                     .map_err(|e| e.to_string())?;
+                eprintln!("DEBUG follower {i} constructed in {:?} at {:?}", t0.elapsed(), started.elapsed());
                 for k in 0..ticks {
                     let deadline = Instant::now() + tick_timeout;
                     let state = sut
@@ -218,12 +264,11 @@ fn lock_step(wait: WaitStrategy, ticks: u64) {
                     let mut shares = vec![ShareMsg::default(); ins.len()];
                     sut.collect_shares(k, &mut pending, &mut shares, deadline)
                         .map_err(|e| format!("follower {i} shares {k}: {e}"))?;
-                    let x: Vec<f64> = shares.iter().map(|s| s.x1[0]).collect();
                     for (slot, s) in shares.iter().enumerate() {
-                        assert_eq!(s.tick, k);
                         let want = ins[slot].map_or(LEADER_INDEX, |j| j as u32);
-                        assert_eq!(s.sender, want);
+                        assert_eq!((s.tick, s.sender), (k, want));
                     }
+                    let x: Vec<f64> = shares.iter().map(|s| s.x1[0]).collect();
                     let cmd = CmdMsg {
                         vehicle: i as u32,
                         run_tag: tag,
@@ -238,20 +283,31 @@ fn lock_step(wait: WaitStrategy, ticks: u64) {
         })
         .collect();
 
-    let (trace, plant_drops) = plant.join().unwrap().unwrap();
-    let leader_drops = leader.join().unwrap().unwrap();
-    let follower_drops: Vec<DropCounters> =
-        followers.into_iter().map(|f| f.join().unwrap().unwrap()).collect();
+    // Join every thread before judging, so that the first failure is the one reported.
+    let plant = plant.join().unwrap();
+    let leader = leader.join().unwrap();
+    let followers: Vec<_> = followers.into_iter().map(|f| f.join().unwrap()).collect();
+    let errors: Vec<&String> = followers
+        .iter()
+        .filter_map(|f| f.as_ref().err())
+        .chain(leader.as_ref().err())
+        .chain(plant.as_ref().err())
+        .collect();
+    assert!(errors.is_empty(), "{errors:#?}");
+    let (trace, plant_drops) = plant.unwrap();
+    let leader_drops = leader.unwrap();
+    let follower_drops: Vec<DropCounters> = followers.into_iter().map(Result::unwrap).collect();
     let elapsed = started.elapsed();
     println!(
-        "lock-step {wait}: {ticks} ticks in {elapsed:?} ({:.1} µs/tick)",
+        "lock-step {wait}, {n} followers on threads: {ticks} ticks in {elapsed:?} ({:.1} µs/tick)",
         elapsed.as_secs_f64() * 1e6 / ticks as f64
     );
 
-    let want = reference(ticks);
+    let want = topo.reference(ticks);
     assert_eq!(trace.len(), want.len());
     for (k, (got, want)) in trace.iter().zip(&want).enumerate() {
-        assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "tick {k}");
+        let bits = |v: &Vec<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(got), bits(want), "tick {k}");
     }
     assert_eq!(plant_drops.total(), 0, "{plant_drops:?}");
     assert_eq!(leader_drops.total(), 0, "{leader_drops:?}");
@@ -261,22 +317,23 @@ fn lock_step(wait: WaitStrategy, ticks: u64) {
     run.assert_no_resources_left();
 }
 
-/// Proves a 1000-tick lock-step over real iceoryx2 computes the single-thread numbers, busy-spin.
+/// Proves a 1000-tick lock-step over real iceoryx2 computes the single-thread numbers bit for
+/// bit, with busy-spin waits (slow here: 4 spinning threads on 2 cores).
 #[test]
 fn lock_step_1000_ticks_spin_works() {
-    lock_step(WaitStrategy::Spin, 1000);
+    lock_step(WaitStrategy::Spin, 1000, Topology::pair());
 }
 
 /// Proves the lock-step with yield-polling.
 #[test]
 fn lock_step_1000_ticks_yield_works() {
-    lock_step(WaitStrategy::Yield, 1000);
+    lock_step(WaitStrategy::Yield, 1000, Topology::pair());
 }
 
 /// Proves the lock-step with blocking event waits.
 #[test]
 fn lock_step_1000_ticks_block_works() {
-    lock_step(WaitStrategy::Block, 1000);
+    lock_step(WaitStrategy::Block, 1000, Topology::pair());
 }
 
 /// Proves the lock-step with the hybrid (yield, then block) wait.
@@ -287,7 +344,14 @@ fn lock_step_1000_ticks_hybrid_works() {
             spin: Duration::from_micros(50),
         },
         1000,
+        Topology::pair(),
     );
+}
+
+/// Proves the service settings carry a 64-follower swarm in which one share has 63 subscribers.
+#[test]
+fn lock_step_64_followers_works() {
+    lock_step(WaitStrategy::Block, 50, Topology::star_chain(64));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -647,4 +711,55 @@ fn ping_pong_round_trips_works() {
         );
     }
     run.assert_no_resources_left();
+}
+
+/// Proves a follower that subscribes after the plant published a state still gets it: history
+/// plus the refresh the plant does while it waits for commands.
+#[test]
+fn late_subscriber_gets_last_state_works() {
+    let run = TestRun::new("late");
+    let tag = run.tag();
+    {
+        let mut plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
+        let state = StateMsg { run_tag: tag, tick: 0, ..Default::default() };
+        plant.publish_state(0, &state).unwrap();
+        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
+            .unwrap();
+        let (mut pending, mut out) = ([true], [CmdMsg::default()]);
+        assert_eq!(
+            plant.collect_cmds(0, &mut pending, &mut out, soon(30)),
+            Err(RecvError::Timeout)
+        );
+        assert_eq!(sut.recv_state(0, soon(10)), Ok(state));
+    }
+    run.assert_no_resources_left();
+}
+
+#[test]
+fn debug_scratch() {
+    for n in [1usize, 2, 8, 16, 32, 64] {
+        for delay_ms in [0u64, 5, 30] {
+        let run = TestRun::new("dbg");
+        let tag = run.tag();
+        let id = run.id.clone();
+        let p = thread::spawn(move || {
+            let mut plant = IceoryxPlant::new(&id, n, WaitStrategy::Block).unwrap();
+            let clock = ClockMsg { run_tag: tag, tick: 0, ..Default::default() };
+            plant.publish_clock(&clock).unwrap();
+            let mut pending = vec![true; n];
+            let mut out = vec![CmdMsg::default(); n];
+            let _ = plant.collect_cmds(0, &mut pending, &mut out, soon(1000));
+            plant.leader_connected()
+        });
+        thread::sleep(Duration::from_millis(delay_ms));
+        let id = run.id.clone();
+        let l = thread::spawn(move || {
+            let mut sut = IceoryxLeader::new(&id, &[0], n, WaitStrategy::Block).unwrap();
+            sut.recv_clock(0, soon(800)).map(|c| c.tick)
+        });
+        let r = l.join().unwrap();
+        let c = p.join().unwrap();
+        println!("n={n} delay={delay_ms}: {r:?} leader_connected_at_end={c}");
+        }
+    }
 }

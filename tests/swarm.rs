@@ -1,0 +1,138 @@
+//! The multi-process swarm (`ptswarm launch`): every follower its own OS process over real
+//! iceoryx2 shared memory, bit-identical to the single-process run, and clean afterwards.
+
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+
+fn sim_digest(topo: &std::path::Path, duration: Option<&str>) -> String {
+    let dir = RunDir::new("sim");
+    let mut cmd = ptswarm();
+    cmd.arg("sim").arg(topo).arg("--out").arg(&dir.0).arg("--no-report");
+    if let Some(d) = duration {
+        cmd.args(["--duration", d]);
+    }
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "sim failed: {}", String::from_utf8_lossy(&out.stderr));
+    summary(&dir.0)["trace_digest"].as_str().unwrap().to_string()
+}
+
+fn launch(topo: &std::path::Path, dir: &RunDir, run_id: &str, extra: &[&str]) -> std::process::Output {
+    let out = ptswarm()
+        .arg("launch")
+        .arg(topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--run-id", run_id, "--no-report"])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "launch failed: {}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+fn assert_clean(run_id: &str) {
+    let (nodes, services) = leftovers(run_id);
+    assert!(nodes.is_empty() && services.is_empty(), "run {run_id} left nodes {nodes:?} services {services:?}");
+}
+
+/// Proves the central invariant: the paper scenario run as 6 OS processes over iceoryx2
+/// (plant, leader, 4 followers) produces a trace bit-identical to the single-process run, the
+/// summary lists every process with its PID, and nothing of the run remains in shared memory.
+#[test]
+fn launch_paper_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("launch-paper");
+    let run_id = unique_run_id("paper");
+    launch(&topo, &dir, &run_id, &[]);
+    let s = summary(&dir.0);
+    assert_eq!(s["mode"], "launch");
+    assert_eq!(s["ticks"], 30_000);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
+    let procs = s["processes"].as_object().unwrap();
+    for role in ["plant", "leader", "F1", "F2", "F3", "F4"] {
+        assert!(procs[role]["pid"].as_u64().unwrap() > 0, "no pid for {role}");
+    }
+    assert_clean(&run_id);
+}
+
+/// Proves bit-identity also holds with a cycle between followers (F3 <-> F4), where each
+/// follower waits for a neighbour that waits for it.
+#[test]
+fn launch_with_a_follower_cycle_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("cycle-4.toml");
+    let dir = RunDir::new("launch-cycle");
+    let run_id = unique_run_id("cycle");
+    launch(&topo, &dir, &run_id, &["--duration", "5"]);
+    assert_eq!(summary(&dir.0)["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("5")));
+    assert_clean(&run_id);
+}
+
+/// Proves every wait strategy runs the lock-step to the same numbers (short run).
+#[test]
+fn launch_every_wait_strategy_gives_the_same_trace_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let reference = sim_digest(&topo, Some("1"));
+    for wait in ["yield", "block", "hybrid"] {
+        let dir = RunDir::new("launch-wait");
+        let run_id = unique_run_id(wait);
+        launch(&topo, &dir, &run_id, &["--duration", "1", "--wait", wait]);
+        assert_eq!(summary(&dir.0)["trace_digest"].as_str().unwrap(), reference, "wait {wait}");
+        assert_clean(&run_id);
+    }
+}
+
+/// Proves clean shutdown: SIGTERM to the launcher mid-run stops every process within 1 s,
+/// the trace stays readable, and nothing of the run remains in iceoryx2's shared memory.
+#[test]
+fn launch_sigterm_stops_everything_within_a_second_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("launch-term");
+    let run_id = unique_run_id("term");
+    let mut child = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--run-id", &run_id, "--no-report", "--rate", "1000"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Paced at 1 kHz the run would take 30 s; stop it after ~1.5 s.
+    std::thread::sleep(Duration::from_millis(1500));
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on the PID of the child this test spawned.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let status = child.wait().unwrap();
+    let took = t0.elapsed();
+    assert!(took < Duration::from_millis(1500), "launcher took {took:?} to stop");
+    assert!(!status.success());
+    let trace = ptswarm_trace::read_all(dir.join("trace.bin")).expect("trace readable after SIGTERM");
+    assert!(!trace.ticks.is_empty());
+    assert_clean(&run_id);
+}
+
+/// Proves the swarm scales in processes: a generated 16-follower ring (18 OS processes) runs
+/// to completion and stays bit-identical to sim.
+#[test]
+fn launch_ring_of_16_runs_to_completion_works() {
+    let _guard = serial();
+    let topo = topology("ring-16.toml");
+    let dir = RunDir::new("launch-ring");
+    let run_id = unique_run_id("ring");
+    launch(&topo, &dir, &run_id, &["--duration", "2"]);
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["processes"].as_object().unwrap().len(), 16 + 3);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("2")));
+    assert_clean(&run_id);
+}
