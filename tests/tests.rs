@@ -6,5 +6,7 @@ mod support;
 
 /// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.
 mod paper;
+/// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.
+mod faults;
 /// Multi-process swarm: launch is bit-identical to sim, shuts down cleanly, leaves nothing behind.
 mod swarm;

@@ -40,6 +40,9 @@ pub struct LaunchArgs {
     /// Do not write the plots and report.md at the end of the run.
     #[arg(long)]
     pub no_report: bool,
+    /// Transport and real-time options, forwarded to every child process.
+    #[command(flatten)]
+    pub rt: crate::rt::RtArgs,
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -106,6 +109,22 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if let Some(d) = args.duration {
         common.extend(["--duration".into(), d.to_string()]);
     }
+    // Every role uses the same tick timeout (the followers drop silent neighbours after half).
+    let rate = crate::roles::parse_rate(&args.rate).unwrap_or(None).or(scenario.run.rate_hz);
+    let peer = crate::roles::PeerArgs { topology: args.topology.clone(), run_id: run_id.clone(), wait: None, duration: None, tick_timeout_ms: args.tick_timeout_ms, rt: Default::default() };
+    let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
+    common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);
+    if let Some(Err(e)) = args.rt.cpu.as_deref().map(crate::rt::parse_cpu_list) {
+        eprintln!("error: --cpu {}: {e}", args.rt.cpu.as_deref().unwrap_or_default());
+        return ExitCode::from(2);
+    }
+    if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
+        eprintln!("launch: warning: --rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
+    }
+    common.extend(args.rt.forward());
+    if args.rt.transport == crate::rt::TransportKind::Uds {
+        ptswarm_uds::cleanup_stale_runs();
+    }
     let mut procs: Vec<Proc> = Vec::new();
     let kill_all = |procs: &mut Vec<Proc>| {
         for p in procs.iter() {
@@ -143,9 +162,6 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         })
         .collect();
     let mut plant_args = [vec!["plant".to_string()], common.clone(), vec!["--out".into(), args.out.display().to_string(), "--rate".into(), args.rate.clone()]].concat();
-    if let Some(t) = args.tick_timeout_ms {
-        plant_args.extend(["--tick-timeout-ms".into(), t.to_string()]);
-    }
     for f in &fault_pids {
         plant_args.extend(["--fault".into(), f.clone()]);
     }
@@ -218,6 +234,14 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
     if !nodes.is_empty() || !services.is_empty() {
         eprintln!("launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services", nodes.len(), services.len());
+    }
+    if args.rt.transport == crate::rt::TransportKind::Uds {
+        // Sockets and lock files of processes killed by a fault.
+        let _ = ptswarm_uds::cleanup_run(&run_id);
+        let left = ptswarm_uds::run_resources(&run_id).unwrap_or_default();
+        if !left.is_empty() {
+            eprintln!("launch: warning: socket files of run {run_id} remain: {left:?}");
+        }
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
     println!("launch: {} processes finished in {:.2} s wall", statuses.len(), started.elapsed().as_secs_f64());

@@ -3,11 +3,17 @@
 //! # Layout
 //! - `lib.rs`: argument parsing (clap) and dispatch.
 //! - [`launch`]: the launcher that spawns and supervises plant, leader and followers.
-//! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2.
+//! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2 or UDS.
+//! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
+//! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
+//! - [`monitor`]: live telemetry.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod launch;
+pub mod monitor;
 pub mod roles;
+pub mod rt;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -63,7 +69,14 @@ enum Command {
         #[command(subcommand)]
         command: TopologyCommand,
     },
-    /// Raw iceoryx2 ping-pong server (used by `bench`).
+    /// Live telemetry of a running swarm (tick, real-time factor, formation errors, losses).
+    Monitor(monitor::MonitorArgs),
+    /// Remove the iceoryx2 resources (nodes, ports, segments) of processes that died.
+    Clean,
+    /// Benchmark: raw ping-pong floors, lock-step rounds over iceoryx2 and UDS, scaling,
+    /// paced jitter vs cyclictest; writes bench.json, bench.md and plots.
+    Bench(bench::BenchArgs),
+    /// Raw ping-pong server, iceoryx2 or UDS (used by `bench`).
     #[command(hide = true)]
     PingPongServer {
         /// Run id.
@@ -72,6 +85,9 @@ enum Command {
         /// Wait strategy.
         #[arg(long, default_value = "spin")]
         wait: String,
+        /// Transport.
+        #[arg(long, value_enum, default_value_t = rt::TransportKind::Iceoryx2)]
+        transport: rt::TransportKind,
     },
 }
 
@@ -170,8 +186,7 @@ pub fn maybe_report(dir: &Path, disabled: bool) {
 
 /// Writes the plots and report.md of a run directory.
 pub fn write_report(dir: &Path) -> Result<Vec<PathBuf>, String> {
-    let _ = dir;
-    Err("REPORT-TODO".to_string())
+    ptswarm_trace::report::write_report(dir).map_err(|e| e.to_string())
 }
 
 /// Prints the summary table of a finished run.
@@ -273,6 +288,13 @@ pub fn main() -> ExitCode {
                 }
             }
         }
-        Command::PingPongServer { run_id, wait } => roles::ping_pong_server(&run_id, &wait),
+        Command::Monitor(args) => monitor::monitor(args),
+        Command::Clean => {
+            let n = ptswarm_transport::cleanup_stale_nodes();
+            println!("clean: removed the resources of {n} dead iceoryx2 nodes");
+            ExitCode::SUCCESS
+        }
+        Command::Bench(args) => bench::bench(args),
+        Command::PingPongServer { run_id, wait, transport } => roles::ping_pong_server(&run_id, &wait, transport),
     }
 }

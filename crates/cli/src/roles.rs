@@ -1,4 +1,5 @@
-//! The `plant`, `leader` and `follower` subcommands: one role per OS process over iceoryx2.
+//! The `plant`, `leader` and `follower` subcommands: one role per OS process over iceoryx2
+//! (default) or Unix sockets (`--transport uds`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -8,7 +9,10 @@ use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
 use ptswarm_topology::{Neighbour, Scenario};
-use ptswarm_transport::{IceoryxFollower, IceoryxLeader, IceoryxPlant, WaitStrategy};
+use ptswarm_transport::{FollowerTransport, IceoryxFollower, IceoryxLeader, IceoryxPlant, LeaderTransport, PlantTransport, WaitStrategy};
+use ptswarm_uds::{UdsFollower, UdsLeader, UdsPlant};
+
+use crate::rt::TransportKind;
 
 use crate::{load_scenario, shutdown_flag};
 
@@ -26,6 +30,23 @@ pub struct PeerArgs {
     /// Override the scenario's duration (s).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// A follower silent this long (ms) is declared hung by the plant; followers drop a
+    /// silent in-neighbour after half of it (default: the scenario's `[run] tick_timeout_ms`).
+    #[arg(long)]
+    pub tick_timeout_ms: Option<f64>,
+    /// Transport and real-time options.
+    #[command(flatten)]
+    pub rt: crate::rt::RtArgs,
+}
+
+/// The tick timeout: `--tick-timeout-ms`, else the scenario's, capped in paced mode at
+/// max(20 periods, 50 ms) so a hung follower costs tens of ticks, not hundreds.
+pub fn tick_timeout(peer: &PeerArgs, s: &Scenario, rate_hz: Option<f64>) -> Duration {
+    let ms = peer.tick_timeout_ms.unwrap_or(match rate_hz {
+        Some(r) => s.run.tick_timeout_ms.min((20_000.0 / r).max(50.0)),
+        None => s.run.tick_timeout_ms,
+    });
+    Duration::from_secs_f64(ms.max(1.0) / 1e3)
 }
 
 /// Options of the plant process.
@@ -40,9 +61,6 @@ pub struct PlantArgs {
     /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
     #[arg(long, default_value = "max")]
     pub rate: String,
-    /// Declare a follower hung after this many ms without its command (default: scenario).
-    #[arg(long)]
-    pub tick_timeout_ms: Option<f64>,
     /// JSON object merged into summary.json (used by the launcher).
     #[arg(long, hide = true)]
     pub extra_json: Option<String>,
@@ -67,6 +85,10 @@ pub struct FollowerArgs {
     #[arg(long)]
     pub rejoin: bool,
 }
+
+/// A follower or leader gives up when the plant looks alive but sends nothing for this long
+/// (a stopped plant); a dead plant is noticed within `PLANT_CHECK` (100 ms).
+pub const IDLE_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The scenario of a role process, with `--duration` applied.
 pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
@@ -159,26 +181,35 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     }
     ptswarm_transport::cleanup_stale_nodes();
     let shutdown = shutdown_flag();
-    let mut tp = match IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait) {
+    let made: Result<Box<dyn PlantTransport>, _> = match args.peer.rt.transport {
+        TransportKind::Iceoryx2 => IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Uds => {
+            ptswarm_uds::cleanup_stale_runs();
+            UdsPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
+        }
+    };
+    let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
             eprintln!("ptswarm plant: error: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
-    use ptswarm_transport::PlantTransport;
+    if let Err(c) = args.peer.rt.apply("ptswarm plant") {
+        return c;
+    }
     tp.set_shutdown_flag(shutdown.clone());
     let opts = PlantOptions {
         run_id: args.peer.run_id.clone(),
         rate_hz,
-        tick_timeout: Duration::from_secs_f64(args.tick_timeout_ms.unwrap_or(s.run.tick_timeout_ms) / 1e3),
+        tick_timeout: tick_timeout(&args.peer, &s, rate_hz),
         startup_timeout: Duration::from_secs(30),
         shutdown,
         extra,
         faults,
     };
     let started = std::time::Instant::now();
-    match run_plant(&s, &args.out, &opts, &mut tp) {
+    match run_plant(&s, &args.out, &opts, tp.as_mut()) {
         Ok(summary) => {
             crate::print_summary(&summary);
             let wall = started.elapsed().as_secs_f64();
@@ -201,17 +232,29 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     };
     let shutdown = shutdown_flag();
     let outs = s.leader_out_neighbours();
-    let mut tp = match IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait) {
+    let made: Result<Box<dyn LeaderTransport>, _> = match args.rt.transport {
+        TransportKind::Iceoryx2 => IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Uds => UdsLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+    };
+    let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
             eprintln!("ptswarm leader: error: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
-    use ptswarm_transport::LeaderTransport;
+    if let Err(c) = args.rt.apply("ptswarm leader") {
+        return c;
+    }
     tp.set_shutdown_flag(shutdown.clone());
-    let opts = PeerOptions { run_id: args.run_id.clone(), shutdown, idle_timeout: Duration::from_secs(60), rejoin: false };
-    match run_leader(&s, &opts, &mut tp) {
+    let opts = PeerOptions {
+        run_id: args.run_id.clone(),
+        shutdown,
+        idle_timeout: IDLE_TIMEOUT,
+        rejoin: false,
+        neighbour_timeout: tick_timeout(&args, &s, s.run.rate_hz) / 2,
+    };
+    match run_leader(&s, &opts, tp.as_mut()) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => exit_for("leader", &e),
     }
@@ -242,24 +285,36 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         })
         .collect();
     let outs = s.out_neighbours(index);
-    let mut tp = match IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait) {
+    let made: Result<Box<dyn FollowerTransport>, _> = match args.peer.rt.transport {
+        TransportKind::Iceoryx2 => IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Uds => UdsFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+    };
+    let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
             eprintln!("ptswarm follower {}: error: cannot open the run's services: {e}", args.id);
             return ExitCode::FAILURE;
         }
     };
-    use ptswarm_transport::FollowerTransport;
+    if let Err(c) = args.peer.rt.apply(&format!("ptswarm follower {}", args.id)) {
+        return c;
+    }
     tp.set_shutdown_flag(shutdown.clone());
-    let opts = PeerOptions { run_id: args.peer.run_id.clone(), shutdown, idle_timeout: Duration::from_secs(60), rejoin: args.rejoin };
-    match run_follower(&s, index, &opts, &mut tp) {
+    let opts = PeerOptions {
+        run_id: args.peer.run_id.clone(),
+        shutdown,
+        idle_timeout: IDLE_TIMEOUT,
+        rejoin: args.rejoin,
+        neighbour_timeout: tick_timeout(&args.peer, &s, s.run.rate_hz) / 2,
+    };
+    match run_follower(&s, index, &opts, tp.as_mut()) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => exit_for(&format!("follower {}", args.id), &e),
     }
 }
 
-/// Hidden `ping-pong-server`: the echo side of the raw iceoryx2 round-trip benchmark.
-pub fn ping_pong_server(run_id: &str, wait: &str) -> ExitCode {
+/// Hidden `ping-pong-server`: the echo side of the raw round-trip benchmark (iceoryx2 or UDS).
+pub fn ping_pong_server(run_id: &str, wait: &str, transport: TransportKind) -> ExitCode {
     let wait: WaitStrategy = match wait.parse() {
         Ok(w) => w,
         Err(e) => {
@@ -267,7 +322,11 @@ pub fn ping_pong_server(run_id: &str, wait: &str) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match ptswarm_transport::ping_pong_server(run_id, wait) {
+    let served = match transport {
+        TransportKind::Iceoryx2 => ptswarm_transport::ping_pong_server(run_id, wait),
+        TransportKind::Uds => ptswarm_uds::uds_ping_pong_server(run_id, wait),
+    };
+    match served {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("ping-pong-server: {e}");

@@ -2,7 +2,7 @@
 //!
 //! Every payload that crosses a process boundary in ptswarm is defined here, once. The payloads
 //! are `#[repr(C)]`, fixed-size, contain no pointers and derive iceoryx2's
-//! [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend) with a stable `#[type_name]`, so that an
+//! [`ZeroCopySend`] with a stable `#[type_name]`, so that an
 //! iceoryx2 client written in C, C++ or Python can open the same services and read them: declare
 //! a struct with the byte layout documented below, open the service with the same type name and
 //! size, and the samples are yours.
@@ -19,6 +19,24 @@
 //! | [`PingMsg`] | benchmark client ↔ server: the raw round-trip floor |
 //! | [`ServiceNames`], [`Role`] | the service and node names of one run |
 //! | [`run_tag`], [`validate_run_id`] | run identity carried in every message |
+//!
+//! # Payload layouts
+//!
+//! Byte-offset tables of every field are in each type's documentation; the summary:
+//!
+//! | payload | iceoryx2 type name | size | align | service(s) below `ptswarm/<run-id>/` |
+//! |---|---|---:|---:|---|
+//! | [`StateMsg`] | `ptswarm::v1::StateMsg` | 144 | 8 | `uav/<i>/state` |
+//! | [`ClockMsg`] | `ptswarm::v1::ClockMsg` | 40 | 8 | `clock` |
+//! | [`ShareMsg`] | `ptswarm::v1::ShareMsg` | 88 | 8 | `uav/<j>/share`, `leader/share` |
+//! | [`CmdMsg`] | `ptswarm::v1::CmdMsg` | 296 | 8 | `uav/<i>/cmd` |
+//! | [`TelemetryMsg`] | `ptswarm::v1::TelemetryMsg` | 4272 | 8 | `telemetry` |
+//! | [`PingMsg`] | `ptswarm::v1::PingMsg` | 32 | 8 | `bench/ping`, `bench/pong` |
+//!
+//! All services are publish-subscribe without a user header; the wake-up events
+//! `<role>/wake` carry no payload. A foreign client should `open` them (the run creates
+//! them); a client that may create them must request exactly the capacities of
+//! `ptswarm_transport::SwarmServiceSettings::for_swarm(n)`.
 //!
 //! # Common rules
 //!
@@ -103,6 +121,8 @@ pub mod state_flags {
     pub const REJOIN_ALLOWED: u32 = 1 << 0;
     /// The run is over: the receiver exits cleanly.
     pub const END: u32 = 1 << 1;
+    /// The plant found the leader's node dead: followers hold or extrapolate its last share.
+    pub const LEADER_LOST: u32 = 1 << 2;
 }
 
 /// Bit flags of [`ShareMsg::health`] and [`CmdMsg::health`].
@@ -111,6 +131,9 @@ pub mod health {
     pub const CUT_OFF_FROM_LEADER: u32 = 1 << 0;
     /// The sender is holding its position instead of tracking the formation.
     pub const HOLDING: u32 = 1 << 1;
+    /// The sender lost the leader (dead or silent) and uses its last share, held or
+    /// extrapolated.
+    pub const LEADER_LOST: u32 = 1 << 2;
 }
 
 /// Values of [`TelemetryMsg::status`].
@@ -727,6 +750,33 @@ impl ServiceNames {
     pub fn node_name(&self, role: Role) -> String {
         format!("ptswarm/{}/{role}", self.run_id)
     }
+
+    /// The role whose [`node_name`](Self::node_name) is `node_name`, for every role but
+    /// [`Role::Tool`]; `None` for other names and other runs.
+    ///
+    /// ```
+    /// use ptswarm_msgs::{Role, ServiceNames};
+    /// let names = ServiceNames::new("r1").unwrap();
+    /// assert_eq!(names.role_of_node("ptswarm/r1/uav/12"), Some(Role::Follower(12)));
+    /// assert_eq!(names.role_of_node("ptswarm/r2/plant"), None);
+    /// ```
+    pub fn role_of_node(&self, node_name: &str) -> Option<Role> {
+        let rest = node_name.strip_prefix(&self.prefix())?;
+        match rest {
+            "plant" => Some(Role::Plant),
+            "leader" => Some(Role::Leader),
+            "launcher" => Some(Role::Launcher),
+            "bench/server" => Some(Role::BenchServer),
+            "bench/client" => Some(Role::BenchClient),
+            _ => {
+                let digits = rest.strip_prefix("uav/")?;
+                if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+                    return None;
+                }
+                digits.parse().ok().map(Role::Follower)
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -858,8 +908,11 @@ mod tests {
         sut.omega[2] = f64::NAN;
         assert!(!sut.is_finite());
 
-        let mut sut = ClockMsg::default();
-        sut.t = f64::INFINITY;
+        assert!(ClockMsg::default().is_finite());
+        let sut = ClockMsg {
+            t: f64::INFINITY,
+            ..Default::default()
+        };
         assert!(!sut.is_finite());
 
         let mut sut = ShareMsg::default();
@@ -871,8 +924,10 @@ mod tests {
         assert!(sut.is_finite());
         sut.att_cmd[0] = f64::NAN;
         assert!(!sut.is_finite());
-        let mut sut = CmdMsg::default();
-        sut.thrust = f64::NAN;
+        let sut = CmdMsg {
+            thrust: f64::NAN,
+            ..Default::default()
+        };
         assert!(!sut.is_finite());
 
         let mut sut = TelemetryMsg::default();
@@ -911,10 +966,7 @@ mod tests {
             validate_run_id("a/b"),
             Err(RunIdError::InvalidCharacter('/'))
         );
-        assert_eq!(
-            validate_run_id("ä"),
-            Err(RunIdError::InvalidCharacter('ä'))
-        );
+        assert_eq!(validate_run_id("ä"), Err(RunIdError::InvalidCharacter('ä')));
         assert!(ServiceNames::new("a.b").is_err());
     }
 
@@ -934,6 +986,21 @@ mod tests {
         assert_eq!(sut.node_name(Role::Follower(2)), "ptswarm/r-1/uav/2");
         assert_eq!(sut.node_name(Role::Tool("rogue")), "ptswarm/r-1/rogue");
         assert_eq!(sut.bench_ping(), "ptswarm/r-1/bench/ping");
+        for role in [
+            Role::Plant,
+            Role::Leader,
+            Role::Follower(0),
+            Role::Follower(63),
+            Role::Launcher,
+            Role::BenchServer,
+            Role::BenchClient,
+        ] {
+            assert_eq!(sut.role_of_node(&sut.node_name(role)), Some(role));
+        }
+        assert_eq!(sut.role_of_node("ptswarm/r-1/rogue"), None);
+        assert_eq!(sut.role_of_node("ptswarm/r-1/uav/"), None);
+        assert_eq!(sut.role_of_node("ptswarm/r-1/uav/+1"), None);
+        assert_eq!(sut.role_of_node("ptswarm/r-2/uav/1"), None);
         for name in [sut.state(127), sut.node_name(Role::Follower(127))] {
             assert!(name.starts_with(&sut.prefix()));
         }

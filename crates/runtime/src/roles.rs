@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use ptswarm_control::{FollowerOutput, Share};
 use ptswarm_model::VehicleState;
 use ptswarm_msgs::{health, state_flags, stamp, ClockMsg, CmdMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION, LEADER_INDEX};
-use ptswarm_topology::{reachable_from_leader, Neighbour, Scenario};
+use ptswarm_topology::{reachable_from_leader, LeaderLoss, Neighbour, Scenario};
 use ptswarm_trace::record::{FaultRecord, VehicleStatus, STAGE_COUNT};
 use ptswarm_transport::{now_ns, FollowerTransport, LeaderTransport, PlantTransport, RecvError};
 
@@ -28,6 +28,12 @@ use crate::RunError;
 
 /// Interval after which a waiting plant re-publishes the current tick's states.
 pub const RETRANSMIT: Duration = Duration::from_millis(20);
+
+/// Every this many ticks, a plant with lost followers waits [`REJOIN_WINDOW`] for them.
+pub const REJOIN_EVERY: u64 = 100;
+
+/// How long the plant waits for lost followers in a rejoin window.
+pub const REJOIN_WINDOW: Duration = Duration::from_millis(5);
 
 /// How often a waiting follower or leader checks that the plant is still alive.
 pub const PLANT_CHECK: Duration = Duration::from_millis(100);
@@ -84,8 +90,14 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
     let names: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
     let service_names = ptswarm_msgs::ServiceNames::new(&opts.run_id).map_err(|e| RunError::Transport(e.to_string()))?;
     let node_names: Vec<String> = (0..n).map(|i| service_names.node_name(ptswarm_msgs::Role::Follower(i))).collect();
+    let leader_node = service_names.node_name(ptswarm_msgs::Role::Leader);
+    let mut leader_dead = false;
+    let mut leader_reported = false;
+    let mut cut_off_reported = vec![false; n];
     let mut lost = vec![false; n];
     let mut node_dead = vec![false; n];
+    let mut answered = vec![false; n];
+    let mut leader_injected_at: Option<Instant> = None;
     let mut injected_at: Vec<Option<Instant>> = vec![None; n];
     let mut lost_mask = [0u64; 2];
     let mut last_seen = vec![Instant::now(); n];
@@ -107,7 +119,11 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
         }
         let t = core.t();
         for f in opts.faults.iter().filter(|f| f.tick == tick) {
-            if let Some(pid) = f.pid.filter(|p| *p > 0) {
+            let pid = if f.target == "plant" { Some(std::process::id() as i32) } else { f.pid };
+            if let Some(pid) = pid.filter(|p| *p > 0) {
+                if f.target == "plant" {
+                    outputs.flush()?;
+                }
                 eprintln!("ptswarm plant: tick {tick}: injecting {} (pid {pid})", f.spec);
                 // SAFETY: kill(2) on a PID the launcher spawned for this run.
                 unsafe {
@@ -115,6 +131,8 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
                 }
                 if let Some(i) = scenario.follower_index(&f.target) {
                     injected_at[i] = Some(Instant::now());
+                } else if f.target == "leader" {
+                    leader_injected_at = Some(Instant::now());
                 }
             }
         }
@@ -131,8 +149,11 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
         if tick == 0 {
             t0_ns = start_ns;
         }
-        let publish = |tp: &mut dyn PlantTransport, core: &PlantCore, lost_mask: &[u64; 2]| -> Result<u64, RunError> {
+        let publish = |tp: &mut dyn PlantTransport, core: &PlantCore, lost_mask: &[u64; 2], leader_dead: bool| -> Result<u64, RunError> {
             let stamp_ns = now_ns();
+            // The leader first: its share is the root of every follower's dependency chain.
+            tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick, t, stamp_published_ns: stamp_ns, ..ClockMsg::default() })
+                .map_err(|e| RunError::Transport(e.to_string()))?;
             for (i, x) in core.states.iter().enumerate() {
                 let msg = StateMsg {
                     layout_version: LAYOUT_VERSION,
@@ -144,23 +165,21 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
                     v: x.v,
                     theta: x.theta,
                     omega: x.omega,
-                    flags: if bit(lost_mask, i) { state_flags::REJOIN_ALLOWED } else { 0 },
+                    flags: (if bit(lost_mask, i) { state_flags::REJOIN_ALLOWED } else { 0 }) | if leader_dead { state_flags::LEADER_LOST } else { 0 },
                     lost_mask: *lost_mask,
                     stamp_published_ns: stamp_ns,
                     ..StateMsg::default()
                 };
                 tp.publish_state(i, &msg).map_err(|e| RunError::Transport(e.to_string()))?;
             }
-            tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick, t, stamp_published_ns: stamp_ns, ..ClockMsg::default() })
-                .map_err(|e| RunError::Transport(e.to_string()))?;
             Ok(stamp_ns)
         };
-        let state_stamp = publish(tp, &core, &lost_mask)?;
+        let state_stamp = publish(tp, &core, &lost_mask, leader_dead)?;
         for i in 0..n {
             // Lost vehicles are still offered the state (REJOIN_ALLOWED) and may answer.
             pending[i] = true;
         }
-        let tick_deadline = Instant::now() + if tick == 0 { opts.startup_timeout } else { opts.tick_timeout };
+        let tick_deadline = Instant::now() + opts.tick_timeout;
         loop {
             let waiting_for_live = (0..n).any(|i| pending[i] && !lost[i]);
             if !waiting_for_live {
@@ -180,11 +199,25 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
             for d in tp.dead_peers() {
                 if let Some(i) = node_names.iter().position(|n| *n == d) {
                     node_dead[i] = true;
+                } else if d == leader_node && !leader_dead {
+                    leader_dead = true;
+                    leader_reported = true;
+                    let fault = FaultRecord {
+                        tick,
+                        t,
+                        target: "leader".into(),
+                        kind: "dead".into(),
+                        detected_after_ms: leader_injected_at.take().map(|i: Instant| i.elapsed().as_secs_f64() * 1e3).unwrap_or(0.0),
+                        policy: format!("{:?}", scenario.run.leader_loss).to_lowercase(),
+                    };
+                    eprintln!("ptswarm plant: tick {tick}: leader dead; followers {} its last state", fault.policy);
+                    outputs.fault(fault)?;
                 }
             }
             let now = Instant::now();
             for i in 0..n {
-                let hung = now >= tick_deadline;
+                // A follower that never answered is still starting: it gets the startup timeout.
+                let hung = if answered[i] { now >= tick_deadline } else { now >= wall0 + opts.startup_timeout };
                 if pending[i] && !lost[i] && (node_dead[i] || hung) {
                     lost[i] = true;
                     set_bit(&mut lost_mask, i);
@@ -201,14 +234,18 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
                     outputs.fault(fault)?;
                 }
             }
-            if now >= tick_deadline && tick == 0 && lost.iter().all(|l| *l) {
+            if answered.iter().all(|a| !*a) && lost.iter().all(|l| *l) {
                 return Err(RunError::Fatal(format!("no follower answered tick 0 within {:?}", opts.startup_timeout)));
             }
-            // Re-offer the tick (startup, lost samples, updated lost mask).
-            publish(tp, &core, &lost_mask)?;
+            // Re-offer the tick (startup, lost samples, updated lost mask or leader state).
+            publish(tp, &core, &lost_mask, leader_dead)?;
         }
+        // Rejoin window: every REJOIN_EVERY ticks, give lost followers a few ms to answer.
         if !completed {
             break;
+        }
+        if lost.iter().any(|l| *l) && tick % REJOIN_EVERY == 0 {
+            let _ = tp.collect_cmds(tick, &mut pending, &mut cmds, Instant::now() + REJOIN_WINDOW);
         }
         let barrier_ns = now_ns();
         for i in 0..n {
@@ -223,9 +260,31 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
                     outputs.fault(fault)?;
                 }
                 outs[i] = cmd_to_output(&cmds[i]);
+                answered[i] = true;
                 last_cmd[i] = outs[i];
                 last_seen[i] = Instant::now();
-                status[i] = if cmds[i].health & health::CUT_OFF_FROM_LEADER != 0 { VehicleStatus::CutOff } else { VehicleStatus::Active };
+                let cut_off = cmds[i].health & health::CUT_OFF_FROM_LEADER != 0;
+                status[i] = if cut_off { VehicleStatus::CutOff } else { VehicleStatus::Active };
+                if cut_off != cut_off_reported[i] {
+                    cut_off_reported[i] = cut_off;
+                    let kind = if cut_off { "cut-off" } else { "reconnected" };
+                    eprintln!("ptswarm plant: tick {tick}: follower {} {kind} (no path to the leader: holding its last formation point)", names[i]);
+                    outputs.fault(FaultRecord { tick, t, target: names[i].clone(), kind: kind.into(), detected_after_ms: 0.0, policy: "hold-formation-point".into() })?;
+                }
+                if cmds[i].health & health::LEADER_LOST != 0 && !leader_reported {
+                    // A follower found the leader silent (hung leader: its node still looks alive).
+                    leader_reported = true;
+                    let fault = FaultRecord {
+                        tick,
+                        t,
+                        target: "leader".into(),
+                        kind: "hung".into(),
+                        detected_after_ms: leader_injected_at.take().map(|i| i.elapsed().as_secs_f64() * 1e3).unwrap_or(0.0),
+                        policy: format!("{:?}", scenario.run.leader_loss).to_lowercase(),
+                    };
+                    eprintln!("ptswarm plant: tick {tick}: leader silent (reported by {}); followers {} its last state", names[i], fault.policy);
+                    outputs.fault(fault)?;
+                }
                 stamps[i] = cmds[i].stamps;
                 stamps[i][stamp::STATE_PUBLISHED] = state_stamp;
                 stamps[i][stamp::BARRIER_COMPLETE] = barrier_ns;
@@ -316,6 +375,9 @@ pub struct PeerOptions {
     pub idle_timeout: Duration,
     /// Join a running swarm (re-initialise observers from the first measurement received).
     pub rejoin: bool,
+    /// An in-neighbour (or the leader) silent this long is dropped for the tick; keep it below
+    /// the plant's tick timeout so only the silent follower misses the plant's deadline.
+    pub neighbour_timeout: Duration,
 }
 
 /// Before the first state arrives the plant may not exist yet: wait up to this long for it.
@@ -351,22 +413,37 @@ fn wait_state(tp: &mut dyn FollowerTransport, at_least: u64, opts: &PeerOptions,
 
 /// Runs follower `index`: its ESO, PTESO and PTSMAC, one tick per state received.
 /// Returns the number of ticks computed.
+///
+/// Faults: an in-neighbour the plant declares lost (`lost_mask`) is dropped at once; one that
+/// stays silent for [`PeerOptions::neighbour_timeout`] is dropped for the tick (the plant's
+/// own, longer timeout then decides). If no path to the leader remains, the follower holds its
+/// last formation point and says so (`CUT_OFF_FROM_LEADER`). If the leader is lost (plant flag
+/// or silence), the last leader share is held or extrapolated (`[run] leader_loss`).
 pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &mut dyn FollowerTransport) -> Result<u64, RunError> {
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
     let dt = scenario.dt;
+    let name = scenario.followers[index].name.clone();
     let mut role = FollowerRole::new(scenario, index);
     let slots = role.in_neighbours.clone();
     let neighbour_lists: Vec<Vec<Neighbour>> = scenario.followers.iter().map(|f| f.neighbours.clone()).collect();
     let mut pending = vec![false; slots.len()];
     let mut got = vec![ShareMsg::default(); slots.len()];
+    // A neighbour is only timed out after it was heard once (start-up takes long on 2 cores).
+    let mut heard = vec![false; slots.len()];
     let mut neighbour_buf: Vec<Share> = Vec::with_capacity(slots.len());
     let mut cached: Option<(ShareMsg, CmdMsg)> = None;
     let mut at_least = 0u64;
     let mut computed = 0u64;
     let mut first = true;
-    let mut last_plant_check = Instant::now();
+    let mut last_plant_check: Instant;
+    // Leader loss: the last leader share received, and whether the leader is lost.
+    let mut last_leader: Option<ShareMsg> = None;
+    let mut leader_lost = false;
+    // Cut off from the leader: the formation point held.
+    let mut anchor: Option<Share> = None;
     loop {
         let st = wait_state(tp, at_least, opts, computed > 0 || !first)?;
+        last_plant_check = Instant::now();
         if st.flags & state_flags::END != 0 {
             return Ok(computed);
         }
@@ -379,6 +456,7 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             continue;
         }
         if first && opts.rejoin {
+            eprintln!("ptswarm follower {name}: rejoining at tick {}; observers start from this measurement", st.tick);
             role.reinitialise();
         }
         first = false;
@@ -388,10 +466,15 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         let t = tick_time(tick, dt);
         let meas = VehicleState { p: st.p, v: st.v, theta: st.theta, omega: st.omega };
         let own = role.share(t, &meas);
-        // Edges from lost followers are dropped; if no path to the leader remains, hold.
-        let alive: Vec<bool> = (0..scenario.followers.len()).map(|j| !bit(&st.lost_mask, j)).collect();
-        let reach = reachable_from_leader(&neighbour_lists, &alive);
-        let cut_off = !reach[index];
+        let mut lost_mask = st.lost_mask;
+        if st.flags & state_flags::LEADER_LOST != 0 && !leader_lost && role.hears_leader() {
+            eprintln!("ptswarm follower {name}: tick {tick}: the plant reports the leader dead; {:?} its last state", scenario.run.leader_loss);
+            leader_lost = true;
+        }
+        // Edges from lost followers are dropped; without a path to the leader, hold.
+        let alive: Vec<bool> = (0..scenario.followers.len()).map(|j| j == index || !bit(&lost_mask, j)).collect();
+        let cut_off = !reachable_from_leader(&neighbour_lists, &alive)[index];
+        let mut health_bits = if cut_off { health::CUT_OFF_FROM_LEADER | health::HOLDING } else { 0 };
         let share = ShareMsg {
             layout_version: LAYOUT_VERSION,
             sender: index as u32,
@@ -399,21 +482,24 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             tick,
             x1: own.x1,
             x2: own.x2,
-            health: if cut_off { health::CUT_OFF_FROM_LEADER } else { 0 },
+            health: health_bits,
             stamp_published_ns: now_ns(),
             ..ShareMsg::default()
         };
         tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
         stamps[stamp::SHARE_PUBLISHED] = share.stamp_published_ns;
-        let mut lost_mask = st.lost_mask;
         for (k, nb) in slots.iter().enumerate() {
             pending[k] = match nb {
-                Neighbour::Leader => true,
-                Neighbour::Follower(j) => !bit(&lost_mask, *j),
+                Neighbour::Leader => !leader_lost,
+                Neighbour::Follower(j) => !bit(&lost_mask, *j) && !cut_off,
             };
+            if pending[k] {
+                got[k].tick = u64::MAX; // marks "not received this tick" for `heard`
+            }
         }
         // Wait for the in-neighbours' shares; meanwhile watch for a re-offer of this tick
-        // with an updated lost mask (a neighbour died while we waited).
+        // (a neighbour or the leader was declared lost while we waited).
+        let wait_start = Instant::now();
         loop {
             match tp.collect_shares(tick, &mut pending, &mut got, Instant::now() + Duration::from_millis(5)) {
                 Ok(()) => break,
@@ -424,12 +510,19 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                     match tp.recv_state(tick, Instant::now()) {
                         Ok(s) if s.flags & state_flags::END != 0 => return Ok(computed),
                         Ok(s) if s.tick == tick => {
+                            last_plant_check = Instant::now(); // a re-offer: the plant is alive
                             lost_mask = s.lost_mask;
                             for (k, nb) in slots.iter().enumerate() {
-                                if let Neighbour::Follower(j) = nb {
-                                    if bit(&lost_mask, *j) {
+                                match nb {
+                                    Neighbour::Follower(j) if bit(&lost_mask, *j) => pending[k] = false,
+                                    Neighbour::Leader if s.flags & state_flags::LEADER_LOST != 0 => {
+                                        if !leader_lost {
+                                            eprintln!("ptswarm follower {name}: tick {tick}: the plant reports the leader dead; {:?} its last state", scenario.run.leader_loss);
+                                        }
+                                        leader_lost = true;
                                         pending[k] = false;
                                     }
+                                    _ => {}
                                 }
                             }
                             tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
@@ -439,6 +532,8 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                             at_least = s.tick;
                             break;
                         }
+                        // No re-offer for PLANT_CHECK (the plant re-offers every RETRANSMIT while
+                        // it waits): only then pay for listing the host's nodes.
                         _ if last_plant_check.elapsed() >= PLANT_CHECK => {
                             last_plant_check = Instant::now();
                             if !tp.plant_alive() {
@@ -446,6 +541,25 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                             }
                         }
                         _ => {}
+                    }
+                    let waited = wait_start.elapsed();
+                    if waited >= opts.neighbour_timeout {
+                        // Silent in-neighbours (hung, or a hung leader): drop them for this tick.
+                        for (k, nb) in slots.iter().enumerate() {
+                            if pending[k] && (heard[k] || waited >= STARTUP_TIMEOUT) {
+                                pending[k] = false;
+                                match nb {
+                                    Neighbour::Leader => {
+                                        eprintln!("ptswarm follower {name}: tick {tick}: leader silent for {:?}; {:?} its last state", opts.neighbour_timeout, scenario.run.leader_loss);
+                                        leader_lost = true;
+                                    }
+                                    Neighbour::Follower(j) => {
+                                        eprintln!("ptswarm follower {name}: tick {tick}: in-neighbour {} silent for {:?}; dropping the edge", scenario.followers[*j].name, opts.neighbour_timeout);
+                                        set_bit(&mut lost_mask, *j);
+                                    }
+                                }
+                            }
+                        }
                     }
                 }
                 Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
@@ -455,18 +569,44 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         if at_least > tick {
             continue;
         }
+        for (k, h) in heard.iter_mut().enumerate() {
+            *h |= got[k].tick == tick;
+        }
         stamps[stamp::LAST_SHARE_RECEIVED] = now_ns();
         neighbour_buf.clear();
         let mut leader_share = None;
         for (k, nb) in slots.iter().enumerate() {
             match nb {
-                Neighbour::Leader => leader_share = Some(Share { x1: got[k].x1, x2: got[k].x2 }),
+                Neighbour::Leader if !leader_lost => {
+                    last_leader = Some(got[k]);
+                    leader_share = Some(Share { x1: got[k].x1, x2: got[k].x2 });
+                }
+                Neighbour::Leader => {
+                    leader_share = last_leader.map(|l| match scenario.run.leader_loss {
+                        LeaderLoss::Hold => Share { x1: l.x1, x2: [0.0; 3] },
+                        LeaderLoss::Extrapolate => {
+                            let age = t - tick_time(l.tick, dt);
+                            Share { x1: [l.x1[0] + l.x2[0] * age, l.x1[1] + l.x2[1] * age, l.x1[2] + l.x2[2] * age], x2: l.x2 }
+                        }
+                    });
+                }
                 Neighbour::Follower(j) => {
-                    if !bit(&lost_mask, *j) {
+                    if !bit(&lost_mask, *j) && !cut_off {
                         neighbour_buf.push(Share { x1: got[k].x1, x2: got[k].x2 });
                     }
                 }
             }
+        }
+        if leader_lost && role.hears_leader() {
+            health_bits |= health::LEADER_LOST;
+        }
+        if cut_off {
+            // Hold the formation point of the moment the path to the leader was lost.
+            let a = *anchor.get_or_insert(Share { x1: own.x1, x2: [0.0; 3] });
+            neighbour_buf.clear();
+            leader_share = Some(a);
+        } else {
+            anchor = None;
         }
         let outer = role.outer(t, &meas, &own, &neighbour_buf, leader_share.as_ref());
         stamps[stamp::OUTER_DONE] = now_ns();
@@ -486,7 +626,7 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             x4: fo.x4,
             s: fo.s,
             att_cmd: fo.att_cmd,
-            health: share.health,
+            health: health_bits,
             stamps,
             ..CmdMsg::default()
         };

@@ -99,11 +99,7 @@ impl SplitMix64 {
 
 /// Spacing of the formation-slot lattice (m): well above the 0.5 m collision limit.
 const SLOT_SPACING: f64 = 2.0;
-/// Spacing of the initial positions on the ground (m).
-const GROUND_SPACING: f64 = 1.0;
-/// delta0 = DELTA0_SCALE * delta_inf in x and y (the paper's ratio is 3 to 4).
-const DELTA0_SCALE: f64 = 3.5;
-/// delta0 is this much higher than delta_inf (m).
+/// delta0 is this much higher than delta_inf (m); x and y are the same (see [`generate`]).
 const DELTA0_RISE: f64 = 1.5;
 /// Generated runs are short so tests stay quick (s).
 const DURATION: f64 = 10.0;
@@ -190,11 +186,21 @@ fn vec3(v: [f64; 3]) -> String {
 /// The TOML text of a valid scenario with `n` followers on a `kind` graph.
 ///
 /// Everything but the graph and the followers is the paper's (the tables are left out, so they
-/// take their defaults), with `duration` 10 s. Formation slots sit on a 2 m lattice around the
-/// leader (`delta0` scaled out 3.5x and raised 1.5 m), initial positions on a 1 m lattice on the
-/// ground, and each follower's `k` is `min(0.35, 0.9 * Eq. 22 bound)` for its in-degree. `seed`
-/// draws the initial yaws and, for [`GraphKind::Random`], the graph. The same arguments always
-/// give the same text.
+/// take their defaults), with `duration` 10 s. Formation slots `delta_inf` sit on a 2 m lattice
+/// around the leader; each follower starts on the ground right below its slot (`p0` = `delta_inf`
+/// in x and y, so it starts in its own slot's quadrant, as in the paper), and `delta0` is its slot
+/// raised 1.5 m: the formation settles vertically (Eq. 15) but never moves sideways. Every
+/// follower then starts with the same formation error and its path keeps to its own column of
+/// the lattice: no two paths cross. (Shrinking the formation in x and y as the paper does, or
+/// starting the followers closer together than their slots, makes the followers of a deep graph
+/// lag by different amounts in different directions; they then cross paths, down to 1 cm apart
+/// in a sim of a 64-follower tree.) Each follower's `k` is `min(0.35, 0.9 * Eq. 22 bound)` for
+/// its in-degree. `seed` draws the initial yaws and, for [`GraphKind::Random`], the graph. The
+/// same arguments always give the same text.
+///
+/// Separation is not guaranteed on graphs the protocol itself cannot keep together: a long
+/// directed cycle through the only leader-connected follower (a ring of more than about 8) or a
+/// chain deeper than about 12 amplifies formation errors from hop to hop.
 ///
 /// `n` = 0 or `n` > [`MAX_FOLLOWERS`](crate::MAX_FOLLOWERS) give a file the loader refuses, with
 /// a message saying why.
@@ -224,11 +230,12 @@ pub fn generate(kind: GraphKind, n: usize, seed: u64) -> String {
     let _ = writeln!(
         s,
         "# Tables left out take the paper's values (leader, plant, disturbance, gains; see\n\
-         # paper.toml). Slots: {SLOT_SPACING} m lattice around the leader, delta0 = \
-         {DELTA0_SCALE} x delta_inf\n\
-         # in x, y and {DELTA0_RISE} m higher; p0 on a {GROUND_SPACING} m ground lattice. \
-         k = min({}, {K_MARGIN} x Eq. 22 bound)\n\
-         # for the follower's in-degree. Duration {DURATION} s to keep tests quick.",
+         # paper.toml). Slots delta_inf: {SLOT_SPACING} m lattice around the leader; p0 on the \
+         ground right\n\
+         # below the slot; delta0 = delta_inf raised {DELTA0_RISE} m (no sideways motion, so \
+         paths never cross).\n\
+         # k = min({}, {K_MARGIN} x Eq. 22 bound) for the follower's in-degree. Duration \
+         {DURATION} s to keep tests quick.",
         gains.k
     );
     let _ = writeln!(s);
@@ -247,12 +254,9 @@ pub fn generate(kind: GraphKind, n: usize, seed: u64) -> String {
             1.0
         };
         let delta_inf = [x * SLOT_SPACING, y * SLOT_SPACING, z];
-        let delta0 = [
-            DELTA0_SCALE * delta_inf[0],
-            DELTA0_SCALE * delta_inf[1],
-            z + DELTA0_RISE,
-        ];
-        let p0 = [x * GROUND_SPACING, y * GROUND_SPACING, 0.0];
+        let delta0 = [delta_inf[0], delta_inf[1], z + DELTA0_RISE];
+        // On the ground right below the slot: every follower starts with the same error.
+        let p0 = [delta_inf[0], delta_inf[1], 0.0];
         let yaw0 = ((rng.unit() - 0.5) * 0.4 * 1000.0).round() / 1000.0;
         let d = nbrs.len();
         let bound = eq22_k_bound(&gains, d);

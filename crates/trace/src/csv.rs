@@ -5,7 +5,7 @@
 //! unit as suffix (`_m`, `_mps`, `_mps2`, `_rad`, `_radps`, `_N`, `_Nm`, `_rad2ps2`, `_ns`,
 //! `_s`). Floats are printed with Rust's `{:e}` (shortest representation that parses back to the
 //! same bits, e.g. `1.5e-3`); non-finite values as `NaN`, `Inf`, `-Inf` (a NaN's payload is not
-//! kept). See [`CSV_COLUMNS`] for the columns; `status` is 0 Active, 1 Lost, 2 CutOff; the
+//! kept). See [`csv_columns`] for the columns; `status` is 0 Active, 1 Lost, 2 CutOff; the
 //! `stamp_*_ns` columns are the raw CLOCK_MONOTONIC stage stamps (0 in sim).
 
 use std::borrow::Borrow;
@@ -43,34 +43,25 @@ const STAMP_COLUMNS: [&str; 1 + STAGE_COUNT] = [
 pub const CSV_COLUMN_COUNT: usize =
     LEAD_COLUMNS.len() + VEHICLE_F64_COUNT + LEADER_COLUMNS.len() + STAMP_COLUMNS.len();
 
-/// The CSV columns, in order: `tick, t_s, vehicle` (follower name), `vehicle_index` (0-based),
-/// `status`, the 44 vehicle values (`x_m ... rotor_w2_4_rad2ps2`, in [`crate::VehicleRecord`]
-/// order), `leader_x_m ... leader_vz_mps`, `tick_start_ns`, and one `stamp_<stage>_ns` per
-/// [`crate::Stage`].
-pub static CSV_COLUMNS: CsvColumns = CsvColumns(());
+/// The CSV column names, in order: `tick, t_s, vehicle` (follower name), `vehicle_index`
+/// (0-based), `status`, the 44 vehicle values (`x_m ... rotor_w2_4_rad2ps2`, in
+/// [`crate::VehicleRecord`] order), `leader_x_m ... leader_vz_mps`, `tick_start_ns`, and one
+/// `stamp_<stage>_ns` per [`crate::Stage`].
+pub fn csv_columns() -> &'static [&'static str] {
+    static NAMES: OnceLock<Vec<&'static str>> = OnceLock::new();
+    NAMES.get_or_init(|| {
+        let mut v = Vec::with_capacity(CSV_COLUMN_COUNT);
+        v.extend(LEAD_COLUMNS);
+        v.extend(VEHICLE_F64_COLUMNS);
+        v.extend(LEADER_COLUMNS);
+        v.extend(STAMP_COLUMNS);
+        v
+    })
+}
 
-/// The list of CSV column names (see [`CSV_COLUMNS`]).
-#[derive(Debug)]
-pub struct CsvColumns(());
-
-impl CsvColumns {
-    /// The column names, in order.
-    pub fn names(&self) -> &'static [&'static str] {
-        static NAMES: OnceLock<Vec<&'static str>> = OnceLock::new();
-        NAMES.get_or_init(|| {
-            let mut v = Vec::with_capacity(CSV_COLUMN_COUNT);
-            v.extend(LEAD_COLUMNS);
-            v.extend(VEHICLE_F64_COLUMNS);
-            v.extend(LEADER_COLUMNS);
-            v.extend(STAMP_COLUMNS);
-            v
-        })
-    }
-
-    /// The header row, without line end.
-    pub fn header_row(&self) -> String {
-        self.names().join(",")
-    }
+/// The header row, without line end.
+fn header_row() -> String {
+    csv_columns().join(",")
 }
 
 /// Writes `trace` (its recorded ticks) to the CSV file `path`; returns the rows written.
@@ -96,7 +87,7 @@ where
     I: IntoIterator,
     I::Item: Borrow<TickRecord>,
 {
-    writeln!(out, "{}", CSV_COLUMNS.header_row())?;
+    writeln!(out, "{}", header_row())?;
     let names: Vec<String> = followers.iter().map(|n| quote(n)).collect();
     let mut rows = 0;
     let mut line = String::with_capacity(2048);
@@ -201,7 +192,7 @@ pub fn read_csv(path: impl AsRef<Path>) -> Result<CsvTrace, TraceError> {
         Some(h) => h.map_err(TraceError::io("read", path))?,
         None => return Err(err(1, "empty file".into())),
     };
-    if header.trim_end_matches('\r') != CSV_COLUMNS.header_row() {
+    if header.trim_end_matches('\r') != header_row() {
         return Err(err(1, "unexpected header row".into()));
     }
     let mut out = CsvTrace {
@@ -228,7 +219,7 @@ fn parse_row(fields: &[String], out: &mut CsvTrace) -> Result<(), String> {
             fields.len()
         ));
     }
-    let names = CSV_COLUMNS.names();
+    let names = csv_columns();
     let int = |i: usize| -> Result<u64, String> {
         fields[i]
             .parse::<u64>()

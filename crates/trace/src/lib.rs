@@ -58,7 +58,7 @@ pub mod writer;
 #[cfg(test)]
 mod testutil;
 
-pub use crate::csv::{read_csv, write_csv, write_csv_to, CsvTrace, CSV_COLUMNS};
+pub use crate::csv::{csv_columns, read_csv, write_csv, write_csv_to, CsvTrace, CSV_COLUMN_COUNT};
 pub use digest::{digest_ticks, TraceDigest};
 pub use error::TraceError;
 pub use latency::{LatencyBuilder, LatencyStage};

@@ -14,7 +14,8 @@ use crate::TraceError;
 /// Reads one trace file frame by frame. Opening reads and checks the magic and the header; the
 /// iterator then yields the frames after the header, ending after the end frame, at the end of
 /// the file, or before a truncated or corrupt frame (then [`TraceReader::truncated`] is true).
-/// Only genuine I/O errors are yielded as `Err`.
+/// Only genuine I/O errors are yielded as `Err`. Frames appended after [`TraceReader::open`]
+/// (a run still writing) are not read: the reader stops at the length the file had then.
 #[derive(Debug)]
 pub struct TraceReader {
     input: BufReader<File>,
@@ -225,6 +226,19 @@ pub struct Trace {
     pub truncated: bool,
 }
 
+impl Trace {
+    /// Recomputes the digest over the recorded ticks and compares it with the end frame's.
+    /// `None` when that is impossible: no end frame, or not every tick was recorded
+    /// (`record_every > 1`, or fewer tick frames than the end frame counts).
+    pub fn verify_digest(&self) -> Option<bool> {
+        let end = self.end.as_ref()?;
+        if self.header.record_every > 1 || self.ticks.len() as u64 != end.ticks {
+            return None;
+        }
+        Some(crate::digest::digest_ticks(&self.ticks) == end.digest)
+    }
+}
+
 /// Reads a whole trace file (see [`TraceReader`] for how a damaged tail is handled).
 pub fn read_all(path: impl AsRef<Path>) -> Result<Trace, TraceError> {
     let mut reader = TraceReader::open(path)?;
@@ -334,6 +348,25 @@ mod tests {
             assert_eq!(sut.end.is_some(), cut == full.len(), "cut at {cut}");
             assert_eq!(sut.truncated, !ends.contains(&cut), "cut at {cut}");
         }
+    }
+
+    #[test]
+    fn reader_verifies_the_end_digest_works() {
+        let dir = TempDir::new("verify");
+        let path = dir.path().join("trace.bin");
+        let ticks: Vec<TickRecord> = (0..4).map(|k| sample_tick(k, 2)).collect();
+        let digest = crate::digest::digest_ticks(&ticks);
+        let mut w = TraceWriter::create(&path, &sample_header(2)).unwrap();
+        for t in &ticks {
+            w.write_tick(t).unwrap();
+        }
+        w.finish(4, &digest).unwrap();
+        let mut sut = read_all(&path).unwrap();
+        assert_eq!(sut.verify_digest(), Some(true));
+        sut.ticks[2].vehicles[1].s[0] += 1e-12;
+        assert_eq!(sut.verify_digest(), Some(false));
+        sut.ticks.pop();
+        assert_eq!(sut.verify_digest(), None);
     }
 
     #[test]

@@ -13,19 +13,19 @@ pub const STAGE_COUNT: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Stage {
-    /// The plant published state[k] of this vehicle.
+    /// The plant published `state[k]` of this vehicle.
     StatePublished = 0,
-    /// The follower received state[k].
+    /// The follower received `state[k]`.
     StateReceived = 1,
-    /// The follower published its share[k].
+    /// The follower published its `share[k]`.
     SharePublished = 2,
-    /// The follower received the last of its in-neighbours' share[k].
+    /// The follower received the last of its in-neighbours' `share[k]`.
     SharesReceived = 3,
     /// Outer loop (ESO, consensus, attitude command) done.
     OuterDone = 4,
-    /// Inner loop (PTESO, PTSMAC) done and cmd[k] published.
+    /// Inner loop (PTESO, PTSMAC) done and `cmd[k]` published.
     CmdPublished = 5,
-    /// The plant received cmd[k].
+    /// The plant received `cmd[k]`.
     CmdReceived = 6,
     /// The plant's barrier for tick k completed (all commands in).
     BarrierDone = 7,

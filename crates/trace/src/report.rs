@@ -1123,12 +1123,10 @@ fn fig_us(
         symbol: "U_s",
     };
     let mut panels = per_axis_panels(data, &spec);
-    if !data.fixed_time() {
-        for p in &mut panels {
-            p.hlines = vec![lim.umax, -lim.umax];
-            p.title
-                .push_str(&format!(" (dashed: +-umax = {})", short(lim.umax)));
-        }
+    for p in &mut panels {
+        p.hlines = vec![lim.umax, -lim.umax];
+        p.title
+            .push_str(&format!(" (dashed: +-umax = {})", short(lim.umax)));
     }
     draw_grid(
         path,
@@ -1494,7 +1492,11 @@ fn figure_list(data: &Data, lim: &Limits, latency: bool) -> Vec<Figure> {
         Figure {
             file: "fig15_intermediate_control.png",
             caption: if ft {
-                format!("Intermediate control U_s, unconstrained ({}).", paper(15, Some(22)))
+                format!(
+                    "Intermediate control U_s, unconstrained; +-umax = {} dashed for reference ({}).",
+                    short(lim.umax),
+                    paper(15, Some(22))
+                )
             } else {
                 format!("Intermediate control U_s with +-umax = {} dashed ({}).", short(lim.umax), paper(15, None))
             },

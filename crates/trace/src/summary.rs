@@ -1149,7 +1149,10 @@ mod tests {
             !us.holds && us.figure.contains("5.5 (F3, y) vs umax 5"),
             "{us:?}"
         );
-        assert!(sut.print_table().contains("DOES NOT HOLD"));
+        let table = sut.print_table();
+        eprintln!("{table}");
+        assert!(table.contains("DOES NOT HOLD"));
+        assert_eq!(table.lines().filter(|l| l.starts_with("F")).count(), 3);
     }
 
     #[test]

@@ -14,6 +14,8 @@ use ptswarm_transport::pingpong::summarize;
 use ptswarm_transport::{cleanup_stale_nodes, ping_pong_client, ping_pong_server, WaitStrategy};
 
 fn main() {
+    // iceoryx2 warns once per process that it runs on its default config; keep the table clean.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("server") {
         let (Some(run_id), Some(Ok(wait))) = (args.get(2), args.get(3).map(|s| s.parse())) else {
@@ -30,16 +32,27 @@ fn main() {
     cleanup_stale_nodes();
     let exe = std::env::current_exe().expect("the example knows its own path");
     println!("iceoryx2 ping-pong between two processes, {iterations} round trips per strategy");
-    println!("{:<12} {:>9} {:>9} {:>9} {:>9}", "strategy", "min µs", "p50 µs", "p99 µs", "max µs");
+    println!(
+        "{:<12} {:>9} {:>9} {:>9} {:>9}",
+        "strategy", "min µs", "p50 µs", "p99 µs", "max µs"
+    );
     for wait in [
         WaitStrategy::Spin,
         WaitStrategy::Yield,
         WaitStrategy::Block,
-        WaitStrategy::Hybrid { spin: std::time::Duration::from_micros(20) },
+        WaitStrategy::Hybrid {
+            spin: std::time::Duration::from_micros(20),
+        },
         WaitStrategy::default(),
-        WaitStrategy::Hybrid { spin: std::time::Duration::from_micros(200) },
+        WaitStrategy::Hybrid {
+            spin: std::time::Duration::from_micros(200),
+        },
     ] {
-        let run_id = format!("pingpong-{}-{}", std::process::id(), wait.to_string().replace(':', "-"));
+        let run_id = format!(
+            "pingpong-{}-{}",
+            std::process::id(),
+            wait.to_string().replace(':', "-")
+        );
         let mut server = Command::new(&exe)
             .args(["server", &run_id, &wait.to_string()])
             .stdin(Stdio::null())

@@ -13,9 +13,7 @@ use iceoryx2::service::ipc;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::PortFactory;
-use ptswarm_msgs::{
-    ClockMsg, CmdMsg, PingMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION,
-};
+use ptswarm_msgs::{ClockMsg, CmdMsg, PingMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION};
 
 use crate::settings::{open_event, open_publish_subscribe, EventSettings, PubSubSettings};
 use crate::{DropCounters, RecvError, TransportError};
@@ -52,14 +50,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         settings: &PubSubSettings,
     ) -> Result<Self, TransportError> {
         let factory = open_publish_subscribe::<T>(node, &name, settings)?;
-        let publisher =
-            factory
-                .publisher_builder()
-                .create()
-                .map_err(|e| TransportError::Port {
-                    name: name.clone(),
-                    reason: format!("{e:?}"),
-                })?;
+        let publisher = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| TransportError::Port {
+                name: name.clone(),
+                reason: format!("{e:?}"),
+            })?;
         let mut outbox = Self {
             name,
             factory,
@@ -264,7 +261,11 @@ macro_rules! checked {
     };
 }
 
-checked!(StateMsg, |m: &StateMsg| Some(m.vehicle), StateMsg::is_finite);
+checked!(
+    StateMsg,
+    |m: &StateMsg| Some(m.vehicle),
+    StateMsg::is_finite
+);
 checked!(CmdMsg, |m: &CmdMsg| Some(m.vehicle), CmdMsg::is_finite);
 checked!(ShareMsg, |m: &ShareMsg| Some(m.sender), ShareMsg::is_finite);
 checked!(ClockMsg, |_: &ClockMsg| None, ClockMsg::is_finite);

@@ -198,11 +198,7 @@ impl IceoryxFollower {
 }
 
 impl FollowerTransport for IceoryxFollower {
-    fn recv_state(
-        &mut self,
-        tick_at_least: u64,
-        deadline: Instant,
-    ) -> Result<StateMsg, RecvError> {
+    fn recv_state(&mut self, tick_at_least: u64, deadline: Instant) -> Result<StateMsg, RecvError> {
         let Self {
             run_tag,
             index,

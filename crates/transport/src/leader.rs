@@ -86,11 +86,7 @@ impl IceoryxLeader {
 }
 
 impl LeaderTransport for IceoryxLeader {
-    fn recv_clock(
-        &mut self,
-        tick_at_least: u64,
-        deadline: Instant,
-    ) -> Result<ClockMsg, RecvError> {
+    fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError> {
         let Self {
             run_tag,
             waiter,

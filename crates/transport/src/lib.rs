@@ -41,10 +41,45 @@
 //! # }
 //! ```
 //!
-//! # Threads
+//! # Choosing a wait strategy
 //!
-//! The endpoints use `iceoryx2::service::ipc::Service`, whose ports are single-threaded: create
-//! an endpoint on the thread that uses it.
+//! Measured on the 2-core development host (release build, other builds running beside it, so
+//! read the tails as an upper bound). Raw round trip between two processes,
+//! `examples/pingpong.rs`, 20 000 round trips:
+//!
+//! | strategy | p50 µs | p99 µs |
+//! |---|---:|---:|
+//! | `spin` | 1.4 | 1.7 |
+//! | `yield` | 2.3 | 3.0 |
+//! | `block` | 8.4 | 14.6 |
+//! | `hybrid:50` | 2.3 | 3.1 |
+//!
+//! Lock-step round (states out → all commands in) with plant, leader and N follower processes
+//! in a chain, `examples/lockstep.rs`, 5000 ticks; p50 / p99 µs and CPU µs per tick:
+//!
+//! | strategy | N = 2 | N = 4 | N = 8 |
+//! |---|---|---|---|
+//! | `spin` | — | 44 000 / 106 000 (50 ticks) | — |
+//! | `yield` | 6.4 / 18 (27 cpu) | 15.6 / 283 (103 cpu) | 110 / 1198 (276 cpu) |
+//! | `block` | 86 / 230 (92 cpu) | 52.6 / 199 (75 cpu) | 183 / 1708 (327 cpu) |
+//! | `hybrid:50` | 7.9 / 30 (28 cpu) | 27.3 / 93 (45 cpu) | 41.7 / 237 (126 cpu) |
+//! | `hybrid:200` | 8.4 / 20 (29 cpu) | 27.9 / 121 (47 cpu) | 39.1 / 149 (113 cpu) |
+//!
+//! `spin` wins a two-process ping-pong and is unusable as soon as a run has more processes than
+//! cores (the scheduler time-slices the spinners: tens of ms per tick, minutes to start). `block`
+//! pays a kernel wake-up per hop. `hybrid` with a 50-200 µs yield phase has the best p99 and the
+//! least CPU per tick once N + 2 > cores, so [`WaitStrategy::default`] is `hybrid:50`.
+//!
+//! # Start-up and late joiners
+//!
+//! No start-up barrier is needed: every publish-subscribe service keeps a history of one sample,
+//! and a sender that waits (the plant in `collect_cmds`, a follower in `collect_shares`, the
+//! leader in `recv_clock`) re-delivers its last sample to subscribers that appeared since, and
+//! wakes them, every 2 ms. A follower restarted mid-run therefore receives the current state as
+//! soon as it subscribes. Constructing the endpoints of a 64-follower run takes 0.2-2 s on the
+//! development host: give tick 0 a start-up timeout, not the tick timeout.
+//!
+//! # Threads
 #![warn(missing_docs)]
 
 use std::sync::atomic::AtomicBool;
@@ -74,10 +109,10 @@ pub use telemetry::IceoryxTelemetryReader;
 
 /// How a process waits for the messages of a tick.
 ///
-/// Measured on the 2-core development machine (see the crate README figures in the issue
-/// note and `examples/pingpong.rs`): `Spin` has the lowest round trip but burns a core per
-/// waiting process, which a swarm of N+2 processes on 2 cores cannot afford; `Block` costs a
-/// kernel wake-up per hop; `Hybrid` yields for a bounded time and then blocks.
+/// See the [crate docs](crate#choosing-a-wait-strategy) for measurements: `Spin` has the lowest
+/// round trip but burns a core per waiting process, which a swarm of N+2 processes on 2 cores
+/// cannot afford; `Block` costs a kernel wake-up per hop; `Hybrid` yields for a bounded time and
+/// then blocks, and is the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum WaitStrategy {
     /// Busy-poll the subscribers.
@@ -99,7 +134,8 @@ impl WaitStrategy {
 }
 
 impl Default for WaitStrategy {
-    /// `Hybrid { spin: 50 µs }`: chosen by measurement, see the crate docs.
+    /// `Hybrid { spin: 50 µs }`: chosen by measurement, see the
+    /// [crate docs](crate#choosing-a-wait-strategy).
     fn default() -> Self {
         WaitStrategy::Hybrid {
             spin: Self::DEFAULT_HYBRID_SPIN,
@@ -121,7 +157,9 @@ impl core::fmt::Display for WaitStrategy {
 
 /// A text that is not a [`WaitStrategy`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown wait strategy {0:?}: expected spin, yield, block, hybrid or hybrid:<microseconds>")]
+#[error(
+    "unknown wait strategy {0:?}: expected spin, yield, block, hybrid or hybrid:<microseconds>"
+)]
 pub struct ParseWaitStrategyError(pub String);
 
 impl core::str::FromStr for WaitStrategy {
@@ -258,7 +296,8 @@ pub trait PlantTransport {
     ///
     /// Returns `Ok(())` when all arrived and `Err(Timeout)` at the deadline (partial results
     /// stay in `out`/`pending`). Drops and counts samples of another run, older or newer ticks,
-    /// the wrong vehicle, a bad layout or non-finite values.
+    /// the wrong vehicle, a bad layout or non-finite values. Sets
+    /// `out[i].stamps[stamp::CMD_RECEIVED]` to [`now_ns`] when command *i* is taken.
     fn collect_cmds(
         &mut self,
         tick: u64,
@@ -268,11 +307,17 @@ pub trait PlantTransport {
     ) -> Result<(), RecvError>;
     /// Publishes a telemetry snapshot (no wake-up: telemetry readers poll).
     fn publish_telemetry(&mut self, msg: &TelemetryMsg) -> Result<(), TransportError>;
-    /// Node names of this run's peers that are gone: reported `Dead` by iceoryx2 (file-lock
-    /// liveness, survives SIGKILL), or seen alive by an earlier call and now absent (another
-    /// process already cleaned them up). Removes the stale resources of the dead ones. Each
-    /// loss is reported once. Lists every node of the host: call it on a timeout or every few
-    /// milliseconds, not on every tick.
+    /// Node names of this run's followers and leader that are gone: reported `Dead` by
+    /// iceoryx2 (file-lock liveness, survives SIGKILL), or seen alive by an earlier call and now
+    /// absent (another process already cleaned them up, or the peer exited). Removes the stale
+    /// resources of the dead ones. Each loss is reported once; a restarted peer is watched
+    /// afresh. [`ServiceNames::role_of_node`](ptswarm_msgs::ServiceNames::role_of_node) maps a
+    /// name back to its role.
+    ///
+    /// It lists every node of the host (about 0.1-1 ms): call it when a wait times out, not on
+    /// every tick. To detect a death within a tick, collect in slices:
+    /// `collect_cmds(k, .., min(tick_deadline, now + 50 ms))`, and on `Timeout` before the tick
+    /// deadline, call `dead_peers`, clear the lost vehicles' `pending` flags and collect again.
     fn dead_peers(&mut self) -> Vec<String>;
     /// Samples dropped so far.
     fn drops(&self) -> DropCounters;
@@ -283,8 +328,7 @@ pub trait PlantTransport {
 /// A follower's side of the lock-step.
 pub trait FollowerTransport {
     /// Waits for the newest state of this vehicle with `tick >= tick_at_least`.
-    fn recv_state(&mut self, tick_at_least: u64, deadline: Instant)
-        -> Result<StateMsg, RecvError>;
+    fn recv_state(&mut self, tick_at_least: u64, deadline: Instant) -> Result<StateMsg, RecvError>;
     /// Publishes this follower's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;
     /// Waits for `share[tick]` from each in-neighbour slot with `pending[j] == true` (slot order
@@ -310,8 +354,7 @@ pub trait FollowerTransport {
 /// The leader's side of the lock-step.
 pub trait LeaderTransport {
     /// Waits for the newest clock sample with `tick >= tick_at_least`.
-    fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant)
-        -> Result<ClockMsg, RecvError>;
+    fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError>;
     /// Publishes the leader's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;
     /// True while the plant's iceoryx2 node is alive. Lists every node of the host.
@@ -350,7 +393,10 @@ mod tests {
         ] {
             assert_eq!(sut.to_string().parse::<WaitStrategy>(), Ok(sut));
         }
-        assert_eq!("hybrid".parse::<WaitStrategy>(), Ok(WaitStrategy::default()));
+        assert_eq!(
+            "hybrid".parse::<WaitStrategy>(),
+            Ok(WaitStrategy::default())
+        );
         assert!("fast".parse::<WaitStrategy>().is_err());
         assert!("hybrid:x".parse::<WaitStrategy>().is_err());
     }

@@ -2,7 +2,7 @@
 //!
 //! The client publishes a [`PingMsg`] on `bench/ping` and wakes `bench/server/wake`; the server
 //! echoes it on `bench/pong` and wakes `bench/client/wake`; the client measures the round trip
-//! with [`now_ns`](crate::now_ns). Both sides wait with the same [`WaitStrategy`] machinery as
+//! with [`now_ns`](crate::now_ns()). Both sides wait with the same [`WaitStrategy`] machinery as
 //! the lock-step endpoints, so the figures are those of one hop of a tick, there and back.
 //!
 //! ```no_run
@@ -80,7 +80,11 @@ impl Side {
         self.peer_wake.notify()
     }
 
-    fn recv(&self, timeout: Duration, want: impl Fn(&PingMsg) -> bool) -> Result<PingMsg, RecvError> {
+    fn recv(
+        &self,
+        timeout: Duration,
+        want: impl Fn(&PingMsg) -> bool,
+    ) -> Result<PingMsg, RecvError> {
         let mut got = None;
         self.waiter.wait(Instant::now() + timeout, |_| {
             while let Some(msg) = self.inbox.next()? {

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use iceoryx2::node::Node;
 use iceoryx2::service::ipc;
-use ptswarm_msgs::{ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg};
+use ptswarm_msgs::{stamp, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg};
 
 use crate::endpoint::{create_node, index_u32, Checked, DropReason, Inbox, Outbox, Wake};
 use crate::resources::PeerWatch;
@@ -71,7 +71,7 @@ impl IceoryxPlant {
         let clock = Outbox::new(&node, names.clock(), &settings.clock)?;
         let leader_wake = Wake::new(&node, names.wake(Role::Leader), &settings.wake)?;
         let telemetry = Outbox::new(&node, names.telemetry(), &settings.telemetry)?;
-        let peers = PeerWatch::new(names.prefix(), node.id().value());
+        let peers = PeerWatch::new(names.clone(), node.id().value());
         Ok(Self {
             run_tag: names.run_tag(),
             names,
@@ -184,6 +184,8 @@ impl PlantTransport for IceoryxPlant {
                         drops.count(reason);
                     } else if msg.tick == tick {
                         out[i] = msg;
+                        // The follower → plant hop ends here (latency.json `cmd_hop`).
+                        out[i].stamps[stamp::CMD_RECEIVED] = crate::now_ns();
                         pending[i] = false;
                         break;
                     } else if msg.tick < tick {

@@ -4,7 +4,7 @@
 //! process dies, however it dies: `Node::list` reports such a node `Dead` until some process
 //! removes its stale resources. Every process that creates a node or opens a service does that
 //! cleanup for all dead nodes of the host (iceoryx2's default configuration), so a dead peer may
-//! vanish from the list before its watcher looks: [`PeerWatch`] therefore also reports peers it
+//! vanish from the list before its watcher looks: the plant's `dead_peers` therefore also reports peers it
 //! saw alive earlier that are now absent.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -14,7 +14,7 @@ use iceoryx2::config::Config;
 use iceoryx2::node::{DeadNodeView, Node, NodeState, NodeView};
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::service::{ipc, Service};
-use ptswarm_msgs::ServiceNames;
+use ptswarm_msgs::{Role, ServiceNames};
 
 use crate::TransportError;
 
@@ -108,8 +108,10 @@ pub(crate) fn node_alive(name: &str) -> bool {
         .unwrap_or(false)
 }
 
-/// Watches the nodes of one run for peers that die.
+/// Watches the followers and the leader of one run for peers that die. Other nodes of the run
+/// (tools, monitors, benchmarks) may come and go without being reported.
 pub(crate) struct PeerWatch {
+    names: ServiceNames,
     prefix: String,
     own_id: u128,
     /// Peers seen alive and not yet reported lost, by node id.
@@ -119,9 +121,10 @@ pub(crate) struct PeerWatch {
 }
 
 impl PeerWatch {
-    pub(crate) fn new(prefix: String, own_id: u128) -> Self {
+    pub(crate) fn new(names: ServiceNames, own_id: u128) -> Self {
         Self {
-            prefix,
+            prefix: names.prefix(),
+            names,
             own_id,
             seen: BTreeMap::new(),
             reported: BTreeSet::new(),
@@ -138,6 +141,12 @@ impl PeerWatch {
         for node in nodes {
             let Some(name) = node.name else { continue };
             if node.id == self.own_id || !name.starts_with(&self.prefix) {
+                continue;
+            }
+            if !matches!(
+                self.names.role_of_node(&name),
+                Some(Role::Follower(_) | Role::Leader)
+            ) {
                 continue;
             }
             present.insert(node.id);

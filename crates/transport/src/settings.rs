@@ -79,7 +79,8 @@ impl SwarmServiceSettings {
     ///   late reader and a few rogue samples without overwriting the valid one.
     /// * `history_size = 1`: a subscriber that connects after the sender's last sample (start-up
     ///   order, a rejoining follower) still gets it; the senders re-deliver it while they wait
-    ///   (see [`crate`] docs), so no start-up barrier is needed.
+    ///   (see [the crate docs](crate#start-up-and-late-joiners)), so no start-up barrier
+    ///   is needed.
     /// * wake events admit `n + 4` notifiers (every possible sender), 4 listeners, `n + 4`
     ///   nodes.
     pub fn for_swarm(n_followers: usize) -> Self {

@@ -28,7 +28,11 @@ pub struct IceoryxTelemetryReader {
 impl IceoryxTelemetryReader {
     /// Opens the telemetry of run `run_id` (a swarm of `n_followers`) under the node name
     /// `ptswarm/<run-id>/<tool>`, e.g. `tool = "monitor"`.
-    pub fn new(run_id: &str, n_followers: usize, tool: &'static str) -> Result<Self, TransportError> {
+    pub fn new(
+        run_id: &str,
+        n_followers: usize,
+        tool: &'static str,
+    ) -> Result<Self, TransportError> {
         let names = ServiceNames::new(run_id)?;
         let settings = SwarmServiceSettings::for_swarm(n_followers);
         let node = create_node(&names.node_name(Role::Tool(tool)))?;

@@ -125,10 +125,7 @@ impl Waiter {
 
     fn block(&self, remaining: Duration) -> Result<(), RecvError> {
         // The callback receives the drained event ids; the wake-up alone is what matters.
-        match self
-            .listener
-            .timed_wait(|_| {}, remaining.min(BLOCK_SLICE))
-        {
+        match self.listener.timed_wait(|_| {}, remaining.min(BLOCK_SLICE)) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(RecvError::Transport(format!(
                 "waiting on {} failed: {e:?}",

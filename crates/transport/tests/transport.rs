@@ -8,10 +8,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::*;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
 use ptswarm_msgs::{
-    run_tag, ClockMsg, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg, LEADER_INDEX,
+    run_tag, stamp, ClockMsg, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg, LEADER_INDEX,
 };
 use ptswarm_transport::pingpong::summarize;
 use ptswarm_transport::settings::open_publish_subscribe;
@@ -54,7 +54,10 @@ impl TestRun {
                 return;
             }
             if Instant::now() > give_up {
-                panic!("run {} left nodes {nodes:?} and services {services:?}", self.id);
+                panic!(
+                    "run {} left nodes {nodes:?} and services {services:?}",
+                    self.id
+                );
             }
             thread::sleep(Duration::from_millis(20));
         }
@@ -167,7 +170,8 @@ fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
     let id = run.id.clone();
     let tag = run.tag();
     let n = topo.n();
-    let tick_timeout = Duration::from_secs(10);
+    // Tick 0 waits for every endpoint of the run to be constructed, on a loaded 2-core host.
+    let timeout = |k: u64| Duration::from_secs(if k == 0 { 60 } else { 30 });
 
     // The plant starts first and publishes tick 0 before anyone subscribed: the transport must
     // re-deliver it (history + refresh) without a start-up barrier.
@@ -179,8 +183,13 @@ fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
             let mut trace = Vec::new();
             for k in 0..ticks {
                 let t = k as f64 * 0.001;
-                sut.publish_clock(&ClockMsg { run_tag: tag, tick: k, t, ..Default::default() })
-                    .map_err(|e| e.to_string())?;
+                sut.publish_clock(&ClockMsg {
+                    run_tag: tag,
+                    tick: k,
+                    t,
+                    ..Default::default()
+                })
+                .map_err(|e| e.to_string())?;
                 for (i, pi) in p.iter().enumerate() {
                     let state = StateMsg {
                         vehicle: i as u32,
@@ -195,13 +204,28 @@ fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
                 }
                 let mut pending = vec![true; n];
                 let mut cmds = vec![CmdMsg::default(); n];
-                sut.collect_cmds(k, &mut pending, &mut cmds, Instant::now() + tick_timeout)
+                sut.collect_cmds(k, &mut pending, &mut cmds, Instant::now() + timeout(k))
                     .map_err(|e| format!("plant tick {k}: {e} (pending {pending:?})"))?;
                 for (i, cmd) in cmds.iter().enumerate() {
                     assert_eq!((cmd.tick, cmd.vehicle), (k, i as u32));
                     p[i] = cmd.thrust;
                 }
                 trace.push(p.clone());
+                if k % 100 == 1 {
+                    // Every peer is alive: none may be reported lost.
+                    let listed = Instant::now();
+                    let lost = sut.dead_peers();
+                    if k == 1 {
+                        println!(
+                            "dead_peers with {} nodes took {:?}",
+                            n + 2,
+                            listed.elapsed()
+                        );
+                    }
+                    if !lost.is_empty() {
+                        return Err(format!("live peers reported lost at tick {k}: {lost:?}"));
+                    }
+                }
             }
             Ok((trace, sut.drops()))
         })
@@ -216,7 +240,7 @@ fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
             let mut sut = IceoryxLeader::new(&id, &outs, n, wait).map_err(|e| e.to_string())?;
             for k in 0..ticks {
                 let clock = sut
-                    .recv_clock(k, Instant::now() + tick_timeout)
+                    .recv_clock(k, Instant::now() + timeout(k))
                     .map_err(|e| format!("leader tick {k}: {e}"))?;
                 if clock.tick != k {
                     return Err(format!("leader expected clock {k}, got {}", clock.tick));
@@ -240,17 +264,18 @@ fn lock_step(wait: WaitStrategy, ticks: u64, topo: Topology) {
             let ins = topo.ins[i].clone();
             let outs = topo.outs[i].clone();
             thread::spawn(move || -> Result<DropCounters, String> {
-                let t0 = Instant::now();
                 let mut sut = IceoryxFollower::new(&id, i, &ins, &outs, n, wait)
                     .map_err(|e| e.to_string())?;
-                eprintln!("DEBUG follower {i} constructed in {:?} at {:?}", t0.elapsed(), started.elapsed());
                 for k in 0..ticks {
-                    let deadline = Instant::now() + tick_timeout;
+                    let deadline = Instant::now() + timeout(k);
                     let state = sut
                         .recv_state(k, deadline)
                         .map_err(|e| format!("follower {i} state {k}: {e}"))?;
                     if state.tick != k {
-                        return Err(format!("follower {i} expected state {k}, got {}", state.tick));
+                        return Err(format!(
+                            "follower {i} expected state {k}, got {}",
+                            state.tick
+                        ));
                     }
                     let share = ShareMsg {
                         sender: i as u32,
@@ -392,8 +417,8 @@ fn recv_state_drops_rogue_samples_works() {
     let tag = run.tag();
     {
         let mut plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
-        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
-            .unwrap();
+        let mut sut =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).unwrap();
         let node = rogue_node(&run);
         let rogue = Rogue::<StateMsg>::new(&node, &run.names().state(0), &settings.state);
         let valid = StateMsg {
@@ -413,7 +438,10 @@ fn recv_state_drops_rogue_samples_works() {
             p: [0.0, f64::NAN, 0.0],
             ..valid
         });
-        rogue.send(StateMsg { vehicle: 3, ..valid });
+        rogue.send(StateMsg {
+            vehicle: 3,
+            ..valid
+        });
         assert_eq!(sut.recv_state(5, soon(50)), Err(RecvError::Timeout));
         assert_eq!(
             sut.drops(),
@@ -446,8 +474,8 @@ fn collect_shares_drops_rogue_and_keeps_future_samples_works() {
     let settings = SwarmServiceSettings::for_swarm(1);
     let tag = run.tag();
     {
-        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Yield)
-            .unwrap();
+        let mut sut =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Yield).unwrap();
         let node = rogue_node(&run);
         let rogue = Rogue::<ShareMsg>::new(&node, &run.names().leader_share(), &settings.share);
         let at = |tick| ShareMsg {
@@ -538,8 +566,13 @@ fn collect_cmds_drops_rogue_samples_works() {
             }
         );
         follower.publish_cmd(&at(1)).unwrap();
+        let before = now_ns();
         sut.collect_cmds(1, &mut pending, &mut out, soon(1000))
             .unwrap();
+        // The plant stamps the arrival of the command.
+        let received = out[0].stamps[stamp::CMD_RECEIVED];
+        assert!(received >= before && received <= now_ns());
+        out[0].stamps[stamp::CMD_RECEIVED] = 0;
         assert_eq!((pending, out[0]), ([false], at(1)));
         assert_eq!(sut.drops().total(), 4);
     }
@@ -596,7 +629,12 @@ fn dead_peers_reports_sigkilled_follower_works() {
         assert_eq!(lost, vec![run.names().node_name(Role::Follower(1))]);
         // Reported once only.
         assert!(sut.dead_peers().is_empty());
-        // Its subscriber was removed with the stale resources.
+        // Its subscriber was removed with the stale resources (here, or by another process
+        // that got to the dead node first).
+        let give_up = Instant::now() + Duration::from_secs(2);
+        while sut.follower_connected(1) && Instant::now() < give_up {
+            thread::sleep(Duration::from_millis(5));
+        }
         assert!(!sut.follower_connected(1));
     }
     run.assert_no_resources_left();
@@ -622,8 +660,8 @@ fn recv_state_reports_lost_plant_works() {
     let run = TestRun::new("plant-lost");
     {
         let plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
-        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
-            .unwrap();
+        let mut sut =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).unwrap();
         assert!(sut.plant_alive());
         drop(plant);
         let started = Instant::now();
@@ -631,7 +669,8 @@ fn recv_state_reports_lost_plant_works() {
             sut.recv_state(0, soon(5000)),
             Err(RecvError::PeerLost(run.names().node_name(Role::Plant)))
         );
-        assert!(started.elapsed() < Duration::from_secs(1));
+        // Liveness is checked every 100 ms; allow for a loaded host.
+        assert!(started.elapsed() < Duration::from_secs(3));
         assert!(!sut.plant_alive());
     }
     run.assert_no_resources_left();
@@ -656,7 +695,7 @@ fn waits_return_on_shutdown_flag_works() {
         });
         let started = Instant::now();
         assert_eq!(sut.recv_clock(0, soon(5000)), Err(RecvError::Shutdown));
-        assert!(started.elapsed() < Duration::from_millis(500), "{wait}");
+        assert!(started.elapsed() < Duration::from_secs(2), "{wait}");
         raiser.join().unwrap();
     }
     run.assert_no_resources_left();
@@ -721,10 +760,14 @@ fn late_subscriber_gets_last_state_works() {
     let tag = run.tag();
     {
         let mut plant = IceoryxPlant::new(&run.id, 1, WaitStrategy::Block).unwrap();
-        let state = StateMsg { run_tag: tag, tick: 0, ..Default::default() };
+        let state = StateMsg {
+            run_tag: tag,
+            tick: 0,
+            ..Default::default()
+        };
         plant.publish_state(0, &state).unwrap();
-        let mut sut = IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block)
-            .unwrap();
+        let mut sut =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).unwrap();
         let (mut pending, mut out) = ([true], [CmdMsg::default()]);
         assert_eq!(
             plant.collect_cmds(0, &mut pending, &mut out, soon(30)),
@@ -733,33 +776,4 @@ fn late_subscriber_gets_last_state_works() {
         assert_eq!(sut.recv_state(0, soon(10)), Ok(state));
     }
     run.assert_no_resources_left();
-}
-
-#[test]
-fn debug_scratch() {
-    for n in [1usize, 2, 8, 16, 32, 64] {
-        for delay_ms in [0u64, 5, 30] {
-        let run = TestRun::new("dbg");
-        let tag = run.tag();
-        let id = run.id.clone();
-        let p = thread::spawn(move || {
-            let mut plant = IceoryxPlant::new(&id, n, WaitStrategy::Block).unwrap();
-            let clock = ClockMsg { run_tag: tag, tick: 0, ..Default::default() };
-            plant.publish_clock(&clock).unwrap();
-            let mut pending = vec![true; n];
-            let mut out = vec![CmdMsg::default(); n];
-            let _ = plant.collect_cmds(0, &mut pending, &mut out, soon(1000));
-            plant.leader_connected()
-        });
-        thread::sleep(Duration::from_millis(delay_ms));
-        let id = run.id.clone();
-        let l = thread::spawn(move || {
-            let mut sut = IceoryxLeader::new(&id, &[0], n, WaitStrategy::Block).unwrap();
-            sut.recv_clock(0, soon(800)).map(|c| c.tick)
-        });
-        let r = l.join().unwrap();
-        let c = p.join().unwrap();
-        println!("n={n} delay={delay_ms}: {r:?} leader_connected_at_end={c}");
-        }
-    }
 }

@@ -10,6 +10,7 @@ use std::time::Duration;
 use ptswarm_transport::{IceoryxFollower, WaitStrategy};
 
 fn main() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let args: Vec<String> = std::env::args().collect();
     if args.len() != 4 {
         eprintln!("usage: killed_follower_node <run-id> <n-followers> <index>");

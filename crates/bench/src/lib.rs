@@ -1,0 +1,412 @@
+//! `ptswarm bench`: the latency figures of the control hierarchy, measured side by side with
+//! the floor under them and with the baseline a user would otherwise build, in one invocation.
+//!
+//! [`run_bench`] runs, as child processes of the `ptswarm` binary it is given:
+//!
+//! * (a) **floor**: the raw two-process ping-pong for every wait strategy, over iceoryx2
+//!   (`ptswarm ping-pong-server`, client in this process) and over Unix datagram sockets
+//!   (`--transport uds`);
+//! * (b) **lock-step**: the paper scenario (`ptswarm launch`) for every wait strategy over both
+//!   transports, reading `latency.json` (round p50/p99, per stage) and `summary.json`
+//!   (`wall_time_s`);
+//! * (c) **scaling**: generated tree topologies with N = 4 … 64 followers, round p50/p99 and the
+//!   per-follower cost round p50 / N;
+//! * (d) **jitter**: the paper scenario paced at 1 kHz (tick-start lateness from
+//!   `latency.json`), and `cyclictest` at the same 1 ms interval when it is installed.
+//!
+//! and writes `bench.json`, `bench.md` (markdown tables and the targets) and PNG plots
+//! (`round_cdf_iceoryx2.png`, `round_cdf_uds.png`: per-stage CDFs of the lock-step round;
+//! `scaling.png`) into [`BenchOptions::out`]. The targets of issue 4 are computed as ratios
+//! of figures measured in the same run and printed as met / not met; nothing is asserted.
+//!
+//! ```no_run
+//! use ptswarm_bench::{run_bench, BenchOptions};
+//! let opts = BenchOptions::new("target/release/ptswarm", "topologies/paper.toml", "/tmp/bench");
+//! let report = run_bench(&opts).unwrap();
+//! print!("{}", report.markdown);
+//! ```
+//!
+//! # Layout
+//!
+//! | module | role |
+//! |---|---|
+//! | [`runs`] | child processes: ping-pong, `ptswarm launch`, topology generation, cyclictest |
+//! | [`report`] | the report types, the targets, `bench.md` |
+//! | [`plots`] | the PNG plots (plotters, the trace crate's font) |
+#![warn(missing_docs)]
+
+use std::path::{Path, PathBuf};
+
+pub mod plots;
+pub mod report;
+pub mod runs;
+
+pub use report::{BenchReport, JitterFigures, LockstepRun, PingPongFigures, ScalingPoint, Target};
+
+/// The wait strategies measured, in table order (`hybrid` = the default, 50 µs of yielding).
+pub const WAITS: [&str; 4] = ["spin", "yield", "block", "hybrid"];
+
+/// The transports measured, in table order.
+pub const TRANSPORTS: [&str; 2] = ["iceoryx2", "uds"];
+
+/// The wait strategy of the scaling and jitter parts and of the headline targets.
+pub const DEFAULT_WAIT: &str = "hybrid";
+
+/// Which parts of the benchmark to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Parts {
+    /// (a) raw ping-pong and (b) lock-step rounds.
+    pub latency: bool,
+    /// (c) scaling with N.
+    pub scaling: bool,
+    /// (d) paced 1 kHz jitter and cyclictest.
+    pub jitter: bool,
+}
+
+impl Parts {
+    /// Every part.
+    pub const ALL: Parts = Parts {
+        latency: true,
+        scaling: true,
+        jitter: true,
+    };
+
+    /// Only the part named `latency`, `scaling` or `jitter`.
+    pub fn only(name: &str) -> Option<Parts> {
+        let none = Parts {
+            latency: false,
+            scaling: false,
+            jitter: false,
+        };
+        match name {
+            "latency" => Some(Parts {
+                latency: true,
+                ..none
+            }),
+            "scaling" => Some(Parts {
+                scaling: true,
+                ..none
+            }),
+            "jitter" => Some(Parts {
+                jitter: true,
+                ..none
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// Sizes of one benchmark run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sizes {
+    /// Recorded round trips per ping-pong (after 10 % warm-up).
+    pub ping_iterations: usize,
+    /// Simulated seconds of each lock-step run with `yield`, `block` and `hybrid`.
+    pub lockstep_s: f64,
+    /// Simulated seconds of each lock-step run with `spin` (N+2 spinning processes on few
+    /// cores are slow).
+    pub lockstep_spin_s: f64,
+    /// Follower counts of the scaling part.
+    pub scaling_n: Vec<usize>,
+    /// Simulated seconds of each scaling run.
+    pub scaling_s: f64,
+    /// Simulated seconds of the paced run (ticks = seconds × rate).
+    pub jitter_s: f64,
+    /// Paced rate, Hz (cyclictest runs at the same interval).
+    pub jitter_rate_hz: f64,
+}
+
+impl Sizes {
+    /// The full benchmark: the whole paper scenario (30 s) per wait strategy, `spin` 2 s; N up
+    /// to 64 for 3 s each; 5 s paced.
+    pub fn full() -> Self {
+        Self {
+            ping_iterations: 20_000,
+            lockstep_s: 30.0,
+            lockstep_spin_s: 2.0,
+            scaling_n: vec![4, 8, 16, 32, 64],
+            scaling_s: 3.0,
+            jitter_s: 5.0,
+            jitter_rate_hz: 1000.0,
+        }
+    }
+
+    /// A small version for tests: few iterations, N up to 16, 1 s runs.
+    pub fn quick() -> Self {
+        Self {
+            ping_iterations: 300,
+            lockstep_s: 1.0,
+            lockstep_spin_s: 0.2,
+            scaling_n: vec![4, 8, 16],
+            scaling_s: 1.0,
+            jitter_s: 1.0,
+            jitter_rate_hz: 1000.0,
+        }
+    }
+}
+
+/// Options of [`run_bench`].
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// The `ptswarm` binary the children are started from.
+    pub exe: PathBuf,
+    /// The paper scenario file.
+    pub topology: PathBuf,
+    /// Output directory (created).
+    pub out: PathBuf,
+    /// What to run.
+    pub parts: Parts,
+    /// How much.
+    pub sizes: Sizes,
+    /// Quick mode (recorded in the report).
+    pub quick: bool,
+    /// Show a progress bar when stderr is a terminal (else one line per step on stderr).
+    pub progress: bool,
+    /// The `cyclictest` binary; `None` looks it up on `PATH`.
+    pub cyclictest: Option<PathBuf>,
+}
+
+impl BenchOptions {
+    /// The full benchmark of every part.
+    pub fn new(
+        exe: impl Into<PathBuf>,
+        topology: impl Into<PathBuf>,
+        out: impl Into<PathBuf>,
+    ) -> Self {
+        Self {
+            exe: exe.into(),
+            topology: topology.into(),
+            out: out.into(),
+            parts: Parts::ALL,
+            sizes: Sizes::full(),
+            quick: false,
+            progress: true,
+            cyclictest: None,
+        }
+    }
+
+    /// Switches to [`Sizes::quick`].
+    pub fn quick(mut self) -> Self {
+        self.sizes = Sizes::quick();
+        self.quick = true;
+        self
+    }
+}
+
+/// Why the benchmark could not finish.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A file or directory could not be read or written.
+    #[error("{what} {path}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// The path.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A child process could not be started.
+    #[error("cannot start {what}: {source}")]
+    Spawn {
+        /// Which child.
+        what: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A child process failed or timed out; its output is in `log`.
+    #[error("{what} failed ({status}); see {log}")]
+    Child {
+        /// Which child.
+        what: String,
+        /// Exit status, or "timed out".
+        status: String,
+        /// The child's stdout and stderr.
+        log: PathBuf,
+    },
+    /// A result file lacks a figure the benchmark needs.
+    #[error("{path}: {reason}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is missing or malformed.
+        reason: String,
+    },
+    /// The in-process ping-pong client failed.
+    #[error("ping-pong over {transport} with {wait}: {reason}")]
+    PingPong {
+        /// Transport.
+        transport: String,
+        /// Wait strategy.
+        wait: String,
+        /// The client's error.
+        reason: String,
+    },
+    /// A plot could not be drawn.
+    #[error("plot {path}: {reason}")]
+    Plot {
+        /// The PNG file.
+        path: PathBuf,
+        /// plotters' error.
+        reason: String,
+    },
+}
+
+pub(crate) fn io_err<'a>(
+    what: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(std::io::Error) -> BenchError + 'a {
+    move |source| BenchError::Io {
+        what,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Progress of the benchmark: an indicatif bar on a terminal, else one line per step.
+pub(crate) struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Progress {
+    fn new(steps: u64, wanted: bool) -> Self {
+        use std::io::IsTerminal;
+        let bar = (wanted && std::io::stderr().is_terminal()).then(|| {
+            let pb = indicatif::ProgressBar::new(steps);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            pb.enable_steady_tick(std::time::Duration::from_millis(200));
+            pb
+        });
+        Self { bar }
+    }
+
+    /// Announces the next step.
+    pub(crate) fn step(&self, what: &str) {
+        match &self.bar {
+            Some(pb) => {
+                pb.set_message(what.to_string());
+            }
+            None => eprintln!("bench: {what}"),
+        }
+    }
+
+    /// Marks a step done.
+    pub(crate) fn done(&self) {
+        if let Some(pb) = &self.bar {
+            pb.inc(1);
+        }
+    }
+
+    /// Prints a line without breaking the bar.
+    pub(crate) fn note(&self, line: &str) {
+        match &self.bar {
+            Some(pb) => pb.println(line),
+            None => eprintln!("bench: {line}"),
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(pb) = &self.bar {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+/// Runs the benchmark: see the crate docs. Writes `bench.json`, `bench.md` and the plots into
+/// `opts.out` and returns the report.
+pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
+    std::fs::create_dir_all(&opts.out).map_err(io_err("cannot create", &opts.out))?;
+    if !opts.exe.is_file() {
+        return Err(BenchError::Io {
+            what: "no ptswarm binary at",
+            path: opts.exe.clone(),
+            source: std::io::Error::from(std::io::ErrorKind::NotFound),
+        });
+    }
+    if !opts.topology.is_file() {
+        return Err(BenchError::Io {
+            what: "no scenario file at",
+            path: opts.topology.clone(),
+            source: std::io::Error::from(std::io::ErrorKind::NotFound),
+        });
+    }
+    let s = &opts.sizes;
+    let p = opts.parts;
+    let steps = (p.latency as usize) * (2 * WAITS.len() * 2)
+        + (p.scaling as usize) * (2 * s.scaling_n.len())
+        + (p.jitter as usize) * 2;
+    let progress = Progress::new(steps as u64, opts.progress);
+    let ctx = runs::Ctx::new(opts, &progress)?;
+    let mut report = BenchReport::new(opts);
+    if p.latency {
+        for transport in TRANSPORTS {
+            for wait in WAITS {
+                progress.step(&format!("ping-pong {transport} {wait}"));
+                report.pingpong.push(ctx.ping_pong(transport, wait)?);
+                progress.done();
+            }
+        }
+        for transport in TRANSPORTS {
+            for wait in WAITS {
+                progress.step(&format!("lock-step paper {transport} {wait}"));
+                let secs = if wait == "spin" {
+                    s.lockstep_spin_s
+                } else {
+                    s.lockstep_s
+                };
+                let run = ctx.lockstep(
+                    &opts.topology,
+                    transport,
+                    wait,
+                    secs,
+                    &format!("paper-{transport}-{wait}"),
+                )?;
+                progress.note(&format!(
+                    "lock-step {transport} {wait}: round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s",
+                    run.round.p50_us, run.round.p99_us, run.ticks_per_s
+                ));
+                report.lockstep.push(run);
+                progress.done();
+            }
+        }
+    }
+    if p.scaling {
+        for &n in &s.scaling_n {
+            progress.step(&format!("scaling N={n}: topology"));
+            let topo = ctx.generate_tree(n)?;
+            progress.done();
+            progress.step(&format!("scaling N={n}: lock-step"));
+            let run = ctx.lockstep(
+                &topo,
+                "iceoryx2",
+                DEFAULT_WAIT,
+                s.scaling_s,
+                &format!("scaling-{n}"),
+            )?;
+            report.scaling.push(ScalingPoint::from_run(n, &run));
+            progress.done();
+        }
+    }
+    if p.jitter {
+        progress.step("paced 1 kHz jitter");
+        report.jitter.paced = Some(ctx.paced(&opts.topology, s.jitter_s, s.jitter_rate_hz)?);
+        progress.done();
+        progress.step("cyclictest");
+        report.jitter.cyclictest = ctx.cyclictest(s.jitter_s, s.jitter_rate_hz)?;
+        if report.jitter.cyclictest.is_none() {
+            progress.note(
+                "cyclictest not installed (Debian package rt-tests): its comparison is skipped",
+            );
+        }
+        progress.done();
+    }
+    progress.finish();
+    report.compute_targets();
+    report.write(&opts.out)?;
+    Ok(report)
+}

@@ -1,0 +1,536 @@
+//! The child processes of a benchmark: the ping-pong server, `ptswarm launch`, `ptswarm topology
+//! generate` and `cyclictest`; and reading their figures back.
+//!
+//! Every child gets its own run id (`b<pid>-<n>-<what>`), writes its stdout and stderr to
+//! `<out>/logs/<what>.log`, is asked by the kernel to stop if the benchmark dies
+//! (`PR_SET_PDEATHSIG`), and is stopped by PID (SIGTERM, then SIGKILL) if it overruns its time.
+
+use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use ptswarm_transport::WaitStrategy;
+use serde_json::Value;
+
+use crate::report::{CyclictestFigures, LockstepRun, PacedFigures, PingPongFigures, Stats};
+use crate::{io_err, BenchError, BenchOptions, Progress};
+
+/// What the benchmark's children share: the binary, the output directory and the run-id counter.
+pub(crate) struct Ctx<'a> {
+    exe: PathBuf,
+    out: PathBuf,
+    logs: PathBuf,
+    cyclictest: Option<PathBuf>,
+    ping_iterations: usize,
+    seq: AtomicUsize,
+    _progress: std::marker::PhantomData<&'a Progress>,
+}
+
+/// The first executable file named `name` on `PATH`.
+pub fn find_on_path(name: &str) -> Option<PathBuf> {
+    use std::os::unix::fs::PermissionsExt;
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .chain(["/usr/sbin", "/usr/bin", "/sbin", "/bin"].map(PathBuf::from))
+        .map(|d| d.join(name))
+        .find(|p| {
+            std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        })
+}
+
+/// Reads a JSON file.
+pub fn read_json(path: &Path) -> Result<Value, BenchError> {
+    let text = std::fs::read_to_string(path).map_err(io_err("cannot read", path))?;
+    serde_json::from_str(&text).map_err(|e| BenchError::Parse {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
+}
+
+fn at<'v>(v: &'v Value, keys: &[&str]) -> &'v Value {
+    keys.iter().fold(v, |v, k| &v[*k])
+}
+
+/// The number at `keys` in `v`, or a parse error naming `path` and the keys.
+fn num(v: &Value, keys: &[&str], path: &Path) -> Result<f64, BenchError> {
+    at(v, keys)
+        .as_f64()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| BenchError::Parse {
+            path: path.to_path_buf(),
+            reason: format!("no number at {}", keys.join(".")),
+        })
+}
+
+fn stats(v: &Value, keys: &[&str], path: &Path) -> Result<Stats, BenchError> {
+    let s = at(v, keys);
+    let k = |name: &str| {
+        let mut full = keys.to_vec();
+        full.push(name);
+        num(v, &full, path)
+    };
+    Ok(Stats {
+        count: s["count"].as_u64().unwrap_or(0),
+        mean_us: k("mean")?,
+        p50_us: k("p50")?,
+        p90_us: k("p90")?,
+        p99_us: k("p99")?,
+        max_us: k("max")?,
+    })
+}
+
+impl<'a> Ctx<'a> {
+    pub(crate) fn new(opts: &BenchOptions, _progress: &'a Progress) -> Result<Self, BenchError> {
+        let logs = opts.out.join("logs");
+        std::fs::create_dir_all(&logs).map_err(io_err("cannot create", &logs))?;
+        Ok(Self {
+            exe: opts.exe.clone(),
+            out: opts.out.clone(),
+            logs,
+            cyclictest: opts
+                .cyclictest
+                .clone()
+                .or_else(|| find_on_path("cyclictest")),
+            ping_iterations: opts.sizes.ping_iterations,
+            seq: AtomicUsize::new(0),
+            _progress: std::marker::PhantomData,
+        })
+    }
+
+    fn run_id(&self, what: &str) -> String {
+        let n = self.seq.fetch_add(1, Ordering::Relaxed);
+        let mut id = format!("b{}-{n}-{what}", std::process::id());
+        id.truncate(ptswarm_msgs::MAX_RUN_ID_LEN);
+        id
+    }
+
+    fn spawn(
+        &self,
+        what: &str,
+        program: &Path,
+        args: &[String],
+    ) -> Result<(Child, PathBuf), BenchError> {
+        let log = self.logs.join(format!("{what}.log"));
+        let file = std::fs::File::create(&log).map_err(io_err("cannot create", &log))?;
+        let err = file.try_clone().map_err(io_err("cannot reopen", &log))?;
+        let mut cmd = Command::new(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(file).stderr(err);
+        // SAFETY: prctl is async-signal-safe; it only asks the kernel to SIGTERM the child when
+        // the benchmark dies, so no child outlives it.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().map_err(|source| BenchError::Spawn {
+            what: what.to_string(),
+            source,
+        })?;
+        Ok((child, log))
+    }
+
+    /// Waits for `child` up to `timeout`; stops it by PID when it overruns.
+    fn finish(
+        &self,
+        what: &str,
+        mut child: Child,
+        log: PathBuf,
+        timeout: Duration,
+    ) -> Result<(), BenchError> {
+        let give_up = Instant::now() + timeout;
+        loop {
+            match child.try_wait() {
+                Ok(Some(status)) if status.success() => return Ok(()),
+                Ok(Some(status)) => {
+                    return Err(BenchError::Child {
+                        what: what.to_string(),
+                        status: status.to_string(),
+                        log,
+                    })
+                }
+                Ok(None) if Instant::now() < give_up => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                _ => {
+                    stop(&mut child);
+                    return Err(BenchError::Child {
+                        what: what.to_string(),
+                        status: format!("timed out after {timeout:?}"),
+                        log,
+                    });
+                }
+            }
+        }
+    }
+
+    /// (a) One raw ping-pong: the server as a child, the client here.
+    pub(crate) fn ping_pong(
+        &self,
+        transport: &str,
+        wait: &str,
+    ) -> Result<PingPongFigures, BenchError> {
+        let what = format!("pingpong-{transport}-{wait}");
+        let run_id = self.run_id(&format!("pp-{transport}-{wait}"));
+        let strategy: WaitStrategy =
+            wait.parse()
+                .map_err(
+                    |e: ptswarm_transport::ParseWaitStrategyError| BenchError::PingPong {
+                        transport: transport.into(),
+                        wait: wait.into(),
+                        reason: e.to_string(),
+                    },
+                )?;
+        let args: Vec<String> = [
+            "ping-pong-server",
+            "--run-id",
+            &run_id,
+            "--wait",
+            wait,
+            "--transport",
+            transport,
+        ]
+        .map(String::from)
+        .to_vec();
+        let (mut child, log) = self.spawn(&what, &self.exe, &args)?;
+        let rtts = match transport {
+            "uds" => ptswarm_uds::uds_ping_pong_client(&run_id, strategy, self.ping_iterations),
+            _ => ptswarm_transport::ping_pong_client(&run_id, strategy, self.ping_iterations),
+        };
+        let rtts = match rtts {
+            Ok(r) => r,
+            Err(e) => {
+                stop(&mut child);
+                return Err(BenchError::PingPong {
+                    transport: transport.into(),
+                    wait: wait.into(),
+                    reason: e.to_string(),
+                });
+            }
+        };
+        self.finish(&what, child, log, Duration::from_secs(10))?;
+        Ok(PingPongFigures::from_rtts(transport, wait, &rtts))
+    }
+
+    /// (b), (c) One `ptswarm launch` in lock-step; its round and stage figures.
+    pub(crate) fn lockstep(
+        &self,
+        topology: &Path,
+        transport: &str,
+        wait: &str,
+        secs: f64,
+        name: &str,
+    ) -> Result<LockstepRun, BenchError> {
+        let dir = self.out.join("runs").join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        let run_id = self.run_id(name);
+        let args = launch_args(topology, &dir, &run_id, wait, "max", secs, transport);
+        let (child, log) = self.spawn(name, &self.exe, &args)?;
+        // Spinning swarms on few cores run far slower than real time: be generous.
+        self.finish(
+            name,
+            child,
+            log,
+            Duration::from_secs_f64(120.0 + secs * 60.0),
+        )?;
+        read_lockstep(&dir, name, transport, wait, secs)
+    }
+
+    /// (c) A generated tree topology with `n` followers.
+    pub(crate) fn generate_tree(&self, n: usize) -> Result<PathBuf, BenchError> {
+        let dir = self.out.join("topologies");
+        std::fs::create_dir_all(&dir).map_err(io_err("cannot create", &dir))?;
+        let file = dir.join(format!("tree-{n}.toml"));
+        let what = format!("topology-tree-{n}");
+        let args: Vec<String> = vec![
+            "topology".into(),
+            "generate".into(),
+            "--kind".into(),
+            "tree".into(),
+            "--n".into(),
+            n.to_string(),
+            "--out".into(),
+            file.display().to_string(),
+        ];
+        let (child, log) = self.spawn(&what, &self.exe, &args)?;
+        self.finish(&what, child, log, Duration::from_secs(30))?;
+        Ok(file)
+    }
+
+    /// (d) The paper scenario paced at `rate_hz`: tick-start lateness and deadline misses.
+    pub(crate) fn paced(
+        &self,
+        topology: &Path,
+        secs: f64,
+        rate_hz: f64,
+    ) -> Result<PacedFigures, BenchError> {
+        let name = "paced-1khz";
+        let dir = self.out.join("runs").join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        let run_id = self.run_id(name);
+        let rate = format!("{rate_hz}");
+        let args = launch_args(
+            topology,
+            &dir,
+            &run_id,
+            crate::DEFAULT_WAIT,
+            &rate,
+            secs,
+            "iceoryx2",
+        );
+        let (child, log) = self.spawn(name, &self.exe, &args)?;
+        self.finish(
+            name,
+            child,
+            log,
+            Duration::from_secs_f64(120.0 + secs * 10.0),
+        )?;
+        let path = dir.join("latency.json");
+        let j = read_json(&path)?;
+        Ok(PacedFigures {
+            rate_hz,
+            duration_s: secs,
+            ticks: at(&j, &["pacing", "ticks"]).as_u64().unwrap_or(0),
+            start_late: stats(&j, &["pacing", "start_late"], &path)?,
+            early_starts: at(&j, &["pacing", "early_starts"]).as_u64().unwrap_or(0),
+            round: stats(&j, &["pacing", "round"], &path)?,
+            deadline_misses: at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0),
+            dir,
+        })
+    }
+
+    /// (d) cyclictest at the same interval for the same number of loops, one SCHED_OTHER
+    /// thread like the paced plant; `None` when it is not installed.
+    pub(crate) fn cyclictest(
+        &self,
+        secs: f64,
+        rate_hz: f64,
+    ) -> Result<Option<CyclictestFigures>, BenchError> {
+        let Some(exe) = self.cyclictest.clone() else {
+            return Ok(None);
+        };
+        let interval_us = (1e6 / rate_hz).round() as u64;
+        let loops = (secs * rate_hz).round().max(1.0) as u64;
+        let args: Vec<String> = [
+            "-q",
+            "-t",
+            "1",
+            "-i",
+            &interval_us.to_string(),
+            "-l",
+            &loops.to_string(),
+            "-h",
+            "20000",
+        ]
+        .map(String::from)
+        .to_vec();
+        let (child, log) = self.spawn("cyclictest", &exe, &args)?;
+        self.finish(
+            "cyclictest",
+            child,
+            log.clone(),
+            Duration::from_secs_f64(60.0 + secs * 3.0),
+        )?;
+        let text = std::fs::read_to_string(&log).map_err(io_err("cannot read", &log))?;
+        let command = format!("{} {}", exe.display(), args.join(" "));
+        parse_cyclictest(&text, command, interval_us, loops)
+            .map(Some)
+            .ok_or_else(|| BenchError::Parse {
+                path: log,
+                reason: "no histogram in cyclictest's output".into(),
+            })
+    }
+}
+
+/// Stops a child by PID: SIGTERM (the launcher forwards it), SIGKILL after 2 s.
+fn stop(child: &mut Child) {
+    let pid = child.id() as i32;
+    // SAFETY: kill(2) on the PID of a child we spawned and have not reaped.
+    unsafe {
+        libc::kill(pid, libc::SIGTERM);
+    }
+    let give_up = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < give_up {
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+fn launch_args(
+    topology: &Path,
+    dir: &Path,
+    run_id: &str,
+    wait: &str,
+    rate: &str,
+    secs: f64,
+    transport: &str,
+) -> Vec<String> {
+    vec![
+        "launch".into(),
+        topology.display().to_string(),
+        "--out".into(),
+        dir.display().to_string(),
+        "--run-id".into(),
+        run_id.into(),
+        "--wait".into(),
+        wait.into(),
+        "--rate".into(),
+        rate.into(),
+        "--duration".into(),
+        format!("{secs}"),
+        "--no-report".into(),
+        "--transport".into(),
+        transport.into(),
+    ]
+}
+
+/// Reads the figures of a finished lock-step run directory.
+pub fn read_lockstep(
+    dir: &Path,
+    name: &str,
+    transport: &str,
+    wait: &str,
+    secs: f64,
+) -> Result<LockstepRun, BenchError> {
+    let lpath = dir.join("latency.json");
+    let spath = dir.join("summary.json");
+    let lat = read_json(&lpath)?;
+    let sum = read_json(&spath)?;
+    let wall = num(&sum, &["wall_time_s"], &spath)?;
+    let ticks = sum["ticks"].as_u64().unwrap_or(0);
+    let dt = sum["dt"].as_f64().unwrap_or(0.001);
+    let n = lat["follower_order"].as_array().map_or(0, |a| a.len());
+    let mut stages = BTreeMap::new();
+    let mut cdf = BTreeMap::new();
+    if let Some(names) = lat["stages"].as_array() {
+        for s in names.iter().filter_map(|s| s.as_str()) {
+            if let Ok(st) = stats(&lat, &["overall", s], &lpath) {
+                stages.insert(s.to_string(), st);
+            }
+            let pts: Vec<[f64; 2]> = lat["cdf"][s]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|p| Some([p[0].as_f64()?, p[1].as_f64()?]))
+                        .collect()
+                })
+                .unwrap_or_default();
+            cdf.insert(s.to_string(), pts);
+        }
+    }
+    let round = stats(&lat, &["overall", "round"], &lpath)?;
+    Ok(LockstepRun {
+        name: name.to_string(),
+        transport: transport.to_string(),
+        wait: wait.to_string(),
+        n_followers: n,
+        duration_s: secs,
+        ticks,
+        wall_time_s: wall,
+        ticks_per_s: if wall > 0.0 { ticks as f64 / wall } else { 0.0 },
+        real_time_factor: if wall > 0.0 {
+            ticks as f64 * dt / wall
+        } else {
+            0.0
+        },
+        round,
+        stages,
+        cdf,
+        dir: dir.to_path_buf(),
+    })
+}
+
+/// Parses cyclictest's `-q -h` output: the histogram (`bucket_us count` lines) and the
+/// `# Min/Avg/Max Latencies` lines.
+pub fn parse_cyclictest(
+    text: &str,
+    command: String,
+    interval_us: u64,
+    loops: u64,
+) -> Option<CyclictestFigures> {
+    let mut hist: Vec<(u64, u64)> = Vec::new();
+    let mut min = None;
+    let mut avg = None;
+    let mut max = None;
+    let mut overflows = 0;
+    for line in text.lines() {
+        let line = line.trim();
+        let field = |prefix: &str| {
+            line.strip_prefix(prefix)
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|v| v.parse::<f64>().ok())
+        };
+        if let Some(v) = field("# Min Latencies:") {
+            min = Some(v);
+        } else if let Some(v) = field("# Avg Latencies:") {
+            avg = Some(v);
+        } else if let Some(v) = field("# Max Latencies:") {
+            max = Some(v);
+        } else if let Some(v) = field("# Histogram Overflows:") {
+            overflows = v as u64;
+        } else if !line.starts_with('#') {
+            let mut it = line.split_whitespace();
+            if let (Some(b), Some(c)) = (it.next(), it.next()) {
+                if let (Ok(b), Ok(c)) = (b.parse::<u64>(), c.parse::<u64>()) {
+                    hist.push((b, c));
+                }
+            }
+        }
+    }
+    let total: u64 = hist.iter().map(|(_, c)| c).sum::<u64>() + overflows;
+    if total == 0 {
+        return None;
+    }
+    let max_us = max?;
+    let quantile = |q: f64| {
+        let want = (q * total as f64).ceil() as u64;
+        let mut seen = 0;
+        for (b, c) in &hist {
+            seen += c;
+            if seen >= want {
+                return *b as f64;
+            }
+        }
+        max_us
+    };
+    Some(CyclictestFigures {
+        command,
+        interval_us,
+        loops,
+        samples: total,
+        min_us: min.unwrap_or(0.0),
+        mean_us: avg.unwrap_or(0.0),
+        p50_us: quantile(0.5),
+        p99_us: quantile(0.99),
+        max_us,
+        overflows,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_cyclictest_quantiles_works() {
+        let mut text = String::from("# Histogram\n");
+        for b in 0..100u64 {
+            text.push_str(&format!("{b:06} {:06}\n", if b < 10 { 0 } else { 10 }));
+        }
+        text.push_str("# Total: 000000900\n# Min Latencies: 00010\n# Avg Latencies: 00054\n# Max Latencies: 00099\n# Histogram Overflows: 00000\n");
+        let sut = parse_cyclictest(&text, "x".into(), 1000, 900).unwrap();
+        assert_eq!(sut.samples, 900);
+        assert_eq!(sut.min_us, 10.0);
+        assert_eq!(sut.max_us, 99.0);
+        assert_eq!(sut.p50_us, 54.0);
+        assert_eq!(sut.p99_us, 99.0);
+        assert!(parse_cyclictest("nothing", "x".into(), 1000, 1).is_none());
+    }
+}

@@ -1,0 +1,138 @@
+//! End-to-end test of `ptswarm bench --quick` through [`run_bench`]: real child processes of the
+//! release `ptswarm` binary (built first if missing). Proves that one invocation writes every
+//! file and that bench.json has every section with finite numbers; no timing is asserted.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ptswarm_bench::{run_bench, BenchOptions};
+use serde_json::Value;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The ptswarm binary: `PTSWARM_BIN`, else target/release/ptswarm, built if missing.
+fn ptswarm_binary() -> PathBuf {
+    if let Some(bin) = std::env::var_os("PTSWARM_BIN") {
+        return PathBuf::from(bin);
+    }
+    let root = workspace();
+    let target =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+    let bin = target.join("release/ptswarm");
+    if !bin.is_file() {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "--bin", "ptswarm"])
+            .current_dir(&root)
+            .status()
+            .expect("cannot run cargo");
+        assert!(
+            status.success(),
+            "cargo build --release --bin ptswarm failed"
+        );
+    }
+    bin
+}
+
+/// Every number under `v` is finite (serde_json has no NaN; this also rejects nulls at `path`s
+/// that must hold numbers).
+fn finite(v: &Value, path: &str) -> f64 {
+    let x = v
+        .pointer(path)
+        .unwrap_or_else(|| panic!("bench.json lacks {path}"))
+        .as_f64()
+        .unwrap_or_else(|| panic!("bench.json {path} is not a number"));
+    assert!(x.is_finite(), "{path} = {x}");
+    x
+}
+
+#[test]
+fn bench_quick_writes_every_section_works() {
+    let out = std::env::temp_dir().join(format!("ptswarm-bench-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut opts = BenchOptions::new(
+        ptswarm_binary(),
+        workspace().join("topologies/paper.toml"),
+        &out,
+    )
+    .quick();
+    opts.progress = false;
+    let report = run_bench(&opts).expect("quick bench failed");
+    for file in [
+        "bench.json",
+        "bench.md",
+        "round_cdf_iceoryx2.png",
+        "round_cdf_uds.png",
+        "scaling.png",
+    ] {
+        let path = out.join(file);
+        assert!(path.is_file(), "{} missing", path.display());
+        assert!(
+            std::fs::metadata(&path).unwrap().len() > 0,
+            "{} empty",
+            path.display()
+        );
+    }
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let pingpong = json["pingpong"].as_array().expect("pingpong section");
+    assert_eq!(pingpong.len(), 8, "2 transports x 4 waits");
+    for i in 0..pingpong.len() {
+        for k in ["p50_us", "p99_us", "max_us", "mean_us"] {
+            assert!(finite(&json, &format!("/pingpong/{i}/rtt/{k}")) > 0.0);
+        }
+    }
+    let lockstep = json["lockstep"].as_array().expect("lockstep section");
+    assert_eq!(lockstep.len(), 8, "2 transports x 4 waits");
+    for i in 0..lockstep.len() {
+        for k in [
+            "round/p50_us",
+            "round/p99_us",
+            "wall_time_s",
+            "ticks_per_s",
+            "real_time_factor",
+        ] {
+            assert!(finite(&json, &format!("/lockstep/{i}/{k}")) > 0.0);
+        }
+        assert!(json["lockstep"][i]["ticks"].as_u64().unwrap() > 0);
+    }
+    let scaling = json["scaling"].as_array().expect("scaling section");
+    assert_eq!(
+        scaling
+            .iter()
+            .map(|p| p["n"].as_u64().unwrap())
+            .collect::<Vec<_>>(),
+        [4, 8, 16]
+    );
+    for i in 0..scaling.len() {
+        for k in ["round_p50_us", "round_p99_us", "per_follower_us"] {
+            assert!(finite(&json, &format!("/scaling/{i}/{k}")) > 0.0);
+        }
+    }
+    for k in ["p50_us", "p99_us", "max_us"] {
+        finite(&json, &format!("/jitter/paced/start_late/{k}"));
+    }
+    assert!(json["jitter"]["paced"]["ticks"].as_u64().unwrap() > 0);
+    if json["jitter"]["cyclictest"].is_null() {
+        assert_eq!(json["jitter"]["note"], "cyclictest not installed");
+    } else {
+        for k in ["p50_us", "p99_us", "max_us"] {
+            finite(&json, &format!("/jitter/cyclictest/{k}"));
+        }
+    }
+    let targets = json["targets"].as_array().expect("targets section");
+    assert_eq!(targets.len(), 5);
+    for (i, t) in targets.iter().enumerate() {
+        let cyclictest_missing = json["jitter"]["cyclictest"].is_null() && i == 3;
+        if cyclictest_missing {
+            assert!(t["met"].is_null());
+        } else {
+            finite(&json, &format!("/targets/{i}/ratio"));
+            assert!(t["met"].is_boolean(), "target {i}: {t}");
+        }
+    }
+    assert!(report.markdown.contains("## Targets"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -1,0 +1,204 @@
+//! Options every role process and the launcher share beyond the scenario: which transport
+//! carries the lock-step (`--transport`), and the real-time knobs (`--rt-priority`, `--cpu`,
+//! `--mlock`), each applied with a clear warning and a graceful fallback when not permitted.
+
+use clap::{Args, ValueEnum};
+
+/// Which transport carries the lock-step messages.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ValueEnum)]
+pub enum TransportKind {
+    /// iceoryx2 zero-copy shared memory (the product).
+    #[default]
+    Iceoryx2,
+    /// Unix datagram sockets (ptswarm-uds): the baseline a user would otherwise build.
+    Uds,
+}
+
+impl TransportKind {
+    /// The value `--transport` accepts.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::Uds => "uds",
+        }
+    }
+}
+
+/// `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
+#[derive(Debug, Clone, Default, Args)]
+pub struct RtArgs {
+    /// Transport of the lock-step: iceoryx2 (shared memory) or uds (Unix datagram sockets).
+    #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
+    pub transport: TransportKind,
+    /// Run under SCHED_FIFO at this priority (1-99); without permission (CAP_SYS_NICE or
+    /// RLIMIT_RTPRIO) a warning is printed and the process stays SCHED_OTHER. Beware: spinning
+    /// SCHED_FIFO processes on fewer cores than processes starve everything else.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
+    /// Pin the process to these CPUs (`0`, `0,1`, `0-3,6`); on failure a warning is printed
+    /// and the process stays unpinned. The launcher passes the same list to every child.
+    #[arg(long)]
+    pub cpu: Option<String>,
+    /// Lock all current and future memory (mlockall) so page faults never stall a tick; on
+    /// failure (RLIMIT_MEMLOCK) a warning is printed and the run continues unlocked.
+    #[arg(long)]
+    pub mlock: bool,
+}
+
+impl RtArgs {
+    /// The command-line arguments that reproduce these options in a child process.
+    pub fn forward(&self) -> Vec<String> {
+        let mut a = vec![
+            "--transport".to_string(),
+            self.transport.as_str().to_string(),
+        ];
+        if let Some(p) = self.rt_priority {
+            a.extend(["--rt-priority".into(), p.to_string()]);
+        }
+        if let Some(c) = &self.cpu {
+            a.extend(["--cpu".into(), c.clone()]);
+        }
+        if self.mlock {
+            a.push("--mlock".into());
+        }
+        a
+    }
+
+    /// Applies `--cpu`, `--mlock` and `--rt-priority` to the calling process, in that order,
+    /// warning on stderr (prefixed with `who`) for each one that is not permitted. A malformed
+    /// `--cpu` list is an error (exit code 2). The roles call it once their transport exists,
+    /// so that `--mlock` covers its mappings.
+    pub fn apply(&self, who: &str) -> Result<(), std::process::ExitCode> {
+        if let Some(list) = &self.cpu {
+            let cpus = parse_cpu_list(list).map_err(|e| {
+                eprintln!("error: --cpu {list}: {e}");
+                std::process::ExitCode::from(2)
+            })?;
+            if let Err(e) = pin_to(&cpus) {
+                eprintln!("{who}: warning: --cpu {list} not applied ({e}); running unpinned");
+            }
+        }
+        if self.mlock {
+            lock_memory(who);
+        }
+        if let Some(prio) = self.rt_priority {
+            let param = libc::sched_param {
+                sched_priority: prio,
+            };
+            // SAFETY: sched_setscheduler(2) on the calling process (pid 0) with a valid param.
+            if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+                let e = std::io::Error::last_os_error();
+                eprintln!("{who}: warning: --rt-priority {prio} not applied ({e}; needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); running SCHED_OTHER");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `mlockall`: current and future memory when the process may lock without limit (root /
+/// CAP_IPC_LOCK or an unlimited RLIMIT_MEMLOCK); else current memory only, because with
+/// MCL_FUTURE every later mapping beyond the limit (a shared-memory segment, the heap) would
+/// fail. Call it after the transport is set up, so its mappings are locked too.
+fn lock_memory(who: &str) {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit(2) with a valid out-pointer.
+    let limited = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0
+        && lim.rlim_cur != libc::RLIM_INFINITY
+        // SAFETY: geteuid(2) cannot fail.
+        && unsafe { libc::geteuid() } != 0;
+    let flags = if limited {
+        eprintln!(
+            "{who}: warning: RLIMIT_MEMLOCK is {} KiB: --mlock locks the current memory only (MCL_CURRENT)",
+            lim.rlim_cur / 1024
+        );
+        libc::MCL_CURRENT
+    } else {
+        libc::MCL_CURRENT | libc::MCL_FUTURE
+    };
+    // SAFETY: mlockall(2) has no memory-safety preconditions.
+    if unsafe { libc::mlockall(flags) } != 0 {
+        let e = std::io::Error::last_os_error();
+        eprintln!("{who}: warning: --mlock not applied ({e}; raise RLIMIT_MEMLOCK or grant CAP_IPC_LOCK); running unlocked");
+    }
+}
+
+/// Parses a CPU list such as `0`, `0,2` or `0-3,6` into CPU numbers.
+pub fn parse_cpu_list(list: &str) -> Result<Vec<usize>, String> {
+    let max = libc::CPU_SETSIZE as usize;
+    let mut cpus = Vec::new();
+    for part in list.split(',').map(str::trim) {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (a.trim(), b.trim()),
+            None => (part, part),
+        };
+        let lo: usize = lo
+            .parse()
+            .map_err(|_| format!("{part:?} is not a CPU number or range"))?;
+        let hi: usize = hi
+            .parse()
+            .map_err(|_| format!("{part:?} is not a CPU number or range"))?;
+        if lo > hi || hi >= max {
+            return Err(format!("{part:?} is not a valid range (CPUs 0..{max})"));
+        }
+        cpus.extend(lo..=hi);
+    }
+    cpus.sort_unstable();
+    cpus.dedup();
+    Ok(cpus)
+}
+
+fn pin_to(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET writes inside it for cpu < CPU_SETSIZE.
+    let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+    for &c in cpus {
+        // SAFETY: `c < CPU_SETSIZE` (checked by parse_cpu_list).
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: sched_setaffinity(2) on the calling process with a valid set of its size.
+    let rc = unsafe { libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_cpu_list_works() {
+        assert_eq!(parse_cpu_list("0"), Ok(vec![0]));
+        assert_eq!(parse_cpu_list("1,0"), Ok(vec![0, 1]));
+        assert_eq!(parse_cpu_list("0-3,6, 2"), Ok(vec![0, 1, 2, 3, 6]));
+        assert!(parse_cpu_list("3-1").is_err());
+        assert!(parse_cpu_list("x").is_err());
+        assert!(parse_cpu_list("").is_err());
+    }
+
+    #[test]
+    fn forward_round_trips_works() {
+        let sut = RtArgs {
+            transport: TransportKind::Uds,
+            rt_priority: Some(10),
+            cpu: Some("0-1".into()),
+            mlock: true,
+        };
+        assert_eq!(
+            sut.forward(),
+            [
+                "--transport",
+                "uds",
+                "--rt-priority",
+                "10",
+                "--cpu",
+                "0-1",
+                "--mlock"
+            ]
+        );
+    }
+}
