@@ -51,7 +51,9 @@ fn killed_follower_is_detected_and_survivors_carry_on_works() {
     let dir = RunDir::new("fault-kill");
     let run_id = unique_run_id("fkill");
     // 20 s: the formation needs ~18 s to settle (position_settle_s of the nominal run).
-    let out = launch_with(&dir, &run_id, &["--duration", "20", "--fault", "kill:F2@2s"]);
+    // A long tick timeout: the kill must be caught by node liveness, and a loaded machine must
+    // not make healthy followers look hung.
+    let out = launch_with(&dir, &run_id, &["--duration", "20", "--tick-timeout-ms", "3000", "--fault", "kill:F2@2s"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
@@ -75,14 +77,14 @@ fn hung_follower_is_detected_by_the_tick_timeout_works() {
     let _guard = serial();
     let dir = RunDir::new("fault-stop");
     let run_id = unique_run_id("fstop");
-    let out = launch_with(&dir, &run_id, &["--duration", "5", "--tick-timeout-ms", "300", "--fault", "stop:F3@2s"]);
+    let out = launch_with(&dir, &run_id, &["--duration", "5", "--tick-timeout-ms", "1000", "--fault", "stop:F3@2s"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     let fs = faults(&s);
     let hung = find(&fs, "F3", "hung").unwrap_or_else(|| panic!("no F3 hung fault in {fs:?}"));
     let ms = hung["detected_after_ms"].as_f64().unwrap();
-    assert!((250.0..1500.0).contains(&ms), "detected after {ms} ms with a 300 ms timeout");
+    assert!((950.0..3000.0).contains(&ms), "detected after {ms} ms with a 1000 ms timeout");
     for other in ["F1", "F2", "F4"] {
         assert!(find(&fs, other, "hung").is_none() && find(&fs, other, "dead").is_none(), "{other} wrongly lost: {fs:?}");
     }
@@ -96,7 +98,7 @@ fn killed_leader_followers_hold_its_last_state_works() {
     let _guard = serial();
     let dir = RunDir::new("fault-leader");
     let run_id = unique_run_id("flead");
-    let out = launch_with(&dir, &run_id, &["--duration", "5", "--fault", "kill:leader@2s"]);
+    let out = launch_with(&dir, &run_id, &["--duration", "5", "--tick-timeout-ms", "3000", "--fault", "kill:leader@2s"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);

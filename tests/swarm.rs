@@ -25,6 +25,9 @@ fn launch(topo: &std::path::Path, dir: &RunDir, run_id: &str, extra: &[&str]) ->
         .arg("--out")
         .arg(&dir.0)
         .args(["--run-id", run_id, "--no-report"])
+        // A loaded CI machine must not make a healthy follower look hung (that would change
+        // the trace): these tests are about bit-identity, not fault detection.
+        .args(["--tick-timeout-ms", "10000"])
         .args(extra)
         .output()
         .unwrap();
