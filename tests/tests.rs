@@ -8,5 +8,7 @@ mod support;
 mod paper;
 /// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.
 mod faults;
+/// Reports: figures, report.md, CSV round trip, latency plots.
+mod report;
 /// Multi-process swarm: launch is bit-identical to sim, shuts down cleanly, leaves nothing behind.
 mod swarm;

@@ -209,7 +209,10 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         faults,
     };
     let started = std::time::Instant::now();
-    match run_plant(&s, &args.out, &opts, tp.as_mut()) {
+    let pb = if args.progress { crate::progress_bar(s.ticks()) } else { indicatif::ProgressBar::hidden() };
+    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut |k| pb.set_position(k));
+    pb.finish_and_clear();
+    match result {
         Ok(summary) => {
             crate::print_summary(&summary);
             let wall = started.elapsed().as_secs_f64();

@@ -81,7 +81,15 @@ fn cmd_to_output(c: &CmdMsg) -> FollowerOutput {
 
 /// Runs the plant: the clock, the dynamics of every vehicle, the barrier, fault detection and
 /// the run's outputs in `out`. Returns the summary.
-pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions, tp: &mut dyn PlantTransport) -> Result<ptswarm_trace::summary::Summary, RunError> {
+///
+/// `progress` is called every 100 ticks with the tick number (a progress bar).
+pub fn run_plant(
+    scenario: &Scenario,
+    out: &std::path::Path,
+    opts: &PlantOptions,
+    tp: &mut dyn PlantTransport,
+    progress: &mut dyn FnMut(u64),
+) -> Result<ptswarm_trace::summary::Summary, RunError> {
     let n = scenario.followers.len();
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
     let info = RunInfo { mode: "launch".into(), run_id: opts.run_id.clone() };
@@ -299,6 +307,9 @@ pub fn run_plant(scenario: &Scenario, out: &std::path::Path, opts: &PlantOptions
         outputs.observe(&record)?;
         if let (Some(p), Some(s)) = (period_ns, scheduled) {
             outputs.observe_pacing(s, start_ns, barrier_ns.saturating_sub(state_stamp), p);
+        }
+        if tick % 100 == 0 {
+            progress(tick);
         }
         if scenario.run.telemetry_every > 0 && tick % scenario.run.telemetry_every == 0 {
             let _ = tp.publish_telemetry(&telemetry(tag, &record, wall0, &lost));

@@ -232,8 +232,8 @@ pub fn generate(kind: GraphKind, n: usize, seed: u64) -> String {
         "# Tables left out take the paper's values (leader, plant, disturbance, gains; see\n\
          # paper.toml). Slots delta_inf: {SLOT_SPACING} m lattice around the leader; p0 on the \
          ground right\n\
-         # below the slot; delta0 = delta_inf raised {DELTA0_RISE} m (no sideways motion, so \
-         paths never cross).\n\
+         # below the slot; delta0 = delta_inf raised {DELTA0_RISE} m (the formation only \
+         settles vertically).\n\
          # k = min({}, {K_MARGIN} x Eq. 22 bound) for the follower's in-degree. Duration \
          {DURATION} s to keep tests quick.",
         gains.k
