@@ -84,6 +84,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    // Raised here, inherited by every child (refused before anything starts).
+    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Launcher, scenario.followers.len()) {
+        return c;
+    }
     if let Err(c) = crate::roles::parse_rate(&args.rate) {
         return c;
     }

@@ -3,6 +3,7 @@
 //! # Layout
 //! - `lib.rs`: argument parsing (clap) and dispatch.
 //! - [`launch`]: the launcher that spawns and supervises plant, leader and followers.
+//! - [`limits`]: open-file limits a swarm of N needs, raised or refused before anything starts.
 //! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2 or UDS.
 //! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
 //! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
@@ -11,6 +12,7 @@
 
 pub mod bench;
 pub mod launch;
+pub mod limits;
 pub mod monitor;
 pub mod roles;
 pub mod rt;

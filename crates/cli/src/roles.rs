@@ -150,6 +150,9 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Plant, s.followers.len()) {
+        return c;
+    }
     let wait = match wait_strategy(&args.peer, &s) {
         Ok(w) => w,
         Err(c) => return c,
@@ -229,6 +232,9 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Leader, s.followers.len()) {
+        return c;
+    }
     let wait = match wait_strategy(&args, &s) {
         Ok(w) => w,
         Err(c) => return c,

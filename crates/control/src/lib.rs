@@ -30,6 +30,8 @@
 //! - [`ptsmac`]: the prescribed-time sliding-mode attitude controller (Eqs. 31-33, 26).
 //! - [`follower`]: one follower's full controller, outer and inner loop.
 #![warn(missing_docs)]
+// Per-axis laws index several arrays with the same axis, as the paper writes them.
+#![allow(clippy::needless_range_loop)]
 
 pub mod attitude;
 pub mod consensus;

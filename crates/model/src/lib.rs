@@ -18,6 +18,8 @@
 //! - [`quadrotor`]: Eq. 1 dynamics and the RK4 step with zero-order-hold inputs.
 //! - [`rk4`]: the fixed-step RK4 integrator shared with the observers of `ptswarm-control`.
 #![warn(missing_docs)]
+// Per-axis laws index several arrays with the same axis, as the paper writes them.
+#![allow(clippy::needless_range_loop)]
 
 pub mod mixer;
 pub mod params;

@@ -89,7 +89,7 @@ impl RunOutputs {
         if let Some(l) = self.latency.as_mut() {
             l.observe(record);
         }
-        if record.tick % self.record_every == 0 {
+        if record.tick.is_multiple_of(self.record_every) {
             self.writer.write_tick(record)?;
         }
         Ok(())

@@ -183,10 +183,8 @@ pub fn run_plant(
             Ok(stamp_ns)
         };
         let state_stamp = publish(tp, &core, &lost_mask, leader_dead)?;
-        for i in 0..n {
-            // Lost vehicles are still offered the state (REJOIN_ALLOWED) and may answer.
-            pending[i] = true;
-        }
+        // Lost vehicles are still offered the state (REJOIN_ALLOWED) and may answer.
+        pending.fill(true);
         let tick_deadline = Instant::now() + opts.tick_timeout;
         loop {
             let waiting_for_live = (0..n).any(|i| pending[i] && !lost[i]);

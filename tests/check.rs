@@ -1,0 +1,252 @@
+//! Bad scenario files (`ptswarm check`, `ptswarm launch`): each is refused with exit code 2 and
+//! one message naming the file, the line and the field; a refused launch starts nothing.
+
+use std::path::{Path, PathBuf};
+
+use crate::support::{leftovers, ptswarm, serial, topology, unique_run_id, RunDir};
+
+/// One bad file: `paper.toml` with `from` replaced by `to`; the message must name the line of
+/// the edited file that contains `at` (or, with `in_header`, the header of that line's table:
+/// a missing field has no line of its own), the field `field` and say `says`.
+struct Bad {
+    name: &'static str,
+    from: &'static str,
+    to: &'static str,
+    at: &'static str,
+    in_header: bool,
+    field: &'static str,
+    says: &'static str,
+}
+
+const BAD: &[Bad] = &[
+    Bad {
+        name: "unknown-key",
+        from: "dt = 0.001 ",
+        to: "dtt = 0.001 ",
+        at: "dtt = 0.001",
+        in_header: false,
+        field: "scenario.dtt",
+        says: "unknown field `dtt`",
+    },
+    Bad {
+        name: "wrong-type",
+        from: "omega = 0.2 ",
+        to: "omega = \"fast\" ",
+        at: "omega = \"fast\"",
+        in_header: false,
+        field: "leader.omega",
+        says: "expected f64",
+    },
+    Bad {
+        name: "missing-field",
+        from: "delta_inf = [-1.0, 1.0, 1.0]  # m",
+        to: "# m",
+        at: "name = \"F2\"",
+        in_header: true,
+        field: "follower[1]",
+        says: "missing field `delta_inf`",
+    },
+    Bad {
+        name: "non-finite",
+        from: "radius_x = 8.0 ",
+        to: "radius_x = nan ",
+        at: "radius_x = nan",
+        in_header: false,
+        field: "leader.radius_x",
+        says: "finite",
+    },
+    Bad {
+        name: "out-of-range",
+        from: "dt = 0.001 ",
+        to: "dt = -0.001 ",
+        at: "dt = -0.001",
+        in_header: false,
+        field: "scenario.dt",
+        says: "got -0.001",
+    },
+    Bad {
+        name: "duplicate-name",
+        from: "name = \"F2\" ",
+        to: "name = \"F1\" ",
+        at: "name = \"F1\"                   # follower F2",
+        in_header: false,
+        field: "follower[1].name",
+        says: "duplicate follower name \"F1\"",
+    },
+    Bad {
+        name: "unknown-vehicle",
+        from: "neighbours = [\"F2\"]  ",
+        to: "neighbours = [\"F9\"]  ",
+        at: "neighbours = [\"F9\"]",
+        in_header: false,
+        field: "follower[3].neighbours[0]",
+        says: "unknown vehicle \"F9\"",
+    },
+    Bad {
+        name: "self-loop",
+        from: "neighbours = [\"F1\"]  ",
+        to: "neighbours = [\"F3\"]  ",
+        at: "neighbours = [\"F3\"]",
+        in_header: false,
+        field: "follower[2].neighbours[0]",
+        says: "self-loop",
+    },
+    Bad {
+        name: "no-spanning-tree",
+        from: "neighbours = [\"leader\"]       # b_2",
+        to: "neighbours = [\"F4\"]           # b_2",
+        at: "neighbours = [\"F4\"]           # b_2",
+        in_header: false,
+        field: "follower[1].neighbours",
+        says: "no path from the leader reaches F2, F4",
+    },
+    Bad {
+        name: "eq22-violated",
+        from: "neighbours = [\"leader\"]       # b_1 = 1 (spec section 2)",
+        to: "neighbours = [\"leader\"]       # b_1 = 1 (spec section 2)\nk = 0.5",
+        at: "k = 0.5",
+        in_header: false,
+        field: "follower[0].k",
+        says: "Eq. 22 requires k < (alpha - tau_max_eso)/(2 d vmax) = (4.5 - 0.92)/(2*1*5) = 0.358",
+    },
+];
+
+/// Writes `bad` into `dir`; returns the file and the 1-based line of `bad.at` in it.
+fn write(dir: &RunDir, bad: &Bad) -> (PathBuf, usize) {
+    let text = std::fs::read_to_string(topology("paper.toml")).unwrap();
+    assert!(text.contains(bad.from), "paper.toml has no {:?}", bad.from);
+    let text = text.replacen(bad.from, bad.to, 1);
+    let lines: Vec<&str> = text.lines().collect();
+    let mut line = lines
+        .iter()
+        .position(|l| l.contains(bad.at))
+        .unwrap_or_else(|| panic!("{}: no line with {:?}", bad.name, bad.at));
+    if bad.in_header {
+        line = (0..=line)
+            .rev()
+            .find(|&i| lines[i].starts_with('['))
+            .unwrap();
+    }
+    let line = line + 1;
+    let path = dir.join(&format!("{}.toml", bad.name));
+    std::fs::write(&path, text).unwrap();
+    (path, line)
+}
+
+/// Asserts a refusal of `path`: exit code 2, nothing on stdout, one line on stderr naming
+/// `path:line:`, the field and the message.
+fn assert_refused(out: &std::process::Output, path: &Path, line: usize, bad: &Bad) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{}: {stderr}", bad.name);
+    assert!(
+        out.stdout.is_empty(),
+        "{}: stdout {:?}",
+        bad.name,
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let expected = format!("error: {}:{line}:", path.display());
+    assert!(
+        stderr.starts_with(&expected),
+        "{}: expected {expected:?}, got {stderr:?}",
+        bad.name
+    );
+    assert!(
+        stderr.contains(&format!(": {}: ", bad.field)),
+        "{}: no field {:?} in {stderr:?}",
+        bad.name,
+        bad.field
+    );
+    assert!(
+        stderr.contains(bad.says),
+        "{}: {:?} not in {stderr:?}",
+        bad.name,
+        bad.says
+    );
+    assert_eq!(
+        stderr.trim_end().lines().count(),
+        1,
+        "{}: {stderr:?}",
+        bad.name
+    );
+    assert!(!stderr.contains("panicked"), "{}: {stderr}", bad.name);
+}
+
+/// Proves `ptswarm check` refuses each kind of bad input the issue lists (unknown key, wrong
+/// type, missing field, non-finite and out-of-range numbers, duplicate and unknown names, a
+/// self-loop, no spanning tree, Eq. 22 violated) with exit code 2 and `file:line:col: field:
+/// message` on stderr; and accepts the unedited file.
+#[test]
+fn check_refuses_bad_files_with_file_line_and_field_works() {
+    let dir = RunDir::new("check-bad");
+    for bad in BAD {
+        let (path, line) = write(&dir, bad);
+        let out = ptswarm().arg("check").arg(&path).output().unwrap();
+        assert_refused(&out, &path, line, bad);
+    }
+    let out = ptswarm()
+        .arg("check")
+        .arg(topology("paper.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Proves `ptswarm check` on a missing file and on bytes that are not UTF-8 exits 2 with the
+/// file name, without a panic.
+#[test]
+fn check_refuses_unreadable_files_works() {
+    let dir = RunDir::new("check-io");
+    let missing = dir.join("missing.toml");
+    let out = ptswarm().arg("check").arg(&missing).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{}: cannot read scenario file", missing.display())),
+        "{stderr}"
+    );
+
+    let binary = dir.join("binary.toml");
+    std::fs::write(&binary, b"[scenario]\nname = \"\xff\xfe\"\n").unwrap();
+    let out = ptswarm().arg("check").arg(&binary).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{}:2:", binary.display())) && stderr.contains("not valid UTF-8"),
+        "{stderr}"
+    );
+}
+
+/// Proves a refused `ptswarm launch` starts nothing: exit code 2 with the same message as
+/// `check`, no output directory, and no iceoryx2 node or service of its run id.
+#[test]
+fn launch_refuses_a_bad_file_and_starts_nothing_works() {
+    let _guard = serial();
+    let dir = RunDir::new("launch-bad");
+    let bad = BAD.iter().find(|b| b.name == "no-spanning-tree").unwrap();
+    let (path, line) = write(&dir, bad);
+    let run_id = unique_run_id("bad");
+    let out_dir = dir.join("run");
+    let out = ptswarm()
+        .arg("launch")
+        .arg(&path)
+        .arg("--out")
+        .arg(&out_dir)
+        .args(["--run-id", &run_id, "--no-report", "--duration", "1"])
+        .output()
+        .unwrap();
+    assert_refused(&out, &path, line, bad);
+    assert!(
+        !out_dir.exists(),
+        "a refused launch created {}",
+        out_dir.display()
+    );
+    let (nodes, services) = leftovers(&run_id);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "run {run_id}: nodes {nodes:?} services {services:?}"
+    );
+}
