@@ -40,10 +40,10 @@ pub struct PeerArgs {
 }
 
 /// The tick timeout: `--tick-timeout-ms`, else the scenario's, capped in paced mode at
-/// max(20 periods, 50 ms) so a hung follower costs tens of ticks, not hundreds.
+/// max(50 periods, 100 ms) so a hung follower costs ~100 ticks, not hundreds.
 pub fn tick_timeout(peer: &PeerArgs, s: &Scenario, rate_hz: Option<f64>) -> Duration {
     let ms = peer.tick_timeout_ms.unwrap_or(match rate_hz {
-        Some(r) => s.run.tick_timeout_ms.min((20_000.0 / r).max(50.0)),
+        Some(r) => s.run.tick_timeout_ms.min((50_000.0 / r).max(100.0)),
         None => s.run.tick_timeout_ms,
     });
     Duration::from_secs_f64(ms.max(1.0) / 1e3)

@@ -185,7 +185,7 @@ pub mod stamp {
 /// | 80 | 24 | `theta` | [f64; 3] | attitude `Θ` (roll, pitch, yaw), rad |
 /// | 104 | 24 | `omega` | [f64; 3] | attitude rate `Θ'`, rad/s |
 /// | 128 | 4 | `flags` | u32 | [`state_flags`] bits, others zero |
-/// | 132 | 4 | `reserved0` | u32 | zero |
+/// | 132 | 4 | `tick_timeout_ms` | u32 | the plant's tick timeout (ms): followers drop a silent in-neighbour after half of it; 0 = unknown |
 /// | 136 | 8 | `stamp_published_ns` | u64 | monotonic ns when the plant published |
 /// | 144 | 16 | `lost_mask` | [u64; 2] | bit *j* set: follower *j* is declared lost (bit j%64 of word j/64) |
 #[repr(C)]
@@ -212,8 +212,8 @@ pub struct StateMsg {
     pub omega: [f64; 3],
     /// [`state_flags`] bits.
     pub flags: u32,
-    /// Always zero.
-    pub reserved0: u32,
+    /// The plant's tick timeout in ms (followers drop a silent in-neighbour after half of it).
+    pub tick_timeout_ms: u32,
     /// Monotonic ns when the plant published this sample.
     pub stamp_published_ns: u64,
     /// Membership as the plant sees it: bit *j* (bit `j % 64` of word `j / 64`) is set when
@@ -234,7 +234,7 @@ impl Default for StateMsg {
             theta: [0.0; 3],
             omega: [0.0; 3],
             flags: 0,
-            reserved0: 0,
+            tick_timeout_ms: 0,
             stamp_published_ns: 0,
             lost_mask: [0; 2],
         }
@@ -799,7 +799,7 @@ mod tests {
         assert_eq!(offset_of!(StateMsg, theta), 80);
         assert_eq!(offset_of!(StateMsg, omega), 104);
         assert_eq!(offset_of!(StateMsg, flags), 128);
-        assert_eq!(offset_of!(StateMsg, reserved0), 132);
+        assert_eq!(offset_of!(StateMsg, tick_timeout_ms), 132);
         assert_eq!(offset_of!(StateMsg, stamp_published_ns), 136);
     }
 

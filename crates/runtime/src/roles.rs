@@ -175,6 +175,7 @@ pub fn run_plant(
                     omega: x.omega,
                     flags: (if bit(lost_mask, i) { state_flags::REJOIN_ALLOWED } else { 0 }) | if leader_dead { state_flags::LEADER_LOST } else { 0 },
                     lost_mask: *lost_mask,
+                    tick_timeout_ms: opts.tick_timeout.as_millis().min(u32::MAX as u128) as u32,
                     stamp_published_ns: stamp_ns,
                     ..StateMsg::default()
                 };
@@ -509,6 +510,11 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         // Wait for the in-neighbours' shares; meanwhile watch for a re-offer of this tick
         // (a neighbour or the leader was declared lost while we waited).
         let wait_start = Instant::now();
+        // Half the plant's advertised tick timeout, so only the silent follower misses it.
+        let neighbour_timeout = match st.tick_timeout_ms {
+            0 => opts.neighbour_timeout,
+            ms => opts.neighbour_timeout.min(Duration::from_millis(ms as u64) / 2),
+        };
         loop {
             match tp.collect_shares(tick, &mut pending, &mut got, Instant::now() + Duration::from_millis(5)) {
                 Ok(()) => break,
@@ -552,18 +558,18 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                         _ => {}
                     }
                     let waited = wait_start.elapsed();
-                    if waited >= opts.neighbour_timeout {
+                    if waited >= neighbour_timeout {
                         // Silent in-neighbours (hung, or a hung leader): drop them for this tick.
                         for (k, nb) in slots.iter().enumerate() {
                             if pending[k] && (heard[k] || waited >= STARTUP_TIMEOUT) {
                                 pending[k] = false;
                                 match nb {
                                     Neighbour::Leader => {
-                                        eprintln!("ptswarm follower {name}: tick {tick}: leader silent for {:?}; {:?} its last state", opts.neighbour_timeout, scenario.run.leader_loss);
+                                        eprintln!("ptswarm follower {name}: tick {tick}: leader silent for {:?}; {:?} its last state", neighbour_timeout, scenario.run.leader_loss);
                                         leader_lost = true;
                                     }
                                     Neighbour::Follower(j) => {
-                                        eprintln!("ptswarm follower {name}: tick {tick}: in-neighbour {} silent for {:?}; dropping the edge", scenario.followers[*j].name, opts.neighbour_timeout);
+                                        eprintln!("ptswarm follower {name}: tick {tick}: in-neighbour {} silent for {:?}; dropping the edge", scenario.followers[*j].name, neighbour_timeout);
                                         set_bit(&mut lost_mask, *j);
                                     }
                                 }
