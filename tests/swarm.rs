@@ -139,3 +139,19 @@ fn launch_ring_of_16_runs_to_completion_works() {
     assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("2")));
     assert_clean(&run_id);
 }
+
+/// Proves the swarm scales to 64 follower processes (66 OS processes on 2 cores): a generated
+/// tree of 64 runs to completion, stays bit-identical to sim, and leaves nothing behind.
+#[test]
+fn launch_tree_of_64_runs_to_completion_works() {
+    let _guard = serial();
+    let topo = topology("tree-64.toml");
+    let dir = RunDir::new("launch-tree64");
+    let run_id = unique_run_id("tree64");
+    launch(&topo, &dir, &run_id, &["--duration", "0.3"]);
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["processes"].as_object().unwrap().len(), 64 + 3);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("0.3")));
+    assert_clean(&run_id);
+}

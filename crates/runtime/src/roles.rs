@@ -105,6 +105,8 @@ pub fn run_plant(
     let mut lost = vec![false; n];
     let mut node_dead = vec![false; n];
     let mut answered = vec![false; n];
+    // Round (state published -> barrier complete) in ns, for the telemetry's round p99.
+    let mut rounds = hdrhistogram::Histogram::<u64>::new(3).map_err(|e| RunError::Io(e.to_string()))?;
     let mut leader_injected_at: Option<Instant> = None;
     let mut injected_at: Vec<Option<Instant>> = vec![None; n];
     let mut lost_mask = [0u64; 2];
@@ -301,6 +303,7 @@ pub fn run_plant(
                 stamps[i] = [0; STAGE_COUNT];
             }
         }
+        let _ = rounds.record(barrier_ns.saturating_sub(state_stamp).max(1));
         let mut record = core.step(&outs, &status, &stamps);
         record.tick_start_ns = start_ns;
         outputs.observe(&record)?;
@@ -311,7 +314,7 @@ pub fn run_plant(
             progress(tick);
         }
         if scenario.run.telemetry_every > 0 && tick % scenario.run.telemetry_every == 0 {
-            let _ = tp.publish_telemetry(&telemetry(tag, &record, wall0, &lost));
+            let _ = tp.publish_telemetry(&telemetry(tag, &record, wall0, &lost, &rounds));
         }
     }
     // Tell every follower and the leader that the run is over.
@@ -338,7 +341,7 @@ pub fn run_plant(
     Ok(summary)
 }
 
-fn telemetry(tag: u64, record: &ptswarm_trace::record::TickRecord, wall0: Instant, lost: &[bool]) -> TelemetryMsg {
+fn telemetry(tag: u64, record: &ptswarm_trace::record::TickRecord, wall0: Instant, lost: &[bool], rounds: &hdrhistogram::Histogram<u64>) -> TelemetryMsg {
     let mut m = TelemetryMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick: record.tick, t: record.t, ..TelemetryMsg::default() };
     let wall = wall0.elapsed().as_secs_f64();
     m.real_time_factor = if wall > 0.0 { record.t / wall } else { 0.0 };
@@ -349,11 +352,7 @@ fn telemetry(tag: u64, record: &ptswarm_trace::record::TickRecord, wall0: Instan
         m.formation_error[i] = e.sqrt();
         m.status[i] = if lost[i] { ptswarm_msgs::vehicle_status::LOST } else { v.status as u8 };
     }
-    let r = record.vehicles.iter().filter_map(|v| {
-        let (a, b) = (v.stamps[stamp::STATE_PUBLISHED], v.stamps[stamp::BARRIER_COMPLETE]);
-        (a > 0 && b >= a).then(|| (b - a) as f64 / 1e3)
-    });
-    m.round_p99_us = r.fold(0.0, f64::max);
+    m.round_p99_us = rounds.value_at_quantile(0.99) as f64 / 1e3;
     m
 }
 
