@@ -164,6 +164,10 @@ pub struct BenchOptions {
     pub progress: bool,
     /// The `cyclictest` binary; `None` looks it up on `PATH`.
     pub cyclictest: Option<PathBuf>,
+    /// Run the jitter part under SCHED_FIFO at this priority: `--rt-priority N` for every
+    /// process of the paced swarm and `-p N` for cyclictest (both fall back to SCHED_OTHER with a
+    /// warning where not permitted). `None`: both SCHED_OTHER.
+    pub jitter_rt_priority: Option<i32>,
 }
 
 impl BenchOptions {
@@ -182,6 +186,7 @@ impl BenchOptions {
             quick: false,
             progress: true,
             cyclictest: None,
+            jitter_rt_priority: None,
         }
     }
 

@@ -155,6 +155,8 @@ pub struct PacedFigures {
     pub round: Stats,
     /// Rounds that ended after the next tick was due.
     pub deadline_misses: u64,
+    /// Scheduling policy asked for (`SCHED_OTHER` or `SCHED_FIFO <prio>`).
+    pub sched: String,
     /// The run directory.
     pub dir: PathBuf,
 }
@@ -182,6 +184,8 @@ pub struct CyclictestFigures {
     pub max_us: f64,
     /// Samples beyond the histogram.
     pub overflows: u64,
+    /// Scheduling policy asked for (`SCHED_OTHER` or `SCHED_FIFO <prio>`).
+    pub sched: String,
 }
 
 /// (d) Paced jitter next to cyclictest.
@@ -530,7 +534,8 @@ impl BenchReport {
                 let s = &p.start_late;
                 let _ = writeln!(
                     m,
-                    "| ptswarm plant, start lateness | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} deadline misses, {} early starts; round p50 {:.1}, p99 {:.1} |",
+                    "| ptswarm plant, start lateness ({}) | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} deadline misses, {} early starts; round p50 {:.1}, p99 {:.1} |",
+                    p.sched,
                     s.p50_us, s.p90_us, s.p99_us, s.max_us, s.count, p.deadline_misses, p.early_starts, p.round.p50_us, p.round.p99_us
                 );
             }
@@ -538,8 +543,8 @@ impl BenchReport {
                 Some(c) => {
                     let _ = writeln!(
                         m,
-                        "| cyclictest, wake-up latency | {:.0} | - | {:.0} | {:.0} | {} | `{}` |",
-                        c.p50_us, c.p99_us, c.max_us, c.samples, c.command
+                        "| cyclictest, wake-up latency ({}) | {:.0} | - | {:.0} | {:.0} | {} | `{}` |",
+                        c.sched, c.p50_us, c.p99_us, c.max_us, c.samples, c.command
                     );
                 }
                 None => {

@@ -25,6 +25,7 @@ pub(crate) struct Ctx<'a> {
     logs: PathBuf,
     cyclictest: Option<PathBuf>,
     ping_iterations: usize,
+    rt_priority: Option<i32>,
     seq: AtomicUsize,
     _progress: std::marker::PhantomData<&'a Progress>,
 }
@@ -95,6 +96,7 @@ impl<'a> Ctx<'a> {
                 .clone()
                 .or_else(|| find_on_path("cyclictest")),
             ping_iterations: opts.sizes.ping_iterations,
+            rt_priority: opts.jitter_rt_priority,
             seq: AtomicUsize::new(0),
             _progress: std::marker::PhantomData,
         })
@@ -272,7 +274,7 @@ impl<'a> Ctx<'a> {
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
         let rate = format!("{rate_hz}");
-        let args = launch_args(
+        let mut args = launch_args(
             topology,
             &dir,
             &run_id,
@@ -281,6 +283,9 @@ impl<'a> Ctx<'a> {
             secs,
             "iceoryx2",
         );
+        if let Some(p) = self.rt_priority {
+            args.extend(["--rt-priority".into(), p.to_string()]);
+        }
         let (child, log) = self.spawn(name, &self.exe, &args)?;
         self.finish(
             name,
@@ -298,12 +303,13 @@ impl<'a> Ctx<'a> {
             early_starts: at(&j, &["pacing", "early_starts"]).as_u64().unwrap_or(0),
             round: stats(&j, &["pacing", "round"], &path)?,
             deadline_misses: at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0),
+            sched: sched_name(self.rt_priority),
             dir,
         })
     }
 
-    /// (d) cyclictest at the same interval for the same number of loops, one SCHED_OTHER
-    /// thread like the paced plant; `None` when it is not installed.
+    /// (d) cyclictest at the same interval for the same number of loops, one thread under the
+    /// same scheduling policy as the paced swarm; `None` when it is not installed.
     pub(crate) fn cyclictest(
         &self,
         secs: f64,
@@ -314,8 +320,11 @@ impl<'a> Ctx<'a> {
         };
         let interval_us = (1e6 / rate_hz).round() as u64;
         let loops = (secs * rate_hz).round().max(1.0) as u64;
+        let prio = self.rt_priority.unwrap_or(0).to_string();
         let args: Vec<String> = [
             "-q",
+            "-p",
+            &prio,
             "-t",
             "1",
             "-i",
@@ -337,12 +346,19 @@ impl<'a> Ctx<'a> {
         let text = std::fs::read_to_string(&log).map_err(io_err("cannot read", &log))?;
         let command = format!("{} {}", exe.display(), args.join(" "));
         parse_cyclictest(&text, command, interval_us, loops)
-            .map(Some)
+            .map(|mut c| {
+                c.sched = sched_name(self.rt_priority);
+                Some(c)
+            })
             .ok_or_else(|| BenchError::Parse {
                 path: log,
                 reason: "no histogram in cyclictest's output".into(),
             })
     }
+}
+
+fn sched_name(rt_priority: Option<i32>) -> String {
+    rt_priority.map_or("SCHED_OTHER".into(), |p| format!("SCHED_FIFO {p}"))
 }
 
 /// Stops a child by PID: SIGTERM (the launcher forwards it), SIGKILL after 2 s.
@@ -511,6 +527,7 @@ pub fn parse_cyclictest(
         p99_us: quantile(0.99),
         max_us,
         overflows,
+        sched: "SCHED_OTHER".into(),
     })
 }
 

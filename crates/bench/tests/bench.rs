@@ -12,7 +12,9 @@ fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// The ptswarm binary: `PTSWARM_BIN`, else target/release/ptswarm, built if missing.
+/// The ptswarm binary: `PTSWARM_BIN`, else the newer of target/release/ptswarm and
+/// target/debug/ptswarm (the workspace's own tests build the latter), else a release build into
+/// a separate target directory (so it never waits on the lock of the running `cargo test`).
 fn ptswarm_binary() -> PathBuf {
     if let Some(bin) = std::env::var_os("PTSWARM_BIN") {
         return PathBuf::from(bin);
@@ -20,20 +22,27 @@ fn ptswarm_binary() -> PathBuf {
     let root = workspace();
     let target =
         std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
-    let bin = target.join("release/ptswarm");
-    if !bin.is_file() {
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "--bin", "ptswarm"])
-            .current_dir(&root)
-            .status()
-            .expect("cannot run cargo");
-        assert!(
-            status.success(),
-            "cargo build --release --bin ptswarm failed"
-        );
+    let newest = ["release", "debug"]
+        .iter()
+        .map(|profile| target.join(profile).join("ptswarm"))
+        .filter_map(|bin| Some((std::fs::metadata(&bin).ok()?.modified().ok()?, bin)))
+        .max();
+    if let Some((_, bin)) = newest {
+        return bin;
     }
-    bin
+    let own = target.join("bench-test");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "--release", "--bin", "ptswarm", "--target-dir"])
+        .arg(&own)
+        .current_dir(&root)
+        .status()
+        .expect("cannot run cargo");
+    assert!(
+        status.success(),
+        "cargo build --release --bin ptswarm failed"
+    );
+    own.join("release/ptswarm")
 }
 
 /// Every number under `v` is finite (serde_json has no NaN; this also rejects nulls at `path`s

@@ -23,6 +23,10 @@ pub struct BenchArgs {
     /// The paper scenario (lock-step and jitter parts).
     #[arg(long, default_value = "topologies/paper.toml")]
     pub topology: PathBuf,
+    /// Run the jitter part under SCHED_FIFO at this priority (the paced swarm with
+    /// `--rt-priority N`, cyclictest with `-p N`); default: both SCHED_OTHER.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
 }
 
 /// `ptswarm bench`.
@@ -42,6 +46,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if args.quick {
         opts = opts.quick();
     }
+    opts.jitter_rt_priority = args.rt_priority;
     if !args.only.is_empty() {
         let mut parts = Parts {
             latency: false,

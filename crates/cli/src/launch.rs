@@ -115,7 +115,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     }
     // Every role uses the same tick timeout (the followers drop silent neighbours after half).
     let rate = crate::roles::parse_rate(&args.rate).unwrap_or(None).or(scenario.run.rate_hz);
-    let peer = crate::roles::PeerArgs { topology: args.topology.clone(), run_id: run_id.clone(), wait: None, duration: None, tick_timeout_ms: args.tick_timeout_ms, rt: Default::default() };
+    let peer = crate::roles::PeerArgs { topology: args.topology.clone(), run_id: run_id.clone(), wait: None, duration: None, tick_timeout_ms: args.tick_timeout_ms, rt: Default::default(), drops_dir: None };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
     common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);
     if let Some(Err(e)) = args.rt.cpu.as_deref().map(crate::rt::parse_cpu_list) {
@@ -139,9 +139,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
     };
     // Leader and followers first: the plant injects faults by PID and records every PID.
-    let mut specs: Vec<(String, Vec<String>)> = vec![("leader".into(), [vec!["leader".to_string()], common.clone()].concat())];
+    // Leader and followers leave their dropped-sample counts in --out (folded in at the end).
+    let drops_dir = vec!["--drops-dir".to_string(), args.out.display().to_string()];
+    let mut specs: Vec<(String, Vec<String>)> = vec![("leader".into(), [vec!["leader".to_string()], common.clone(), drops_dir.clone()].concat())];
     for f in &scenario.followers {
-        specs.push((f.name.clone(), [vec!["follower".to_string()], common.clone(), vec!["--id".into(), f.name.clone()]].concat()));
+        specs.push((f.name.clone(), [vec!["follower".to_string()], common.clone(), drops_dir.clone(), vec!["--id".into(), f.name.clone()]].concat()));
     }
     for (role, a) in &specs {
         match spawn(role, a) {
@@ -255,6 +257,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
     }
     if args.out.join("summary.json").exists() {
+        let peers: Vec<String> = specs.iter().map(|(role, _)| role.clone()).collect();
+        if let Err(e) = ptswarm_runtime::drops::merge_process_drops(&args.out, &peers) {
+            eprintln!("launch: warning: dropped-sample counts of leader and followers not merged: {e}");
+        }
         crate::maybe_report(&args.out, args.no_report);
     }
     if shutdown.load(Ordering::SeqCst) {

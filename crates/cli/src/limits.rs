@@ -2,9 +2,10 @@
 //!
 //! iceoryx2 keeps a file descriptor open per service, port and connection, so the process that
 //! talks to every follower needs a number of open files that grows with N: measured on the
-//! development machine, the plant holds 509 descriptors with 32 followers, 989 with 64 and 1949
-//! with 128; the leader of a 128-follower star 791; a follower about 50. Past the soft
-//! `RLIMIT_NOFILE` (often 1024, so about 64 followers) a service fails to open with iceoryx2's
+//! development machine (peak over a run), the plant holds 269 descriptors with 16 followers, 989
+//! with 64, 1470 with 96 and 1949 with 128 (15 per follower + 29); the leader of a star 6 per
+//! follower + 23; a follower about 50. Past the soft `RLIMIT_NOFILE` (often 1024, so about 64
+//! followers) a service fails to open with iceoryx2's
 //! `InternalFailure`, which says nothing about the cause. So every process raises its soft
 //! limit up to what the swarm needs (children of `ptswarm launch` inherit it), and a swarm
 //! whose needs exceed the hard limit is refused up front with the limit and the largest swarm
@@ -14,11 +15,12 @@
 
 use std::process::ExitCode;
 
-/// Descriptors the plant needs per follower (measured: 15.2 at N = 128), rounded up.
-const PLANT_FDS_PER_FOLLOWER: u64 = 16;
-/// Descriptors the leader needs per out-neighbour (measured: 6.2 on a 128-star), rounded up.
-const LEADER_FDS_PER_FOLLOWER: u64 = 8;
-/// Descriptors every process needs besides (std streams, trace files, iceoryx2's node files).
+/// Descriptors the plant needs per follower (measured: 15.0 from N = 16 to 128).
+const PLANT_FDS_PER_FOLLOWER: u64 = 15;
+/// Descriptors the leader needs per out-neighbour (measured: 6.0 on stars of 16 to 128).
+const LEADER_FDS_PER_FOLLOWER: u64 = 7;
+/// Descriptors every process needs besides (measured: 29 in the plant; std streams, trace
+/// files, iceoryx2's node files), with margin.
 const BASE_FDS: u64 = 64;
 
 /// The process role whose needs are checked.
@@ -110,11 +112,13 @@ mod tests {
 
     #[test]
     fn open_files_needed_covers_the_measured_figures_works() {
-        // Measured plant descriptors at N = 32, 64, 128 and the leader of a 128-star.
-        for (n, measured) in [(32, 509), (64, 989), (128, 1949)] {
+        // Measured peak plant descriptors, and the leader of a 128-star.
+        for (n, measured) in [(16, 269), (64, 989), (96, 1470), (128, 1949)] {
             assert!(open_files_needed(LimitRole::Plant, n) > measured, "n = {n}");
         }
         assert!(open_files_needed(LimitRole::Leader, 128) > 791);
+        // 64 followers ran with a hard limit of 1024 (989 descriptors): not refused.
+        assert!(open_files_needed(LimitRole::Plant, 64) <= 1024);
         assert_eq!(
             open_files_needed(LimitRole::Launcher, 10),
             open_files_needed(LimitRole::Plant, 10)
@@ -125,16 +129,16 @@ mod tests {
     fn limit_error_names_the_limit_and_what_fits_works() {
         let sut = LimitError {
             n: 128,
-            needed: 2112,
+            needed: 1984,
             hard: 1024,
         };
         let msg = sut.to_string();
         assert!(
-            msg.contains("128 followers") && msg.contains("2112"),
+            msg.contains("128 followers") && msg.contains("1984"),
             "{msg}"
         );
         assert!(
-            msg.contains("hard limit is 1024") && msg.contains("at most 60 followers"),
+            msg.contains("hard limit is 1024") && msg.contains("at most 64 followers"),
             "{msg}"
         );
     }

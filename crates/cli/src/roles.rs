@@ -37,6 +37,20 @@ pub struct PeerArgs {
     /// Transport and real-time options.
     #[command(flatten)]
     pub rt: crate::rt::RtArgs,
+    /// Leader and follower: write this process's dropped-sample counts to
+    /// `<DIR>/drops-<name>.json` when it exits (`ptswarm launch` passes its `--out` and folds
+    /// the files into summary.json; the plant reports its own there directly).
+    #[arg(long, value_name = "DIR")]
+    pub drops_dir: Option<PathBuf>,
+}
+
+/// Writes `drops` to `--drops-dir`, if given, as `drops-<process>.json` (a failure only warns).
+fn report_drops(peer: &PeerArgs, process: &str, drops: ptswarm_transport::DropCounters) {
+    if let Some(dir) = &peer.drops_dir {
+        if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, process, &drops) {
+            eprintln!("ptswarm {process}: warning: dropped-sample counts not written: {e}");
+        }
+    }
 }
 
 /// The tick timeout: `--tick-timeout-ms`, else the scenario's, capped in paced mode at
@@ -263,7 +277,9 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         rejoin: false,
         neighbour_timeout: tick_timeout(&args, &s, s.run.rate_hz) / 2,
     };
-    match run_leader(&s, &opts, tp.as_mut()) {
+    let result = run_leader(&s, &opts, tp.as_mut());
+    report_drops(&args, "leader", tp.drops());
+    match result {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => exit_for("leader", &e),
     }
@@ -295,7 +311,11 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         .collect();
     let outs = s.out_neighbours(index);
     let made: Result<Box<dyn FollowerTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Iceoryx2 => IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|mut t| {
+            // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
+            t.set_last_tick(s.ticks());
+            Box::new(t) as _
+        }),
         TransportKind::Uds => UdsFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
     };
     let mut tp = match made {
@@ -316,7 +336,9 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         rejoin: args.rejoin,
         neighbour_timeout: tick_timeout(&args.peer, &s, s.run.rate_hz) / 2,
     };
-    match run_follower(&s, index, &opts, tp.as_mut()) {
+    let result = run_follower(&s, index, &opts, tp.as_mut());
+    report_drops(&args.peer, &args.id, tp.drops());
+    match result {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => exit_for(&format!("follower {}", args.id), &e),
     }

@@ -26,7 +26,7 @@
 //!
 //! | payload | iceoryx2 type name | size | align | service(s) below `ptswarm/<run-id>/` |
 //! |---|---|---:|---:|---|
-//! | [`StateMsg`] | `ptswarm::v1::StateMsg` | 144 | 8 | `uav/<i>/state` |
+//! | [`StateMsg`] | `ptswarm::v1::StateMsg` | 160 | 8 | `uav/<i>/state` |
 //! | [`ClockMsg`] | `ptswarm::v1::ClockMsg` | 40 | 8 | `clock` |
 //! | [`ShareMsg`] | `ptswarm::v1::ShareMsg` | 88 | 8 | `uav/<j>/share`, `leader/share` |
 //! | [`CmdMsg`] | `ptswarm::v1::CmdMsg` | 296 | 8 | `uav/<i>/cmd` |

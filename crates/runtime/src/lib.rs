@@ -7,9 +7,11 @@
 //! - [`output`]: the files a run writes.
 //! - [`roles`]: the plant, leader and follower process loops over a transport.
 //! - [`faults`]: fault-injection specs.
+//! - [`drops`]: every process's dropped-sample counts, folded into `summary.json`.
 #![warn(missing_docs)]
 
 pub mod core;
+pub mod drops;
 pub mod faults;
 pub mod output;
 pub mod roles;

@@ -328,10 +328,8 @@ pub fn run_plant(
     if let serde_json::Value::Object(m) = &mut extra {
         m.insert("completed".into(), completed.into());
         let d = tp.drops();
-        m.insert(
-            "dropped_samples".into(),
-            serde_json::json!({ "foreign_run": d.foreign_run, "stale_tick": d.stale_tick, "future_tick": d.future_tick, "non_finite": d.non_finite, "bad_layout": d.bad_layout, "wrong_sender": d.wrong_sender }),
-        );
+        // The plant's own counts; `ptswarm launch` adds the other processes' (crate::drops).
+        m.insert("dropped_samples".into(), crate::drops::dropped_samples(&[("plant".into(), d)], &[]));
         m.insert("wall_time_s".into(), wall0.elapsed().as_secs_f64().into());
     }
     let summary = outputs.finish(core.tick, extra)?;
@@ -582,6 +580,18 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         }
         if at_least > tick {
             continue;
+        }
+        if leader_lost && st.flags & state_flags::LEADER_LOST == 0 {
+            // The leader was only silent (not found dead by the plant): if its share of this
+            // tick is here after all, it is back; resume tracking it.
+            if let Some(k) = slots.iter().position(|nb| *nb == Neighbour::Leader) {
+                let mut only_leader: Vec<bool> = (0..slots.len()).map(|j| j == k).collect();
+                got[k].tick = u64::MAX;
+                if tp.collect_shares(tick, &mut only_leader, &mut got, Instant::now()).is_ok() && got[k].tick == tick {
+                    eprintln!("ptswarm follower {name}: tick {tick}: the leader is back; tracking it again");
+                    leader_lost = false;
+                }
+            }
         }
         for (k, h) in heard.iter_mut().enumerate() {
             *h |= got[k].tick == tick;

@@ -298,13 +298,15 @@ impl Ticked for ClockMsg {
     }
 }
 
-/// Drains `inbox`, keeping in `best` the newest valid sample with `tick >= tick_at_least`;
-/// older and superseded samples count as stale.
+/// Drains `inbox`, keeping in `best` the newest valid sample with `tick_at_least <= tick <=
+/// tick_at_most`; older and superseded samples count as stale, later ones as future.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn take_newest<T: Debug + ZeroCopySend + Copy + Checked + Ticked + 'static>(
     inbox: &Inbox<T>,
     run_tag: u64,
     origin: Option<u32>,
     tick_at_least: u64,
+    tick_at_most: u64,
     best: &mut Option<T>,
     drops: &mut DropCounters,
 ) -> Result<(), RecvError> {
@@ -313,6 +315,8 @@ pub(crate) fn take_newest<T: Debug + ZeroCopySend + Copy + Checked + Ticked + 's
             drops.count(reason);
         } else if msg.tick() < tick_at_least {
             drops.count(DropReason::StaleTick);
+        } else if msg.tick() > tick_at_most {
+            drops.count(DropReason::FutureTick);
         } else {
             match best {
                 Some(b) if b.tick() > msg.tick() => drops.count(DropReason::StaleTick),

@@ -48,6 +48,8 @@ pub struct IceoryxFollower {
     plant_wake: Wake,
     plant: PlantLiveness,
     drops: DropCounters,
+    /// States and shares of a later tick are dropped as future ([`IceoryxFollower::set_last_tick`]).
+    last_tick: u64,
     // Dropped last: every port above belongs to it.
     node: Node<ipc::Service>,
 }
@@ -156,8 +158,17 @@ impl IceoryxFollower {
             plant_wake,
             plant,
             drops: DropCounters::default(),
+            last_tick: u64::MAX,
             node,
         })
+    }
+
+    /// The last tick of the run (that of the plant's END state, `duration / dt`): a state or
+    /// share of a later tick can only come from a foreign publisher, and would otherwise be
+    /// taken as the newest state or held for a tick that never comes. Such samples are dropped
+    /// and counted as `future_tick`. Unbounded until called.
+    pub fn set_last_tick(&mut self, last_tick: u64) {
+        self.last_tick = last_tick;
     }
 
     /// The service names of the run.
@@ -210,6 +221,7 @@ impl FollowerTransport for IceoryxFollower {
             plant_wake,
             plant,
             drops,
+            last_tick,
             ..
         } = self;
         let mut best = None;
@@ -222,6 +234,7 @@ impl FollowerTransport for IceoryxFollower {
                 *run_tag,
                 Some(index_u32(*index)),
                 tick_at_least,
+                *last_tick,
                 &mut best,
                 drops,
             )?;
@@ -266,6 +279,7 @@ impl FollowerTransport for IceoryxFollower {
             plant_wake,
             plant,
             drops,
+            last_tick,
             ..
         } = self;
         waiter.wait(deadline, |chores| {
@@ -296,6 +310,8 @@ impl FollowerTransport for IceoryxFollower {
                         break;
                     } else if msg.tick < tick {
                         drops.count(DropReason::StaleTick);
+                    } else if msg.tick > *last_tick {
+                        drops.count(DropReason::FutureTick);
                     } else {
                         if slot.held.len() == HELD_PER_SLOT {
                             slot.held.pop_front();

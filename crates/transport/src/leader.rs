@@ -104,7 +104,8 @@ impl LeaderTransport for IceoryxLeader {
                     let _ = wake.notify();
                 }
             }
-            take_newest(clock, *run_tag, None, tick_at_least, &mut best, drops)?;
+            // The END clock has tick u64::MAX: no upper bound.
+            take_newest(clock, *run_tag, None, tick_at_least, u64::MAX, &mut best, drops)?;
             if best.is_none() && chores.liveness {
                 plant.check()?;
             }
