@@ -6,13 +6,15 @@ mod support;
 
 /// Bad scenario files: `check` and `launch` exit 2 naming file, line and field; nothing starts.
 mod check;
-/// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.
-mod paper;
 /// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.
 mod faults;
 /// Generated scenarios: every graph kind keeps its followers more than 0.5 m apart.
 mod generated;
+/// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.
+mod paper;
 /// Reports: figures, report.md, CSV round trip, latency plots.
 mod report;
+/// A rogue publisher on a running swarm's services: dropped, counted, reported; no corruption.
+mod rogue;
 /// Multi-process swarm: launch is bit-identical to sim, shuts down cleanly, leaves nothing behind.
 mod swarm;

@@ -294,6 +294,8 @@ pub fn main() -> ExitCode {
         Command::Clean => {
             let n = ptswarm_transport::cleanup_stale_nodes();
             println!("clean: removed the resources of {n} dead iceoryx2 nodes");
+            let files = ptswarm_uds::cleanup_stale_runs();
+            println!("clean: removed {files} stale Unix-socket files (--transport uds)");
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(args),

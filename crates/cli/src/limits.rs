@@ -79,6 +79,7 @@ pub fn raise_open_files(role: LimitRole, n: usize) -> Result<(), LimitError> {
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
         return Ok(()); // Unknown limits: let iceoryx2 report what fails.
     }
+    #[allow(clippy::unnecessary_cast)] // rlim_t is not u64 on every target
     let (soft, hard) = (lim.rlim_cur as u64, lim.rlim_max as u64);
     if soft >= needed {
         return Ok(());

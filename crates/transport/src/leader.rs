@@ -105,7 +105,15 @@ impl LeaderTransport for IceoryxLeader {
                 }
             }
             // The END clock has tick u64::MAX: no upper bound.
-            take_newest(clock, *run_tag, None, tick_at_least, u64::MAX, &mut best, drops)?;
+            take_newest(
+                clock,
+                *run_tag,
+                None,
+                tick_at_least,
+                u64::MAX,
+                &mut best,
+                drops,
+            )?;
             if best.is_none() && chores.liveness {
                 plant.check()?;
             }

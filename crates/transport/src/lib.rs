@@ -191,7 +191,8 @@ pub struct DropCounters {
     /// Tick older than the one being collected (or superseded by a newer sample).
     pub stale_tick: u64,
     /// Tick newer than any tick the receiver can use (commands from the future, overflowing
-    /// hold queues).
+    /// hold queues, states and shares beyond the run's last tick, see
+    /// [`IceoryxFollower::set_last_tick`]).
     pub future_tick: u64,
     /// A non-finite `f64` field.
     pub non_finite: u64,

@@ -777,3 +777,47 @@ fn late_subscriber_gets_last_state_works() {
     }
     run.assert_no_resources_left();
 }
+
+/// Proves a follower with a last tick drops states and shares beyond it as `future_tick` (a
+/// foreign publisher's; without the bound the far-future state would be taken as the newest)
+/// and still takes the valid ones.
+#[test]
+fn set_last_tick_drops_samples_beyond_the_run_works() {
+    let run = TestRun::new("rogue-future");
+    let settings = SwarmServiceSettings::for_swarm(1);
+    let tag = run.tag();
+    {
+        let mut sut =
+            IceoryxFollower::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).unwrap();
+        sut.set_last_tick(100);
+        let node = rogue_node(&run);
+        let states = Rogue::<StateMsg>::new(&node, &run.names().state(0), &settings.state);
+        let shares = Rogue::<ShareMsg>::new(&node, &run.names().leader_share(), &settings.share);
+        let state = StateMsg {
+            run_tag: tag,
+            tick: 5,
+            ..Default::default()
+        };
+        let share = ShareMsg {
+            sender: LEADER_INDEX,
+            run_tag: tag,
+            tick: 5,
+            ..Default::default()
+        };
+        states.send(StateMsg {
+            tick: 1 << 40,
+            ..state
+        });
+        states.send(state);
+        assert_eq!(sut.recv_state(0, soon(1000)), Ok(state));
+        shares.send(ShareMsg { tick: 101, ..share });
+        shares.send(share);
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        sut.collect_shares(5, &mut pending, &mut out, soon(1000))
+            .unwrap();
+        assert_eq!(out[0], share);
+        assert_eq!(sut.drops().future_tick, 2);
+        assert_eq!(sut.drops().total(), 2);
+    }
+    run.assert_no_resources_left();
+}
