@@ -10,12 +10,19 @@ fn faults(s: &serde_json::Value) -> Vec<serde_json::Value> {
     s["faults"].as_array().cloned().unwrap_or_default()
 }
 
-fn find<'a>(fs: &'a [serde_json::Value], target: &str, kind: &str) -> Option<&'a serde_json::Value> {
-    fs.iter().find(|f| f["target"] == target && f["kind"] == kind)
+fn find<'a>(
+    fs: &'a [serde_json::Value],
+    target: &str,
+    kind: &str,
+) -> Option<&'a serde_json::Value> {
+    fs.iter()
+        .find(|f| f["target"] == target && f["kind"] == kind)
 }
 
 fn final_error(s: &serde_json::Value, name: &str) -> f64 {
-    s["followers"][name]["final_position_error_m"].as_f64().unwrap_or(f64::INFINITY)
+    s["followers"][name]["final_position_error_m"]
+        .as_f64()
+        .unwrap_or(f64::INFINITY)
 }
 
 fn launch_with(dir: &RunDir, run_id: &str, args: &[&str]) -> std::process::Output {
@@ -32,7 +39,10 @@ fn launch_with(dir: &RunDir, run_id: &str, args: &[&str]) -> std::process::Outpu
 
 fn assert_clean(run_id: &str) {
     let (nodes, services) = leftovers(run_id);
-    assert!(nodes.is_empty() && services.is_empty(), "run {run_id} left nodes {nodes:?} services {services:?}");
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "run {run_id} left nodes {nodes:?} services {services:?}"
+    );
 }
 
 fn kill(child: &Child, sig: i32) {
@@ -53,18 +63,45 @@ fn killed_follower_is_detected_and_survivors_carry_on_works() {
     // 20 s: the formation needs ~18 s to settle (position_settle_s of the nominal run).
     // A long tick timeout: the kill must be caught by node liveness, and a loaded machine must
     // not make healthy followers look hung.
-    let out = launch_with(&dir, &run_id, &["--duration", "20", "--tick-timeout-ms", "3000", "--fault", "kill:F2@2s"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--duration",
+            "20",
+            "--tick-timeout-ms",
+            "3000",
+            "--fault",
+            "kill:F2@2s",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     let fs = faults(&s);
     let dead = find(&fs, "F2", "dead").unwrap_or_else(|| panic!("no F2 dead fault in {fs:?}"));
     assert_eq!(dead["tick"], 2000);
-    assert!(dead["detected_after_ms"].as_f64().unwrap() < 400.0, "{dead}");
-    assert!(find(&fs, "F4", "cut-off").is_some(), "F4 should report it is cut off: {fs:?}");
-    assert!(find(&fs, "F1", "hung").is_none() && find(&fs, "F3", "hung").is_none(), "{fs:?}");
+    assert!(
+        dead["detected_after_ms"].as_f64().unwrap() < 400.0,
+        "{dead}"
+    );
+    assert!(
+        find(&fs, "F4", "cut-off").is_some(),
+        "F4 should report it is cut off: {fs:?}"
+    );
+    assert!(
+        find(&fs, "F1", "hung").is_none() && find(&fs, "F3", "hung").is_none(),
+        "{fs:?}"
+    );
     // F1 hears the leader and F3 hears F1: neither depends on F2, both reach their slots.
-    assert!(final_error(&s, "F1") < 0.1 && final_error(&s, "F3") < 0.1, "survivors lost the formation");
+    assert!(
+        final_error(&s, "F1") < 0.1 && final_error(&s, "F3") < 0.1,
+        "survivors lost the formation"
+    );
     assert_eq!(s["nan"], false);
     assert_clean(&run_id);
 }
@@ -77,16 +114,37 @@ fn hung_follower_is_detected_by_the_tick_timeout_works() {
     let _guard = serial();
     let dir = RunDir::new("fault-stop");
     let run_id = unique_run_id("fstop");
-    let out = launch_with(&dir, &run_id, &["--duration", "5", "--tick-timeout-ms", "1000", "--fault", "stop:F3@2s"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--duration",
+            "5",
+            "--tick-timeout-ms",
+            "1000",
+            "--fault",
+            "stop:F3@2s",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     let fs = faults(&s);
     let hung = find(&fs, "F3", "hung").unwrap_or_else(|| panic!("no F3 hung fault in {fs:?}"));
     let ms = hung["detected_after_ms"].as_f64().unwrap();
-    assert!((950.0..3000.0).contains(&ms), "detected after {ms} ms with a 1000 ms timeout");
+    assert!(
+        (950.0..3000.0).contains(&ms),
+        "detected after {ms} ms with a 1000 ms timeout"
+    );
     for other in ["F1", "F2", "F4"] {
-        assert!(find(&fs, other, "hung").is_none() && find(&fs, other, "dead").is_none(), "{other} wrongly lost: {fs:?}");
+        assert!(
+            find(&fs, other, "hung").is_none() && find(&fs, other, "dead").is_none(),
+            "{other} wrongly lost: {fs:?}"
+        );
     }
     assert_clean(&run_id);
 }
@@ -98,13 +156,31 @@ fn killed_leader_followers_hold_its_last_state_works() {
     let _guard = serial();
     let dir = RunDir::new("fault-leader");
     let run_id = unique_run_id("flead");
-    let out = launch_with(&dir, &run_id, &["--duration", "5", "--tick-timeout-ms", "3000", "--fault", "kill:leader@2s"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--duration",
+            "5",
+            "--tick-timeout-ms",
+            "3000",
+            "--fault",
+            "kill:leader@2s",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 5000);
     let fs = faults(&s);
-    assert!(fs.iter().any(|f| f["target"] == "leader"), "no leader fault in {fs:?}");
+    assert!(
+        fs.iter().any(|f| f["target"] == "leader"),
+        "no leader fault in {fs:?}"
+    );
     assert_eq!(s["nan"], false);
     assert_clean(&run_id);
 }
@@ -118,19 +194,46 @@ fn killed_plant_stops_every_process_and_keeps_the_trace_works() {
     let dir = RunDir::new("fault-plant");
     let run_id = unique_run_id("fplant");
     let t0 = Instant::now();
-    let out = launch_with(&dir, &run_id, &["--duration", "20", "--rate", "1000", "--fault", "kill:plant@1s"]);
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--duration",
+            "20",
+            "--rate",
+            "1000",
+            "--fault",
+            "kill:plant@1s",
+        ],
+    );
     let took = t0.elapsed();
     assert!(!out.status.success());
     let stdout = String::from_utf8_lossy(&out.stdout);
     // All peers exited by themselves (exit 1 with a message), none had to be killed.
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("did not stop"), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("F1: exit 1") && stdout.contains("leader: exit 1"), "{stdout}");
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("did not stop"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("F1: exit 1") && stdout.contains("leader: exit 1"),
+        "{stdout}"
+    );
     assert!(took < Duration::from_secs(8), "took {took:?}");
-    let trace = ptswarm_trace::read_all(dir.join("trace.bin")).expect("trace readable after SIGKILL");
+    let trace =
+        ptswarm_trace::read_all(dir.join("trace.bin")).expect("trace readable after SIGKILL");
     assert!(trace.end.is_none());
-    assert!(trace.ticks.len() >= 900, "only {} ticks flushed", trace.ticks.len());
+    assert!(
+        trace.ticks.len() >= 900,
+        "only {} ticks flushed",
+        trace.ticks.len()
+    );
     let report = ptswarm().arg("report").arg(&dir.0).output().unwrap();
-    assert!(report.status.success(), "report failed: {}", String::from_utf8_lossy(&report.stderr));
+    assert!(
+        report.status.success(),
+        "report failed: {}",
+        String::from_utf8_lossy(&report.stderr)
+    );
     assert_clean(&run_id);
 }
 
@@ -151,12 +254,20 @@ fn ctrl_c_at_a_random_tick_stops_cleanly_works() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let jitter = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos() as u64 % 2000;
+    let jitter = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64
+        % 2000;
     std::thread::sleep(Duration::from_millis(300 + jitter));
     let t0 = Instant::now();
     kill(&child, libc::SIGINT);
     let status = child.wait().unwrap();
-    assert!(t0.elapsed() < Duration::from_millis(1500), "stopping took {:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_millis(1500),
+        "stopping took {:?}",
+        t0.elapsed()
+    );
     assert_eq!(status.code(), Some(130));
     assert_clean(&run_id);
 }
@@ -181,11 +292,22 @@ fn restarted_follower_rejoins_and_converges_works() {
             .unwrap()
     };
     let mut leader = role(&["leader"]);
-    let mut followers: Vec<Child> = ["F1", "F2", "F3", "F4"].iter().map(|f| role(&["follower", "--id", f])).collect();
+    let mut followers: Vec<Child> = ["F1", "F2", "F3", "F4"]
+        .iter()
+        .map(|f| role(&["follower", "--id", f]))
+        .collect();
     let mut plant = Command::new(env!("CARGO_BIN_EXE_ptswarm"))
         .arg("plant")
         .arg(&topo)
-        .args(["--run-id", &run_id, "--duration", "16", "--rate", "1000", "--out"])
+        .args([
+            "--run-id",
+            &run_id,
+            "--duration",
+            "16",
+            "--rate",
+            "1000",
+            "--out",
+        ])
         .arg(&dir.0)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -218,7 +340,10 @@ fn restarted_follower_rejoins_and_converges_works() {
     let trace = ptswarm_trace::read_all(dir.join("trace.bin")).unwrap();
     let last = trace.ticks.last().unwrap();
     let v = &last.vehicles[1];
-    let err = (0..3).map(|a| (v.p[a] - v.target[a]).powi(2)).sum::<f64>().sqrt();
+    let err = (0..3)
+        .map(|a| (v.p[a] - v.target[a]).powi(2))
+        .sum::<f64>()
+        .sqrt();
     assert!(err < 0.2, "rejoined F2 ends {err} m from its slot");
     ptswarm_transport::cleanup_stale_nodes();
     assert_clean(&run_id);

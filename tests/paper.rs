@@ -12,17 +12,32 @@ fn run(scenario: &Scenario, dir: &RunDir) -> serde_json::Value {
 }
 
 fn followers(s: &serde_json::Value) -> Vec<(String, serde_json::Value)> {
-    s["followers"].as_object().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect()
+    s["followers"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect()
 }
 
 fn worst(s: &serde_json::Value, field: &str) -> f64 {
-    followers(s).iter().map(|(_, f)| f[field].as_f64().unwrap_or(f64::INFINITY)).fold(0.0, f64::max)
+    followers(s)
+        .iter()
+        .map(|(_, f)| f[field].as_f64().unwrap_or(f64::INFINITY))
+        .fold(0.0, f64::max)
 }
 
 fn worst3(s: &serde_json::Value, field: &str) -> f64 {
     followers(s)
         .iter()
-        .flat_map(|(_, f)| f[field].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>())
+        .flat_map(|(_, f)| {
+            f[field]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect::<Vec<_>>()
+        })
         .fold(0.0, f64::max)
 }
 
@@ -38,12 +53,27 @@ fn paper_scenario_meets_the_claims_works() {
     assert_eq!(s["protocol"], "proposed");
     assert_eq!(s["ticks"], 30_000);
     assert_eq!(s["nan"], false);
-    assert!(worst(&s, "attitude_settle_s") < 6.0, "attitude settle {}", worst(&s, "attitude_settle_s"));
-    assert!(worst(&s, "surface_settle_s") < 3.0, "surface settle {}", worst(&s, "surface_settle_s"));
+    assert!(
+        worst(&s, "attitude_settle_s") < 6.0,
+        "attitude settle {}",
+        worst(&s, "attitude_settle_s")
+    );
+    assert!(
+        worst(&s, "surface_settle_s") < 3.0,
+        "surface settle {}",
+        worst(&s, "surface_settle_s")
+    );
     assert!(worst3(&s, "max_abs_us") <= 5.0 + 1e-12);
     assert!(worst3(&s, "max_abs_tau") <= 1.0);
-    assert!(worst3(&s, "max_abs_tau_cmd") > 1.0, "saturation should be active in the first seconds");
-    assert!(worst(&s, "final_position_error_m") < 0.1, "final error {}", worst(&s, "final_position_error_m"));
+    assert!(
+        worst3(&s, "max_abs_tau_cmd") > 1.0,
+        "saturation should be active in the first seconds"
+    );
+    assert!(
+        worst(&s, "final_position_error_m") < 0.1,
+        "final error {}",
+        worst(&s, "final_position_error_m")
+    );
     assert!(worst3(&s, "max_abs_x2") <= 5.0);
     assert!(s["min_separation_m"].as_f64().unwrap() > 0.5);
     let claims = s["claims"].as_array().unwrap();
@@ -64,8 +94,17 @@ fn printed_p1_sign_drifts_away_works() {
     let mut sut = Scenario::load(topology("paper.toml")).unwrap();
     sut.controller.readings.p1 = Reading::Printed;
     let s = run(&sut, &dir);
-    assert!(worst(&s, "final_position_error_m") > 10.0, "P1 printed should drift, got {}", worst(&s, "final_position_error_m"));
-    let formation = s["claims"].as_array().unwrap().iter().find(|c| c["claim"].as_str().unwrap().starts_with("formation")).unwrap();
+    assert!(
+        worst(&s, "final_position_error_m") > 10.0,
+        "P1 printed should drift, got {}",
+        worst(&s, "final_position_error_m")
+    );
+    let formation = s["claims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["claim"].as_str().unwrap().starts_with("formation"))
+        .unwrap();
     assert_eq!(formation["holds"], false);
 }
 
@@ -89,7 +128,11 @@ fn fixed_time_comparison_exceeds_the_input_bound_works() {
     let sut = Scenario::load(topology("paper-fixed-time.toml")).unwrap();
     let s = run(&sut, &dir);
     assert_eq!(s["protocol"], "fixed-time");
-    assert!(worst3(&s, "max_abs_us") > 10.0, "max |U_s| {}", worst3(&s, "max_abs_us"));
+    assert!(
+        worst3(&s, "max_abs_us") > 10.0,
+        "max |U_s| {}",
+        worst3(&s, "max_abs_us")
+    );
 }
 
 /// Proves the reference run is deterministic: two runs give the same trace digest, and a
@@ -98,7 +141,11 @@ fn fixed_time_comparison_exceeds_the_input_bound_works() {
 fn sim_digest_is_deterministic_works() {
     let mut sut = Scenario::load(topology("paper.toml")).unwrap();
     sut.duration = 2.0;
-    let (a, b, c) = (RunDir::new("det-a"), RunDir::new("det-b"), RunDir::new("det-c"));
+    let (a, b, c) = (
+        RunDir::new("det-a"),
+        RunDir::new("det-b"),
+        RunDir::new("det-c"),
+    );
     let da = run(&sut, &a)["trace_digest"].clone();
     let db = run(&sut, &b)["trace_digest"].clone();
     assert_eq!(da, db);

@@ -22,10 +22,16 @@ const FIGURES: [&str; 15] = [
 ];
 
 fn png_size(path: &std::path::Path) -> (u32, u32) {
-    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())));
-    let mut reader = decoder.read_info().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = png::Decoder::new(
+        std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    );
+    let mut reader = decoder
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap_or_else(|e| panic!("{} does not decode: {e}", path.display()));
+    let info = reader
+        .next_frame(&mut buf)
+        .unwrap_or_else(|e| panic!("{} does not decode: {e}", path.display()));
     (info.width, info.height)
 }
 
@@ -34,8 +40,19 @@ fn png_size(path: &std::path::Path) -> (u32, u32) {
 #[test]
 fn sim_writes_every_figure_and_the_report_works() {
     let dir = RunDir::new("report-sim");
-    let out = ptswarm().arg("sim").arg(topology("paper.toml")).arg("--out").arg(&dir.0).args(["--duration", "8"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = ptswarm()
+        .arg("sim")
+        .arg(topology("paper.toml"))
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--duration", "8"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for f in FIGURES {
         assert_eq!(png_size(&dir.join(f)), (1024, 768), "{f}");
     }
@@ -51,7 +68,14 @@ fn sim_writes_every_figure_and_the_report_works() {
 #[test]
 fn csv_round_trips_against_the_trace_works() {
     let dir = RunDir::new("report-csv");
-    let out = ptswarm().arg("sim").arg(topology("cycle-4.toml")).arg("--out").arg(&dir.0).args(["--duration", "1", "--no-report"]).output().unwrap();
+    let out = ptswarm()
+        .arg("sim")
+        .arg(topology("cycle-4.toml"))
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--duration", "1", "--no-report"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let trace = ptswarm_trace::read_all(dir.join("trace.bin")).unwrap();
     let csv = ptswarm_trace::read_csv(dir.join("trace.csv")).unwrap();
@@ -66,7 +90,11 @@ fn csv_round_trips_against_the_trace_works() {
     }
     let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     let header = text.lines().next().unwrap();
-    assert!(header.starts_with("tick,") && header.contains("_m") && !text.lines().nth(1).unwrap().starts_with("tick"));
+    assert!(
+        header.starts_with("tick,")
+            && header.contains("_m")
+            && !text.lines().nth(1).unwrap().starts_with("tick")
+    );
     assert_eq!(text.lines().count(), 1 + trace.ticks.len() * 4);
 }
 
@@ -82,11 +110,23 @@ fn launch_report_has_latency_plots_works() {
         .arg(topology("paper.toml"))
         .arg("--out")
         .arg(&dir.0)
-        .args(["--run-id", &run_id, "--duration", "2", "--tick-timeout-ms", "10000"])
+        .args([
+            "--run-id",
+            &run_id,
+            "--duration",
+            "2",
+            "--tick-timeout-ms",
+            "10000",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let latency: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json")).unwrap()).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let latency: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json")).unwrap()).unwrap();
     assert!(latency["overall"]["round"]["p50"].as_f64().unwrap() > 0.0);
     for f in ["latency_cdf.png", "tick_jitter.png"] {
         assert_eq!(png_size(&dir.join(f)), (1024, 768), "{f}");

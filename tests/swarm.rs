@@ -9,16 +9,32 @@ use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_i
 fn sim_digest(topo: &std::path::Path, duration: Option<&str>) -> String {
     let dir = RunDir::new("sim");
     let mut cmd = ptswarm();
-    cmd.arg("sim").arg(topo).arg("--out").arg(&dir.0).arg("--no-report");
+    cmd.arg("sim")
+        .arg(topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .arg("--no-report");
     if let Some(d) = duration {
         cmd.args(["--duration", d]);
     }
     let out = cmd.output().unwrap();
-    assert!(out.status.success(), "sim failed: {}", String::from_utf8_lossy(&out.stderr));
-    summary(&dir.0)["trace_digest"].as_str().unwrap().to_string()
+    assert!(
+        out.status.success(),
+        "sim failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    summary(&dir.0)["trace_digest"]
+        .as_str()
+        .unwrap()
+        .to_string()
 }
 
-fn launch(topo: &std::path::Path, dir: &RunDir, run_id: &str, extra: &[&str]) -> std::process::Output {
+fn launch(
+    topo: &std::path::Path,
+    dir: &RunDir,
+    run_id: &str,
+    extra: &[&str],
+) -> std::process::Output {
     let out = ptswarm()
         .arg("launch")
         .arg(topo)
@@ -31,13 +47,21 @@ fn launch(topo: &std::path::Path, dir: &RunDir, run_id: &str, extra: &[&str]) ->
         .args(extra)
         .output()
         .unwrap();
-    assert!(out.status.success(), "launch failed: {}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "launch failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     out
 }
 
 fn assert_clean(run_id: &str) {
     let (nodes, services) = leftovers(run_id);
-    assert!(nodes.is_empty() && services.is_empty(), "run {run_id} left nodes {nodes:?} services {services:?}");
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "run {run_id} left nodes {nodes:?} services {services:?}"
+    );
 }
 
 /// Proves the central invariant: the paper scenario run as 6 OS processes over iceoryx2
@@ -57,7 +81,10 @@ fn launch_paper_is_bit_identical_to_sim_works() {
     assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
     let procs = s["processes"].as_object().unwrap();
     for role in ["plant", "leader", "F1", "F2", "F3", "F4"] {
-        assert!(procs[role]["pid"].as_u64().unwrap() > 0, "no pid for {role}");
+        assert!(
+            procs[role]["pid"].as_u64().unwrap() > 0,
+            "no pid for {role}"
+        );
     }
     assert_clean(&run_id);
 }
@@ -71,7 +98,10 @@ fn launch_with_a_follower_cycle_is_bit_identical_to_sim_works() {
     let dir = RunDir::new("launch-cycle");
     let run_id = unique_run_id("cycle");
     launch(&topo, &dir, &run_id, &["--duration", "5"]);
-    assert_eq!(summary(&dir.0)["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("5")));
+    assert_eq!(
+        summary(&dir.0)["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("5"))
+    );
     assert_clean(&run_id);
 }
 
@@ -85,7 +115,11 @@ fn launch_every_wait_strategy_gives_the_same_trace_works() {
         let dir = RunDir::new("launch-wait");
         let run_id = unique_run_id(wait);
         launch(&topo, &dir, &run_id, &["--duration", "1", "--wait", wait]);
-        assert_eq!(summary(&dir.0)["trace_digest"].as_str().unwrap(), reference, "wait {wait}");
+        assert_eq!(
+            summary(&dir.0)["trace_digest"].as_str().unwrap(),
+            reference,
+            "wait {wait}"
+        );
         assert_clean(&run_id);
     }
 }
@@ -117,9 +151,13 @@ fn launch_sigterm_stops_everything_within_a_second_works() {
     }
     let status = child.wait().unwrap();
     let took = t0.elapsed();
-    assert!(took < Duration::from_millis(1500), "launcher took {took:?} to stop");
+    assert!(
+        took < Duration::from_millis(1500),
+        "launcher took {took:?} to stop"
+    );
     assert!(!status.success());
-    let trace = ptswarm_trace::read_all(dir.join("trace.bin")).expect("trace readable after SIGTERM");
+    let trace =
+        ptswarm_trace::read_all(dir.join("trace.bin")).expect("trace readable after SIGTERM");
     assert!(!trace.ticks.is_empty());
     assert_clean(&run_id);
 }
@@ -136,7 +174,10 @@ fn launch_ring_of_16_runs_to_completion_works() {
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["processes"].as_object().unwrap().len(), 16 + 3);
-    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("2")));
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("2"))
+    );
     assert_clean(&run_id);
 }
 
@@ -152,6 +193,9 @@ fn launch_tree_of_64_runs_to_completion_works() {
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["processes"].as_object().unwrap().len(), 64 + 3);
-    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, Some("0.3")));
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("0.3"))
+    );
     assert_clean(&run_id);
 }

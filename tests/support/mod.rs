@@ -19,7 +19,10 @@ pub fn serial() -> MutexGuard<'static, ()> {
 /// A run id no other test (or test run) uses.
 pub fn unique_run_id(prefix: &str) -> String {
     let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+    let ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
     format!("{prefix}-{}-{n}-{:x}", std::process::id(), ns & 0xffffff)
 }
 
@@ -65,7 +68,8 @@ pub fn ptswarm() -> Command {
 
 /// Reads a run's `summary.json`.
 pub fn summary(dir: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let text = std::fs::read_to_string(dir.join("summary.json"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     serde_json::from_str(&text).unwrap()
 }
 

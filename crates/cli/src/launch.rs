@@ -47,7 +47,10 @@ pub struct LaunchArgs {
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
 pub fn fresh_run_id() -> String {
-    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     format!("r{}-{:x}", std::process::id(), ns & 0xffff_ffff_ffff)
 }
 
@@ -68,7 +71,10 @@ fn spawn(role: &str, args: &[String]) -> std::io::Result<Proc> {
             Ok(())
         });
     }
-    Ok(Proc { role: role.to_string(), child: cmd.spawn()? })
+    Ok(Proc {
+        role: role.to_string(),
+        child: cmd.spawn()?,
+    })
 }
 
 fn signal(p: &Proc, sig: i32) {
@@ -85,7 +91,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Err(c) => return c,
     };
     // Raised here, inherited by every child (refused before anything starts).
-    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Launcher, scenario.followers.len()) {
+    if let Err(c) = crate::limits::ensure_open_files(
+        crate::limits::LimitRole::Launcher,
+        scenario.followers.len(),
+    ) {
         return c;
     }
     if let Err(c) = crate::roles::parse_rate(&args.rate) {
@@ -114,12 +123,25 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         common.extend(["--duration".into(), d.to_string()]);
     }
     // Every role uses the same tick timeout (the followers drop silent neighbours after half).
-    let rate = crate::roles::parse_rate(&args.rate).unwrap_or(None).or(scenario.run.rate_hz);
-    let peer = crate::roles::PeerArgs { topology: args.topology.clone(), run_id: run_id.clone(), wait: None, duration: None, tick_timeout_ms: args.tick_timeout_ms, rt: Default::default(), drops_dir: None };
+    let rate = crate::roles::parse_rate(&args.rate)
+        .unwrap_or(None)
+        .or(scenario.run.rate_hz);
+    let peer = crate::roles::PeerArgs {
+        topology: args.topology.clone(),
+        run_id: run_id.clone(),
+        wait: None,
+        duration: None,
+        tick_timeout_ms: args.tick_timeout_ms,
+        rt: Default::default(),
+        drops_dir: None,
+    };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
     common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);
     if let Some(Err(e)) = args.rt.cpu.as_deref().map(crate::rt::parse_cpu_list) {
-        eprintln!("error: --cpu {}: {e}", args.rt.cpu.as_deref().unwrap_or_default());
+        eprintln!(
+            "error: --cpu {}: {e}",
+            args.rt.cpu.as_deref().unwrap_or_default()
+        );
         return ExitCode::from(2);
     }
     if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
@@ -141,9 +163,26 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Leader and followers first: the plant injects faults by PID and records every PID.
     // Leader and followers leave their dropped-sample counts in --out (folded in at the end).
     let drops_dir = vec!["--drops-dir".to_string(), args.out.display().to_string()];
-    let mut specs: Vec<(String, Vec<String>)> = vec![("leader".into(), [vec!["leader".to_string()], common.clone(), drops_dir.clone()].concat())];
+    let mut specs: Vec<(String, Vec<String>)> = vec![(
+        "leader".into(),
+        [
+            vec!["leader".to_string()],
+            common.clone(),
+            drops_dir.clone(),
+        ]
+        .concat(),
+    )];
     for f in &scenario.followers {
-        specs.push((f.name.clone(), [vec!["follower".to_string()], common.clone(), drops_dir.clone(), vec!["--id".into(), f.name.clone()]].concat()));
+        specs.push((
+            f.name.clone(),
+            [
+                vec!["follower".to_string()],
+                common.clone(),
+                drops_dir.clone(),
+                vec!["--id".into(), f.name.clone()],
+            ]
+            .concat(),
+        ));
     }
     for (role, a) in &specs {
         match spawn(role, a) {
@@ -156,18 +195,35 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
     }
     let mut processes = serde_json::Map::new();
-    processes.insert("launcher".into(), serde_json::json!({ "pid": std::process::id() }));
+    processes.insert(
+        "launcher".into(),
+        serde_json::json!({ "pid": std::process::id() }),
+    );
     for p in &procs {
         processes.insert(p.role.clone(), serde_json::json!({ "pid": p.child.id() }));
     }
     let fault_pids: Vec<String> = faults
         .iter()
         .map(|f| {
-            let pid = procs.iter().find(|p| p.role == f.target).map(|p| p.child.id()).unwrap_or(0);
+            let pid = procs
+                .iter()
+                .find(|p| p.role == f.target)
+                .map(|p| p.child.id())
+                .unwrap_or(0);
             format!("{}={pid}", f.spec)
         })
         .collect();
-    let mut plant_args = [vec!["plant".to_string()], common.clone(), vec!["--out".into(), args.out.display().to_string(), "--rate".into(), args.rate.clone()]].concat();
+    let mut plant_args = [
+        vec!["plant".to_string()],
+        common.clone(),
+        vec![
+            "--out".into(),
+            args.out.display().to_string(),
+            "--rate".into(),
+            args.rate.clone(),
+        ],
+    ]
+    .concat();
     for f in &fault_pids {
         plant_args.extend(["--fault".into(), f.clone()]);
     }
@@ -186,7 +242,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    println!("launch: run id {run_id}, plant pid {}, leader + {} followers", plant.child.id(), scenario.followers.len());
+    println!(
+        "launch: run id {run_id}, plant pid {}, leader + {} followers",
+        plant.child.id(),
+        scenario.followers.len()
+    );
     procs.insert(0, plant);
     let started = Instant::now();
     let mut term_at: Option<Instant> = None;
@@ -207,7 +267,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 plant_done_at = Some(Instant::now());
             }
         }
-        if procs.iter_mut().all(|p| matches!(p.child.try_wait(), Ok(Some(_)))) {
+        if procs
+            .iter_mut()
+            .all(|p| matches!(p.child.try_wait(), Ok(Some(_))))
+        {
             break;
         }
         // The plant is done: the others exit on its END message; SIGTERM stragglers after 2 s.
@@ -226,7 +289,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         if term_at.is_some_and(|t| t.elapsed() > Duration::from_millis(800)) {
             for p in procs.iter_mut() {
                 if !matches!(p.child.try_wait(), Ok(Some(_))) {
-                    eprintln!("launch: {} (pid {}) did not stop; killing it", p.role, p.child.id());
+                    eprintln!(
+                        "launch: {} (pid {}) did not stop; killing it",
+                        p.role,
+                        p.child.id()
+                    );
                     signal(p, libc::SIGKILL);
                     let _ = p.child.wait();
                 }
@@ -234,12 +301,19 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    let statuses: Vec<(String, Option<i32>)> = procs.iter_mut().map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code()))).collect();
+    let statuses: Vec<(String, Option<i32>)> = procs
+        .iter_mut()
+        .map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code())))
+        .collect();
     // Processes killed by a fault leave dead nodes behind: clean them up now.
     ptswarm_transport::cleanup_stale_nodes();
     let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
     if !nodes.is_empty() || !services.is_empty() {
-        eprintln!("launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services", nodes.len(), services.len());
+        eprintln!(
+            "launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services",
+            nodes.len(),
+            services.len()
+        );
     }
     if args.rt.transport == crate::rt::TransportKind::Uds {
         // Sockets and lock files of processes killed by a fault.
@@ -250,16 +324,26 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
-    println!("launch: {} processes finished in {:.2} s wall", statuses.len(), started.elapsed().as_secs_f64());
+    println!(
+        "launch: {} processes finished in {:.2} s wall",
+        statuses.len(),
+        started.elapsed().as_secs_f64()
+    );
     for (role, code) in &statuses {
         if *code != Some(0) {
-            println!("  {role}: exit {}", code.map(|c| c.to_string()).unwrap_or_else(|| "by signal".into()));
+            println!(
+                "  {role}: exit {}",
+                code.map(|c| c.to_string())
+                    .unwrap_or_else(|| "by signal".into())
+            );
         }
     }
     if args.out.join("summary.json").exists() {
         let peers: Vec<String> = specs.iter().map(|(role, _)| role.clone()).collect();
         if let Err(e) = ptswarm_runtime::drops::merge_process_drops(&args.out, &peers) {
-            eprintln!("launch: warning: dropped-sample counts of leader and followers not merged: {e}");
+            eprintln!(
+                "launch: warning: dropped-sample counts of leader and followers not merged: {e}"
+            );
         }
         crate::maybe_report(&args.out, args.no_report);
     }

@@ -145,7 +145,10 @@ pub fn apply_common(scenario: &mut Scenario, common: &CommonRun) -> Result<(), E
     if let Some(d) = common.duration {
         let ticks = d / scenario.dt;
         if !(d > 0.0 && d.is_finite()) || (ticks - ticks.round()).abs() > 1e-6 {
-            eprintln!("error: --duration {d}: must be a positive multiple of dt = {}", scenario.dt);
+            eprintln!(
+                "error: --duration {d}: must be a positive multiple of dt = {}",
+                scenario.dt
+            );
             return Err(ExitCode::from(2));
         }
         scenario.duration = d;
@@ -169,8 +172,10 @@ pub fn progress_bar(ticks: u64) -> indicatif::ProgressBar {
     }
     let pb = indicatif::ProgressBar::new(ticks);
     pb.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks ({per_sec}, eta {eta})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     pb
 }
@@ -181,7 +186,11 @@ pub fn maybe_report(dir: &Path, disabled: bool) {
         return;
     }
     match write_report(dir) {
-        Ok(files) => println!("report: {} files, see {}", files.len(), dir.join("report.md").display()),
+        Ok(files) => println!(
+            "report: {} files, see {}",
+            files.len(),
+            dir.join("report.md").display()
+        ),
         Err(e) => eprintln!("warning: report not written: {e}"),
     }
 }
@@ -203,7 +212,10 @@ pub fn main() -> ExitCode {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { topology, list_followers } => match load_scenario(&topology) {
+        Command::Check {
+            topology,
+            list_followers,
+        } => match load_scenario(&topology) {
             Ok(s) if list_followers => {
                 for f in &s.followers {
                     println!("{}", f.name);
@@ -211,13 +223,24 @@ pub fn main() -> ExitCode {
                 ExitCode::SUCCESS
             }
             Ok(s) => {
-                println!("{}: ok ({} followers, {} ticks of {} s, protocol {})", topology.display(), s.followers.len(), s.ticks(), s.dt, s.protocol.as_str());
+                println!(
+                    "{}: ok ({} followers, {} ticks of {} s, protocol {})",
+                    topology.display(),
+                    s.followers.len(),
+                    s.ticks(),
+                    s.dt,
+                    s.protocol.as_str()
+                );
                 println!("{}", s.graph_summary());
                 ExitCode::SUCCESS
             }
             Err(code) => code,
         },
-        Command::Sim { topology, out, common } => {
+        Command::Sim {
+            topology,
+            out,
+            common,
+        } => {
             let mut scenario = match load_scenario(&topology) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -236,7 +259,12 @@ pub fn main() -> ExitCode {
             match result {
                 Ok(summary) => {
                     print_summary(&summary);
-                    println!("sim: {} ticks in {:.2} s wall; results in {}", scenario.ticks(), started.elapsed().as_secs_f64(), out.display());
+                    println!(
+                        "sim: {} ticks in {:.2} s wall; results in {}",
+                        scenario.ticks(),
+                        started.elapsed().as_secs_f64(),
+                        out.display()
+                    );
                     maybe_report(&out, common.no_report);
                     ExitCode::SUCCESS
                 }
@@ -262,7 +290,9 @@ pub fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Command::Topology { command: TopologyCommand::Generate { kind, n, seed, out } } => {
+        Command::Topology {
+            command: TopologyCommand::Generate { kind, n, seed, out },
+        } => {
             let kind = match kind {
                 Kind::Chain => ptswarm_topology::GraphKind::Chain,
                 Kind::Ring => ptswarm_topology::GraphKind::Ring,
@@ -271,7 +301,10 @@ pub fn main() -> ExitCode {
                 Kind::Random => ptswarm_topology::GraphKind::Random,
             };
             if n == 0 || n > ptswarm_topology::MAX_FOLLOWERS {
-                eprintln!("error: --n {n}: must be 1..={}", ptswarm_topology::MAX_FOLLOWERS);
+                eprintln!(
+                    "error: --n {n}: must be 1..={}",
+                    ptswarm_topology::MAX_FOLLOWERS
+                );
                 return ExitCode::from(2);
             }
             let text = ptswarm_topology::generate(kind, n, seed);
@@ -299,6 +332,10 @@ pub fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(args),
-        Command::PingPongServer { run_id, wait, transport } => roles::ping_pong_server(&run_id, &wait, transport),
+        Command::PingPongServer {
+            run_id,
+            wait,
+            transport,
+        } => roles::ping_pong_server(&run_id, &wait, transport),
     }
 }

@@ -38,7 +38,8 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
         None => Vec::new(),
     };
     let shutdown = crate::shutdown_flag();
-    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, names.len().max(1), "monitor") {
+    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, names.len().max(1), "monitor")
+    {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
@@ -58,7 +59,12 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
                 let n = (m.n as usize).min(m.formation_error.len());
                 let lost: Vec<String> = (0..n)
                     .filter(|i| m.status[*i] == vehicle_status::LOST)
-                    .map(|i| names.get(i).cloned().unwrap_or_else(|| format!("F{}", i + 1)))
+                    .map(|i| {
+                        names
+                            .get(i)
+                            .cloned()
+                            .unwrap_or_else(|| format!("F{}", i + 1))
+                    })
                     .collect();
                 out.push_str(&format!(
                     "run {}  tick {}  t = {:.3} s  real-time factor {:.1}x  round p99 {:.1} us  lost: {}\n",
@@ -71,14 +77,20 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
                 ));
                 out.push_str("follower  formation error (m)  status\n");
                 for i in 0..n {
-                    let name = names.get(i).cloned().unwrap_or_else(|| format!("F{}", i + 1));
+                    let name = names
+                        .get(i)
+                        .cloned()
+                        .unwrap_or_else(|| format!("F{}", i + 1));
                     let status = match m.status[i] {
                         vehicle_status::ACTIVE => "active",
                         vehicle_status::LOST => "LOST",
                         vehicle_status::CUT_OFF_FROM_LEADER => "cut off",
                         _ => "?",
                     };
-                    out.push_str(&format!("{name:<9} {:>19.4}  {status}\n", m.formation_error[i]));
+                    out.push_str(&format!(
+                        "{name:<9} {:>19.4}  {status}\n",
+                        m.formation_error[i]
+                    ));
                 }
                 print!("{out}");
                 let _ = std::io::stdout().flush();
@@ -93,7 +105,10 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
             }
         }
         if last.elapsed() > Duration::from_secs_f64(args.timeout_s) {
-            eprintln!("monitor: no telemetry on ptswarm/{}/telemetry for {} s; exiting", args.run_id, args.timeout_s);
+            eprintln!(
+                "monitor: no telemetry on ptswarm/{}/telemetry for {} s; exiting",
+                args.run_id, args.timeout_s
+            );
             return ExitCode::FAILURE;
         }
         std::thread::sleep(Duration::from_millis(if args.once { 5 } else { 200 }));

@@ -9,7 +9,10 @@ use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
 use ptswarm_topology::{Neighbour, Scenario};
-use ptswarm_transport::{FollowerTransport, IceoryxFollower, IceoryxLeader, IceoryxPlant, LeaderTransport, PlantTransport, WaitStrategy};
+use ptswarm_transport::{
+    FollowerTransport, IceoryxFollower, IceoryxLeader, IceoryxPlant, LeaderTransport,
+    PlantTransport, WaitStrategy,
+};
 use ptswarm_uds::{UdsFollower, UdsLeader, UdsPlant};
 
 use crate::rt::TransportKind;
@@ -107,7 +110,13 @@ pub const IDLE_TIMEOUT: Duration = Duration::from_secs(10);
 /// The scenario of a role process, with `--duration` applied.
 pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
     let mut s = load_scenario(&peer.topology)?;
-    crate::apply_common(&mut s, &crate::CommonRun { no_report: true, duration: peer.duration })?;
+    crate::apply_common(
+        &mut s,
+        &crate::CommonRun {
+            no_report: true,
+            duration: peer.duration,
+        },
+    )?;
     if let Err(e) = ptswarm_msgs::ServiceNames::new(&peer.run_id) {
         eprintln!("error: --run-id {:?}: {e}", peer.run_id);
         return Err(ExitCode::from(2));
@@ -126,7 +135,9 @@ pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, Exit
             ptswarm_topology::WaitStrategy::Spin => WaitStrategy::Spin,
             ptswarm_topology::WaitStrategy::Yield => WaitStrategy::Yield,
             ptswarm_topology::WaitStrategy::Block => WaitStrategy::Block,
-            ptswarm_topology::WaitStrategy::Hybrid => WaitStrategy::Hybrid { spin: Duration::from_micros(s.run.hybrid_spin_us) },
+            ptswarm_topology::WaitStrategy::Hybrid => WaitStrategy::Hybrid {
+                spin: Duration::from_micros(s.run.hybrid_spin_us),
+            },
         }),
     }
 }
@@ -164,7 +175,9 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
-    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Plant, s.followers.len()) {
+    if let Err(c) =
+        crate::limits::ensure_open_files(crate::limits::LimitRole::Plant, s.followers.len())
+    {
         return c;
     }
     let wait = match wait_strategy(&args.peer, &s) {
@@ -175,7 +188,11 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         Ok(r) => r.or(s.run.rate_hz),
         Err(c) => return c,
     };
-    let extra = match args.extra_json.as_deref().map(serde_json::from_str::<serde_json::Value>) {
+    let extra = match args
+        .extra_json
+        .as_deref()
+        .map(serde_json::from_str::<serde_json::Value>)
+    {
         None => serde_json::json!({}),
         Some(Ok(v @ serde_json::Value::Object(_))) => v,
         Some(_) => {
@@ -192,14 +209,22 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     };
     let mut extra = extra;
     if let Some(p) = extra.get_mut("processes").and_then(|p| p.as_object_mut()) {
-        p.insert("plant".into(), serde_json::json!({ "pid": std::process::id() }));
+        p.insert(
+            "plant".into(),
+            serde_json::json!({ "pid": std::process::id() }),
+        );
     } else if let serde_json::Value::Object(m) = &mut extra {
-        m.insert("processes".into(), serde_json::json!({ "plant": { "pid": std::process::id() } }));
+        m.insert(
+            "processes".into(),
+            serde_json::json!({ "plant": { "pid": std::process::id() } }),
+        );
     }
     ptswarm_transport::cleanup_stale_nodes();
     let shutdown = shutdown_flag();
     let made: Result<Box<dyn PlantTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Iceoryx2 => {
+            IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
+        }
         TransportKind::Uds => {
             ptswarm_uds::cleanup_stale_runs();
             UdsPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
@@ -226,14 +251,25 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         faults,
     };
     let started = std::time::Instant::now();
-    let pb = if args.progress { crate::progress_bar(s.ticks()) } else { indicatif::ProgressBar::hidden() };
-    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut |k| pb.set_position(k));
+    let pb = if args.progress {
+        crate::progress_bar(s.ticks())
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut |k| {
+        pb.set_position(k)
+    });
     pb.finish_and_clear();
     match result {
         Ok(summary) => {
             crate::print_summary(&summary);
             let wall = started.elapsed().as_secs_f64();
-            println!("plant: {} ticks in {wall:.2} s wall ({:.0} ticks/s); results in {}", s.ticks(), s.ticks() as f64 / wall, args.out.display());
+            println!(
+                "plant: {} ticks in {wall:.2} s wall ({:.0} ticks/s); results in {}",
+                s.ticks(),
+                s.ticks() as f64 / wall,
+                args.out.display()
+            );
             ExitCode::SUCCESS
         }
         Err(e) => exit_for("plant", &e),
@@ -246,7 +282,9 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
-    if let Err(c) = crate::limits::ensure_open_files(crate::limits::LimitRole::Leader, s.followers.len()) {
+    if let Err(c) =
+        crate::limits::ensure_open_files(crate::limits::LimitRole::Leader, s.followers.len())
+    {
         return c;
     }
     let wait = match wait_strategy(&args, &s) {
@@ -256,8 +294,11 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     let shutdown = shutdown_flag();
     let outs = s.leader_out_neighbours();
     let made: Result<Box<dyn LeaderTransport>, _> = match args.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
-        TransportKind::Uds => UdsLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Iceoryx2 => IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait)
+            .map(|t| Box::new(t) as _),
+        TransportKind::Uds => {
+            UdsLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _)
+        }
     };
     let mut tp = match made {
         Ok(t) => t,
@@ -297,7 +338,12 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
     };
     let Some(index) = s.follower_index(&args.id) else {
         let names: Vec<&str> = s.followers.iter().map(|f| f.name.as_str()).collect();
-        eprintln!("error: --id {}: no such follower in {} (known: {})", args.id, args.peer.topology.display(), names.join(", "));
+        eprintln!(
+            "error: --id {}: no such follower in {} (known: {})",
+            args.id,
+            args.peer.topology.display(),
+            names.join(", ")
+        );
         return ExitCode::from(2);
     };
     let shutdown = shutdown_flag();
@@ -311,17 +357,36 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         .collect();
     let outs = s.out_neighbours(index);
     let made: Result<Box<dyn FollowerTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|mut t| {
+        TransportKind::Iceoryx2 => IceoryxFollower::new(
+            &args.peer.run_id,
+            index,
+            &ins,
+            &outs,
+            s.followers.len(),
+            wait,
+        )
+        .map(|mut t| {
             // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
             t.set_last_tick(s.ticks());
             Box::new(t) as _
         }),
-        TransportKind::Uds => UdsFollower::new(&args.peer.run_id, index, &ins, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _),
+        TransportKind::Uds => UdsFollower::new(
+            &args.peer.run_id,
+            index,
+            &ins,
+            &outs,
+            s.followers.len(),
+            wait,
+        )
+        .map(|t| Box::new(t) as _),
     };
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("ptswarm follower {}: error: cannot open the run's services: {e}", args.id);
+            eprintln!(
+                "ptswarm follower {}: error: cannot open the run's services: {e}",
+                args.id
+            );
             return ExitCode::FAILURE;
         }
     };

@@ -2,7 +2,10 @@
 //! compute at one tick. `sim` calls these directly; the process roles call them between
 //! transport operations. Same code, same operation order: bit-identical traces.
 
-use ptswarm_control::{FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory, OuterOutput, Share};
+use ptswarm_control::{
+    FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory,
+    OuterOutput, Share,
+};
 use ptswarm_model::{Input, Quadrotor, VehicleState};
 use ptswarm_topology::{Neighbour, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
@@ -21,7 +24,9 @@ pub struct LeaderRole {
 impl LeaderRole {
     /// The leader of `scenario`.
     pub fn new(scenario: &Scenario) -> Self {
-        Self { trajectory: LeaderTrajectory::new(scenario.leader) }
+        Self {
+            trajectory: LeaderTrajectory::new(scenario.leader),
+        }
     }
 
     /// Share at time `t`.
@@ -44,11 +49,19 @@ impl FollowerRole {
     /// Follower `index` of `scenario`.
     pub fn new(scenario: &Scenario, index: usize) -> Self {
         let f = &scenario.followers[index];
-        let slot = FormationSlot { delta0: f.delta0, delta_inf: f.delta_inf };
+        let slot = FormationSlot {
+            delta0: f.delta0,
+            delta_inf: f.delta_inf,
+        };
         Self {
             index,
             in_neighbours: f.neighbours.clone(),
-            controller: FollowerController::new(&scenario.controller, &scenario.quad, slot, f.position),
+            controller: FollowerController::new(
+                &scenario.controller,
+                &scenario.quad,
+                slot,
+                f.position,
+            ),
         }
     }
 
@@ -60,12 +73,25 @@ impl FollowerRole {
     /// Outer loop (consensus, ESO, attitude command). `neighbours` are the follower
     /// in-neighbours' shares in `in_neighbours` order (absent ones skipped), `leader` the
     /// leader's share if the leader is an in-neighbour and present.
-    pub fn outer(&mut self, t: f64, meas: &VehicleState, own: &Share, neighbours: &[Share], leader: Option<&Share>) -> OuterOutput {
+    pub fn outer(
+        &mut self,
+        t: f64,
+        meas: &VehicleState,
+        own: &Share,
+        neighbours: &[Share],
+        leader: Option<&Share>,
+    ) -> OuterOutput {
         self.controller.outer(t, meas, own, neighbours, leader)
     }
 
     /// Inner loop (filter, PTSMAC) and the observer update over the step.
-    pub fn inner(&mut self, t: f64, dt: f64, meas: &VehicleState, outer: &OuterOutput) -> FollowerOutput {
+    pub fn inner(
+        &mut self,
+        t: f64,
+        dt: f64,
+        meas: &VehicleState,
+        outer: &OuterOutput,
+    ) -> FollowerOutput {
         self.controller.inner(t, dt, meas, outer)
     }
 
@@ -96,11 +122,23 @@ pub struct PlantCore {
 impl PlantCore {
     /// All vehicles of `scenario` at rest at their initial positions.
     pub fn new(scenario: &Scenario) -> Self {
-        let states = scenario.followers.iter().map(|f| VehicleState::at_rest(f.p0, f.yaw0)).collect();
+        let states = scenario
+            .followers
+            .iter()
+            .map(|f| VehicleState::at_rest(f.p0, f.yaw0))
+            .collect();
         let spacing = scenario
             .followers
             .iter()
-            .map(|f| FormationSpacing::new(FormationSlot { delta0: f.delta0, delta_inf: f.delta_inf }, scenario.controller.formation))
+            .map(|f| {
+                FormationSpacing::new(
+                    FormationSlot {
+                        delta0: f.delta0,
+                        delta_inf: f.delta_inf,
+                    },
+                    scenario.controller.formation,
+                )
+            })
             .collect();
         Self {
             dt: scenario.dt,
@@ -120,13 +158,26 @@ impl PlantCore {
     /// Integrates every vehicle over `[t, t + dt]` with its command held and returns the tick's
     /// record (states at the start of the tick, commands, diagnostics). `status[i]` says how the
     /// command of vehicle `i` was obtained; `stamps[i]` are its stage stamps.
-    pub fn step(&mut self, cmds: &[FollowerOutput], status: &[VehicleStatus], stamps: &[[u64; STAGE_COUNT]]) -> TickRecord {
+    pub fn step(
+        &mut self,
+        cmds: &[FollowerOutput],
+        status: &[VehicleStatus],
+        stamps: &[[u64; STAGE_COUNT]],
+    ) -> TickRecord {
         let t = self.t();
         let (leader_p, leader_v) = self.leader.at(t);
         let mut vehicles = Vec::with_capacity(self.states.len());
         for (i, x) in self.states.iter_mut().enumerate() {
             let c = &cmds[i];
-            let step = self.quad.step(t, self.dt, x, &Input { thrust: c.thrust, tau: c.tau });
+            let step = self.quad.step(
+                t,
+                self.dt,
+                x,
+                &Input {
+                    thrust: c.thrust,
+                    tau: c.tau,
+                },
+            );
             let (d, _, _) = self.spacing[i].at(t);
             vehicles.push(VehicleRecord {
                 p: x.p,
@@ -149,13 +200,24 @@ impl PlantCore {
             });
             *x = step.state;
         }
-        let record = TickRecord { tick: self.tick, t, leader_p, leader_v, tick_start_ns: 0, vehicles };
+        let record = TickRecord {
+            tick: self.tick,
+            t,
+            leader_p,
+            leader_v,
+            tick_start_ns: 0,
+            vehicles,
+        };
         self.tick += 1;
         record
     }
 
     /// The failsafe command for a lost vehicle.
-    pub fn failsafe(&self, policy: ptswarm_topology::Failsafe, last: &FollowerOutput) -> FollowerOutput {
+    pub fn failsafe(
+        &self,
+        policy: ptswarm_topology::Failsafe,
+        last: &FollowerOutput,
+    ) -> FollowerOutput {
         let mut out = *last;
         match policy {
             ptswarm_topology::Failsafe::Hold => {}

@@ -39,33 +39,63 @@ pub struct FaultSpec {
 /// Parses `kind:target@when[=pid]` where `when` is seconds (`10s`, `2.5s`) or a tick (`12000`).
 pub fn parse_fault(spec: &str, scenario: &Scenario) -> Result<FaultSpec, String> {
     let (body, pid) = match spec.split_once('=') {
-        Some((b, p)) => (b, Some(p.parse::<i32>().map_err(|_| format!("{spec:?}: bad pid {p:?}"))?)),
+        Some((b, p)) => (
+            b,
+            Some(
+                p.parse::<i32>()
+                    .map_err(|_| format!("{spec:?}: bad pid {p:?}"))?,
+            ),
+        ),
         None => (spec, None),
     };
-    let (kind, rest) = body.split_once(':').ok_or_else(|| format!("{spec:?}: expected kind:target@time, e.g. kill:F2@10s"))?;
+    let (kind, rest) = body
+        .split_once(':')
+        .ok_or_else(|| format!("{spec:?}: expected kind:target@time, e.g. kill:F2@10s"))?;
     let kind = match kind {
         "kill" => FaultKind::Kill,
         "stop" => FaultKind::Stop,
-        k => return Err(format!("{spec:?}: unknown fault kind {k:?} (known: kill, stop)")),
+        k => {
+            return Err(format!(
+                "{spec:?}: unknown fault kind {k:?} (known: kill, stop)"
+            ))
+        }
     };
-    let (target, when) = rest.split_once('@').ok_or_else(|| format!("{spec:?}: missing @time"))?;
+    let (target, when) = rest
+        .split_once('@')
+        .ok_or_else(|| format!("{spec:?}: missing @time"))?;
     if target != "leader" && target != "plant" && scenario.follower_index(target).is_none() {
         let names: Vec<&str> = scenario.followers.iter().map(|f| f.name.as_str()).collect();
-        return Err(format!("{spec:?}: unknown target {target:?} (known: leader, plant, {})", names.join(", ")));
+        return Err(format!(
+            "{spec:?}: unknown target {target:?} (known: leader, plant, {})",
+            names.join(", ")
+        ));
     }
     let tick = if let Some(s) = when.strip_suffix('s') {
-        let secs: f64 = s.parse().map_err(|_| format!("{spec:?}: bad time {when:?}"))?;
+        let secs: f64 = s
+            .parse()
+            .map_err(|_| format!("{spec:?}: bad time {when:?}"))?;
         if !(secs.is_finite() && secs >= 0.0) {
             return Err(format!("{spec:?}: time must be >= 0"));
         }
         (secs / scenario.dt).round() as u64
     } else {
-        when.parse::<u64>().map_err(|_| format!("{spec:?}: bad time {when:?} (use seconds like 10s or a tick like 12000)"))?
+        when.parse::<u64>().map_err(|_| {
+            format!("{spec:?}: bad time {when:?} (use seconds like 10s or a tick like 12000)")
+        })?
     };
     if tick >= scenario.ticks() {
-        return Err(format!("{spec:?}: tick {tick} is after the end of the run ({} ticks)", scenario.ticks()));
+        return Err(format!(
+            "{spec:?}: tick {tick} is after the end of the run ({} ticks)",
+            scenario.ticks()
+        ));
     }
-    Ok(FaultSpec { spec: body.to_string(), kind, target: target.to_string(), tick, pid })
+    Ok(FaultSpec {
+        spec: body.to_string(),
+        kind,
+        target: target.to_string(),
+        tick,
+        pid,
+    })
 }
 
 /// Parses every `--fault`.

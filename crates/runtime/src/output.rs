@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use ptswarm_topology::Scenario;
+use ptswarm_trace::latency::LatencyBuilder;
 use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
 use ptswarm_trace::summary::{Summary, SummaryBuilder, SummaryConfig};
-use ptswarm_trace::latency::LatencyBuilder;
 use ptswarm_trace::{TraceDigest, TraceWriter};
 
 use crate::RunError;
@@ -34,7 +34,8 @@ pub struct RunOutputs {
 impl RunOutputs {
     /// Creates `dir` and starts `trace.bin`.
     pub fn create(scenario: &Scenario, dir: &Path, info: &RunInfo) -> Result<Self, RunError> {
-        std::fs::create_dir_all(dir).map_err(|e| RunError::Io(format!("cannot create {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| RunError::Io(format!("cannot create {}: {e}", dir.display())))?;
         let followers: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
         let header = TraceHeader {
             layout_version: TRACE_LAYOUT_VERSION,
@@ -96,7 +97,13 @@ impl RunOutputs {
     }
 
     /// Tick-start pacing figures (paced real-time runs).
-    pub fn observe_pacing(&mut self, scheduled_ns: u64, actual_ns: u64, round_ns: u64, period_ns: u64) {
+    pub fn observe_pacing(
+        &mut self,
+        scheduled_ns: u64,
+        actual_ns: u64,
+        round_ns: u64,
+        period_ns: u64,
+    ) {
         if let Some(l) = self.latency.as_mut() {
             l.observe_pacing(scheduled_ns, actual_ns, round_ns, period_ns);
         }
@@ -121,7 +128,8 @@ impl RunOutputs {
         let digest = self.digest.finish();
         self.writer.finish(ticks, &digest)?;
         if let serde_json::Value::Object(m) = &mut extra {
-            m.entry("faults").or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
+            m.entry("faults")
+                .or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
         }
         let summary = self.summary.finish(ticks, &digest, extra);
         let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;
@@ -138,5 +146,6 @@ impl RunOutputs {
 /// Writes pretty JSON to `path`.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), RunError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| RunError::Io(e.to_string()))?;
-    std::fs::write(path, text + "\n").map_err(|e| RunError::Io(format!("cannot write {}: {e}", path.display())))
+    std::fs::write(path, text + "\n")
+        .map_err(|e| RunError::Io(format!("cannot write {}: {e}", path.display())))
 }

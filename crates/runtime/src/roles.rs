@@ -17,7 +17,10 @@ use std::time::{Duration, Instant};
 
 use ptswarm_control::{FollowerOutput, Share};
 use ptswarm_model::VehicleState;
-use ptswarm_msgs::{health, state_flags, stamp, ClockMsg, CmdMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION, LEADER_INDEX};
+use ptswarm_msgs::{
+    health, stamp, state_flags, ClockMsg, CmdMsg, ShareMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION,
+    LEADER_INDEX,
+};
 use ptswarm_topology::{reachable_from_leader, LeaderLoss, Neighbour, Scenario};
 use ptswarm_trace::record::{FaultRecord, VehicleStatus, STAGE_COUNT};
 use ptswarm_transport::{now_ns, FollowerTransport, LeaderTransport, PlantTransport, RecvError};
@@ -92,12 +95,18 @@ pub fn run_plant(
 ) -> Result<ptswarm_trace::summary::Summary, RunError> {
     let n = scenario.followers.len();
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
-    let info = RunInfo { mode: "launch".into(), run_id: opts.run_id.clone() };
+    let info = RunInfo {
+        mode: "launch".into(),
+        run_id: opts.run_id.clone(),
+    };
     let mut outputs = RunOutputs::create(scenario, out, &info)?;
     let mut core = PlantCore::new(scenario);
     let names: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
-    let service_names = ptswarm_msgs::ServiceNames::new(&opts.run_id).map_err(|e| RunError::Transport(e.to_string()))?;
-    let node_names: Vec<String> = (0..n).map(|i| service_names.node_name(ptswarm_msgs::Role::Follower(i))).collect();
+    let service_names = ptswarm_msgs::ServiceNames::new(&opts.run_id)
+        .map_err(|e| RunError::Transport(e.to_string()))?;
+    let node_names: Vec<String> = (0..n)
+        .map(|i| service_names.node_name(ptswarm_msgs::Role::Follower(i)))
+        .collect();
     let leader_node = service_names.node_name(ptswarm_msgs::Role::Leader);
     let mut leader_dead = false;
     let mut leader_reported = false;
@@ -106,7 +115,8 @@ pub fn run_plant(
     let mut node_dead = vec![false; n];
     let mut answered = vec![false; n];
     // Round (state published -> barrier complete) in ns, for the telemetry's round p99.
-    let mut rounds = hdrhistogram::Histogram::<u64>::new(3).map_err(|e| RunError::Io(e.to_string()))?;
+    let mut rounds =
+        hdrhistogram::Histogram::<u64>::new(3).map_err(|e| RunError::Io(e.to_string()))?;
     let mut leader_injected_at: Option<Instant> = None;
     let mut injected_at: Vec<Option<Instant>> = vec![None; n];
     let mut lost_mask = [0u64; 2];
@@ -129,12 +139,19 @@ pub fn run_plant(
         }
         let t = core.t();
         for f in opts.faults.iter().filter(|f| f.tick == tick) {
-            let pid = if f.target == "plant" { Some(std::process::id() as i32) } else { f.pid };
+            let pid = if f.target == "plant" {
+                Some(std::process::id() as i32)
+            } else {
+                f.pid
+            };
             if let Some(pid) = pid.filter(|p| *p > 0) {
                 if f.target == "plant" {
                     outputs.flush()?;
                 }
-                eprintln!("ptswarm plant: tick {tick}: injecting {} (pid {pid})", f.spec);
+                eprintln!(
+                    "ptswarm plant: tick {tick}: injecting {} (pid {pid})",
+                    f.spec
+                );
                 // SAFETY: kill(2) on a PID the launcher spawned for this run.
                 unsafe {
                     libc::kill(pid, f.kind.signal());
@@ -159,11 +176,22 @@ pub fn run_plant(
         if tick == 0 {
             t0_ns = start_ns;
         }
-        let publish = |tp: &mut dyn PlantTransport, core: &PlantCore, lost_mask: &[u64; 2], leader_dead: bool| -> Result<u64, RunError> {
+        let publish = |tp: &mut dyn PlantTransport,
+                       core: &PlantCore,
+                       lost_mask: &[u64; 2],
+                       leader_dead: bool|
+         -> Result<u64, RunError> {
             let stamp_ns = now_ns();
             // The leader first: its share is the root of every follower's dependency chain.
-            tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick, t, stamp_published_ns: stamp_ns, ..ClockMsg::default() })
-                .map_err(|e| RunError::Transport(e.to_string()))?;
+            tp.publish_clock(&ClockMsg {
+                layout_version: LAYOUT_VERSION,
+                run_tag: tag,
+                tick,
+                t,
+                stamp_published_ns: stamp_ns,
+                ..ClockMsg::default()
+            })
+            .map_err(|e| RunError::Transport(e.to_string()))?;
             for (i, x) in core.states.iter().enumerate() {
                 let msg = StateMsg {
                     layout_version: LAYOUT_VERSION,
@@ -175,13 +203,21 @@ pub fn run_plant(
                     v: x.v,
                     theta: x.theta,
                     omega: x.omega,
-                    flags: (if bit(lost_mask, i) { state_flags::REJOIN_ALLOWED } else { 0 }) | if leader_dead { state_flags::LEADER_LOST } else { 0 },
+                    flags: (if bit(lost_mask, i) {
+                        state_flags::REJOIN_ALLOWED
+                    } else {
+                        0
+                    }) | if leader_dead {
+                        state_flags::LEADER_LOST
+                    } else {
+                        0
+                    },
                     lost_mask: *lost_mask,
                     tick_timeout_ms: opts.tick_timeout.as_millis().min(u32::MAX as u128) as u32,
                     stamp_published_ns: stamp_ns,
-                    ..StateMsg::default()
                 };
-                tp.publish_state(i, &msg).map_err(|e| RunError::Transport(e.to_string()))?;
+                tp.publish_state(i, &msg)
+                    .map_err(|e| RunError::Transport(e.to_string()))?;
             }
             Ok(stamp_ns)
         };
@@ -216,17 +252,27 @@ pub fn run_plant(
                         t,
                         target: "leader".into(),
                         kind: "dead".into(),
-                        detected_after_ms: leader_injected_at.take().map(|i: Instant| i.elapsed().as_secs_f64() * 1e3).unwrap_or(0.0),
+                        detected_after_ms: leader_injected_at
+                            .take()
+                            .map(|i: Instant| i.elapsed().as_secs_f64() * 1e3)
+                            .unwrap_or(0.0),
                         policy: format!("{:?}", scenario.run.leader_loss).to_lowercase(),
                     };
-                    eprintln!("ptswarm plant: tick {tick}: leader dead; followers {} its last state", fault.policy);
+                    eprintln!(
+                        "ptswarm plant: tick {tick}: leader dead; followers {} its last state",
+                        fault.policy
+                    );
                     outputs.fault(fault)?;
                 }
             }
             let now = Instant::now();
             for i in 0..n {
                 // A follower that never answered is still starting: it gets the startup timeout.
-                let hung = if answered[i] { now >= tick_deadline } else { now >= wall0 + opts.startup_timeout };
+                let hung = if answered[i] {
+                    now >= tick_deadline
+                } else {
+                    now >= wall0 + opts.startup_timeout
+                };
                 if pending[i] && !lost[i] && (node_dead[i] || hung) {
                     lost[i] = true;
                     set_bit(&mut lost_mask, i);
@@ -234,17 +280,30 @@ pub fn run_plant(
                         tick,
                         t,
                         target: names[i].clone(),
-                        kind: if node_dead[i] { "dead".into() } else { "hung".into() },
+                        kind: if node_dead[i] {
+                            "dead".into()
+                        } else {
+                            "hung".into()
+                        },
                         // From the injection when the plant injected it, else from the last command.
-                        detected_after_ms: now.duration_since(injected_at[i].take().unwrap_or(last_seen[i])).as_secs_f64() * 1e3,
+                        detected_after_ms: now
+                            .duration_since(injected_at[i].take().unwrap_or(last_seen[i]))
+                            .as_secs_f64()
+                            * 1e3,
                         policy: format!("{:?}", scenario.run.failsafe).to_lowercase(),
                     };
-                    eprintln!("ptswarm plant: tick {tick}: follower {} {} (after {:.1} ms), failsafe {}", fault.target, fault.kind, fault.detected_after_ms, fault.policy);
+                    eprintln!(
+                        "ptswarm plant: tick {tick}: follower {} {} (after {:.1} ms), failsafe {}",
+                        fault.target, fault.kind, fault.detected_after_ms, fault.policy
+                    );
                     outputs.fault(fault)?;
                 }
             }
             if answered.iter().all(|a| !*a) && lost.iter().all(|l| *l) {
-                return Err(RunError::Fatal(format!("no follower answered tick 0 within {:?}", opts.startup_timeout)));
+                return Err(RunError::Fatal(format!(
+                    "no follower answered tick 0 within {:?}",
+                    opts.startup_timeout
+                )));
             }
             // Re-offer the tick (startup, lost samples, updated lost mask or leader state).
             publish(tp, &core, &lost_mask, leader_dead)?;
@@ -254,7 +313,12 @@ pub fn run_plant(
             break;
         }
         if lost.iter().any(|l| *l) && tick % REJOIN_EVERY == 0 {
-            let _ = tp.collect_cmds(tick, &mut pending, &mut cmds, Instant::now() + REJOIN_WINDOW);
+            let _ = tp.collect_cmds(
+                tick,
+                &mut pending,
+                &mut cmds,
+                Instant::now() + REJOIN_WINDOW,
+            );
         }
         let barrier_ns = now_ns();
         for i in 0..n {
@@ -264,7 +328,14 @@ pub fn run_plant(
                     lost[i] = false;
                     node_dead[i] = false;
                     lost_mask[i / 64] &= !(1 << (i % 64));
-                    let fault = FaultRecord { tick, t, target: names[i].clone(), kind: "rejoined".into(), detected_after_ms: 0.0, policy: "rejoin".into() };
+                    let fault = FaultRecord {
+                        tick,
+                        t,
+                        target: names[i].clone(),
+                        kind: "rejoined".into(),
+                        detected_after_ms: 0.0,
+                        policy: "rejoin".into(),
+                    };
                     eprintln!("ptswarm plant: tick {tick}: follower {} rejoined", names[i]);
                     outputs.fault(fault)?;
                 }
@@ -273,12 +344,23 @@ pub fn run_plant(
                 last_cmd[i] = outs[i];
                 last_seen[i] = Instant::now();
                 let cut_off = cmds[i].health & health::CUT_OFF_FROM_LEADER != 0;
-                status[i] = if cut_off { VehicleStatus::CutOff } else { VehicleStatus::Active };
+                status[i] = if cut_off {
+                    VehicleStatus::CutOff
+                } else {
+                    VehicleStatus::Active
+                };
                 if cut_off != cut_off_reported[i] {
                     cut_off_reported[i] = cut_off;
                     let kind = if cut_off { "cut-off" } else { "reconnected" };
                     eprintln!("ptswarm plant: tick {tick}: follower {} {kind} (no path to the leader: holding its last formation point)", names[i]);
-                    outputs.fault(FaultRecord { tick, t, target: names[i].clone(), kind: kind.into(), detected_after_ms: 0.0, policy: "hold-formation-point".into() })?;
+                    outputs.fault(FaultRecord {
+                        tick,
+                        t,
+                        target: names[i].clone(),
+                        kind: kind.into(),
+                        detected_after_ms: 0.0,
+                        policy: "hold-formation-point".into(),
+                    })?;
                 }
                 if cmds[i].health & health::LEADER_LOST != 0 && !leader_reported {
                     // A follower found the leader silent (hung leader: its node still looks alive).
@@ -288,7 +370,10 @@ pub fn run_plant(
                         t,
                         target: "leader".into(),
                         kind: "hung".into(),
-                        detected_after_ms: leader_injected_at.take().map(|i| i.elapsed().as_secs_f64() * 1e3).unwrap_or(0.0),
+                        detected_after_ms: leader_injected_at
+                            .take()
+                            .map(|i| i.elapsed().as_secs_f64() * 1e3)
+                            .unwrap_or(0.0),
                         policy: format!("{:?}", scenario.run.leader_loss).to_lowercase(),
                     };
                     eprintln!("ptswarm plant: tick {tick}: leader silent (reported by {}); followers {} its last state", names[i], fault.policy);
@@ -320,16 +405,35 @@ pub fn run_plant(
     // Tell every follower and the leader that the run is over.
     let end_tick = core.tick;
     for i in 0..n {
-        let msg = StateMsg { layout_version: LAYOUT_VERSION, vehicle: i as u32, run_tag: tag, tick: end_tick, t: core.t(), flags: state_flags::END, stamp_published_ns: now_ns(), ..StateMsg::default() };
+        let msg = StateMsg {
+            layout_version: LAYOUT_VERSION,
+            vehicle: i as u32,
+            run_tag: tag,
+            tick: end_tick,
+            t: core.t(),
+            flags: state_flags::END,
+            stamp_published_ns: now_ns(),
+            ..StateMsg::default()
+        };
         let _ = tp.publish_state(i, &msg);
     }
-    let _ = tp.publish_clock(&ClockMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick: u64::MAX, t: core.t(), stamp_published_ns: now_ns(), ..ClockMsg::default() });
+    let _ = tp.publish_clock(&ClockMsg {
+        layout_version: LAYOUT_VERSION,
+        run_tag: tag,
+        tick: u64::MAX,
+        t: core.t(),
+        stamp_published_ns: now_ns(),
+        ..ClockMsg::default()
+    });
     let mut extra = opts.extra.clone();
     if let serde_json::Value::Object(m) = &mut extra {
         m.insert("completed".into(), completed.into());
         let d = tp.drops();
         // The plant's own counts; `ptswarm launch` adds the other processes' (crate::drops).
-        m.insert("dropped_samples".into(), crate::drops::dropped_samples(&[("plant".into(), d)], &[]));
+        m.insert(
+            "dropped_samples".into(),
+            crate::drops::dropped_samples(&[("plant".into(), d)], &[]),
+        );
         m.insert("wall_time_s".into(), wall0.elapsed().as_secs_f64().into());
     }
     let summary = outputs.finish(core.tick, extra)?;
@@ -339,16 +443,40 @@ pub fn run_plant(
     Ok(summary)
 }
 
-fn telemetry(tag: u64, record: &ptswarm_trace::record::TickRecord, wall0: Instant, lost: &[bool], rounds: &hdrhistogram::Histogram<u64>) -> TelemetryMsg {
-    let mut m = TelemetryMsg { layout_version: LAYOUT_VERSION, run_tag: tag, tick: record.tick, t: record.t, ..TelemetryMsg::default() };
+fn telemetry(
+    tag: u64,
+    record: &ptswarm_trace::record::TickRecord,
+    wall0: Instant,
+    lost: &[bool],
+    rounds: &hdrhistogram::Histogram<u64>,
+) -> TelemetryMsg {
+    let mut m = TelemetryMsg {
+        layout_version: LAYOUT_VERSION,
+        run_tag: tag,
+        tick: record.tick,
+        t: record.t,
+        ..TelemetryMsg::default()
+    };
     let wall = wall0.elapsed().as_secs_f64();
     m.real_time_factor = if wall > 0.0 { record.t / wall } else { 0.0 };
-    m.n = record.vehicles.len().min(ptswarm_msgs::MAX_TELEMETRY_VEHICLES) as u32;
-    for (i, v) in record.vehicles.iter().take(ptswarm_msgs::MAX_TELEMETRY_VEHICLES).enumerate() {
+    m.n = record
+        .vehicles
+        .len()
+        .min(ptswarm_msgs::MAX_TELEMETRY_VEHICLES) as u32;
+    for (i, v) in record
+        .vehicles
+        .iter()
+        .take(ptswarm_msgs::MAX_TELEMETRY_VEHICLES)
+        .enumerate()
+    {
         m.p[i] = v.p;
         let e: f64 = (0..3).map(|a| (v.p[a] - v.target[a]).powi(2)).sum();
         m.formation_error[i] = e.sqrt();
-        m.status[i] = if lost[i] { ptswarm_msgs::vehicle_status::LOST } else { v.status as u8 };
+        m.status[i] = if lost[i] {
+            ptswarm_msgs::vehicle_status::LOST
+        } else {
+            v.status as u8
+        };
     }
     m.round_p99_us = rounds.value_at_quantile(0.99) as f64 / 1e3;
     m
@@ -390,7 +518,12 @@ pub struct PeerOptions {
 /// Before the first state arrives the plant may not exist yet: wait up to this long for it.
 pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
-fn wait_state(tp: &mut dyn FollowerTransport, at_least: u64, opts: &PeerOptions, started: bool) -> Result<StateMsg, RunError> {
+fn wait_state(
+    tp: &mut dyn FollowerTransport,
+    at_least: u64,
+    opts: &PeerOptions,
+    started: bool,
+) -> Result<StateMsg, RunError> {
     let start = Instant::now();
     loop {
         if opts.shutdown.load(Ordering::Relaxed) {
@@ -401,15 +534,22 @@ fn wait_state(tp: &mut dyn FollowerTransport, at_least: u64, opts: &PeerOptions,
             Err(RecvError::Timeout) => {
                 if !started {
                     if start.elapsed() > STARTUP_TIMEOUT {
-                        return Err(RunError::Fatal(format!("no plant appeared within {STARTUP_TIMEOUT:?}; exiting")));
+                        return Err(RunError::Fatal(format!(
+                            "no plant appeared within {STARTUP_TIMEOUT:?}; exiting"
+                        )));
                     }
                     continue;
                 }
                 if !tp.plant_alive() {
-                    return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                    return Err(RunError::Fatal(
+                        "plant lost: its iceoryx2 node is gone; exiting".into(),
+                    ));
                 }
                 if start.elapsed() > opts.idle_timeout {
-                    return Err(RunError::Fatal(format!("no state from the plant for {:?}; exiting", opts.idle_timeout)));
+                    return Err(RunError::Fatal(format!(
+                        "no state from the plant for {:?}; exiting",
+                        opts.idle_timeout
+                    )));
                 }
             }
             Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
@@ -426,13 +566,22 @@ fn wait_state(tp: &mut dyn FollowerTransport, at_least: u64, opts: &PeerOptions,
 /// own, longer timeout then decides). If no path to the leader remains, the follower holds its
 /// last formation point and says so (`CUT_OFF_FROM_LEADER`). If the leader is lost (plant flag
 /// or silence), the last leader share is held or extrapolated (`[run] leader_loss`).
-pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &mut dyn FollowerTransport) -> Result<u64, RunError> {
+pub fn run_follower(
+    scenario: &Scenario,
+    index: usize,
+    opts: &PeerOptions,
+    tp: &mut dyn FollowerTransport,
+) -> Result<u64, RunError> {
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
     let dt = scenario.dt;
     let name = scenario.followers[index].name.clone();
     let mut role = FollowerRole::new(scenario, index);
     let slots = role.in_neighbours.clone();
-    let neighbour_lists: Vec<Vec<Neighbour>> = scenario.followers.iter().map(|f| f.neighbours.clone()).collect();
+    let neighbour_lists: Vec<Vec<Neighbour>> = scenario
+        .followers
+        .iter()
+        .map(|f| f.neighbours.clone())
+        .collect();
     let mut pending = vec![false; slots.len()];
     let mut got = vec![ShareMsg::default(); slots.len()];
     // A neighbour is only timed out after it was heard once (start-up takes long on 2 cores).
@@ -457,8 +606,10 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         if let Some((share, cmd)) = cached.as_ref().filter(|(s, _)| s.tick == st.tick) {
             // Retransmission of a tick already answered: repeat, do not recompute.
             let (share, cmd) = (*share, *cmd);
-            tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
-            tp.publish_cmd(&cmd).map_err(|e| RunError::Transport(e.to_string()))?;
+            tp.publish_share(&share)
+                .map_err(|e| RunError::Transport(e.to_string()))?;
+            tp.publish_cmd(&cmd)
+                .map_err(|e| RunError::Transport(e.to_string()))?;
             at_least = st.tick;
             continue;
         }
@@ -471,7 +622,12 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         stamps[stamp::STATE_RECEIVED] = now_ns();
         let tick = st.tick;
         let t = tick_time(tick, dt);
-        let meas = VehicleState { p: st.p, v: st.v, theta: st.theta, omega: st.omega };
+        let meas = VehicleState {
+            p: st.p,
+            v: st.v,
+            theta: st.theta,
+            omega: st.omega,
+        };
         let own = role.share(t, &meas);
         let mut lost_mask = st.lost_mask;
         if st.flags & state_flags::LEADER_LOST != 0 && !leader_lost && role.hears_leader() {
@@ -479,9 +635,15 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             leader_lost = true;
         }
         // Edges from lost followers are dropped; without a path to the leader, hold.
-        let alive: Vec<bool> = (0..scenario.followers.len()).map(|j| j == index || !bit(&lost_mask, j)).collect();
+        let alive: Vec<bool> = (0..scenario.followers.len())
+            .map(|j| j == index || !bit(&lost_mask, j))
+            .collect();
         let cut_off = !reachable_from_leader(&neighbour_lists, &alive)[index];
-        let mut health_bits = if cut_off { health::CUT_OFF_FROM_LEADER | health::HOLDING } else { 0 };
+        let mut health_bits = if cut_off {
+            health::CUT_OFF_FROM_LEADER | health::HOLDING
+        } else {
+            0
+        };
         let share = ShareMsg {
             layout_version: LAYOUT_VERSION,
             sender: index as u32,
@@ -493,7 +655,8 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             stamp_published_ns: now_ns(),
             ..ShareMsg::default()
         };
-        tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
+        tp.publish_share(&share)
+            .map_err(|e| RunError::Transport(e.to_string()))?;
         stamps[stamp::SHARE_PUBLISHED] = share.stamp_published_ns;
         for (k, nb) in slots.iter().enumerate() {
             pending[k] = match nb {
@@ -510,10 +673,17 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         // Half the plant's advertised tick timeout, so only the silent follower misses it.
         let neighbour_timeout = match st.tick_timeout_ms {
             0 => opts.neighbour_timeout,
-            ms => opts.neighbour_timeout.min(Duration::from_millis(ms as u64) / 2),
+            ms => opts
+                .neighbour_timeout
+                .min(Duration::from_millis(ms as u64) / 2),
         };
         loop {
-            match tp.collect_shares(tick, &mut pending, &mut got, Instant::now() + Duration::from_millis(5)) {
+            match tp.collect_shares(
+                tick,
+                &mut pending,
+                &mut got,
+                Instant::now() + Duration::from_millis(5),
+            ) {
                 Ok(()) => break,
                 Err(RecvError::Timeout) => {
                     if opts.shutdown.load(Ordering::Relaxed) {
@@ -526,8 +696,12 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                             lost_mask = s.lost_mask;
                             for (k, nb) in slots.iter().enumerate() {
                                 match nb {
-                                    Neighbour::Follower(j) if bit(&lost_mask, *j) => pending[k] = false,
-                                    Neighbour::Leader if s.flags & state_flags::LEADER_LOST != 0 => {
+                                    Neighbour::Follower(j) if bit(&lost_mask, *j) => {
+                                        pending[k] = false
+                                    }
+                                    Neighbour::Leader
+                                        if s.flags & state_flags::LEADER_LOST != 0 =>
+                                    {
                                         if !leader_lost {
                                             eprintln!("ptswarm follower {name}: tick {tick}: the plant reports the leader dead; {:?} its last state", scenario.run.leader_loss);
                                         }
@@ -537,7 +711,8 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                                     _ => {}
                                 }
                             }
-                            tp.publish_share(&share).map_err(|e| RunError::Transport(e.to_string()))?;
+                            tp.publish_share(&share)
+                                .map_err(|e| RunError::Transport(e.to_string()))?;
                         }
                         Ok(s) if s.tick > tick => {
                             // The plant moved on without us (we were declared lost): drop this tick.
@@ -549,7 +724,9 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
                         _ if last_plant_check.elapsed() >= PLANT_CHECK => {
                             last_plant_check = Instant::now();
                             if !tp.plant_alive() {
-                                return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                                return Err(RunError::Fatal(
+                                    "plant lost: its iceoryx2 node is gone; exiting".into(),
+                                ));
                             }
                         }
                         _ => {}
@@ -587,7 +764,11 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             if let Some(k) = slots.iter().position(|nb| *nb == Neighbour::Leader) {
                 let mut only_leader: Vec<bool> = (0..slots.len()).map(|j| j == k).collect();
                 got[k].tick = u64::MAX;
-                if tp.collect_shares(tick, &mut only_leader, &mut got, Instant::now()).is_ok() && got[k].tick == tick {
+                if tp
+                    .collect_shares(tick, &mut only_leader, &mut got, Instant::now())
+                    .is_ok()
+                    && got[k].tick == tick
+                {
                     eprintln!("ptswarm follower {name}: tick {tick}: the leader is back; tracking it again");
                     leader_lost = false;
                 }
@@ -603,20 +784,36 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             match nb {
                 Neighbour::Leader if !leader_lost => {
                     last_leader = Some(got[k]);
-                    leader_share = Some(Share { x1: got[k].x1, x2: got[k].x2 });
+                    leader_share = Some(Share {
+                        x1: got[k].x1,
+                        x2: got[k].x2,
+                    });
                 }
                 Neighbour::Leader => {
                     leader_share = last_leader.map(|l| match scenario.run.leader_loss {
-                        LeaderLoss::Hold => Share { x1: l.x1, x2: [0.0; 3] },
+                        LeaderLoss::Hold => Share {
+                            x1: l.x1,
+                            x2: [0.0; 3],
+                        },
                         LeaderLoss::Extrapolate => {
                             let age = t - tick_time(l.tick, dt);
-                            Share { x1: [l.x1[0] + l.x2[0] * age, l.x1[1] + l.x2[1] * age, l.x1[2] + l.x2[2] * age], x2: l.x2 }
+                            Share {
+                                x1: [
+                                    l.x1[0] + l.x2[0] * age,
+                                    l.x1[1] + l.x2[1] * age,
+                                    l.x1[2] + l.x2[2] * age,
+                                ],
+                                x2: l.x2,
+                            }
                         }
                     });
                 }
                 Neighbour::Follower(j) => {
                     if !bit(&lost_mask, *j) && !cut_off {
-                        neighbour_buf.push(Share { x1: got[k].x1, x2: got[k].x2 });
+                        neighbour_buf.push(Share {
+                            x1: got[k].x1,
+                            x2: got[k].x2,
+                        });
                     }
                 }
             }
@@ -626,7 +823,10 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
         }
         if cut_off {
             // Hold the formation point of the moment the path to the leader was lost.
-            let a = *anchor.get_or_insert(Share { x1: own.x1, x2: [0.0; 3] });
+            let a = *anchor.get_or_insert(Share {
+                x1: own.x1,
+                x2: [0.0; 3],
+            });
             neighbour_buf.clear();
             leader_share = Some(a);
         } else {
@@ -654,7 +854,8 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
             stamps,
             ..CmdMsg::default()
         };
-        tp.publish_cmd(&cmd).map_err(|e| RunError::Transport(e.to_string()))?;
+        tp.publish_cmd(&cmd)
+            .map_err(|e| RunError::Transport(e.to_string()))?;
         cached = Some((share, cmd));
         computed += 1;
         at_least = tick;
@@ -662,7 +863,11 @@ pub fn run_follower(scenario: &Scenario, index: usize, opts: &PeerOptions, tp: &
 }
 
 /// Runs the virtual leader: publishes `P_d`, `P_d'` for every clock tick.
-pub fn run_leader(scenario: &Scenario, opts: &PeerOptions, tp: &mut dyn LeaderTransport) -> Result<u64, RunError> {
+pub fn run_leader(
+    scenario: &Scenario,
+    opts: &PeerOptions,
+    tp: &mut dyn LeaderTransport,
+) -> Result<u64, RunError> {
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
     let leader = LeaderRole::new(scenario);
     let mut at_least = 0u64;
@@ -679,15 +884,22 @@ pub fn run_leader(scenario: &Scenario, opts: &PeerOptions, tp: &mut dyn LeaderTr
             Err(RecvError::Timeout) => {
                 if count == 0 {
                     if start.elapsed() > STARTUP_TIMEOUT {
-                        return Err(RunError::Fatal(format!("no plant appeared within {STARTUP_TIMEOUT:?}; exiting")));
+                        return Err(RunError::Fatal(format!(
+                            "no plant appeared within {STARTUP_TIMEOUT:?}; exiting"
+                        )));
                     }
                     continue;
                 }
                 if !tp.plant_alive() {
-                    return Err(RunError::Fatal("plant lost: its iceoryx2 node is gone; exiting".into()));
+                    return Err(RunError::Fatal(
+                        "plant lost: its iceoryx2 node is gone; exiting".into(),
+                    ));
                 }
                 if last_clock.elapsed() > opts.idle_timeout {
-                    return Err(RunError::Fatal(format!("no clock from the plant for {:?}; exiting", opts.idle_timeout)));
+                    return Err(RunError::Fatal(format!(
+                        "no clock from the plant for {:?}; exiting",
+                        opts.idle_timeout
+                    )));
                 }
                 continue;
             }
@@ -699,7 +911,8 @@ pub fn run_leader(scenario: &Scenario, opts: &PeerOptions, tp: &mut dyn LeaderTr
             return Ok(count);
         }
         if let Some(s) = last.filter(|s| s.tick == clock.tick) {
-            tp.publish_share(&s).map_err(|e| RunError::Transport(e.to_string()))?;
+            tp.publish_share(&s)
+                .map_err(|e| RunError::Transport(e.to_string()))?;
             continue;
         }
         let share = leader.share(tick_time(clock.tick, scenario.dt));
@@ -713,7 +926,8 @@ pub fn run_leader(scenario: &Scenario, opts: &PeerOptions, tp: &mut dyn LeaderTr
             stamp_published_ns: now_ns(),
             ..ShareMsg::default()
         };
-        tp.publish_share(&msg).map_err(|e| RunError::Transport(e.to_string()))?;
+        tp.publish_share(&msg)
+            .map_err(|e| RunError::Transport(e.to_string()))?;
         last = Some(msg);
         at_least = clock.tick;
         count += 1;

@@ -6,18 +6,25 @@ use ptswarm_topology::{Neighbour, Scenario};
 use ptswarm_trace::record::{VehicleStatus, STAGE_COUNT};
 
 use crate::core::{tick_time, FollowerRole, LeaderRole, PlantCore};
-use crate::output::{RunOutputs, RunInfo};
+use crate::output::{RunInfo, RunOutputs};
 use crate::RunError;
 
 /// Runs `scenario` in one process and writes the run's outputs to `out` (see [`RunOutputs`]).
 /// `progress` is called after every tick with the tick number.
-pub fn run_sim(scenario: &Scenario, out: &std::path::Path, mut progress: impl FnMut(u64)) -> Result<ptswarm_trace::summary::Summary, RunError> {
+pub fn run_sim(
+    scenario: &Scenario,
+    out: &std::path::Path,
+    mut progress: impl FnMut(u64),
+) -> Result<ptswarm_trace::summary::Summary, RunError> {
     let n = scenario.followers.len();
     let dt = scenario.dt;
     let leader = LeaderRole::new(scenario);
     let mut followers: Vec<FollowerRole> = (0..n).map(|i| FollowerRole::new(scenario, i)).collect();
     let mut plant = PlantCore::new(scenario);
-    let info = RunInfo { mode: "sim".into(), run_id: "sim".into() };
+    let info = RunInfo {
+        mode: "sim".into(),
+        run_id: "sim".into(),
+    };
     let mut outputs = RunOutputs::create(scenario, out, &info)?;
     let status = vec![VehicleStatus::Active; n];
     let stamps = vec![[0u64; STAGE_COUNT]; n];
@@ -40,7 +47,13 @@ pub fn run_sim(scenario: &Scenario, out: &std::path::Path, mut progress: impl Fn
                 }
             }
             let meas = plant.states[i];
-            let outer = f.outer(t, &meas, &shares[i], &neighbour_buf, hears_leader.then_some(&leader_share));
+            let outer = f.outer(
+                t,
+                &meas,
+                &shares[i],
+                &neighbour_buf,
+                hears_leader.then_some(&leader_share),
+            );
             cmds[i] = f.inner(t, dt, &meas, &outer);
         }
         let record = plant.step(&cmds, &status, &stamps);
