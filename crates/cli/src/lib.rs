@@ -27,7 +27,7 @@ use ptswarm_topology::Scenario;
 
 /// Zero-copy multi-process quadrotor swarm runtime (Wang et al., Drones 2025).
 #[derive(Debug, Parser)]
-#[command(name = "ptswarm", version, about, long_about = None)]
+#[command(name = "ptswarm", version)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,

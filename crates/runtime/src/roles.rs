@@ -222,8 +222,12 @@ pub fn run_plant(
             Ok(stamp_ns)
         };
         let state_stamp = publish(tp, &core, &lost_mask, leader_dead)?;
-        // Lost vehicles are still offered the state (REJOIN_ALLOWED) and may answer.
-        pending.fill(true);
+        // Only live followers hold up the barrier. Lost ones are still offered the state
+        // (REJOIN_ALLOWED) and are collected in the rejoin window below.
+        let was_lost = lost.clone();
+        for i in 0..n {
+            pending[i] = !lost[i];
+        }
         let tick_deadline = Instant::now() + opts.tick_timeout;
         loop {
             let waiting_for_live = (0..n).any(|i| pending[i] && !lost[i]);
@@ -312,17 +316,24 @@ pub fn run_plant(
         if !completed {
             break;
         }
-        if lost.iter().any(|l| *l) && tick % REJOIN_EVERY == 0 {
+        // A command arrived this tick from: a follower live at the start of the tick that is not
+        // pending any more, or a lost one that answered in the rejoin window.
+        let mut got_cmd: Vec<bool> = (0..n).map(|i| !was_lost[i] && !pending[i]).collect();
+        if was_lost.iter().any(|l| *l) && tick.is_multiple_of(REJOIN_EVERY) {
+            let mut rejoining = was_lost.clone();
             let _ = tp.collect_cmds(
                 tick,
-                &mut pending,
+                &mut rejoining,
                 &mut cmds,
                 Instant::now() + REJOIN_WINDOW,
             );
+            for i in 0..n {
+                got_cmd[i] |= was_lost[i] && !rejoining[i];
+            }
         }
         let barrier_ns = now_ns();
         for i in 0..n {
-            if !pending[i] {
+            if got_cmd[i] {
                 if lost[i] {
                     // A restarted follower answered: take it back.
                     lost[i] = false;
