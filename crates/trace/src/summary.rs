@@ -215,7 +215,9 @@ impl FollowerAcc {
         );
         push_window(
             &mut self.att_window,
-            (t, v.theta[0], v.theta[1]),
+            // The attitude error X3, not the angle: tilting to follow the leader's circle is
+            // manoeuvring, not oscillation.
+            (t, v.x3[0], v.x3[1]),
             t - OSCILLATION_WINDOW_S,
             |s| s.0,
         );
@@ -226,14 +228,11 @@ impl FollowerAcc {
             let sum: f64 = self.err_window.iter().map(|s| s.1).sum();
             (sum / self.err_window.len() as f64).sqrt()
         });
+        // RMS of the roll and pitch tracking errors X3 over the window, the larger of the two.
         let osc = (!self.att_window.is_empty()).then(|| {
             let n = self.att_window.len() as f64;
-            let (mp, mt) = self
-                .att_window
-                .iter()
-                .fold((0.0, 0.0), |(a, b), s| (a + s.1 / n, b + s.2 / n));
             let (vp, vt) = self.att_window.iter().fold((0.0, 0.0), |(a, b), s| {
-                (a + (s.1 - mp).powi(2) / n, b + (s.2 - mt).powi(2) / n)
+                (a + s.1 * s.1 / n, b + s.2 * s.2 / n)
             });
             vp.sqrt().max(vt.sqrt())
         });
@@ -470,7 +469,7 @@ pub struct FollowerSummary {
     pub max_speed_mps: f64,
     /// max of |phi| and |theta| (rad).
     pub max_abs_roll_pitch_rad: f64,
-    /// RMS of roll and of pitch about their own mean over the last 20 s, the larger (rad).
+    /// RMS of the roll and of the pitch tracking error X3 over the last 20 s, the larger (rad).
     pub roll_pitch_oscillation_last20s_rad: Option<f64>,
 }
 
@@ -999,7 +998,11 @@ fn claims(s: &Summary, cfg: &SummaryConfig) -> Vec<Claim> {
             let osc = worst(&s.followers, |f| f.roll_pitch_oscillation_last20s_rad);
             let (figure, holds) = match osc {
                 Some((f, Some(o))) => (
-                    format!("max RMS about the mean {} rad ({})", num(o), f.name),
+                    format!(
+                        "max RMS of the roll/pitch error {} rad ({})",
+                        num(o),
+                        f.name
+                    ),
                     o > cfg.oscillation_tol_rad,
                 ),
                 _ => none(),
@@ -1007,7 +1010,7 @@ fn claims(s: &Summary, cfg: &SummaryConfig) -> Vec<Claim> {
             out.push(Claim {
                 id: "roll_pitch_keep_oscillating".into(),
                 claim: format!(
-                    "roll/pitch keep oscillating (RMS about the mean over the last 20 s > {} rad)",
+                    "roll/pitch keep oscillating about their command (RMS of the roll/pitch error X3 over the last 20 s > {} rad)",
                     num(cfg.oscillation_tol_rad)
                 ),
                 figure,
@@ -1215,7 +1218,7 @@ mod tests {
         let sut = run(cfg(1, "fixed-time"), 30.0, |_, t| {
             let mut v = good_vehicle(0, t);
             v.p[0] = v.target[0] + if t < 25.0 - 1e-9 { 0.3 } else { 0.1 };
-            v.theta[0] = if t < 10.0 {
+            v.x3[0] = if t < 10.0 {
                 1.0
             } else if (t * 100.0).round() as i64 % 2 == 0 {
                 0.05
@@ -1228,7 +1231,7 @@ mod tests {
         let f = &sut.followers[0];
         let expected = ((500.0 * 0.09 + 501.0 * 0.01) / 1001.0_f64).sqrt();
         assert!(near(f.rms_position_error_last10s_m, expected), "{f:?}");
-        // Roll alternates +-0.05 over the last 20 s (the 1.0 before 10 s is outside).
+        // The roll error alternates +-0.05 over the last 20 s (the 1.0 before 10 s is outside).
         let osc = f.roll_pitch_oscillation_last20s_rad.unwrap();
         assert!((osc - 0.05).abs() < 1e-4, "{osc}");
         assert!(sut.all_claims_hold(), "{}", sut.print_table());
