@@ -529,6 +529,39 @@ pub struct PeerOptions {
 /// Before the first state arrives the plant may not exist yet: wait up to this long for it.
 pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
+/// What a follower or the leader does when nothing came from the plant for [`PLANT_CHECK`]:
+/// before the first message, keep waiting up to [`STARTUP_TIMEOUT`] (the plant may start last);
+/// after it, fail when the plant's process is gone (`plant_alive`, only asked then: it lists
+/// the host's nodes) or when the plant stayed silent longer than `idle_timeout` (a stopped plant).
+fn on_plant_silence(
+    started: bool,
+    silent_for: Duration,
+    idle_timeout: Duration,
+    what: &str,
+    plant_alive: impl FnOnce() -> bool,
+) -> Result<(), RunError> {
+    if !started {
+        if silent_for > STARTUP_TIMEOUT {
+            return Err(RunError::Fatal(format!(
+                "no plant appeared within {STARTUP_TIMEOUT:?}; exiting"
+            )));
+        }
+        return Ok(());
+    }
+    if !plant_alive() {
+        return Err(RunError::Fatal(PLANT_LOST.into()));
+    }
+    if silent_for > idle_timeout {
+        return Err(RunError::Fatal(format!(
+            "no {what} from the plant for {idle_timeout:?}; exiting"
+        )));
+    }
+    Ok(())
+}
+
+/// The message of a follower or leader whose plant died.
+const PLANT_LOST: &str = "plant lost: its process is gone; exiting";
+
 fn wait_state(
     tp: &mut dyn FollowerTransport,
     at_least: u64,
@@ -543,25 +576,9 @@ fn wait_state(
         match tp.recv_state(at_least, Instant::now() + PLANT_CHECK) {
             Ok(s) => return Ok(s),
             Err(RecvError::Timeout) => {
-                if !started {
-                    if start.elapsed() > STARTUP_TIMEOUT {
-                        return Err(RunError::Fatal(format!(
-                            "no plant appeared within {STARTUP_TIMEOUT:?}; exiting"
-                        )));
-                    }
-                    continue;
-                }
-                if !tp.plant_alive() {
-                    return Err(RunError::Fatal(
-                        "plant lost: its iceoryx2 node is gone; exiting".into(),
-                    ));
-                }
-                if start.elapsed() > opts.idle_timeout {
-                    return Err(RunError::Fatal(format!(
-                        "no state from the plant for {:?}; exiting",
-                        opts.idle_timeout
-                    )));
-                }
+                on_plant_silence(started, start.elapsed(), opts.idle_timeout, "state", || {
+                    tp.plant_alive()
+                })?
             }
             Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
             Err(e) => return Err(RunError::Transport(e.to_string())),
@@ -735,9 +752,7 @@ pub fn run_follower(
                         _ if last_plant_check.elapsed() >= PLANT_CHECK => {
                             last_plant_check = Instant::now();
                             if !tp.plant_alive() {
-                                return Err(RunError::Fatal(
-                                    "plant lost: its iceoryx2 node is gone; exiting".into(),
-                                ));
+                                return Err(RunError::Fatal(PLANT_LOST.into()));
                             }
                         }
                         _ => {}
@@ -893,25 +908,14 @@ pub fn run_leader(
         let clock = match tp.recv_clock(at_least, Instant::now() + PLANT_CHECK) {
             Ok(c) => c,
             Err(RecvError::Timeout) => {
-                if count == 0 {
-                    if start.elapsed() > STARTUP_TIMEOUT {
-                        return Err(RunError::Fatal(format!(
-                            "no plant appeared within {STARTUP_TIMEOUT:?}; exiting"
-                        )));
-                    }
-                    continue;
-                }
-                if !tp.plant_alive() {
-                    return Err(RunError::Fatal(
-                        "plant lost: its iceoryx2 node is gone; exiting".into(),
-                    ));
-                }
-                if last_clock.elapsed() > opts.idle_timeout {
-                    return Err(RunError::Fatal(format!(
-                        "no clock from the plant for {:?}; exiting",
-                        opts.idle_timeout
-                    )));
-                }
+                let silent_for = if count == 0 {
+                    start.elapsed()
+                } else {
+                    last_clock.elapsed()
+                };
+                on_plant_silence(count > 0, silent_for, opts.idle_timeout, "clock", || {
+                    tp.plant_alive()
+                })?;
                 continue;
             }
             Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
