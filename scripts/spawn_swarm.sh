@@ -12,6 +12,7 @@
 #
 # Writes <out-dir>/pids (role pid per line) so scripts/fault_kill_neighbour.sh can find the
 # processes; waits for the plant; stops whatever is left by PID; prints where the results are.
+# The leader and followers write their dropped-sample counts to <out-dir>/drops-<name>.json.
 set -euo pipefail
 topo=${1:?usage: scripts/spawn_swarm.sh <topology> [out-dir]}
 out=${2:-runs/spawn-$(date +%Y%m%d-%H%M%S)}
@@ -38,10 +39,10 @@ cleanup() {
 }
 trap 'cleanup; exit 130' INT TERM
 
-"$bin" leader "$topo" --run-id "$run_id" "${extra[@]}" > "$out/leader.log" 2>&1 &
+"$bin" leader "$topo" --run-id "$run_id" --drops-dir "$out" "${extra[@]}" > "$out/leader.log" 2>&1 &
 pids+=($!); echo "leader $!" >> "$out/pids"
 for f in "${followers[@]}"; do
-  "$bin" follower "$topo" --run-id "$run_id" --id "$f" "${extra[@]}" > "$out/$f.log" 2>&1 &
+  "$bin" follower "$topo" --run-id "$run_id" --id "$f" --drops-dir "$out" "${extra[@]}" > "$out/$f.log" 2>&1 &
   pids+=($!); echo "$f $!" >> "$out/pids"
 done
 "$bin" plant "$topo" --run-id "$run_id" --out "$out" "${extra[@]}" "${plant_extra[@]}" > "$out/plant.log" 2>&1 &
