@@ -54,7 +54,9 @@ pub struct IceoryxFollower {
     node: Node<ipc::Service>,
 }
 
-fn check_neighbours(
+/// Checks a follower's neighbour list (`None` = the leader): every index in range, none equal
+/// to the follower itself, none listed twice. Shared by every transport's follower endpoint.
+pub fn check_neighbours(
     index: usize,
     n: usize,
     list: impl Iterator<Item = Option<usize>>,

@@ -99,7 +99,7 @@ mod wait;
 
 mod endpoint;
 
-pub use follower::IceoryxFollower;
+pub use follower::{check_neighbours, IceoryxFollower};
 pub use leader::IceoryxLeader;
 pub use pingpong::{ping_pong_client, ping_pong_server};
 pub use plant::IceoryxPlant;

@@ -18,7 +18,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ptswarm_msgs::{CmdMsg, Role, ServiceNames, ShareMsg, StateMsg, LEADER_INDEX};
-use ptswarm_transport::{DropCounters, FollowerTransport, RecvError, TransportError, WaitStrategy};
+use ptswarm_transport::{
+    check_neighbours, DropCounters, FollowerTransport, RecvError, TransportError, WaitStrategy,
+};
 
 use crate::endpoint::Endpoint;
 use crate::paths::PeerLiveness;
@@ -50,31 +52,6 @@ pub struct UdsFollower {
     plant_dest: Dest,
     plant: PeerLiveness,
     ep: Endpoint,
-}
-
-fn check_neighbours(
-    index: usize,
-    n: usize,
-    list: impl Iterator<Item = Option<usize>>,
-    what: &str,
-) -> Result<(), TransportError> {
-    let mut seen = Vec::new();
-    for j in list {
-        if let Some(j) = j {
-            if j >= n || j == index {
-                return Err(TransportError::InvalidArgument(format!(
-                    "{what} {j} of follower {index} in a swarm of {n}"
-                )));
-            }
-        }
-        if seen.contains(&j) {
-            return Err(TransportError::InvalidArgument(format!(
-                "{what} {j:?} of follower {index} listed twice"
-            )));
-        }
-        seen.push(j);
-    }
-    Ok(())
 }
 
 impl UdsFollower {
