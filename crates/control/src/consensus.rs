@@ -1,5 +1,5 @@
 //! Position-loop consensus laws: the paper's bounded law (Eqs. 16-21) and the fixed-time
-//! comparison law of spec section 5.
+//! comparison law of model doc section 5.
 
 use crate::follower::Share;
 use crate::laws::{sat_c1, sgn, sig, sigma};
@@ -90,7 +90,7 @@ impl BoundedConsensus {
     }
 }
 
-/// Dual-power fixed-time consensus (spec section 5), no input limit:
+/// Dual-power fixed-time consensus (model doc section 5), no input limit:
 /// `u = -k1 sig(eta)^a - k2 sig(eta)^b - k3 sig(zeta)^(2a/(1+a)) - k4 sig(zeta)^(2b/(1+b))`.
 #[derive(Debug, Clone, Copy)]
 pub struct FixedTimeConsensus {

@@ -3,7 +3,7 @@
 //!
 //! No processes, clocks or files: time, measurements and neighbour shares are inputs; the
 //! command is the output. Every law cites its equation; every departure from the printed paper
-//! names its row (P1-P4, A1-A5) of `shared/spec/model-and-control.md` and is a [`Readings`]
+//! names its row (P1-P4, A1-A5) of `docs/model-and-control.md` and is a [`Readings`]
 //! switch.
 //!
 //! ```

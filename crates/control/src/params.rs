@@ -1,5 +1,5 @@
 //! Parameter sets of every law, with the paper's values as `Default`, and the printed-vs-working
-//! reading switches of `shared/spec/model-and-control.md` (rows P1-P4, A1-A5).
+//! reading switches of `docs/model-and-control.md` (rows P1-P4, A1-A5).
 //!
 //! All structs deserialize from a scenario file (`serde`, unknown keys rejected); a missing key
 //! takes the paper's value.
@@ -13,7 +13,7 @@ pub enum Protocol {
     /// The paper's bounded consensus law with speed and input saturation (Eqs. 19-21).
     #[default]
     Proposed,
-    /// The dual-power fixed-time comparison law of spec section 5 (no input limit).
+    /// The dual-power fixed-time comparison law of model doc section 5 (no input limit).
     FixedTime,
 }
 
@@ -31,7 +31,7 @@ impl Protocol {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Reading {
-    /// The reading of `shared/spec/model-and-control.md` that works (the default).
+    /// The reading of `docs/model-and-control.md` that works (the default).
     #[default]
     Working,
     /// The equation exactly as printed; kept so a user can watch it fail.
@@ -45,7 +45,7 @@ impl Reading {
     }
 }
 
-/// One switch per row of the spec's "where the printed equations fail" tables.
+/// One switch per row of the model doc's "where the printed equations fail" tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Readings {
@@ -250,7 +250,7 @@ impl Default for PtesoGains {
     }
 }
 
-/// Dual-power fixed-time comparison law (spec section 5).
+/// Dual-power fixed-time comparison law (model doc section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FixedTimeGains {

@@ -6,7 +6,7 @@ use crate::params::QuadParams;
 
 /// Inverse of the Eq. 6 mixer: rotor speeds implied by a thrust/torque command.
 ///
-/// Rotor numbering and signs are an assumption of the spec; they only enter the gyroscopic
+/// Rotor numbering and signs are an assumption of the model doc; they only enter the gyroscopic
 /// speed difference `wbar = w2 + w4 - w1 - w3`.
 #[derive(Debug, Clone, Copy)]
 pub struct Mixer {
