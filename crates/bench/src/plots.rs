@@ -1,34 +1,19 @@
 //! The PNG plots of a benchmark: the per-stage CDF of the lock-step round for each transport
 //! (`round_cdf_iceoryx2.png`, `round_cdf_uds.png`, default wait strategy) and the scaling curve
-//! (`scaling.png`). Text uses the font the trace crate's report registers
-//! ([`ptswarm_trace::report::register_font`], DejaVu Sans via ab_glyph); without a TTF font on
-//! the host the plots are drawn without text.
+//! (`scaling.png`). Palette, text styles and legends are the run report's
+//! ([`ptswarm_report::plot`]); text uses its embedded DejaVu Sans
+//! ([`ptswarm_report::register_font`]), so no system font is needed.
 
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
-use ptswarm_trace::report::{register_font, FONT_FAMILY};
+use ptswarm_report::plot::{color, draw_legend, legend_line, text_style, DrawResult};
+use ptswarm_report::register_font;
 
 use crate::report::BenchReport;
 use crate::{BenchError, DEFAULT_WAIT, TRANSPORTS};
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
-
 const SIZE: (u32, u32) = (1024, 640);
-
-fn palette(i: usize) -> RGBColor {
-    const C: [RGBColor; 8] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(23, 23, 23),
-    ];
-    C[i % C.len()]
-}
 
 /// Draws every plot the report has data for into `out`; returns the files written.
 pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, BenchError> {
@@ -79,7 +64,7 @@ fn draw_cdf(
     builder.margin(15);
     if text {
         builder
-            .caption(title, (FONT_FAMILY, 20))
+            .caption(title, text_style(20))
             .x_label_area_size(45)
             .y_label_area_size(60);
     }
@@ -88,8 +73,8 @@ fn draw_cdf(
     if text {
         mesh.x_desc("latency (µs, log)")
             .y_desc("fraction of ticks ≤ latency")
-            .label_style((FONT_FAMILY, 13))
-            .axis_desc_style((FONT_FAMILY, 14));
+            .label_style(text_style(13))
+            .axis_desc_style(text_style(14));
     } else {
         mesh.disable_x_mesh()
             .disable_y_mesh()
@@ -98,25 +83,17 @@ fn draw_cdf(
     }
     mesh.draw()?;
     for (i, (stage, points)) in cdf.iter().filter(|(_, p)| !p.is_empty()).enumerate() {
-        let color = palette(i);
+        let color = color(i);
         let series = chart.draw_series(LineSeries::new(
             points.iter().filter(|p| p[0] > 0.0).map(|p| (p[0], p[1])),
             ShapeStyle::from(&color).stroke_width(if stage == "round" { 3 } else { 2 }),
         ))?;
         if text {
-            series.label(stage.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-            });
+            series.label(stage.as_str()).legend(legend_line(color, 3));
         }
     }
     if text {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT_FAMILY, 13))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 13)?;
     }
     root.present()?;
     Ok(())
@@ -144,7 +121,7 @@ fn draw_scaling(path: &Path, report: &BenchReport, text: bool) -> DrawResult<()>
         builder
             .caption(
                 format!("Scaling: generated trees, iceoryx2, {DEFAULT_WAIT}"),
-                (FONT_FAMILY, 20),
+                text_style(20),
             )
             .x_label_area_size(45)
             .y_label_area_size(60);
@@ -166,8 +143,8 @@ fn draw_scaling(path: &Path, report: &BenchReport, text: bool) -> DrawResult<()>
             .x_labels(((x_hi - x_lo) * 4.0 + 3.0) as usize)
             .x_desc("followers N (log scale)")
             .y_desc("µs (log)")
-            .label_style((FONT_FAMILY, 13))
-            .axis_desc_style((FONT_FAMILY, 14));
+            .label_style(text_style(13))
+            .axis_desc_style(text_style(14));
     } else {
         mesh.x_labels(0).y_labels(0);
     }
@@ -179,7 +156,7 @@ fn draw_scaling(path: &Path, report: &BenchReport, text: bool) -> DrawResult<()>
         ("per follower (p50 / N)", |p| p.per_follower_us),
     ];
     for (i, (label, f)) in curves.iter().enumerate() {
-        let color = palette(i);
+        let color = color(i);
         let pts: Vec<(f64, f64)> = s
             .iter()
             .map(|p| ((p.n as f64).log2(), f(p)))
@@ -187,20 +164,12 @@ fn draw_scaling(path: &Path, report: &BenchReport, text: bool) -> DrawResult<()>
             .collect();
         let series = chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
         if text {
-            series.label(*label).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
-            });
+            series.label(*label).legend(legend_line(color, 3));
         }
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
     }
     if text {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT_FAMILY, 13))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 13)?;
     }
     root.present()?;
     Ok(())

@@ -197,11 +197,11 @@ pub fn maybe_report(dir: &Path, disabled: bool) {
 
 /// Writes the plots and report.md of a run directory.
 pub fn write_report(dir: &Path) -> Result<Vec<PathBuf>, String> {
-    ptswarm_trace::report::write_report(dir).map_err(|e| e.to_string())
+    ptswarm_report::write_report(dir).map_err(|e| e.to_string())
 }
 
 /// Prints the summary table of a finished run.
-pub fn print_summary(summary: &ptswarm_trace::summary::Summary) {
+pub fn print_summary(summary: &ptswarm_eval::RunSummary) {
     print!("{}", summary.print_table());
 }
 

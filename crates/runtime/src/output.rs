@@ -3,10 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use ptswarm_eval::{Criteria, LatencyBuilder, RunSummary, SummaryBuilder, SummaryConfig};
 use ptswarm_topology::Scenario;
-use ptswarm_trace::latency::LatencyBuilder;
 use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
-use ptswarm_trace::summary::{Summary, SummaryBuilder, SummaryConfig};
 use ptswarm_trace::{TraceDigest, TraceWriter};
 
 use crate::RunError;
@@ -58,12 +57,14 @@ impl RunOutputs {
             dt: scenario.dt,
             duration_s: scenario.duration,
             followers: followers.clone(),
-            umax: p.umax,
-            vmax: p.vmax,
-            tau_max: a.tau_max,
-            t_a: a.t_a,
-            t_as: a.t_as,
-            ..SummaryConfig::default()
+            criteria: Criteria {
+                umax: p.umax,
+                vmax: p.vmax,
+                tau_max: a.tau_max,
+                t_a: a.t_a,
+                t_as: a.t_as,
+                ..Criteria::default()
+            },
         };
         let latency = (info.mode != "sim").then(|| LatencyBuilder::new(followers));
         Ok(Self {
@@ -124,7 +125,7 @@ impl RunOutputs {
 
     /// Ends the trace, writes `summary.json` (with `extra` merged in), `latency.json` and
     /// `trace.csv`; returns the summary.
-    pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<Summary, RunError> {
+    pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<RunSummary, RunError> {
         let digest = self.digest.finish();
         self.writer.finish(ticks, &digest)?;
         if let serde_json::Value::Object(m) = &mut extra {
@@ -135,7 +136,8 @@ impl RunOutputs {
         let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;
         write_json(&self.dir.join("summary.json"), &json)?;
         if let Some(l) = self.latency {
-            write_json(&self.dir.join("latency.json"), &l.finish())?;
+            let json = serde_json::to_value(l.finish()).map_err(|e| RunError::Io(e.to_string()))?;
+            write_json(&self.dir.join("latency.json"), &json)?;
         }
         let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
         ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;

@@ -92,7 +92,7 @@ pub fn run_plant(
     opts: &PlantOptions,
     tp: &mut dyn PlantTransport,
     progress: &mut dyn FnMut(u64),
-) -> Result<ptswarm_trace::summary::Summary, RunError> {
+) -> Result<ptswarm_eval::RunSummary, RunError> {
     let n = scenario.followers.len();
     let tag = ptswarm_msgs::run_tag(&opts.run_id);
     let info = RunInfo {

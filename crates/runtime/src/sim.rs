@@ -15,7 +15,7 @@ pub fn run_sim(
     scenario: &Scenario,
     out: &std::path::Path,
     mut progress: impl FnMut(u64),
-) -> Result<ptswarm_trace::summary::Summary, RunError> {
+) -> Result<ptswarm_eval::RunSummary, RunError> {
     let n = scenario.followers.len();
     let dt = scenario.dt;
     let leader = LeaderRole::new(scenario);

@@ -1,4 +1,6 @@
-//! Long-format CSV export: one header row, then one row per recorded tick per vehicle.
+//! Long-format CSV export: one header row, then one row per recorded tick per vehicle, written
+//! and read through the `csv` crate with serde (quoting, record splitting, field parsing and
+//! line numbers are the crate's).
 //!
 //! Readable without editing by pandas (`pd.read_csv(path)`) and MATLAB (`readtable(path)`):
 //! plain comma-separated values, `\n` line ends, column names that are valid identifiers with the
@@ -9,11 +11,16 @@
 //! `stamp_*_ns` columns are the raw CLOCK_MONOTONIC stage stamps (0 in sim).
 
 use std::borrow::Borrow;
+use std::fmt;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;
 use std::sync::OnceLock;
 
+use serde::de::{self, Deserialize, Deserializer, SeqAccess, Visitor};
+use serde::ser::{Serialize, SerializeTuple, Serializer};
+
+use crate::error::CsvLayoutError;
 use crate::fields::{set_vehicle_f64s, vehicle_f64s, VEHICLE_F64_COLUMNS, VEHICLE_F64_COUNT};
 use crate::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
 use crate::{Trace, TraceError};
@@ -59,9 +66,145 @@ pub fn csv_columns() -> &'static [&'static str] {
     })
 }
 
-/// The header row, without line end.
-fn header_row() -> String {
-    csv_columns().join(",")
+/// A float as the CSV prints it: `{:e}`, or `NaN`, `Inf`, `-Inf`.
+struct Sci(f64);
+
+impl Serialize for Sci {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let x = self.0;
+        if x.is_nan() {
+            s.serialize_str("NaN")
+        } else if x.is_infinite() {
+            s.serialize_str(if x > 0.0 { "Inf" } else { "-Inf" })
+        } else {
+            s.collect_str(&format_args!("{x:e}"))
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Sci {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl Visitor<'_> for V {
+            type Value = Sci;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a float (`1.5e-3`, `NaN`, `Inf`, `-Inf`)")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<Sci, E> {
+                // Rust's parser also reads `NaN`, `Inf` and `-Inf`.
+                v.parse().map(Sci).map_err(E::custom)
+            }
+        }
+        d.deserialize_str(V)
+    }
+}
+
+/// One row to write: the 64 columns of one vehicle at one tick, as a serde tuple.
+struct RowOut<'a> {
+    tick: &'a TickRecord,
+    index: usize,
+    name: &'a str,
+    vehicle: &'a VehicleRecord,
+}
+
+impl Serialize for RowOut<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let (tick, v) = (self.tick, self.vehicle);
+        let mut row = s.serialize_tuple(CSV_COLUMN_COUNT)?;
+        row.serialize_element(&tick.tick)?;
+        row.serialize_element(&Sci(tick.t))?;
+        row.serialize_element(self.name)?;
+        row.serialize_element(&self.index)?;
+        row.serialize_element(&(v.status as u8))?;
+        for x in vehicle_f64s(v)
+            .iter()
+            .chain(&tick.leader_p)
+            .chain(&tick.leader_v)
+        {
+            row.serialize_element(&Sci(*x))?;
+        }
+        row.serialize_element(&tick.tick_start_ns)?;
+        for stamp in &v.stamps {
+            row.serialize_element(stamp)?;
+        }
+        row.end()
+    }
+}
+
+/// One row read back, column by column.
+struct RowIn {
+    tick: u64,
+    t: f64,
+    name: String,
+    index: usize,
+    status: u8,
+    vals: [f64; VEHICLE_F64_COUNT],
+    leader: [f64; 6],
+    tick_start_ns: u64,
+    stamps: [u64; STAGE_COUNT],
+}
+
+impl<'de> Deserialize<'de> for RowIn {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = RowIn;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "a row of {CSV_COLUMN_COUNT} columns")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<RowIn, A::Error> {
+                let mut at = 0;
+                let tick = column(&mut seq, &mut at)?;
+                let t = column::<Sci, _>(&mut seq, &mut at)?.0;
+                let name = column(&mut seq, &mut at)?;
+                let index = column(&mut seq, &mut at)?;
+                let status = column(&mut seq, &mut at)?;
+                let mut vals = [0.0; VEHICLE_F64_COUNT];
+                for x in &mut vals {
+                    *x = column::<Sci, _>(&mut seq, &mut at)?.0;
+                }
+                let mut leader = [0.0; 6];
+                for x in &mut leader {
+                    *x = column::<Sci, _>(&mut seq, &mut at)?.0;
+                }
+                let tick_start_ns = column(&mut seq, &mut at)?;
+                let mut stamps = [0; STAGE_COUNT];
+                for x in &mut stamps {
+                    *x = column(&mut seq, &mut at)?;
+                }
+                Ok(RowIn {
+                    tick,
+                    t,
+                    name,
+                    index,
+                    status,
+                    vals,
+                    leader,
+                    tick_start_ns,
+                    stamps,
+                })
+            }
+        }
+        d.deserialize_tuple(CSV_COLUMN_COUNT, V)
+    }
+}
+
+/// The next column of a row (`at` counts them).
+fn column<'de, T: Deserialize<'de>, A: SeqAccess<'de>>(
+    seq: &mut A,
+    at: &mut usize,
+) -> Result<T, A::Error> {
+    let i = *at;
+    *at += 1;
+    seq.next_element()?
+        .ok_or_else(|| de::Error::invalid_length(i, &"a row of every CSV column"))
+}
+
+fn writer<W: Write>(out: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new()
+        .has_headers(false)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(out)
 }
 
 /// Writes `trace` (its recorded ticks) to the CSV file `path`; returns the rows written.
@@ -69,8 +212,13 @@ pub fn write_csv(trace: &Trace, path: impl AsRef<Path>) -> Result<u64, TraceErro
     let path = path.as_ref();
     let file = File::create(path).map_err(TraceError::io("create", path))?;
     let mut out = BufWriter::with_capacity(1 << 20, file);
-    let rows = write_csv_to(&trace.header.followers, &trace.ticks, &mut out)
-        .map_err(TraceError::io("write", path))?;
+    let rows = write_csv_to(&trace.header.followers, &trace.ticks, &mut out).map_err(|source| {
+        TraceError::Csv {
+            path: path.to_path_buf(),
+            line: 0,
+            source,
+        }
+    })?;
     out.flush().map_err(TraceError::io("write", path))?;
     Ok(rows)
 }
@@ -78,95 +226,36 @@ pub fn write_csv(trace: &Trace, path: impl AsRef<Path>) -> Result<u64, TraceErro
 /// Writes the CSV of any sequence of ticks (for instance straight from a
 /// [`crate::TraceReader`]) to `out`; `followers` names the vehicles by index (a vehicle without
 /// a name is called `V<index>`). Returns the rows written.
-pub fn write_csv_to<I>(
-    followers: &[String],
-    ticks: I,
-    mut out: impl Write,
-) -> Result<u64, std::io::Error>
+pub fn write_csv_to<I>(followers: &[String], ticks: I, out: impl Write) -> Result<u64, csv::Error>
 where
     I: IntoIterator,
     I::Item: Borrow<TickRecord>,
 {
-    writeln!(out, "{}", header_row())?;
-    let names: Vec<String> = followers.iter().map(|n| quote(n)).collect();
+    let mut out = writer(out);
+    out.write_record(csv_columns())?;
     let mut rows = 0;
-    let mut line = String::with_capacity(2048);
     for tick in ticks {
         let tick = tick.borrow();
-        for (i, v) in tick.vehicles.iter().enumerate() {
-            line.clear();
-            let name = names.get(i).cloned().unwrap_or_else(|| format!("V{i}"));
-            push_row(&mut line, tick, i, &name, v);
-            out.write_all(line.as_bytes())?;
+        for (index, vehicle) in tick.vehicles.iter().enumerate() {
+            let unnamed;
+            let name = match followers.get(index) {
+                Some(n) => n.as_str(),
+                None => {
+                    unnamed = format!("V{index}");
+                    &unnamed
+                }
+            };
+            out.serialize(RowOut {
+                tick,
+                index,
+                name,
+                vehicle,
+            })?;
             rows += 1;
         }
     }
+    out.flush()?;
     Ok(rows)
-}
-
-fn push_row(line: &mut String, tick: &TickRecord, i: usize, name: &str, v: &VehicleRecord) {
-    use std::fmt::Write as _;
-    let _ = write!(line, "{},", tick.tick);
-    push_f64(line, tick.t);
-    let _ = write!(line, ",{name},{i},{}", v.status as u8);
-    for x in vehicle_f64s(v)
-        .iter()
-        .chain(&tick.leader_p)
-        .chain(&tick.leader_v)
-    {
-        line.push(',');
-        push_f64(line, *x);
-    }
-    let _ = write!(line, ",{}", tick.tick_start_ns);
-    for s in &v.stamps {
-        let _ = write!(line, ",{s}");
-    }
-    line.push('\n');
-}
-
-fn push_f64(line: &mut String, x: f64) {
-    use std::fmt::Write as _;
-    if x.is_nan() {
-        line.push_str("NaN");
-    } else if x.is_infinite() {
-        line.push_str(if x > 0.0 { "Inf" } else { "-Inf" });
-    } else {
-        let _ = write!(line, "{x:e}");
-    }
-}
-
-/// Quotes a name for CSV if it needs it.
-fn quote(name: &str) -> String {
-    if name.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", name.replace('"', "\"\""))
-    } else {
-        name.to_string()
-    }
-}
-
-/// Splits one CSV line into fields (RFC 4180 quoting).
-fn split_line(line: &str) -> Result<Vec<String>, String> {
-    let mut fields = Vec::with_capacity(CSV_COLUMN_COUNT);
-    let mut cur = String::new();
-    let mut chars = line.chars().peekable();
-    let mut quoted = false;
-    while let Some(c) = chars.next() {
-        match (quoted, c) {
-            (true, '"') if chars.peek() == Some(&'"') => {
-                chars.next();
-                cur.push('"');
-            }
-            (true, '"') => quoted = false,
-            (false, '"') if cur.is_empty() => quoted = true,
-            (false, ',') => fields.push(std::mem::take(&mut cur)),
-            (_, c) => cur.push(c),
-        }
-    }
-    if quoted {
-        return Err("unterminated quote".into());
-    }
-    fields.push(cur);
-    Ok(fields)
 }
 
 /// The content of a CSV file written by [`write_csv`].
@@ -182,113 +271,78 @@ pub struct CsvTrace {
 pub fn read_csv(path: impl AsRef<Path>) -> Result<CsvTrace, TraceError> {
     let path = path.as_ref();
     let file = File::open(path).map_err(TraceError::io("open", path))?;
-    let mut lines = BufReader::new(file).lines();
-    let err = |line: u64, message: String| TraceError::Csv {
+    let mut input = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_reader(BufReader::with_capacity(1 << 20, file));
+    let csv_err = |source: csv::Error| TraceError::Csv {
+        path: path.to_path_buf(),
+        line: source.position().map_or(0, csv::Position::line),
+        source,
+    };
+    let layout = |line: u64, problem: CsvLayoutError| TraceError::CsvLayout {
         path: path.to_path_buf(),
         line,
-        message,
+        problem,
     };
-    let header = match lines.next() {
-        Some(h) => h.map_err(TraceError::io("read", path))?,
-        None => return Err(err(1, "empty file".into())),
-    };
-    if header.trim_end_matches('\r') != header_row() {
-        return Err(err(1, "unexpected header row".into()));
+    let mut record = csv::StringRecord::new();
+    if !input.read_record(&mut record).map_err(csv_err)? {
+        return Err(layout(1, CsvLayoutError::Empty));
+    }
+    if !record.iter().eq(csv_columns().iter().copied()) {
+        return Err(layout(1, CsvLayoutError::Header));
     }
     let mut out = CsvTrace {
         followers: Vec::new(),
         ticks: Vec::new(),
     };
-    for (n, line) in lines.enumerate() {
-        let line_no = n as u64 + 2;
-        let line = line.map_err(TraceError::io("read", path))?;
-        let line = line.trim_end_matches('\r');
-        if line.is_empty() {
-            continue;
-        }
-        let fields = split_line(line).map_err(|m| err(line_no, m))?;
-        parse_row(&fields, &mut out).map_err(|m| err(line_no, m))?;
+    while input.read_record(&mut record).map_err(csv_err)? {
+        let line = record.position().map_or(0, csv::Position::line);
+        let row: RowIn = record.deserialize(None).map_err(csv_err)?;
+        push_row(row, &mut out).map_err(|problem| layout(line, problem))?;
     }
     Ok(out)
 }
 
-fn parse_row(fields: &[String], out: &mut CsvTrace) -> Result<(), String> {
-    if fields.len() != CSV_COLUMN_COUNT {
-        return Err(format!(
-            "{} fields, expected {CSV_COLUMN_COUNT}",
-            fields.len()
-        ));
-    }
-    let names = csv_columns();
-    let int = |i: usize| -> Result<u64, String> {
-        fields[i]
-            .parse::<u64>()
-            .map_err(|e| format!("column {}: {e}", names[i]))
-    };
-    let float = |i: usize| -> Result<f64, String> {
-        fields[i]
-            .parse::<f64>()
-            .map_err(|e| format!("column {}: {e}", names[i]))
-    };
-    let tick = int(0)?;
-    let t = float(1)?;
-    let name = fields[2].clone();
-    let index = int(3)? as usize;
-    let status = match int(4)? {
+fn push_row(row: RowIn, out: &mut CsvTrace) -> Result<(), CsvLayoutError> {
+    let status = match row.status {
         0 => VehicleStatus::Active,
         1 => VehicleStatus::Lost,
         2 => VehicleStatus::CutOff,
-        s => return Err(format!("unknown status {s}")),
+        s => return Err(CsvLayoutError::Status(s)),
     };
-    let mut at = LEAD_COLUMNS.len();
-    let mut vals = [0.0; VEHICLE_F64_COUNT];
-    for v in &mut vals {
-        *v = float(at)?;
-        at += 1;
-    }
-    let mut leader = [0.0; 6];
-    for v in &mut leader {
-        *v = float(at)?;
-        at += 1;
-    }
-    let tick_start_ns = int(at)?;
-    at += 1;
-    let mut stamps = [0u64; STAGE_COUNT];
-    for s in &mut stamps {
-        *s = int(at)?;
-        at += 1;
-    }
     let mut vehicle = VehicleRecord {
         status,
-        stamps,
+        stamps: row.stamps,
         ..Default::default()
     };
-    set_vehicle_f64s(&mut vehicle, &vals);
-
-    let new_tick = out.ticks.last().is_none_or(|last| last.tick != tick);
-    if new_tick {
-        if index != 0 {
-            return Err(format!("tick {tick} starts with vehicle_index {index}"));
+    set_vehicle_f64s(&mut vehicle, &row.vals);
+    let (tick, index, leader) = (row.tick, row.index, row.leader);
+    let current = match out.ticks.last_mut() {
+        Some(last) if last.tick == tick => last,
+        _ => {
+            if index != 0 {
+                return Err(CsvLayoutError::FirstVehicle { tick, index });
+            }
+            out.ticks.push(TickRecord {
+                tick,
+                t: row.t,
+                leader_p: [leader[0], leader[1], leader[2]],
+                leader_v: [leader[3], leader[4], leader[5]],
+                tick_start_ns: row.tick_start_ns,
+                vehicles: Vec::new(),
+            });
+            out.ticks.last_mut().expect("just pushed")
         }
-        out.ticks.push(TickRecord {
-            tick,
-            t,
-            leader_p: [leader[0], leader[1], leader[2]],
-            leader_v: [leader[3], leader[4], leader[5]],
-            tick_start_ns,
-            vehicles: Vec::new(),
-        });
-    }
-    let current = out.ticks.last_mut().ok_or("no tick")?;
+    };
     if index != current.vehicles.len() {
-        return Err(format!(
-            "vehicle_index {index} out of order (expected {})",
-            current.vehicles.len()
-        ));
+        return Err(CsvLayoutError::OutOfOrder {
+            index,
+            expected: current.vehicles.len(),
+        });
     }
     current.vehicles.push(vehicle);
     if out.ticks.len() == 1 {
-        out.followers.push(name);
+        out.followers.push(row.name);
     }
     Ok(())
 }
@@ -409,12 +463,19 @@ mod tests {
 
     #[test]
     fn csv_quotes_awkward_names_works() {
-        assert_eq!(quote("F1"), "F1");
-        let q = quote("a,\"b\"");
-        assert_eq!(q, "\"a,\"\"b\"\"\"");
-        assert_eq!(
-            split_line(&format!("1,{q},2")).unwrap(),
-            ["1", "a,\"b\"", "2"]
-        );
+        let dir = TempDir::new("csv-quote");
+        let path = dir.path().join("trace.csv");
+        let mut trace = sample_trace();
+        trace.ticks.truncate(2);
+        trace.header.followers[1] = "a,\"b\"".into();
+        trace.header.followers[2] = "line\nbreak".into();
+        write_csv(&trace, &path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains(",F1,0,"), "{text}");
+        assert!(text.contains(",\"a,\"\"b\"\"\",1,"), "{text}");
+        assert!(text.contains(",\"line\nbreak\",2,"), "{text}");
+        let back = read_csv(&path).unwrap();
+        assert_eq!(back.followers, trace.header.followers);
+        assert_eq!(back.ticks, trace.ticks);
     }
 }

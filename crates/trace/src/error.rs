@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-/// Everything that can go wrong while writing, reading, exporting or plotting a trace.
+/// Everything that can go wrong while writing, reading or exporting a trace.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum TraceError {
@@ -53,34 +53,57 @@ pub enum TraceError {
         /// [`crate::TRACE_LAYOUT_VERSION`].
         expected: u32,
     },
-    /// A CSV file could not be parsed.
-    #[error("{path}:{line}: {message}")]
+    /// A CSV file could not be read or written: malformed CSV or a field that does not parse.
+    #[error("{path}:{line}: {source}")]
     Csv {
+        /// The file concerned.
+        path: PathBuf,
+        /// 1-based line number (0 when the error has no position, e.g. a failed write).
+        line: u64,
+        /// The csv crate's error.
+        #[source]
+        source: csv::Error,
+    },
+    /// A CSV file parses but its rows do not form a trace written by [`crate::write_csv`].
+    #[error("{path}:{line}: {problem}")]
+    CsvLayout {
         /// The file concerned.
         path: PathBuf,
         /// 1-based line number.
         line: u64,
-        /// What is wrong with the line.
-        message: String,
+        /// What is wrong.
+        problem: CsvLayoutError,
     },
-    /// A JSON file (summary.json, latency.json) could not be read or written.
-    #[error("failed to {action} JSON {path}: {source}")]
-    Json {
-        /// "parse" or "write".
-        action: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: serde_json::Error,
+}
+
+/// How the rows of a CSV file fail to form a trace.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CsvLayoutError {
+    /// The file has no header row.
+    #[error("empty file")]
+    Empty,
+    /// The header row is not [`crate::csv_columns`].
+    #[error("unexpected header row")]
+    Header,
+    /// The `status` column holds no [`crate::VehicleStatus`].
+    #[error("unknown status {0}")]
+    Status(u8),
+    /// A tick's first row is not vehicle 0.
+    #[error("tick {tick} starts with vehicle_index {index}")]
+    FirstVehicle {
+        /// The tick.
+        tick: u64,
+        /// Its first row's vehicle index.
+        index: usize,
     },
-    /// A plot could not be drawn or saved.
-    #[error("failed to draw {path}: {message}")]
-    Plot {
-        /// The image concerned.
-        path: PathBuf,
-        /// The drawing backend's message.
-        message: String,
+    /// A vehicle index that does not follow the previous row's.
+    #[error("vehicle_index {index} out of order (expected {expected})")]
+    OutOfOrder {
+        /// The index found.
+        index: usize,
+        /// The index expected.
+        expected: usize,
     },
 }
 

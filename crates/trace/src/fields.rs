@@ -1,13 +1,13 @@
-//! The f64 fields of a [`VehicleRecord`] in one fixed order, shared by the digest and the CSV
-//! export so that both cover every field and cannot drift apart.
+//! The f64 fields of a [`VehicleRecord`] in one fixed order, shared by the digest, the CSV
+//! export and the NaN check of the summary, so that all cover every field and cannot drift apart.
 
 use crate::record::VehicleRecord;
 
 /// Number of f64 values in one [`VehicleRecord`].
-pub(crate) const VEHICLE_F64_COUNT: usize = 44;
+pub const VEHICLE_F64_COUNT: usize = 44;
 
 /// CSV column names of the [`vehicle_f64s`] values, units in the names.
-pub(crate) const VEHICLE_F64_COLUMNS: [&str; VEHICLE_F64_COUNT] = [
+pub const VEHICLE_F64_COLUMNS: [&str; VEHICLE_F64_COUNT] = [
     "x_m",
     "y_m",
     "z_m",
@@ -55,7 +55,7 @@ pub(crate) const VEHICLE_F64_COLUMNS: [&str; VEHICLE_F64_COUNT] = [
 ];
 
 /// Every f64 of `v`, in the order of [`VEHICLE_F64_COLUMNS`].
-pub(crate) fn vehicle_f64s(v: &VehicleRecord) -> [f64; VEHICLE_F64_COUNT] {
+pub fn vehicle_f64s(v: &VehicleRecord) -> [f64; VEHICLE_F64_COUNT] {
     let mut out = [0.0; VEHICLE_F64_COUNT];
     let groups: [&[f64]; 15] = [
         &v.p,
@@ -84,7 +84,7 @@ pub(crate) fn vehicle_f64s(v: &VehicleRecord) -> [f64; VEHICLE_F64_COUNT] {
 }
 
 /// Sets every f64 of `v` from `vals` (the inverse of [`vehicle_f64s`]).
-pub(crate) fn set_vehicle_f64s(v: &mut VehicleRecord, vals: &[f64; VEHICLE_F64_COUNT]) {
+pub fn set_vehicle_f64s(v: &mut VehicleRecord, vals: &[f64; VEHICLE_F64_COUNT]) {
     let mut i = 0;
     let mut take = |dst: &mut [f64]| {
         dst.copy_from_slice(&vals[i..i + dst.len()]);

@@ -1,9 +1,9 @@
-//! The record of a ptswarm run and everything computed from it: the framed trace file
-//! (`trace.bin`), the digest that proves two runs computed the same numbers, the CSV export, the
-//! metrics and claims of `summary.json`, the latency histograms of `latency.json`, and the plots
-//! and `report.md` that reproduce the paper's figures.
+//! The recording format of a ptswarm run: the framed trace file (`trace.bin`), the digest that
+//! proves two runs computed the same numbers, and the CSV export.
 //!
 //! This crate depends on no other ptswarm crate: the runtime fills the records of [`record`].
+//! What is computed from the records lives elsewhere: the metrics, claims and latency
+//! statistics in `ptswarm-eval`, the plots and `report.md` in `ptswarm-report`.
 //!
 //! ```no_run
 //! use ptswarm_trace::{read_all, TraceDigest, TraceWriter};
@@ -35,10 +35,8 @@
 //! | [`writer`] | [`TraceWriter`]: magic, header, ticks, faults, end; crash-safe flushing |
 //! | [`reader`] | [`TraceReader`], [`read_all`], [`Trace`]: stop cleanly at a damaged tail |
 //! | [`digest`] | [`TraceDigest`]: SHA-256 over the numbers of every tick, not the wall clock |
-//! | [`csv`] | [`write_csv`] / [`read_csv`]: long CSV (one row per tick and vehicle) for pandas and MATLAB |
-//! | [`summary`] | [`SummaryBuilder`] → [`Summary`] (`summary.json`): metrics per follower and the claims of spec §6 |
-//! | [`latency`] | [`LatencyBuilder`] → `latency.json`: per-stage hdrhistograms, critical path, pacing |
-//! | [`report`] | [`write_report`]: the PNG figures (paper Figs. 4-22) and `report.md` |
+//! | [`csv`] | [`write_csv`] / [`read_csv`]: long CSV (one row per tick and vehicle) for pandas and MATLAB, through the `csv` crate |
+//! | [`fields`] | the 44 f64 fields of a [`VehicleRecord`] in one fixed order (digest, CSV, NaN checks) |
 //! | [`error`] | [`TraceError`] |
 
 #![warn(missing_docs)]
@@ -47,12 +45,9 @@ pub mod codec;
 pub mod csv;
 pub mod digest;
 pub mod error;
-mod fields;
-pub mod latency;
+pub mod fields;
 pub mod reader;
 pub mod record;
-pub mod report;
-pub mod summary;
 pub mod writer;
 
 #[cfg(test)]
@@ -61,12 +56,10 @@ mod testutil;
 pub use crate::csv::{csv_columns, read_csv, write_csv, write_csv_to, CsvTrace, CSV_COLUMN_COUNT};
 pub use digest::{digest_ticks, TraceDigest};
 pub use error::TraceError;
-pub use latency::{LatencyBuilder, LatencyStage};
+pub use fields::{vehicle_f64s, VEHICLE_F64_COLUMNS, VEHICLE_F64_COUNT};
 pub use reader::{read_all, Trace, TraceEnd, TraceReader};
 pub use record::{
     FaultRecord, Frame, Stage, TickRecord, TraceHeader, VehicleRecord, VehicleStatus, STAGE_COUNT,
     TRACE_LAYOUT_VERSION,
 };
-pub use report::{write_report, write_report_with, ReportOptions};
-pub use summary::{Claim, FollowerSummary, Summary, SummaryBuilder, SummaryConfig};
 pub use writer::{TraceWriter, FLUSH_EVERY_TICKS};

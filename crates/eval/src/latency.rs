@@ -42,13 +42,19 @@
 //! recorded only when both of its stamps are non-zero (sim runs have none). A deadline is
 //! missed when `actual + round > scheduled + period`.
 
+use std::collections::BTreeMap;
+use std::path::Path;
+
 use hdrhistogram::Histogram;
-use serde_json::{json, Map, Value};
+use serde::{Deserialize, Serialize};
 
-use crate::record::{Stage, TickRecord, VehicleRecord};
+use ptswarm_trace::record::{Stage, TickRecord, VehicleRecord};
 
-/// A measured span between two [`Stage`] stamps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+use crate::EvalError;
+
+/// A measured span between two [`Stage`] stamps (its [`LatencyStage::name`] in latency.json).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum LatencyStage {
     /// StateReceived - StatePublished: plant → follower hop.
     StateHop,
@@ -166,67 +172,179 @@ impl Hist {
         self.max = self.max.max(ns);
     }
 
-    fn stats(&self) -> Value {
+    fn stats(&self) -> Stats {
         let n = self.h.len();
         if n == 0 {
-            return json!({"count": 0, "mean": null, "min": null, "p50": null, "p90": null,
-                          "p99": null, "p999": null, "max": null});
+            return Stats {
+                count: 0,
+                mean: None,
+                min: None,
+                p50: None,
+                p90: None,
+                p99: None,
+                p999: None,
+                max: None,
+            };
         }
-        let us = |ns: u64| ns as f64 / 1e3;
+        let us = |ns: u64| Some(ns as f64 / 1e3);
         // hdrhistogram answers the highest value equivalent to the bucket; never beyond the
         // exact extremes.
         let q = |q: f64| us(self.h.value_at_quantile(q).clamp(self.min, self.max));
-        json!({
-            "count": n,
-            "mean": self.sum as f64 / n as f64 / 1e3,
-            "min": us(self.min),
-            "p50": q(0.5),
-            "p90": q(0.9),
-            "p99": q(0.99),
-            "p999": q(0.999),
-            "max": us(self.max),
-        })
+        Stats {
+            count: n,
+            mean: Some(self.sum as f64 / n as f64 / 1e3),
+            min: us(self.min),
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            p999: q(0.999),
+            max: us(self.max),
+        }
     }
-}
 
-impl Hist {
     /// Points `[us, fraction of samples <= us]` of the distribution, denser in the tail.
-    fn cdf(&self) -> Value {
-        let pts: Vec<[f64; 2]> = if self.h.is_empty() {
-            Vec::new()
-        } else {
-            self.h
-                .iter_quantiles(4)
-                .map(|v| {
-                    let ns = v.value_iterated_to().clamp(self.min, self.max);
-                    [ns as f64 / 1e3, v.quantile()]
-                })
-                .collect()
-        };
-        json!(pts)
+    fn cdf(&self) -> Vec<[f64; 2]> {
+        if self.h.is_empty() {
+            return Vec::new();
+        }
+        self.h
+            .iter_quantiles(4)
+            .map(|v| {
+                let ns = v.value_iterated_to().clamp(self.min, self.max);
+                [ns as f64 / 1e3, v.quantile()]
+            })
+            .collect()
     }
 
-    /// Bins `[lo_us, hi_us, count]` doubling in width from 1 us (the first bin is 0..1 us).
-    fn log_bins(&self) -> Value {
+    /// Bins `(lo_us, hi_us, count)` doubling in width from 1 us (the first bin is 0..1 us).
+    fn log_bins(&self) -> Vec<(f64, f64, u64)> {
         let mut lo = 0.0;
         let mut bins = Vec::new();
         if !self.h.is_empty() {
             for v in self.h.iter_log(1000, 2.0) {
                 let hi = v.value_iterated_to() as f64 / 1e3;
-                bins.push(json!([lo, hi, v.count_since_last_iteration()]));
+                bins.push((lo, hi, v.count_since_last_iteration()));
                 lo = hi;
             }
         }
-        Value::Array(bins)
+        bins
     }
 }
 
-fn stage_map(hists: &[Hist]) -> Value {
-    let mut m = Map::new();
-    for (s, h) in LatencyStage::ALL.iter().zip(hists) {
-        m.insert(s.name().into(), h.stats());
+fn stage_map(hists: &[Hist]) -> BTreeMap<LatencyStage, Stats> {
+    LatencyStage::ALL
+        .iter()
+        .zip(hists)
+        .map(|(s, h)| (*s, h.stats()))
+        .collect()
+}
+
+/// Statistics of one histogram, in microseconds; all but `count` are `None` (null) when
+/// `count` is 0. Percentiles come from the hdrhistogram (3 significant digits), clamped to the
+/// exact `min` and `max`; `mean`, `min` and `max` are exact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    /// Samples.
+    pub count: u64,
+    /// Mean (us).
+    pub mean: Option<f64>,
+    /// Smallest sample (us).
+    pub min: Option<f64>,
+    /// Median (us).
+    pub p50: Option<f64>,
+    /// 90th percentile (us).
+    pub p90: Option<f64>,
+    /// 99th percentile (us).
+    pub p99: Option<f64>,
+    /// 99.9th percentile (us).
+    pub p999: Option<f64>,
+    /// Largest sample (us).
+    pub max: Option<f64>,
+}
+
+/// The content of latency.json (see the module docs for the layout).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatencyReport {
+    /// Always `"us"`: every duration is in microseconds.
+    pub unit: String,
+    /// Every stage, in order ([`LatencyStage::ALL`]).
+    pub stages: Vec<LatencyStage>,
+    /// "To - From" of each stage.
+    pub definitions: BTreeMap<LatencyStage, String>,
+    /// Ticks given to [`LatencyBuilder::observe`].
+    pub ticks_observed: u64,
+    /// Ticks with at least one duration.
+    pub ticks_with_stamps: u64,
+    /// Every follower together (`round`: one sample per tick, latest BarrierDone minus earliest
+    /// StatePublished).
+    pub overall: BTreeMap<LatencyStage, Stats>,
+    /// Points `[us, fraction of samples <= us]` of `overall`, for plots.
+    pub cdf: BTreeMap<LatencyStage, Vec<[f64; 2]>>,
+    /// Per follower name.
+    pub followers: BTreeMap<String, BTreeMap<LatencyStage, Stats>>,
+    /// Follower names in vehicle-index order.
+    pub follower_order: Vec<String>,
+    /// Samples skipped because the later stamp was earlier.
+    pub inverted: BTreeMap<LatencyStage, u64>,
+    /// Whose command reached the plant last, and why.
+    pub critical_path: CriticalPath,
+    /// Tick-start pacing of a paced run; `None` (null) for a lock-step run.
+    pub pacing: Option<PacingReport>,
+}
+
+/// The critical path of the lock-step rounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CriticalPath {
+    /// Ticks with at least one CmdReceived stamp.
+    pub ticks: u64,
+    /// Per follower: ticks at which its command reached the plant last.
+    pub last_cmd: BTreeMap<String, u64>,
+    /// Per chain stage: ticks at which it was the longest stage of that last follower.
+    pub longest_stage: BTreeMap<LatencyStage, u64>,
+    /// `longest_stage` per follower.
+    pub by_follower: BTreeMap<String, BTreeMap<LatencyStage, u64>>,
+}
+
+/// Tick-start pacing of a paced run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PacingReport {
+    /// Paced ticks.
+    pub ticks: u64,
+    /// The last tick period given (us).
+    pub period_us: f64,
+    /// Actual minus scheduled start, of the ticks that started on time or late.
+    pub start_late: Stats,
+    /// `start_late` in bins `(lo_us, hi_us, count)` doubling from 1 us.
+    pub start_late_histogram: Vec<(f64, f64, u64)>,
+    /// Ticks that started before their scheduled time.
+    pub early_starts: u64,
+    /// The earliest of those, before schedule (us).
+    pub max_early_us: f64,
+    /// Round durations of the paced ticks.
+    pub round: Stats,
+    /// Ticks with `actual + round > scheduled + period`.
+    pub deadline_misses: u64,
+    /// `deadline_misses / ticks`.
+    pub deadline_miss_ratio: f64,
+}
+
+impl LatencyReport {
+    /// Reads a latency.json.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, EvalError> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(EvalError::io("read", path))?;
+        serde_json::from_slice(&bytes).map_err(EvalError::json("parse", path))
     }
-    Value::Object(m)
+
+    /// Reads a latency.json if there is one (`Ok(None)` when the file does not exist).
+    pub fn read_if_present(path: impl AsRef<Path>) -> Result<Option<Self>, EvalError> {
+        match Self::read(path) {
+            Err(EvalError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+                Ok(None)
+            }
+            other => other.map(Some),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -391,75 +509,83 @@ impl LatencyBuilder {
         self.ticks
     }
 
-    /// latency.json (see the module docs for the layout).
-    pub fn finish(&self) -> Value {
-        let mut followers = Map::new();
-        let mut last_cmd = Map::new();
-        let mut by_follower = Map::new();
+    /// The content of latency.json (see the module docs for the layout).
+    pub fn finish(&self) -> LatencyReport {
+        let n = self.per.len().min(self.followers.len());
+        let names = &self.followers[..n];
+        let chain_map = |counts: &[u64; LatencyStage::CHAIN.len()]| {
+            LatencyStage::CHAIN
+                .iter()
+                .zip(counts)
+                .map(|(s, c)| (*s, *c))
+                .collect::<BTreeMap<_, _>>()
+        };
         let mut longest_total = [0u64; LatencyStage::CHAIN.len()];
-        for (i, name) in self.followers.iter().enumerate().take(self.per.len()) {
-            followers.insert(name.clone(), stage_map(&self.per[i]));
-            last_cmd.insert(name.clone(), json!(self.last_cmd[i]));
-            let mut m = Map::new();
-            for (k, s) in LatencyStage::CHAIN.iter().enumerate() {
-                m.insert(s.name().into(), json!(self.longest[i][k]));
-                longest_total[k] += self.longest[i][k];
+        for counts in &self.longest[..n] {
+            for (total, c) in longest_total.iter_mut().zip(counts) {
+                *total += c;
             }
-            by_follower.insert(name.clone(), Value::Object(m));
         }
-        let mut longest = Map::new();
-        for (k, s) in LatencyStage::CHAIN.iter().enumerate() {
-            longest.insert(s.name().into(), json!(longest_total[k]));
-        }
-        let mut cdf = Map::new();
-        for (s, h) in LatencyStage::ALL.iter().zip(&self.overall) {
-            cdf.insert(s.name().into(), h.cdf());
-        }
-        let mut definitions = Map::new();
-        let mut inverted = Map::new();
-        for (k, s) in LatencyStage::ALL.iter().enumerate() {
-            definitions.insert(s.name().into(), json!(s.definition()));
-            inverted.insert(s.name().into(), json!(self.inverted[k]));
-        }
-        let pacing = self.pacing.as_ref().map_or(Value::Null, |p| {
-            json!({
-                "ticks": p.ticks,
-                "period_us": p.period_ns as f64 / 1e3,
-                "start_late": p.late.stats(),
-                "early_starts": p.early,
-                "max_early_us": p.max_early_ns as f64 / 1e3,
-                "round": p.round.stats(),
-                "start_late_histogram": p.late.log_bins(),
-                "deadline_misses": p.misses,
-                "deadline_miss_ratio": if p.ticks == 0 { 0.0 } else { p.misses as f64 / p.ticks as f64 },
-            })
-        });
-        json!({
-            "unit": "us",
-            "stages": LatencyStage::ALL.iter().map(|s| s.name()).collect::<Vec<_>>(),
-            "definitions": definitions,
-            "ticks_observed": self.ticks,
-            "ticks_with_stamps": self.ticks_with_stamps,
-            "overall": stage_map(&self.overall),
-            "cdf": cdf,
-            "followers": followers,
-            "follower_order": self.followers,
-            "inverted": inverted,
-            "critical_path": {
-                "ticks": self.critical_ticks,
-                "last_cmd": last_cmd,
-                "longest_stage": longest,
-                "by_follower": by_follower,
+        let pacing = self.pacing.as_ref().map(|p| PacingReport {
+            ticks: p.ticks,
+            period_us: p.period_ns as f64 / 1e3,
+            start_late: p.late.stats(),
+            start_late_histogram: p.late.log_bins(),
+            early_starts: p.early,
+            max_early_us: p.max_early_ns as f64 / 1e3,
+            round: p.round.stats(),
+            deadline_misses: p.misses,
+            deadline_miss_ratio: if p.ticks == 0 {
+                0.0
+            } else {
+                p.misses as f64 / p.ticks as f64
             },
-            "pacing": pacing,
-        })
+        });
+        LatencyReport {
+            unit: "us".into(),
+            stages: LatencyStage::ALL.to_vec(),
+            definitions: LatencyStage::ALL
+                .iter()
+                .map(|s| (*s, s.definition()))
+                .collect(),
+            ticks_observed: self.ticks,
+            ticks_with_stamps: self.ticks_with_stamps,
+            overall: stage_map(&self.overall),
+            cdf: LatencyStage::ALL
+                .iter()
+                .zip(&self.overall)
+                .map(|(s, h)| (*s, h.cdf()))
+                .collect(),
+            followers: names
+                .iter()
+                .zip(&self.per)
+                .map(|(name, h)| (name.clone(), stage_map(h)))
+                .collect(),
+            follower_order: self.followers.clone(),
+            inverted: LatencyStage::ALL
+                .iter()
+                .zip(self.inverted)
+                .map(|(s, c)| (*s, c))
+                .collect(),
+            critical_path: CriticalPath {
+                ticks: self.critical_ticks,
+                last_cmd: names.iter().cloned().zip(self.last_cmd.clone()).collect(),
+                longest_stage: chain_map(&longest_total),
+                by_follower: names
+                    .iter()
+                    .zip(&self.longest)
+                    .map(|(name, c)| (name.clone(), chain_map(c)))
+                    .collect(),
+            },
+            pacing,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::STAGE_COUNT;
+    use ptswarm_trace::record::STAGE_COUNT;
 
     /// Stamps of a vehicle with the given stage durations (ns), starting at `t0`.
     fn stamped(t0: u64, d: [u64; STAGE_COUNT - 1]) -> VehicleRecord {
@@ -495,7 +621,7 @@ mod tests {
                 ..Default::default()
             });
         }
-        let j = sut.finish();
+        let j = serde_json::to_value(sut.finish()).unwrap();
         assert_eq!(j["unit"], "us");
         assert_eq!(j["ticks_with_stamps"], 1000);
         let f1_outer = &j["followers"]["F1"]["outer"];
@@ -540,7 +666,7 @@ mod tests {
             vehicles: vec![v],
             ..Default::default()
         });
-        let j = sut.finish();
+        let j = serde_json::to_value(sut.finish()).unwrap();
         assert_eq!(j["ticks_observed"], 2);
         assert_eq!(j["ticks_with_stamps"], 1);
         assert_eq!(j["inverted"]["outer"], 1);
@@ -564,7 +690,8 @@ mod tests {
             let round = if k % 10 == 0 { 1_200_000 } else { 300_000 };
             sut.observe_pacing(scheduled, actual, round, period);
         }
-        let p = &sut.finish()["pacing"];
+        let j = serde_json::to_value(sut.finish()).unwrap();
+        let p = &j["pacing"];
         assert_eq!(p["ticks"], 100);
         assert_eq!(p["period_us"], 1000.0);
         assert_eq!(p["early_starts"], 1);
@@ -576,5 +703,40 @@ mod tests {
         let bins = p["start_late_histogram"].as_array().unwrap();
         let counted: u64 = bins.iter().map(|b| b[2].as_u64().unwrap()).sum();
         assert_eq!(counted, 99);
+    }
+
+    #[test]
+    fn latency_json_reads_back_into_the_typed_report_works() {
+        let mut sut = LatencyBuilder::new(names(2));
+        for k in 0..50u64 {
+            let base = 1_000_000 + k * 1_000_000;
+            sut.observe(&TickRecord {
+                tick: k,
+                vehicles: vec![
+                    stamped(base, [1_000, 2_000, 3_000, 4_000, 5_000, 6_000, 7_000]),
+                    stamped(
+                        base + 10,
+                        [7_000, 6_000, 5_000, 4_000, 3_000, 2_000, 1_000 + k],
+                    ),
+                ],
+                ..Default::default()
+            });
+            sut.observe_pacing(k * 1_000, k * 1_000 + 5 * k, 900, 1_000);
+        }
+        let report = sut.finish();
+        let text = serde_json::to_string_pretty(&report).unwrap();
+        let back: LatencyReport = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, report);
+        assert_eq!(back.stages, LatencyStage::ALL);
+        assert_eq!(back.overall[&LatencyStage::Outer].count, 100);
+        assert_eq!(back.followers["F2"][&LatencyStage::StateHop].p50, Some(7.0));
+        let pacing = back.pacing.as_ref().unwrap();
+        assert_eq!(pacing.ticks, 50);
+        assert!(pacing.deadline_misses > 0);
+        // The stage names of latency.json are LatencyStage::name.
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for s in LatencyStage::ALL {
+            assert!(json["overall"].get(s.name()).is_some(), "{}", s.name());
+        }
     }
 }

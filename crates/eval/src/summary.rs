@@ -1,5 +1,5 @@
 //! [`SummaryBuilder`]: online metrics over every tick, and the claims of spec section 6, written
-//! as `summary.json` ([`Summary`] serializes to it) and printed by [`Summary::print_table`].
+//! as `summary.json` ([`RunSummary`] serializes to it) and printed by [`RunSummary::print_table`].
 //!
 //! # summary.json
 //!
@@ -35,11 +35,18 @@
 //! only its samples before the first tick at which its status was not Active (noted in `notes`).
 
 use std::collections::VecDeque;
+use std::fmt;
+use std::path::Path;
 
+use serde::de::{Deserializer, MapAccess, Visitor};
 use serde::ser::{SerializeMap, Serializer};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::record::{TickRecord, TraceHeader, VehicleRecord, VehicleStatus};
+use ptswarm_trace::fields::vehicle_f64s;
+use ptswarm_trace::record::{TickRecord, TraceHeader, VehicleRecord, VehicleStatus};
+
+use crate::claims::{amax, claims, Claim};
+use crate::EvalError;
 
 /// Length of the window of `rms_position_error_last10s_m` (s).
 pub const RMS_WINDOW_S: f64 = 10.0;
@@ -47,7 +54,7 @@ pub const RMS_WINDOW_S: f64 = 10.0;
 pub const OSCILLATION_WINDOW_S: f64 = 20.0;
 
 /// What the summary needs to know about the run, and the acceptance criteria.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SummaryConfig {
     /// Scenario name.
     pub scenario: String,
@@ -61,6 +68,13 @@ pub struct SummaryConfig {
     pub duration_s: f64,
     /// Follower names, in vehicle-index order.
     pub followers: Vec<String>,
+    /// The limits and tolerances the claims are judged with.
+    pub criteria: Criteria,
+}
+
+/// The limits and tolerances the claims are judged with (`criteria` in summary.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Criteria {
     /// Bound of the intermediate control U_s (m/s^2).
     pub umax: f64,
     /// Speed bound of X2 (m/s).
@@ -88,16 +102,10 @@ pub struct SummaryConfig {
     pub oscillation_tol_rad: f64,
 }
 
-impl Default for SummaryConfig {
-    /// The paper scenario (spec sections 3, 4 and 6) with no follower names.
+impl Default for Criteria {
+    /// The paper's limits (spec sections 3 and 4) and the tolerances of spec section 6.
     fn default() -> Self {
         Self {
-            scenario: "paper".into(),
-            mode: "sim".into(),
-            protocol: "proposed".into(),
-            dt: 1e-3,
-            duration_s: 30.0,
-            followers: Vec::new(),
             umax: 5.0,
             vmax: 5.0,
             tau_max: 1.0,
@@ -110,6 +118,21 @@ impl Default for SummaryConfig {
             min_separation_tol_m: 0.5,
             us_tens_threshold: 10.0,
             oscillation_tol_rad: 0.01,
+        }
+    }
+}
+
+impl Default for SummaryConfig {
+    /// The paper scenario (spec sections 3, 4 and 6) with no follower names.
+    fn default() -> Self {
+        Self {
+            scenario: "paper".into(),
+            mode: "sim".into(),
+            protocol: "proposed".into(),
+            dt: 1e-3,
+            duration_s: 30.0,
+            followers: Vec::new(),
+            criteria: Criteria::default(),
         }
     }
 }
@@ -180,7 +203,7 @@ struct FollowerAcc {
 }
 
 impl FollowerAcc {
-    fn observe(&mut self, t: f64, v: &VehicleRecord, cfg: &SummaryConfig) {
+    fn observe(&mut self, t: f64, v: &VehicleRecord, cfg: &Criteria) {
         if self.lost.is_some() {
             return;
         }
@@ -240,7 +263,7 @@ impl FollowerAcc {
             name: name.to_string(),
             samples: self.samples,
             lost_at_s: self.lost.map(|l| l.0),
-            lost_status: self.lost.map(|l| format!("{:?}", l.1)),
+            lost_status: self.lost.map(|l| l.1),
             final_position_error_m: self.final_err,
             rms_position_error_last10s_m: rms,
             position_settle_s: self.pos.0,
@@ -267,22 +290,24 @@ fn push_window<T>(w: &mut VecDeque<T>, sample: T, from: f64, time: impl Fn(&T) -
 }
 
 /// Where the first non-finite value was seen.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NanAt {
     /// Tick number.
     pub tick: u64,
     /// Simulated time (s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub t_s: f64,
     /// Vehicle name ("leader" for the leader's values).
     pub vehicle: String,
 }
 
 /// Where the minimum separation occurred.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SeparationAt {
     /// Tick number.
     pub tick: u64,
     /// Simulated time (s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub t_s: f64,
     /// One vehicle of the pair.
     pub a: String,
@@ -338,16 +363,16 @@ impl SummaryBuilder {
                 .any(|x| !x.is_finite());
             if !tick.t.is_finite() || leader_bad {
                 self.nan = Some((tick.tick, tick.t, usize::MAX));
-            } else if let Some(i) = tick.vehicles.iter().position(|v| {
-                crate::fields::vehicle_f64s(v)
-                    .iter()
-                    .any(|x| !x.is_finite())
-            }) {
+            } else if let Some(i) = tick
+                .vehicles
+                .iter()
+                .position(|v| vehicle_f64s(v).iter().any(|x| !x.is_finite()))
+            {
                 self.nan = Some((tick.tick, tick.t, i));
             }
         }
         for (acc, v) in self.acc.iter_mut().zip(&tick.vehicles) {
-            acc.observe(tick.t, v, &self.cfg);
+            acc.observe(tick.t, v, &self.cfg.criteria);
         }
         let mut best = self.min_sep2.map_or(f64::INFINITY, |m| m.0);
         for i in 0..n {
@@ -375,7 +400,7 @@ impl SummaryBuilder {
     /// The summary: `ticks` integrated, the run's `digest`, and `extra` (a JSON object whose
     /// keys are merged into summary.json — processes, faults, drops, ...; a key that clashes
     /// with a summary field is kept as `extra_<key>`; a non-object value is kept as `extra`).
-    pub fn finish(self, ticks: u64, digest: &str, extra: serde_json::Value) -> Summary {
+    pub fn finish(self, ticks: u64, digest: &str, extra: serde_json::Value) -> RunSummary {
         let followers: Vec<FollowerSummary> = self
             .acc
             .iter()
@@ -384,9 +409,9 @@ impl SummaryBuilder {
             .collect();
         let mut notes = Vec::new();
         for f in &followers {
-            if let (Some(t), Some(status)) = (f.lost_at_s, &f.lost_status) {
+            if let (Some(t), Some(status)) = (f.lost_at_s, f.lost_status) {
                 notes.push(format!(
-                    "{} was {status} from t = {t:.3} s: its metrics use only the samples before",
+                    "{} was {status:?} from t = {t:.3} s: its metrics use only the samples before",
                     f.name
                 ));
             }
@@ -409,7 +434,7 @@ impl SummaryBuilder {
             a: self.name(a),
             b: self.name(b),
         });
-        let mut summary = Summary {
+        let mut summary = RunSummary {
             scenario: self.cfg.scenario.clone(),
             mode: self.cfg.mode.clone(),
             protocol: self.cfg.protocol.clone(),
@@ -425,18 +450,18 @@ impl SummaryBuilder {
             trace_digest: digest.to_string(),
             followers,
             claims: Vec::new(),
-            criteria: self.cfg.clone(),
+            criteria: self.cfg.criteria.clone(),
             notes,
             extra: serde_json::Map::new(),
         };
-        summary.claims = claims(&summary, &self.cfg);
+        summary.claims = claims(&summary, &self.cfg.criteria);
         summary.merge_extra(extra);
         summary
     }
 }
 
 /// The metrics of one follower (see the module docs for their definitions).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FollowerSummary {
     /// Follower name (the key in summary.json, not repeated inside).
     #[serde(skip)]
@@ -445,8 +470,8 @@ pub struct FollowerSummary {
     pub samples: u64,
     /// Time of the first tick at which the status was not Active.
     pub lost_at_s: Option<f64>,
-    /// That status ("Lost" or "CutOff").
-    pub lost_status: Option<String>,
+    /// That status (Lost or CutOff; `"Lost"` / `"CutOff"` in the JSON).
+    pub lost_status: Option<VehicleStatus>,
     /// |P - target| at the last sample (m).
     pub final_position_error_m: Option<f64>,
     /// RMS of |P - target| over the last 10 s of samples (m).
@@ -458,37 +483,31 @@ pub struct FollowerSummary {
     /// Time after which max |S| < `surface_tol` for good (s); None = never.
     pub surface_settle_s: Option<f64>,
     /// max |U_s| per axis (m/s^2).
+    #[serde(deserialize_with = "null_as_nan3")]
     pub max_abs_us: [f64; 3],
     /// max |tau~| per axis, before saturation (N m).
+    #[serde(deserialize_with = "null_as_nan3")]
     pub max_abs_tau_cmd: [f64; 3],
     /// max |tau| per axis, after saturation (N m).
+    #[serde(deserialize_with = "null_as_nan3")]
     pub max_abs_tau: [f64; 3],
     /// max |X2| per axis (m/s).
+    #[serde(deserialize_with = "null_as_nan3")]
     pub max_abs_x2: [f64; 3],
     /// max |V| (m/s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub max_speed_mps: f64,
     /// max of |phi| and |theta| (rad).
+    #[serde(deserialize_with = "null_as_nan")]
     pub max_abs_roll_pitch_rad: f64,
     /// RMS of the roll and of the pitch tracking error X3 over the last 20 s, the larger (rad).
     pub roll_pitch_oscillation_last20s_rad: Option<f64>,
 }
 
-/// One claim of spec section 6 and whether this run reproduces it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Claim {
-    /// Stable identifier (`attitude_within_ta`, `no_nan`, ...).
-    pub id: String,
-    /// The claim, in words.
-    pub claim: String,
-    /// The figure that decides it, with the follower concerned, e.g. `worst 4.87 s (F3)`.
-    pub figure: String,
-    /// Whether the run reproduces the claim.
-    pub holds: bool,
-}
-
-/// The content of summary.json (see the module docs for the layout).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Summary {
+/// The summary of one run, the content of summary.json (see the module docs for the layout):
+/// metrics per follower, the claims of spec section 6, and what the run added (`extra`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
     /// Scenario name.
     pub scenario: String,
     /// "sim" or "launch".
@@ -496,8 +515,10 @@ pub struct Summary {
     /// "proposed" or "fixed-time".
     pub protocol: String,
     /// Integration step (s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub dt: f64,
     /// Configured duration (s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub duration_s: f64,
     /// Ticks integrated.
     pub ticks: u64,
@@ -515,17 +536,20 @@ pub struct Summary {
     pub min_separation_at: Option<SeparationAt>,
     /// Hex digest over every tick.
     pub trace_digest: String,
-    /// Per follower, in follower order (a JSON object keyed by name).
-    #[serde(serialize_with = "ordered_followers")]
+    /// Per follower, in follower order (a JSON object keyed by name, in that order).
+    #[serde(
+        serialize_with = "ordered_followers",
+        deserialize_with = "followers_in_order"
+    )]
     pub followers: Vec<FollowerSummary>,
     /// The claims of spec section 6 for this protocol.
     pub claims: Vec<Claim>,
     /// The limits and tolerances the claims were judged with.
-    #[serde(serialize_with = "criteria_only")]
-    pub criteria: SummaryConfig,
+    pub criteria: Criteria,
     /// Lost followers and other caveats.
     pub notes: Vec<String>,
-    /// The `extra` object given to [`SummaryBuilder::finish`], merged in.
+    /// The `extra` object given to [`SummaryBuilder::finish`], merged in (every key of
+    /// summary.json that is not a field above).
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
@@ -538,40 +562,38 @@ fn ordered_followers<S: Serializer>(f: &[FollowerSummary], s: S) -> Result<S::Ok
     map.end()
 }
 
-fn criteria_only<S: Serializer>(c: &SummaryConfig, s: S) -> Result<S::Ok, S::Error> {
-    #[derive(Serialize)]
-    struct Criteria {
-        umax: f64,
-        vmax: f64,
-        tau_max: f64,
-        t_a: f64,
-        t_as: f64,
-        position_tol_m: f64,
-        attitude_tol: f64,
-        surface_tol: f64,
-        final_error_tol_m: f64,
-        min_separation_tol_m: f64,
-        us_tens_threshold: f64,
-        oscillation_tol_rad: f64,
+/// The inverse of [`ordered_followers`]: the object's entries in file order, named by key.
+fn followers_in_order<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<FollowerSummary>, D::Error> {
+    struct V;
+    impl<'de> Visitor<'de> for V {
+        type Value = Vec<FollowerSummary>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("an object of follower summaries keyed by name")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::with_capacity(map.size_hint().unwrap_or(0));
+            while let Some((name, mut f)) = map.next_entry::<String, FollowerSummary>()? {
+                f.name = name;
+                out.push(f);
+            }
+            Ok(out)
+        }
     }
-    Criteria {
-        umax: c.umax,
-        vmax: c.vmax,
-        tau_max: c.tau_max,
-        t_a: c.t_a,
-        t_as: c.t_as,
-        position_tol_m: c.position_tol_m,
-        attitude_tol: c.attitude_tol,
-        surface_tol: c.surface_tol,
-        final_error_tol_m: c.final_error_tol_m,
-        min_separation_tol_m: c.min_separation_tol_m,
-        us_tens_threshold: c.us_tens_threshold,
-        oscillation_tol_rad: c.oscillation_tol_rad,
-    }
-    .serialize(s)
+    d.deserialize_map(V)
 }
 
-/// Keys of [`Summary`] that `extra` must not shadow.
+/// serde_json writes a non-finite f64 as `null`; read it back as NaN.
+fn null_as_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`null_as_nan`] for each axis.
+fn null_as_nan3<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let v = <[Option<f64>; 3]>::deserialize(d)?;
+    Ok(v.map(|x| x.unwrap_or(f64::NAN)))
+}
+
+/// Keys of [`RunSummary`] that `extra` must not shadow.
 const SUMMARY_KEYS: [&str; 18] = [
     "scenario",
     "mode",
@@ -593,7 +615,7 @@ const SUMMARY_KEYS: [&str; 18] = [
     "extra",
 ];
 
-impl Summary {
+impl RunSummary {
     fn merge_extra(&mut self, extra: serde_json::Value) {
         match extra {
             serde_json::Value::Null => {}
@@ -621,6 +643,23 @@ impl Summary {
     /// The claim with identifier `id`.
     pub fn claim(&self, id: &str) -> Option<&Claim> {
         self.claims.iter().find(|c| c.id == id)
+    }
+
+    /// Reads a summary.json.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, EvalError> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(EvalError::io("read", path))?;
+        serde_json::from_slice(&bytes).map_err(EvalError::json("parse", path))
+    }
+
+    /// Reads a summary.json if there is one (`Ok(None)` when the file does not exist).
+    pub fn read_if_present(path: impl AsRef<Path>) -> Result<Option<Self>, EvalError> {
+        match Self::read(path) {
+            Err(EvalError::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
+                Ok(None)
+            }
+            other => other.map(Some),
+        }
     }
 
     /// summary.json as pretty-printed JSON.
@@ -700,334 +739,10 @@ fn settle(x: Option<f64>) -> String {
     x.map_or("never".to_string(), |v| format!("{v:.3}"))
 }
 
-/// Largest component and its index (NaN wins, so that it shows).
-fn amax(x: &[f64; 3]) -> (f64, usize) {
-    let mut best = (x[0], 0);
-    for (k, &v) in x.iter().enumerate().skip(1) {
-        if v.is_nan() || v > best.0 {
-            best = (v, k);
-        }
-        if best.0.is_nan() {
-            break;
-        }
-    }
-    best
-}
-
-/// Formats a number with at most 3 decimals (or 4 significant digits in exponent form for
-/// very small or large values), without trailing zeros: `5`, `0.998`, `3.067e-6`.
-fn num(x: f64) -> String {
-    let a = x.abs();
-    if !x.is_finite() || (a != 0.0 && !(1e-3..1e4).contains(&a)) {
-        format!("{x:.3e}")
-    } else {
-        let s = format!("{x:.3}");
-        let s = s.trim_end_matches('0').trim_end_matches('.');
-        if s == "-0" {
-            "0".into()
-        } else {
-            s.into()
-        }
-    }
-}
-
-const XYZ: [&str; 3] = ["x", "y", "z"];
-const ANG: [&str; 3] = ["phi", "theta", "psi"];
-
-/// Worst (largest) per-follower value over followers with samples; `None` metric = infinite.
-fn worst(
-    fs: &[FollowerSummary],
-    metric: impl Fn(&FollowerSummary) -> Option<f64>,
-) -> Option<(&FollowerSummary, Option<f64>)> {
-    let mut best: Option<(&FollowerSummary, Option<f64>)> = None;
-    for f in fs.iter().filter(|f| f.samples > 0) {
-        let m = metric(f).filter(|v| !v.is_nan());
-        let worse = match (&best, m) {
-            (None, _) => true,
-            (Some((_, None)), _) => false,
-            (Some(_), None) => true,
-            (Some((_, Some(b))), Some(v)) => v > *b,
-        };
-        if worse {
-            best = Some((f, m));
-        }
-    }
-    best
-}
-
-/// Worst per-axis array value: (value, follower, axis).
-fn worst_axis(
-    fs: &[FollowerSummary],
-    metric: impl Fn(&FollowerSummary) -> &[f64; 3],
-) -> Option<(f64, &FollowerSummary, usize)> {
-    let mut best: Option<(f64, &FollowerSummary, usize)> = None;
-    for f in fs.iter().filter(|f| f.samples > 0) {
-        let (v, k) = amax(metric(f));
-        let replace = match best {
-            None => true,
-            Some(b) if b.0.is_nan() => false,
-            Some(b) => v.is_nan() || v > b.0,
-        };
-        if replace {
-            best = Some((v, f, k));
-        }
-    }
-    best
-}
-
-fn lost_suffix(fs: &[FollowerSummary]) -> String {
-    let lost: Vec<String> = fs
-        .iter()
-        .filter_map(|f| f.lost_at_s.map(|t| format!("{} from {t:.2} s", f.name)))
-        .collect();
-    if lost.is_empty() {
-        String::new()
-    } else {
-        format!("; samples excluded after loss: {}", lost.join(", "))
-    }
-}
-
-fn settle_claim(
-    s: &Summary,
-    id: &str,
-    what: &str,
-    bound_name: &str,
-    bound: f64,
-    metric: impl Fn(&FollowerSummary) -> Option<f64>,
-) -> Claim {
-    let claim = format!("{what} converge within {bound_name} = {} s", num(bound));
-    let (figure, holds) = match worst(&s.followers, metric) {
-        None => ("no follower samples".to_string(), false),
-        Some((f, None)) => (format!("never settles ({})", f.name), false),
-        Some((f, Some(t))) => (format!("worst {t:.2} s ({})", f.name), t < bound),
-    };
-    Claim {
-        id: id.into(),
-        claim,
-        figure: figure + &lost_suffix(&s.followers),
-        holds,
-    }
-}
-
-fn no_nan_claim(s: &Summary) -> Claim {
-    Claim {
-        id: "no_nan".into(),
-        claim: "no NaN or infinite value in any state or command".into(),
-        figure: match &s.nan_first {
-            None => "none".into(),
-            Some(n) => format!("first at t = {:.3} s ({})", n.t_s, n.vehicle),
-        },
-        holds: !s.nan,
-    }
-}
-
-fn separation_claim(s: &Summary, cfg: &SummaryConfig) -> Claim {
-    let (figure, holds) = match (s.min_separation_m, &s.min_separation_at) {
-        (Some(d), Some(at)) => (
-            format!("min {} m ({}-{} at {:.2} s)", num(d), at.a, at.b, at.t_s),
-            d > cfg.min_separation_tol_m,
-        ),
-        _ => ("fewer than two vehicles".into(), true),
-    };
-    Claim {
-        id: "no_collision".into(),
-        claim: format!(
-            "no collision: every pair stays more than {} m apart",
-            num(cfg.min_separation_tol_m)
-        ),
-        figure,
-        holds,
-    }
-}
-
-fn us_max(s: &Summary) -> Option<(f64, String)> {
-    worst_axis(&s.followers, |f| &f.max_abs_us)
-        .map(|(v, f, k)| (v, format!("max |U_s| {} ({}, {})", num(v), f.name, XYZ[k])))
-}
-
-/// The claims of spec section 6 for `s.protocol`.
-fn claims(s: &Summary, cfg: &SummaryConfig) -> Vec<Claim> {
-    let mut out = Vec::new();
-    let none = || ("no follower samples".to_string(), false);
-    match s.protocol.as_str() {
-        "proposed" => {
-            out.push(settle_claim(
-                s,
-                "attitude_within_ta",
-                "attitude errors (max |X3| < attitude_tol)",
-                "Ta",
-                cfg.t_a,
-                |f| f.attitude_settle_s,
-            ));
-            out.push(settle_claim(
-                s,
-                "surface_within_tas",
-                "sliding surfaces (max |S| < surface_tol)",
-                "Tas",
-                cfg.t_as,
-                |f| f.surface_settle_s,
-            ));
-            let (figure, holds) = us_max(s).map_or_else(none, |(v, text)| {
-                (format!("{text} vs umax {}", num(cfg.umax)), v <= cfg.umax)
-            });
-            out.push(Claim {
-                id: "us_within_umax".into(),
-                claim: format!(
-                    "intermediate controls U_s within [-{0}, {0}]",
-                    num(cfg.umax)
-                ),
-                figure,
-                holds,
-            });
-            let after = worst_axis(&s.followers, |f| &f.max_abs_tau);
-            let before = worst_axis(&s.followers, |f| &f.max_abs_tau_cmd);
-            let (figure, holds) = match (after, before) {
-                (Some((a, fa, ka)), Some((b, fb, kb))) => (
-                    format!(
-                        "after saturation max {} N m ({}, tau_{}); before saturation max {} N m ({}, tau_{})",
-                        num(a),
-                        fa.name,
-                        ANG[ka],
-                        num(b),
-                        fb.name,
-                        ANG[kb]
-                    ),
-                    a <= cfg.tau_max,
-                ),
-                _ => none(),
-            };
-            out.push(Claim {
-                id: "tau_within_tau_max".into(),
-                claim: format!(
-                    "torques after saturation within [-{0}, {0}] N m",
-                    num(cfg.tau_max)
-                ),
-                figure,
-                holds,
-            });
-            let fin = worst(&s.followers, |f| f.final_position_error_m);
-            let rms = worst(&s.followers, |f| f.rms_position_error_last10s_m);
-            let (figure, holds) = match (fin, rms) {
-                (Some((ff, Some(e))), Some((fr, r))) => (
-                    format!(
-                        "worst final {} m ({}); worst RMS last 10 s {} m ({})",
-                        num(e),
-                        ff.name,
-                        r.map_or("n/a".into(), num),
-                        fr.name
-                    ),
-                    e < cfg.final_error_tol_m,
-                ),
-                (Some((ff, _)), _) => (format!("final error not finite ({})", ff.name), false),
-                _ => none(),
-            };
-            out.push(Claim {
-                id: "formation_final_error".into(),
-                claim: format!(
-                    "formation: final |P - (P_d + Delta)| below {} m",
-                    num(cfg.final_error_tol_m)
-                ),
-                figure: figure + &lost_suffix(&s.followers),
-                holds,
-            });
-            let x2 = worst_axis(&s.followers, |f| &f.max_abs_x2);
-            let speed = worst(&s.followers, |f| Some(f.max_speed_mps));
-            let (figure, holds) = match (x2, speed) {
-                (Some((v, f, k)), Some((fs, sp))) => (
-                    format!(
-                        "max |X2| {} m/s ({}, {}); max speed {} m/s ({})",
-                        num(v),
-                        f.name,
-                        XYZ[k],
-                        sp.map_or("n/a".into(), num),
-                        fs.name
-                    ),
-                    v <= cfg.vmax,
-                ),
-                _ => none(),
-            };
-            out.push(Claim {
-                id: "speed_within_vmax".into(),
-                claim: format!(
-                    "speed constraint: |X2| <= vmax = {} m/s per axis",
-                    num(cfg.vmax)
-                ),
-                figure,
-                holds,
-            });
-        }
-        "fixed-time" => {
-            let (figure, holds) =
-                us_max(s).map_or_else(none, |(v, text)| (text, v >= cfg.us_tens_threshold));
-            out.push(Claim {
-                id: "us_reaches_tens".into(),
-                claim: format!(
-                    "unconstrained intermediate control reaches tens (max |U_s| >= {})",
-                    num(cfg.us_tens_threshold)
-                ),
-                figure,
-                holds,
-            });
-            let rms = worst(&s.followers, |f| f.rms_position_error_last10s_m);
-            let best = s
-                .followers
-                .iter()
-                .filter_map(|f| f.rms_position_error_last10s_m.map(|r| (r, &f.name)))
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            let (figure, holds) = match (rms, best) {
-                (Some((f, Some(r))), Some((b, bn))) => (
-                    format!(
-                        "worst RMS last 10 s {} m ({}); best {} m ({bn})",
-                        num(r),
-                        f.name,
-                        num(b)
-                    ),
-                    r > cfg.position_tol_m,
-                ),
-                _ => none(),
-            };
-            out.push(Claim {
-                id: "residual_error_does_not_converge".into(),
-                claim: format!(
-                    "residual position error does not converge (RMS over the last 10 s > {} m)",
-                    num(cfg.position_tol_m)
-                ),
-                figure,
-                holds,
-            });
-            let osc = worst(&s.followers, |f| f.roll_pitch_oscillation_last20s_rad);
-            let (figure, holds) = match osc {
-                Some((f, Some(o))) => (
-                    format!(
-                        "max RMS of the roll/pitch error {} rad ({})",
-                        num(o),
-                        f.name
-                    ),
-                    o > cfg.oscillation_tol_rad,
-                ),
-                _ => none(),
-            };
-            out.push(Claim {
-                id: "roll_pitch_keep_oscillating".into(),
-                claim: format!(
-                    "roll/pitch keep oscillating about their command (RMS of the roll/pitch error X3 over the last 20 s > {} rad)",
-                    num(cfg.oscillation_tol_rad)
-                ),
-                figure,
-                holds,
-            });
-        }
-        _ => {}
-    }
-    out.push(no_nan_claim(s));
-    out.push(separation_claim(s, cfg));
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::VehicleRecord;
+    use ptswarm_trace::record::VehicleRecord;
 
     const DT: f64 = 0.01;
 
@@ -1064,7 +779,7 @@ mod tests {
         cfg: SummaryConfig,
         secs: f64,
         mut vehicle: impl FnMut(usize, f64) -> VehicleRecord,
-    ) -> Summary {
+    ) -> RunSummary {
         let n = cfg.followers.len();
         let mut sut = SummaryBuilder::new(cfg);
         let ticks = (secs / DT).round() as u64;
@@ -1198,7 +913,9 @@ mod tests {
         });
         let f2 = &sut.followers[1];
         assert!(near(f2.lost_at_s, 10.0));
-        assert_eq!(f2.lost_status.as_deref(), Some("Lost"));
+        assert_eq!(f2.lost_status, Some(VehicleStatus::Lost));
+        let json = serde_json::to_value(&sut).unwrap();
+        assert_eq!(json["followers"]["F2"]["lost_status"], "Lost");
         assert_eq!(f2.samples, 1000);
         assert!(near(f2.final_position_error_m, 0.01));
         assert!(near(f2.attitude_settle_s, 2.0));
@@ -1328,5 +1045,57 @@ mod tests {
         assert_eq!(s.followers.len(), 64);
         assert!(elapsed.as_secs_f64() < 20.0, "{elapsed:?}");
         eprintln!("64 followers x 30000 ticks: {elapsed:?}");
+    }
+
+    #[test]
+    fn summary_json_reads_back_into_the_typed_summary_works() {
+        let mut sut = run(cfg(3, "proposed"), 12.0, |i, t| {
+            let mut v = good_vehicle(i, t);
+            if i == 2 && t >= 11.0 {
+                v.status = VehicleStatus::CutOff;
+            }
+            v
+        });
+        sut.merge_extra(serde_json::json!({"processes": {"plant": 1}, "wall_time_s": 2.5}));
+        let text = sut.to_json_pretty();
+        let back: RunSummary = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, sut);
+        assert_eq!(
+            back.followers
+                .iter()
+                .map(|f| f.name.as_str())
+                .collect::<Vec<_>>(),
+            ["F1", "F2", "F3"]
+        );
+        assert_eq!(back.followers[2].lost_status, Some(VehicleStatus::CutOff));
+        assert_eq!(back.extra["wall_time_s"], 2.5);
+        assert_eq!(back.criteria, Criteria::default());
+
+        // Non-finite numbers are written as null and read back as NaN (or None).
+        let mut nan = sut.clone();
+        nan.followers[0].max_speed_mps = f64::NAN;
+        nan.followers[0].max_abs_us[1] = f64::INFINITY;
+        nan.followers[0].final_position_error_m = Some(f64::NAN);
+        let back: RunSummary = serde_json::from_str(&nan.to_json_pretty()).unwrap();
+        assert!(back.followers[0].max_speed_mps.is_nan());
+        assert!(back.followers[0].max_abs_us[1].is_nan());
+        assert_eq!(
+            back.followers[0].max_abs_us[0],
+            sut.followers[0].max_abs_us[0]
+        );
+        assert_eq!(back.followers[0].final_position_error_m, None);
+
+        let dir = std::env::temp_dir().join(format!("ptswarm-eval-summary-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("summary.json");
+        assert!(RunSummary::read_if_present(&path).unwrap().is_none());
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(RunSummary::read(&path).unwrap(), sut);
+        std::fs::write(&path, "{").unwrap();
+        assert!(matches!(
+            RunSummary::read_if_present(&path),
+            Err(EvalError::Json { .. })
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
