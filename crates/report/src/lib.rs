@@ -397,10 +397,10 @@ mod tests {
             register_font(Some(Path::new("/nonexistent/font.ttf"))),
             Some(&FontSource::Embedded)
         );
-        assert!(EMBEDDED_FONT_LEN > 100_000);
+        // A TrueType file (sfnt version 1.0), not a Git LFS pointer or an empty file.
+        assert_eq!(&crate::font::EMBEDDED_FONT[..4], &[0, 1, 0, 0]);
+        assert!(crate::font::EMBEDDED_FONT.len() > 100_000);
     }
-
-    const EMBEDDED_FONT_LEN: usize = crate::font::EMBEDDED_FONT.len();
 
     /// The pixels of a PNG (RGB or RGBA, 8 bit) as (width, height, channels, bytes).
     fn pixels(path: &Path) -> (usize, usize, usize, Vec<u8>) {
