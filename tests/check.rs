@@ -102,8 +102,8 @@ const BAD: &[Bad] = &[
     },
     Bad {
         name: "eq22-violated",
-        from: "neighbours = [\"leader\"]       # b_1 = 1 (spec section 2)",
-        to: "neighbours = [\"leader\"]       # b_1 = 1 (spec section 2)\nk = 0.5",
+        from: "neighbours = [\"leader\"]       # b_1 = 1 (model doc section 2)",
+        to: "neighbours = [\"leader\"]       # b_1 = 1 (model doc section 2)\nk = 0.5",
         at: "k = 0.5",
         in_header: false,
         field: "follower[0].k",

@@ -1,5 +1,5 @@
-//! The paper scenario in one process (`ptswarm sim`): the claims of spec section 6 hold with
-//! the working readings, and the printed readings fail the way the spec says.
+//! The paper scenario in one process (`ptswarm sim`): the claims of model doc section 7 hold with
+//! the working readings, and the printed readings fail the way the model doc says.
 
 use ptswarm_control::Reading;
 use ptswarm_topology::Scenario;
@@ -41,7 +41,7 @@ fn worst3(s: &serde_json::Value, field: &str) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Proves the paper's Section 4.1 claims reproduce with the spec's working readings: attitude
+/// Proves the paper's Section 4.1 claims reproduce with the model doc's working readings: attitude
 /// errors settle before Ta = 6 s, surfaces before Tas = 3 s, |U_s| <= 5, |tau| <= 1, final
 /// formation error < 0.1 m, no NaN, |X2| <= vmax, no two UAVs closer than 0.5 m.
 #[test]

@@ -1,11 +1,11 @@
-//! The claims of spec section 6 (the paper's results) judged on a [`RunSummary`]: which hold
+//! The claims of model doc section 7 (the paper's results) judged on a [`RunSummary`]: which hold
 //! for this run, and the figure that decides each.
 
 use serde::{Deserialize, Serialize};
 
 use crate::summary::{Criteria, FollowerSummary, RunSummary};
 
-/// One claim of spec section 6 and whether this run reproduces it.
+/// One claim of model doc section 7 and whether this run reproduces it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Claim {
     /// Stable identifier (`attitude_within_ta`, `no_nan`, ...).
@@ -163,7 +163,7 @@ fn us_max(s: &RunSummary) -> Option<(f64, String)> {
         .map(|(v, f, k)| (v, format!("max |U_s| {} ({}, {})", num(v), f.name, XYZ[k])))
 }
 
-/// The claims of spec section 6 for `s.protocol`, judged with `cfg`.
+/// The claims of model doc section 7 for `s.protocol`, judged with `cfg`.
 pub(crate) fn claims(s: &RunSummary, cfg: &Criteria) -> Vec<Claim> {
     let mut out = Vec::new();
     let none = || ("no follower samples".to_string(), false);

@@ -19,7 +19,7 @@
 //! | module | role |
 //! |---|---|
 //! | [`summary`] | [`SummaryBuilder`] → [`RunSummary`] (`summary.json`): metrics per follower |
-//! | [`claims`] | the claims of spec section 6, judged on a [`RunSummary`] ([`Claim`]) |
+//! | [`claims`] | the claims of model doc section 7, judged on a [`RunSummary`] ([`Claim`]) |
 //! | [`latency`] | [`LatencyBuilder`] → [`LatencyReport`] (`latency.json`): per-stage hdrhistograms, critical path, pacing |
 //! | [`error`] | [`EvalError`] |
 

@@ -1,4 +1,4 @@
-//! [`SummaryBuilder`]: online metrics over every tick, and the claims of spec section 6, written
+//! [`SummaryBuilder`]: online metrics over every tick, and the claims of model doc section 7, written
 //! as `summary.json` ([`RunSummary`] serializes to it) and printed by [`RunSummary::print_table`].
 //!
 //! # summary.json
@@ -103,7 +103,7 @@ pub struct Criteria {
 }
 
 impl Default for Criteria {
-    /// The paper's limits (spec sections 3 and 4) and the tolerances of spec section 6.
+    /// The paper's limits (model doc sections 3 and 4) and the tolerances of model doc section 7.
     fn default() -> Self {
         Self {
             umax: 5.0,
@@ -123,7 +123,7 @@ impl Default for Criteria {
 }
 
 impl Default for SummaryConfig {
-    /// The paper scenario (spec sections 3, 4 and 6) with no follower names.
+    /// The paper scenario (model doc sections 3, 4 and 7) with no follower names.
     fn default() -> Self {
         Self {
             scenario: "paper".into(),
@@ -505,7 +505,7 @@ pub struct FollowerSummary {
 }
 
 /// The summary of one run, the content of summary.json (see the module docs for the layout):
-/// metrics per follower, the claims of spec section 6, and what the run added (`extra`).
+/// metrics per follower, the claims of model doc section 7, and what the run added (`extra`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
     /// Scenario name.
@@ -542,7 +542,7 @@ pub struct RunSummary {
         deserialize_with = "followers_in_order"
     )]
     pub followers: Vec<FollowerSummary>,
-    /// The claims of spec section 6 for this protocol.
+    /// The claims of model doc section 7 for this protocol.
     pub claims: Vec<Claim>,
     /// The limits and tolerances the claims were judged with.
     pub criteria: Criteria,

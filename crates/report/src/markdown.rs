@@ -60,7 +60,7 @@ pub(crate) fn markdown(
         let _ = writeln!(md, "> **Warning:** {w}\n");
     }
     if let Some(s) = summary {
-        let _ = writeln!(md, "## Claims (spec section 6)\n");
+        let _ = writeln!(md, "## Claims (model doc section 7)\n");
         let _ = writeln!(md, "| claim | figure | holds |\n|---|---|---|");
         for c in &s.claims {
             let holds = if c.holds {

@@ -56,7 +56,7 @@ pub(crate) struct RawScenario {
     pub(crate) duration: f64,
 }
 
-/// Paper / spec default step: 1 ms (spec section 1).
+/// Paper default step: 1 ms (model doc section 1).
 pub(crate) const DEFAULT_DT: f64 = 0.001;
 /// Paper default duration: 30 s (Sec. 4.1).
 pub(crate) const DEFAULT_DURATION: f64 = 30.0;

@@ -196,7 +196,7 @@ fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {
         c.fail(
             keys(&["scenario", "dt"]),
             format!(
-                "RK4 step must be in (0, 0.1] s (spec section 1), got {}",
+                "RK4 step must be in (0, 0.1] s (model doc section 1), got {}",
                 s.dt
             ),
         );
@@ -384,7 +384,7 @@ fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {
         );
     }
 
-    // [fixed_time] (spec section 5)
+    // [fixed_time] (model doc section 5)
     let ft = &raw.fixed_time;
     for (i, v) in ft.k.into_iter().enumerate() {
         c.positive(keys(&["fixed_time", "k"]).index(i), v, "a gain");
@@ -395,7 +395,7 @@ fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {
         c.fail(
             keys(&["fixed_time", "a"]),
             format!(
-                "spec section 5 requires 0 < a < 1 < b, got a = {}, b = {}",
+                "model doc section 5 requires 0 < a < 1 < b, got a = {}, b = {}",
                 ft.a, ft.b
             ),
         );
@@ -403,7 +403,7 @@ fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {
         c.fail(
             keys(&["fixed_time", "b"]),
             format!(
-                "spec section 5 requires 0 < a < 1 < b, got a = {}, b = {}",
+                "model doc section 5 requires 0 < a < 1 < b, got a = {}, b = {}",
                 ft.a, ft.b
             ),
         );

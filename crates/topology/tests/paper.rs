@@ -156,7 +156,7 @@ fn paper_toml_has_the_spec_numbers_works() {
         }
     );
 
-    // Sec. 4.1 table (spec section 2).
+    // Sec. 4.1 table (model doc section 2).
     let expected: [FollowerRow; 4] = [
         ("F1", [0.5, 0.5, 0.0], 0.2, [3.5, 3.5, 2.0], [1.0, 1.0, 0.5]),
         (

@@ -10,7 +10,7 @@ mod generate;
 mod graph;
 /// Every file of the scenario library loads.
 mod library;
-/// The paper scenario files load with exactly the spec's numbers.
+/// The paper scenario files load with exactly the model doc's numbers.
 mod paper;
 /// `Scenario::load` refusals: one test per validation rule, each checking file, line and field.
 mod validation;
