@@ -8,6 +8,8 @@ mod support;
 mod check;
 /// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.
 mod faults;
+/// Foxglove: trace.mcap of sim and launch runs, `export --mcap`, `monitor --foxglove`.
+mod foxglove;
 /// Generated scenarios: every graph kind keeps its followers more than 0.5 m apart.
 mod generated;
 /// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.

@@ -40,6 +40,9 @@ pub struct LaunchArgs {
     /// Do not write the plots and report.md at the end of the run.
     #[arg(long)]
     pub no_report: bool,
+    /// The Foxglove recording (forwarded to the plant).
+    #[command(flatten)]
+    pub mcap: crate::McapArgs,
     /// Transport and real-time options, forwarded to every child process.
     #[command(flatten)]
     pub rt: crate::rt::RtArgs,
@@ -86,10 +89,13 @@ fn signal(p: &Proc, sig: i32) {
 
 /// `ptswarm launch`.
 pub fn launch(args: LaunchArgs) -> ExitCode {
-    let scenario = match load_scenario(&args.topology) {
+    let mut scenario = match load_scenario(&args.topology) {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(c) = args.mcap.apply(&mut scenario) {
+        return c;
+    }
     // Raised here, inherited by every child (refused before anything starts).
     if let Err(c) = crate::limits::ensure_open_files(
         crate::limits::LimitRole::Launcher,
@@ -227,6 +233,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     for f in &fault_pids {
         plant_args.extend(["--fault".into(), f.clone()]);
     }
+    plant_args.extend(args.mcap.forward());
     use std::io::IsTerminal;
     if std::io::stderr().is_terminal() {
         plant_args.push("--progress".into());

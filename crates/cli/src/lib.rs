@@ -61,6 +61,21 @@ enum Command {
     Leader(roles::PeerArgs),
     /// One follower process.
     Follower(roles::FollowerArgs),
+    /// Convert a finished run directory (trace.bin + summary.json) for other tools.
+    Export {
+        /// Run directory.
+        run_dir: PathBuf,
+        /// Write `<run-dir>/trace.mcap`, the Foxglove recording (the only format so far).
+        #[arg(long)]
+        mcap: bool,
+        /// Scenario file of the run, for the communication graph drawn in /scene (the trace
+        /// does not hold it).
+        #[arg(long)]
+        topology: Option<PathBuf>,
+        /// Record one tick in K.
+        #[arg(long, value_name = "K", default_value_t = 1)]
+        mcap_every: u64,
+    },
     /// Write plots and report.md for a finished run directory.
     Report {
         /// Run directory (holds trace.bin and summary.json).
@@ -130,6 +145,49 @@ pub struct CommonRun {
     /// Override the scenario's duration (s).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// The Foxglove recording.
+    #[command(flatten)]
+    pub mcap: McapArgs,
+}
+
+/// `--no-mcap` and `--mcap-every`: the Foxglove recording `trace.mcap` of a run.
+#[derive(Debug, Clone, Default, Args)]
+pub struct McapArgs {
+    /// Do not write trace.mcap (the scenario's `[run] mcap = false` does the same).
+    #[arg(long)]
+    pub no_mcap: bool,
+    /// Record one tick in K into trace.mcap (default: the scenario's `[run] mcap_every`).
+    #[arg(long, value_name = "K")]
+    pub mcap_every: Option<u64>,
+}
+
+impl McapArgs {
+    /// Applies the flags to `scenario.run`.
+    pub fn apply(&self, scenario: &mut Scenario) -> Result<(), ExitCode> {
+        if self.no_mcap {
+            scenario.run.mcap = false;
+        }
+        if let Some(k) = self.mcap_every {
+            if k == 0 {
+                eprintln!("error: --mcap-every 0: must be >= 1 (--no-mcap turns it off)");
+                return Err(ExitCode::from(2));
+            }
+            scenario.run.mcap_every = k;
+        }
+        Ok(())
+    }
+
+    /// The same flags, for a child process.
+    pub fn forward(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.no_mcap {
+            v.push("--no-mcap".to_string());
+        }
+        if let Some(k) = self.mcap_every {
+            v.extend(["--mcap-every".to_string(), k.to_string()]);
+        }
+        v
+    }
 }
 
 /// Loads a scenario or prints the error (file:line: field: message) and returns exit code 2.
@@ -153,7 +211,7 @@ pub fn apply_common(scenario: &mut Scenario, common: &CommonRun) -> Result<(), E
         }
         scenario.duration = d;
     }
-    Ok(())
+    common.mcap.apply(scenario)
 }
 
 /// A flag set by Ctrl-C or SIGTERM (ctrlc with the `termination` feature).
@@ -203,6 +261,36 @@ pub fn write_report(dir: &Path) -> Result<Vec<PathBuf>, String> {
 /// Prints the summary table of a finished run.
 pub fn print_summary(summary: &ptswarm_trace::summary::Summary) {
     print!("{}", summary.print_table());
+}
+
+/// `ptswarm export <run-dir> --mcap`.
+fn export(run_dir: &Path, mcap: bool, topology: Option<&Path>, every: u64) -> ExitCode {
+    if !mcap {
+        eprintln!("error: export: choose a format (--mcap)");
+        return ExitCode::from(2);
+    }
+    if every == 0 {
+        eprintln!("error: --mcap-every 0: must be >= 1");
+        return ExitCode::from(2);
+    }
+    let scenario = match topology.map(load_scenario).transpose() {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let options = ptswarm_foxglove::McapOptions {
+        every,
+        ..ptswarm_foxglove::McapOptions::default()
+    };
+    match ptswarm_foxglove::export_run(run_dir, scenario.as_ref(), options) {
+        Ok(path) => {
+            println!("{}", path.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: export of {}: {e}", run_dir.display());
+            ExitCode::FAILURE
+        }
+    }
 }
 
 /// Entry point of the `ptswarm` binary.
@@ -278,6 +366,12 @@ pub fn main() -> ExitCode {
         Command::Plant(args) => roles::plant(args),
         Command::Leader(args) => roles::leader(args),
         Command::Follower(args) => roles::follower(args),
+        Command::Export {
+            run_dir,
+            mcap,
+            topology,
+            mcap_every,
+        } => export(&run_dir, mcap, topology.as_deref(), mcap_every),
         Command::Report { run_dir } => match write_report(&run_dir) {
             Ok(files) => {
                 for f in &files {

@@ -1,5 +1,6 @@
 //! `ptswarm monitor`: live telemetry of a running swarm, read from
-//! `ptswarm/<run-id>/telemetry` like any other iceoryx2 client would.
+//! `ptswarm/<run-id>/telemetry` like any other iceoryx2 client would; printed, or with
+//! `--foxglove` served over the Foxglove WebSocket protocol.
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -26,6 +27,14 @@ pub struct MonitorArgs {
     /// Give up after this many seconds without telemetry.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
+    /// Serve the telemetry to Foxglove (WebSocket protocol) instead of printing it.
+    #[cfg(feature = "foxglove-live")]
+    #[arg(long)]
+    pub foxglove: bool,
+    /// Address of the Foxglove server (loopback by default; port 0 = any free port).
+    #[cfg(feature = "foxglove-live")]
+    #[arg(long, default_value = ptswarm_foxglove::DEFAULT_BIND, requires = "foxglove")]
+    pub bind: std::net::SocketAddr,
 }
 
 /// `ptswarm monitor`.
@@ -37,6 +46,10 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
         },
         None => Vec::new(),
     };
+    #[cfg(feature = "foxglove-live")]
+    if args.foxglove {
+        return serve_foxglove(&args);
+    }
     let shutdown = crate::shutdown_flag();
     let mut reader = match IceoryxTelemetryReader::new(&args.run_id, names.len().max(1), "monitor")
     {
@@ -113,5 +126,97 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
         }
         std::thread::sleep(Duration::from_millis(if args.once { 5 } else { 200 }));
     }
+    ExitCode::SUCCESS
+}
+
+/// `ptswarm monitor --foxglove`: every new telemetry sample goes to the live server.
+#[cfg(feature = "foxglove-live")]
+fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
+    use ptswarm_foxglove::{LiveSample, LiveServer, RunDescription, Status};
+    let (desc, n) = match &args.topology {
+        Some(t) => match crate::load_scenario(t) {
+            Ok(s) => (
+                RunDescription::from_scenario(&s, "launch", &args.run_id),
+                s.followers.len(),
+            ),
+            Err(c) => return c,
+        },
+        None => (
+            RunDescription {
+                scenario: "?".into(),
+                mode: "launch".into(),
+                protocol: "?".into(),
+                run_id: args.run_id.clone(),
+                dt: 0.001,
+                followers: Vec::new(),
+                in_neighbours: Vec::new(),
+                arm: ptswarm_foxglove::description::DEFAULT_ARM,
+            },
+            1,
+        ),
+    };
+    let shutdown = crate::shutdown_flag();
+    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, n, "monitor") {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
+            return ExitCode::FAILURE;
+        }
+    };
+    let mut server = match LiveServer::start(args.bind, &desc) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    println!(
+        "monitor: Foxglove WebSocket server on ws://{} (Foxglove: Open connection -> Foxglove WebSocket); run {}",
+        server.local_addr(),
+        args.run_id
+    );
+    let _ = std::io::stdout().flush();
+    let mut last = Instant::now();
+    let mut last_tick = None;
+    let mut status = Vec::new();
+    while !shutdown.load(Ordering::SeqCst) {
+        match reader.latest() {
+            Ok(Some(m)) if last_tick != Some(m.tick) => {
+                last = Instant::now();
+                last_tick = Some(m.tick);
+                let k = (m.n as usize).min(m.formation_error.len());
+                status.clear();
+                status.extend(m.status[..k].iter().map(|s| match *s {
+                    vehicle_status::LOST => Status::Lost,
+                    vehicle_status::CUT_OFF_FROM_LEADER => Status::CutOff,
+                    _ => Status::Active,
+                }));
+                server.publish(&LiveSample {
+                    tick: m.tick,
+                    t: m.t,
+                    real_time_factor: m.real_time_factor,
+                    round_p99_us: m.round_p99_us,
+                    positions: &m.p[..k],
+                    formation_error: &m.formation_error[..k],
+                    status: &status,
+                });
+            }
+            Ok(_) => {}
+            Err(e) => {
+                eprintln!("error: telemetry: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+        if last.elapsed() > Duration::from_secs_f64(args.timeout_s) {
+            eprintln!(
+                "monitor: no telemetry on ptswarm/{}/telemetry for {} s; exiting",
+                args.run_id, args.timeout_s
+            );
+            server.stop();
+            return ExitCode::FAILURE;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    server.stop();
     ExitCode::SUCCESS
 }

@@ -87,6 +87,9 @@ pub struct PlantArgs {
     /// Fault to inject, `kill:F2@10s=PID` (the launcher passes the target's PID).
     #[arg(long = "fault")]
     pub faults: Vec<String>,
+    /// The Foxglove recording (the plant writes it).
+    #[command(flatten)]
+    pub mcap: crate::McapArgs,
 }
 
 /// Options of a follower process.
@@ -115,6 +118,7 @@ pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
         &crate::CommonRun {
             no_report: true,
             duration: peer.duration,
+            mcap: crate::McapArgs::default(),
         },
     )?;
     if let Err(e) = ptswarm_msgs::ServiceNames::new(&peer.run_id) {
@@ -171,10 +175,13 @@ fn exit_for(role: &str, e: &RunError) -> ExitCode {
 
 /// `ptswarm plant`.
 pub fn plant(args: PlantArgs) -> ExitCode {
-    let s = match role_scenario(&args.peer) {
+    let mut s = match role_scenario(&args.peer) {
         Ok(s) => s,
         Err(c) => return c,
     };
+    if let Err(c) = args.mcap.apply(&mut s) {
+        return c;
+    }
     if let Err(c) =
         crate::limits::ensure_open_files(crate::limits::LimitRole::Plant, s.followers.len())
     {

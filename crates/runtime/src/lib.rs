@@ -26,6 +26,9 @@ pub enum RunError {
     /// Trace writing or reading failed.
     #[error("trace: {0}")]
     Trace(#[from] ptswarm_trace::TraceError),
+    /// The Foxglove recording (`trace.mcap`) failed.
+    #[error("mcap: {0}")]
+    Mcap(#[from] ptswarm_foxglove::McapError),
     /// The transport failed.
     #[error("transport: {0}")]
     Transport(String),

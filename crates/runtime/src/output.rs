@@ -1,8 +1,10 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
-//! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
+//! plant process: `trace.bin`, `summary.json`, `trace.csv`, (multi-process) `latency.json`
+//! and, unless `[run] mcap = false`, `trace.mcap` (the Foxglove recording).
 
 use std::path::{Path, PathBuf};
 
+use ptswarm_foxglove::{McapOptions, McapRecorder, RunDescription, Verdict, MCAP_FILE};
 use ptswarm_topology::Scenario;
 use ptswarm_trace::latency::LatencyBuilder;
 use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
@@ -29,6 +31,7 @@ pub struct RunOutputs {
     latency: Option<LatencyBuilder>,
     record_every: u64,
     faults: Vec<FaultRecord>,
+    mcap: Option<McapRecorder>,
 }
 
 impl RunOutputs {
@@ -66,6 +69,17 @@ impl RunOutputs {
             ..SummaryConfig::default()
         };
         let latency = (info.mode != "sim").then(|| LatencyBuilder::new(followers));
+        let mcap = match scenario.run.mcap {
+            true => Some(McapRecorder::create(
+                dir.join(MCAP_FILE),
+                &RunDescription::from_scenario(scenario, &info.mode, &info.run_id),
+                McapOptions {
+                    every: scenario.run.mcap_every,
+                    ..McapOptions::default()
+                },
+            )?),
+            false => None,
+        };
         Ok(Self {
             dir: dir.to_path_buf(),
             writer,
@@ -74,6 +88,7 @@ impl RunOutputs {
             latency,
             record_every: scenario.run.record_every.max(1),
             faults: Vec::new(),
+            mcap,
         })
     }
 
@@ -92,6 +107,9 @@ impl RunOutputs {
         }
         if record.tick.is_multiple_of(self.record_every) {
             self.writer.write_tick(record)?;
+        }
+        if let Some(m) = self.mcap.as_mut() {
+            m.observe(record);
         }
         Ok(())
     }
@@ -112,6 +130,9 @@ impl RunOutputs {
     /// Records a fault (written and flushed at once).
     pub fn fault(&mut self, fault: FaultRecord) -> Result<(), RunError> {
         self.writer.write_fault(&fault)?;
+        if let Some(m) = self.mcap.as_mut() {
+            m.fault(&fault);
+        }
         self.faults.push(fault);
         Ok(())
     }
@@ -123,7 +144,7 @@ impl RunOutputs {
     }
 
     /// Ends the trace, writes `summary.json` (with `extra` merged in), `latency.json` and
-    /// `trace.csv`; returns the summary.
+    /// `trace.csv`, and closes `trace.mcap` with the claims verdicts; returns the summary.
     pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<Summary, RunError> {
         let digest = self.digest.finish();
         self.writer.finish(ticks, &digest)?;
@@ -134,6 +155,19 @@ impl RunOutputs {
         let summary = self.summary.finish(ticks, &digest, extra);
         let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;
         write_json(&self.dir.join("summary.json"), &json)?;
+        if let Some(m) = self.mcap {
+            let verdicts: Vec<Verdict> = summary
+                .claims
+                .iter()
+                .map(|c| Verdict {
+                    id: c.id.clone(),
+                    claim: c.claim.clone(),
+                    figure: c.figure.clone(),
+                    holds: c.holds,
+                })
+                .collect();
+            m.finish(ticks, &verdicts)?;
+        }
         if let Some(l) = self.latency {
             write_json(&self.dir.join("latency.json"), &l.finish())?;
         }

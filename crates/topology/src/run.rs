@@ -64,6 +64,11 @@ pub struct RunSettings {
     /// Pace the run at this tick rate in Hz (must be > 0); absent = lock-step as fast as
     /// possible (the default).
     pub rate_hz: Option<f64>,
+    /// Write `trace.mcap` (the Foxglove recording) beside `trace.bin` (default true).
+    pub mcap: bool,
+    /// Record one tick in `mcap_every` into `trace.mcap` (default 1 = every tick; must be
+    /// >= 1). The 3-D scene is recorded every 50 ticks whatever this is.
+    pub mcap_every: u64,
 }
 
 impl Default for RunSettings {
@@ -77,6 +82,8 @@ impl Default for RunSettings {
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,
+            mcap: true,
+            mcap_every: 1,
         }
     }
 }

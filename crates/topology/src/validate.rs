@@ -417,6 +417,12 @@ fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {
             "must be >= 1 (1 = record every tick), got 0",
         );
     }
+    if r.mcap_every < 1 {
+        c.fail(
+            keys(&["run", "mcap_every"]),
+            "must be >= 1 (1 = every tick into trace.mcap; mcap = false turns it off), got 0",
+        );
+    }
     c.positive(
         keys(&["run", "tick_timeout_ms"]),
         r.tick_timeout_ms,

@@ -153,6 +153,8 @@ fn paper_toml_has_the_spec_numbers_works() {
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,
+            mcap: true,
+            mcap_every: 1,
         }
     );
 

@@ -317,6 +317,12 @@ fn record_every_zero_is_refused_works() {
 }
 
 #[test]
+fn mcap_every_zero_is_refused_works() {
+    let text = format!("{BASE}\n[run]\nmcap_every = 0\n");
+    refused(&text, "mcap_every = 0", "run.mcap_every", "must be >= 1");
+}
+
+#[test]
 fn tick_timeout_not_positive_is_refused_works() {
     let text = format!("{BASE}\n[run]\ntick_timeout_ms = 0.0\n");
     refused(
