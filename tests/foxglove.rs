@@ -326,6 +326,36 @@ fn monitor_foxglove_serves_tf_of_a_live_swarm_works() {
     );
 }
 
+/// Proves `monitor --foxglove` on a taken port exits at once with a clear error naming it.
+#[test]
+fn monitor_foxglove_on_a_taken_port_is_a_clear_error_works() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let run_id = unique_run_id("foxp");
+    let out = ptswarm()
+        .args([
+            "monitor",
+            "--run-id",
+            &run_id,
+            "--foxglove",
+            "--bind",
+            &addr,
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&addr) && err.contains("already in use"),
+        "{err}"
+    );
+    let (nodes, services) = leftovers(&run_id);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "{nodes:?} {services:?}"
+    );
+}
+
 fn receive_tf(addr: &str) -> FrameTransforms {
     use tungstenite::client::IntoClientRequest;
     let mut req = format!("ws://{addr}").into_client_request().unwrap();

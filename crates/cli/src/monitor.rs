@@ -155,18 +155,20 @@ fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
             1,
         ),
     };
+    // The server first: a taken port fails before anything touches shared memory.
+    let mut server = match LiveServer::start(args.bind, &desc) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let shutdown = crate::shutdown_flag();
     let mut reader = match IceoryxTelemetryReader::new(&args.run_id, n, "monitor") {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
-            return ExitCode::FAILURE;
-        }
-    };
-    let mut server = match LiveServer::start(args.bind, &desc) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
+            server.stop();
             return ExitCode::FAILURE;
         }
     };
