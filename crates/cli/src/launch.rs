@@ -86,6 +86,7 @@ fn signal(p: &Proc, sig: i32) {
 
 /// `ptswarm launch`.
 pub fn launch(args: LaunchArgs) -> ExitCode {
+    let _span = tracing::info_span!("launch").entered();
     let scenario = match load_scenario(&args.topology) {
         Ok(s) => s,
         Err(c) => return c,
@@ -145,7 +146,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         return ExitCode::from(2);
     }
     if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
-        eprintln!("launch: warning: --rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
+        tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
     common.extend(args.rt.forward());
     if args.rt.transport == crate::rt::TransportKind::Uds {
@@ -188,7 +189,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         match spawn(role, a) {
             Ok(p) => procs.push(p),
             Err(e) => {
-                eprintln!("error: cannot start {role}: {e}");
+                tracing::error!("cannot start {role}: {e}");
                 kill_all(&mut procs);
                 return ExitCode::FAILURE;
             }
@@ -207,7 +208,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         .map(|f| {
             let pid = procs
                 .iter()
-                .find(|p| p.role == f.target)
+                .find(|p| p.role == f.target.name(&scenario))
                 .map(|p| p.child.id())
                 .unwrap_or(0);
             format!("{}={pid}", f.spec)
@@ -237,7 +238,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let plant = match spawn("plant", &plant_args) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("error: cannot start plant: {e}");
+            tracing::error!("cannot start plant: {e}");
             kill_all(&mut procs);
             return ExitCode::FAILURE;
         }
@@ -289,11 +290,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         if term_at.is_some_and(|t| t.elapsed() > Duration::from_millis(800)) {
             for p in procs.iter_mut() {
                 if !matches!(p.child.try_wait(), Ok(Some(_))) {
-                    eprintln!(
-                        "launch: {} (pid {}) did not stop; killing it",
-                        p.role,
-                        p.child.id()
-                    );
+                    tracing::warn!("{} (pid {}) did not stop; killing it", p.role, p.child.id());
                     signal(p, libc::SIGKILL);
                     let _ = p.child.wait();
                 }
@@ -309,8 +306,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     ptswarm_transport::cleanup_stale_nodes();
     let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
     if !nodes.is_empty() || !services.is_empty() {
-        eprintln!(
-            "launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services",
+        tracing::warn!(
+            "iceoryx2 resources of run {run_id} remain: {} nodes, {} services",
             nodes.len(),
             services.len()
         );
@@ -320,7 +317,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         let _ = ptswarm_uds::cleanup_run(&run_id);
         let left = ptswarm_uds::run_resources(&run_id).unwrap_or_default();
         if !left.is_empty() {
-            eprintln!("launch: warning: socket files of run {run_id} remain: {left:?}");
+            tracing::warn!("socket files of run {run_id} remain: {left:?}");
         }
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
@@ -341,9 +338,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if args.out.join("summary.json").exists() {
         let peers: Vec<String> = specs.iter().map(|(role, _)| role.clone()).collect();
         if let Err(e) = ptswarm_runtime::drops::merge_process_drops(&args.out, &peers) {
-            eprintln!(
-                "launch: warning: dropped-sample counts of leader and followers not merged: {e}"
-            );
+            tracing::warn!("dropped-sample counts of leader and followers not merged: {e}");
         }
         crate::maybe_report(&args.out, args.no_report);
     }

@@ -6,11 +6,17 @@
 //! - [`limits`]: open-file limits a swarm of N needs, raised or refused before anything starts.
 //! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2 or UDS.
 //! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
+//! - [`inject`]: the plant's fault injector (signals to the launcher's PIDs).
+//!
+//! Logs go through `tracing` to stderr ([`init_logging`]: level `info` unless `RUST_LOG` says
+//! otherwise, e.g. `RUST_LOG=debug` or `RUST_LOG=ptswarm_runtime=warn`). Refusals of bad input
+//! (exit code 2) are plain `error: ...` lines, not logs.
 //! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
 //! - [`monitor`]: live telemetry.
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod inject;
 pub mod launch;
 pub mod limits;
 pub mod monitor;
@@ -205,8 +211,23 @@ pub fn print_summary(summary: &ptswarm_trace::summary::Summary) {
     print!("{}", summary.print_table());
 }
 
+/// Installs the process's log subscriber once: `tracing` events to stderr, filtered by
+/// `RUST_LOG` (default `info`), coloured only on a terminal. Later calls do nothing.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .try_init();
+}
+
 /// Entry point of the `ptswarm` binary.
 pub fn main() -> ExitCode {
+    init_logging();
     // iceoryx2 warns on every start that it runs with its default config; keep errors only
     // unless the user asks for more (IOX2_LOG_LEVEL).
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);

@@ -51,7 +51,7 @@ pub struct PeerArgs {
 fn report_drops(peer: &PeerArgs, process: &str, drops: ptswarm_transport::DropCounters) {
     if let Some(dir) = &peer.drops_dir {
         if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, process, &drops) {
-            eprintln!("ptswarm {process}: warning: dropped-sample counts not written: {e}");
+            tracing::warn!("dropped-sample counts not written: {e}");
         }
     }
 }
@@ -159,11 +159,11 @@ pub fn parse_rate(rate: &str) -> Result<Option<f64>, ExitCode> {
 fn exit_for(role: &str, e: &RunError) -> ExitCode {
     match e {
         RunError::Interrupted => {
-            eprintln!("ptswarm {role}: interrupted");
+            tracing::info!("{role}: interrupted");
             ExitCode::from(130)
         }
         _ => {
-            eprintln!("ptswarm {role}: error: {e}");
+            tracing::error!("{role}: {e}");
             ExitCode::FAILURE
         }
     }
@@ -233,7 +233,7 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("ptswarm plant: error: cannot open the run's services: {e}");
+            tracing::error!("plant: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -249,14 +249,16 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         shutdown,
         extra,
         faults,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
+    let mut injector = crate::inject::SignalInjector::from_specs(&opts.faults);
     let started = std::time::Instant::now();
     let pb = if args.progress {
         crate::progress_bar(s.ticks())
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut |k| {
+    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut injector, &mut |k| {
         pb.set_position(k)
     });
     pb.finish_and_clear();
@@ -303,7 +305,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("ptswarm leader: error: cannot open the run's services: {e}");
+            tracing::error!("leader: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -317,6 +319,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         idle_timeout: IDLE_TIMEOUT,
         rejoin: false,
         neighbour_timeout: tick_timeout(&args, &s, s.run.rate_hz) / 2,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_leader(&s, &opts, tp.as_mut());
     report_drops(&args, "leader", tp.drops());
@@ -383,10 +386,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!(
-                "ptswarm follower {}: error: cannot open the run's services: {e}",
-                args.id
-            );
+            tracing::error!("follower {}: cannot open the run's services: {e}", args.id);
             return ExitCode::FAILURE;
         }
     };
@@ -400,6 +400,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         idle_timeout: IDLE_TIMEOUT,
         rejoin: args.rejoin,
         neighbour_timeout: tick_timeout(&args.peer, &s, s.run.rate_hz) / 2,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_follower(&s, index, &opts, tp.as_mut());
     report_drops(&args.peer, &args.id, tp.drops());
@@ -425,7 +426,7 @@ pub fn ping_pong_server(run_id: &str, wait: &str, transport: TransportKind) -> E
     match served {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ping-pong-server: {e}");
+            tracing::error!("ping-pong-server: {e}");
             ExitCode::FAILURE
         }
     }

@@ -5,11 +5,13 @@
 //! - [`core`]: what each role computes per tick, shared by every mode (the bit-identity lives here).
 //! - [`sim`]: the single-process reference run.
 //! - [`output`]: the files a run writes.
-//! - [`roles`]: the plant, leader and follower process loops over a transport.
-//! - [`faults`]: fault-injection specs.
+//! - [`roles`]: the plant, leader and follower state machines over a transport.
+//! - [`clock`]: the clock the roles read and pace with.
+//! - [`faults`]: faults to inject (specs, the injector trait) and faults detected.
 //! - [`drops`]: every process's dropped-sample counts, folded into `summary.json`.
 #![warn(missing_docs)]
 
+pub mod clock;
 pub mod core;
 pub mod drops;
 pub mod faults;
@@ -29,9 +31,13 @@ pub enum RunError {
     /// The transport failed.
     #[error("transport: {0}")]
     Transport(String),
-    /// A peer was lost in a way the run cannot survive (e.g. the plant died).
+    /// A peer was lost in a way the run cannot survive (no plant appeared, no follower
+    /// answered, a silent plant).
     #[error("{0}")]
     Fatal(String),
+    /// The plant's process is gone: a follower or the leader cannot go on.
+    #[error("plant lost: its process is gone; exiting")]
+    PlantLost,
     /// Shut down by a signal.
     #[error("interrupted")]
     Interrupted,

@@ -1,14 +1,17 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
 //! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
+//!
+//! [`FaultRecord`]: ptswarm_trace::record::FaultRecord
 
 use std::path::{Path, PathBuf};
 
 use ptswarm_topology::Scenario;
 use ptswarm_trace::latency::LatencyBuilder;
-use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
+use ptswarm_trace::record::{TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
 use ptswarm_trace::summary::{Summary, SummaryBuilder, SummaryConfig};
 use ptswarm_trace::{TraceDigest, TraceWriter};
 
+use crate::faults::Fault;
 use crate::RunError;
 
 /// Identity of a run, as written into its header and summary.
@@ -28,7 +31,7 @@ pub struct RunOutputs {
     summary: SummaryBuilder,
     latency: Option<LatencyBuilder>,
     record_every: u64,
-    faults: Vec<FaultRecord>,
+    faults: Vec<serde_json::Value>,
 }
 
 impl RunOutputs {
@@ -109,10 +112,11 @@ impl RunOutputs {
         }
     }
 
-    /// Records a fault (written and flushed at once).
-    pub fn fault(&mut self, fault: FaultRecord) -> Result<(), RunError> {
-        self.writer.write_fault(&fault)?;
-        self.faults.push(fault);
+    /// Records a fault: its [`FaultRecord`] into the trace (written and flushed at once) and
+    /// its entry into `summary.json`'s `faults`, in the order recorded.
+    pub fn fault(&mut self, fault: &Fault, scenario: &Scenario) -> Result<(), RunError> {
+        self.writer.write_fault(&fault.record(scenario))?;
+        self.faults.push(fault.summary_json(scenario));
         Ok(())
     }
 
@@ -129,7 +133,7 @@ impl RunOutputs {
         self.writer.finish(ticks, &digest)?;
         if let serde_json::Value::Object(m) = &mut extra {
             m.entry("faults")
-                .or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
+                .or_insert_with(|| serde_json::Value::Array(self.faults));
         }
         let summary = self.summary.finish(ticks, &digest, extra);
         let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;

@@ -1,0 +1,1 @@
+//! Unit tests of the role state machines over the in-process transport.
