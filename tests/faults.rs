@@ -89,10 +89,11 @@ fn killed_follower_is_detected_and_survivors_carry_on_works() {
         dead["detected_after_ms"].as_f64().unwrap() < 400.0,
         "{dead}"
     );
-    assert!(
-        find(&fs, "F4", "cut-off").is_some(),
-        "F4 should report it is cut off: {fs:?}"
-    );
+    let cut = find(&fs, "F4", "cut-off")
+        .unwrap_or_else(|| panic!("F4 should report it is cut off: {fs:?}"));
+    // Nobody knows when a cut-off began: no made-up "detected after 0 ms".
+    assert!(cut["detected_after_ms"].is_null(), "{cut}");
+    assert_eq!(cut["detected_by"], "F4", "{cut}");
     assert!(
         find(&fs, "F1", "hung").is_none() && find(&fs, "F3", "hung").is_none(),
         "{fs:?}"
@@ -180,6 +181,67 @@ fn killed_leader_followers_hold_its_last_state_works() {
     assert!(
         fs.iter().any(|f| f["target"] == "leader"),
         "no leader fault in {fs:?}"
+    );
+    assert_eq!(s["nan"], false);
+    assert_clean(&run_id);
+}
+
+/// Proves repeated faults are told completely: the leader SIGSTOPped, resumed (SIGCONT),
+/// stopped and resumed again in one paced run gives two `hung` and two `resumed` entries, in
+/// order; each hang is timed from its injection, each return has no made-up detection time, and
+/// no follower is lost on the way.
+#[test]
+fn leader_stopped_twice_is_told_twice_works() {
+    let _guard = serial();
+    let dir = RunDir::new("fault-leader-twice");
+    let run_id = unique_run_id("fltwice");
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--duration",
+            "5",
+            "--rate",
+            "1000",
+            "--tick-timeout-ms",
+            "400",
+            "--fault",
+            "stop:leader@1s",
+            "--fault",
+            "cont:leader@2s",
+            "--fault",
+            "stop:leader@3s",
+            "--fault",
+            "cont:leader@4s",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    let fs = faults(&s);
+    let leader: Vec<&serde_json::Value> = fs.iter().filter(|f| f["target"] == "leader").collect();
+    let kinds: Vec<&str> = leader.iter().map(|f| f["kind"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["hung", "resumed", "hung", "resumed"], "{fs:?}");
+    let ticks: Vec<u64> = leader.iter().map(|f| f["tick"].as_u64().unwrap()).collect();
+    assert!(
+        ticks[0] >= 1000 && ticks[1] >= 2000 && ticks[2] >= 3000 && ticks[3] >= 4000,
+        "{ticks:?}"
+    );
+    assert!(ticks[0] < 2000 && ticks[2] < 4000, "{ticks:?}");
+    for hung in [leader[0], leader[2]] {
+        let ms = hung["detected_after_ms"].as_f64().unwrap();
+        assert!((150.0..3000.0).contains(&ms), "{hung}");
+    }
+    for back in [leader[1], leader[3]] {
+        assert!(back["detected_after_ms"].is_null(), "{back}");
+    }
+    assert!(
+        fs.iter().all(|f| f["target"] == "leader"),
+        "a follower was wrongly lost: {fs:?}"
     );
     assert_eq!(s["nan"], false);
     assert_clean(&run_id);
@@ -336,6 +398,7 @@ fn restarted_follower_rejoins_and_converges_works() {
     assert!(find(&fs, "F2", "dead").is_some(), "{fs:?}");
     let back = find(&fs, "F2", "rejoined").unwrap_or_else(|| panic!("F2 never rejoined: {fs:?}"));
     assert!(back["t"].as_f64().unwrap() < 8.0, "rejoined late: {back}");
+    assert!(back["detected_after_ms"].is_null(), "{back}");
     // The summary stops F2's metrics at its loss; convergence after the rejoin is read from the trace.
     let trace = ptswarm_trace::read_all(dir.join("trace.bin")).unwrap();
     let last = trace.ticks.last().unwrap();

@@ -1,1 +1,431 @@
-//! Unit tests of the role state machines over the in-process transport.
+//! Unit tests of the role state machines: a whole swarm in one process, one thread per role,
+//! over the transport's in-process backend. Faults are injected at exact ticks by an injector
+//! that kills, hangs or resumes in-process peers (or starts a replacement follower), so every
+//! fault path of the plant, the leader and the followers runs in milliseconds, without
+//! processes, files other than the plant's outputs, or shared memory.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use ptswarm_msgs::Role;
+use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_transport::inproc::{self, InProcess};
+use ptswarm_transport::{Follower, Leader, Plant, WaitStrategy};
+
+use super::{run_follower, run_leader, run_plant, system_clock, PeerOptions, PlantOptions};
+use crate::faults::{parse_fault, Detected, FaultInjector, FaultKind, FaultSpec, FaultTarget};
+use crate::RunError;
+
+/// The plant's tick timeout in these tests (followers drop a silent neighbour after half).
+const TICK_TIMEOUT: Duration = Duration::from_millis(200);
+
+fn paper(duration: f64) -> Scenario {
+    let mut s = Scenario::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../topologies/paper.toml"
+    ))
+    .unwrap();
+    s.duration = duration;
+    s
+}
+
+/// A run id and output directory unique to this test; the directory is removed on drop.
+struct TestRun {
+    id: String,
+    dir: PathBuf,
+}
+
+impl TestRun {
+    fn new(name: &str) -> Self {
+        static SEQ: AtomicU64 = AtomicU64::new(0);
+        let id = format!(
+            "rt-{name}-{}-{}",
+            std::process::id(),
+            SEQ.fetch_add(1, Ordering::Relaxed)
+        );
+        let dir = std::env::temp_dir().join(format!("ptswarm-roles-{id}"));
+        Self { id, dir }
+    }
+}
+
+impl Drop for TestRun {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn peer_opts(run: &str, rejoin: bool) -> PeerOptions {
+    PeerOptions {
+        run_id: run.into(),
+        shutdown: Arc::new(AtomicBool::new(false)),
+        idle_timeout: Duration::from_secs(10),
+        rejoin,
+        neighbour_timeout: TICK_TIMEOUT / 2,
+        clock: system_clock(),
+    }
+}
+
+type PeerResult = Result<u64, RunError>;
+
+fn spawn_leader(s: &Scenario, run: &str) -> JoinHandle<PeerResult> {
+    let (s, run) = (s.clone(), run.to_string());
+    let n = s.followers.len();
+    let mut tp =
+        Leader::<InProcess>::new(&run, &s.leader_out_neighbours(), n, WaitStrategy::Block).unwrap();
+    std::thread::spawn(move || run_leader(&s, &peer_opts(&run, false), &mut tp))
+}
+
+fn spawn_follower(s: &Scenario, run: &str, index: usize, rejoin: bool) -> JoinHandle<PeerResult> {
+    let (s, run) = (s.clone(), run.to_string());
+    let ins: Vec<Option<usize>> = s.followers[index]
+        .neighbours
+        .iter()
+        .map(|nb| match nb {
+            Neighbour::Leader => None,
+            Neighbour::Follower(j) => Some(*j),
+        })
+        .collect();
+    let outs = s.out_neighbours(index);
+    let n = s.followers.len();
+    let mut tp =
+        Follower::<InProcess>::new(&run, index, &ins, &outs, n, WaitStrategy::Block).unwrap();
+    tp.set_last_tick(s.ticks());
+    std::thread::spawn(move || run_follower(&s, index, &peer_opts(&run, rejoin), &mut tp))
+}
+
+fn role_of(target: FaultTarget) -> Role {
+    match target {
+        FaultTarget::Plant => Role::Plant,
+        FaultTarget::Leader => Role::Leader,
+        FaultTarget::Follower(i) => Role::Follower(i),
+    }
+}
+
+/// Kills, hangs and resumes in-process peers; can also start a replacement follower (with
+/// `--rejoin`) at a given tick, as an operator restarting a killed process would.
+struct InProcInjector {
+    run: String,
+    scenario: Scenario,
+    restart: Option<(u64, usize)>,
+    restarted: Vec<JoinHandle<PeerResult>>,
+}
+
+impl FaultInjector for InProcInjector {
+    fn inject(&mut self, tick: u64, due: &[FaultSpec]) -> Vec<bool> {
+        if let Some((at, i)) = self.restart {
+            if at == tick {
+                let h = spawn_follower(&self.scenario, &self.run, i, true);
+                self.restarted.push(h);
+            }
+        }
+        due.iter()
+            .map(|f| {
+                let role = role_of(f.target);
+                match f.kind {
+                    FaultKind::Kill => inproc::kill(&self.run, role),
+                    FaultKind::Stop => inproc::hang(&self.run, role),
+                    FaultKind::Resume => inproc::resume(&self.run, role),
+                }
+            })
+            .collect()
+    }
+}
+
+/// What a swarm run in threads gave.
+struct Outcome {
+    plant: Result<ptswarm_trace::summary::Summary, RunError>,
+    faults: Vec<serde_json::Value>,
+    leader: PeerResult,
+    followers: Vec<PeerResult>,
+    restarted: Vec<PeerResult>,
+    took: Duration,
+}
+
+impl Outcome {
+    /// `(target, kind)` of every fault in order.
+    fn story(&self) -> Vec<(String, String)> {
+        self.faults
+            .iter()
+            .map(|f| {
+                (
+                    f["target"].as_str().unwrap_or("?").to_string(),
+                    f["kind"].as_str().unwrap_or("?").to_string(),
+                )
+            })
+            .collect()
+    }
+
+    fn find(&self, target: &str, kind: &str) -> Option<&serde_json::Value> {
+        self.faults
+            .iter()
+            .find(|f| f["target"] == target && f["kind"] == kind)
+    }
+}
+
+/// Runs `s` with one thread per role, the plant on the calling thread, and `faults` injected
+/// in-process.
+fn run_swarm(
+    s: &Scenario,
+    run: &TestRun,
+    faults: &[&str],
+    restart: Option<(u64, usize)>,
+) -> Outcome {
+    let t0 = Instant::now();
+    let n = s.followers.len();
+    let faults: Vec<FaultSpec> = faults.iter().map(|f| parse_fault(f, s).unwrap()).collect();
+    let mut tp = Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap();
+    let leader = spawn_leader(s, &run.id);
+    let followers: Vec<_> = (0..n)
+        .map(|i| spawn_follower(s, &run.id, i, false))
+        .collect();
+    let opts = PlantOptions {
+        run_id: run.id.clone(),
+        rate_hz: None,
+        tick_timeout: TICK_TIMEOUT,
+        startup_timeout: Duration::from_secs(10),
+        shutdown: Arc::new(AtomicBool::new(false)),
+        extra: serde_json::json!({}),
+        faults,
+        clock: system_clock(),
+    };
+    let mut injector = InProcInjector {
+        run: run.id.clone(),
+        scenario: s.clone(),
+        restart,
+        restarted: Vec::new(),
+    };
+    let plant = run_plant(s, &run.dir, &opts, &mut tp, &mut injector, &mut |_| {});
+    drop(tp);
+    let leader = leader.join().unwrap();
+    let followers = followers.into_iter().map(|h| h.join().unwrap()).collect();
+    let restarted = injector
+        .restarted
+        .into_iter()
+        .map(|h| h.join().unwrap())
+        .collect();
+    let faults = std::fs::read_to_string(run.dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["faults"].as_array().cloned())
+        .unwrap_or_default();
+    Outcome {
+        plant,
+        faults,
+        leader,
+        followers,
+        restarted,
+        took: t0.elapsed(),
+    }
+}
+
+fn ms(f: &serde_json::Value) -> Option<f64> {
+    f["detected_after_ms"].as_f64()
+}
+
+#[test]
+fn healthy_inprocess_swarm_is_bit_identical_to_sim_works() {
+    let s = paper(2.0);
+    let run = TestRun::new("healthy");
+    let sim_dir = run.dir.join("sim");
+    let sim = crate::sim::run_sim(&s, &sim_dir, |_| {}).unwrap();
+    let out = run_swarm(&s, &run, &[], None);
+    let swarm = out.plant.as_ref().unwrap();
+    assert_eq!(swarm.trace_digest, sim.trace_digest);
+    assert!(out.faults.is_empty(), "{:?}", out.story());
+    assert_eq!(out.leader.as_ref().ok(), Some(&2000));
+    for f in &out.followers {
+        assert_eq!(f.as_ref().ok(), Some(&2000));
+    }
+}
+
+#[test]
+fn killed_follower_is_dead_and_its_out_neighbour_cut_off_works() {
+    let s = paper(0.6);
+    let run = TestRun::new("kill");
+    let out = run_swarm(&s, &run, &["kill:F2@300"], None);
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    assert_eq!(
+        out.story(),
+        [
+            ("F2".into(), "dead".into()),
+            ("F4".into(), "cut-off".into())
+        ],
+        "{:?}",
+        out.faults
+    );
+    let dead = out.find("F2", "dead").unwrap();
+    assert_eq!(dead["tick"], 300);
+    assert_eq!(dead["detected_by"], "plant");
+    // Found through liveness in the first barrier slice, well before the tick timeout.
+    let after = ms(dead).unwrap();
+    assert!(after < TICK_TIMEOUT.as_secs_f64() * 1e3, "{after} ms");
+    let cut = out.find("F4", "cut-off").unwrap();
+    assert_eq!(cut["detected_by"], "F4");
+    assert!(cut["detected_after_ms"].is_null(), "{cut}");
+    assert!(
+        out.followers[1].is_err(),
+        "the killed follower's loop must end in an error"
+    );
+    for i in [0, 2, 3] {
+        assert_eq!(out.followers[i].as_ref().ok(), Some(&600), "F{}", i + 1);
+    }
+}
+
+#[test]
+fn hung_follower_is_caught_by_the_tick_timeout_and_rejoins_when_resumed_works() {
+    let s = paper(1.0);
+    let run = TestRun::new("hang");
+    let out = run_swarm(&s, &run, &["stop:F3@300", "cont:F3@500"], None);
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    assert_eq!(
+        out.story(),
+        [
+            ("F3".into(), "hung".into()),
+            ("F3".into(), "rejoined".into())
+        ],
+        "{:?}",
+        out.faults
+    );
+    let hung = out.find("F3", "hung").unwrap();
+    assert_eq!(hung["tick"], 300);
+    let after = ms(hung).unwrap();
+    let timeout = TICK_TIMEOUT.as_secs_f64() * 1e3;
+    assert!((timeout..timeout * 10.0).contains(&after), "{after} ms");
+    // Lost followers are offered every tick and collected every REJOIN_EVERY ticks.
+    let back = out.find("F3", "rejoined").unwrap();
+    let tick = back["tick"].as_u64().unwrap();
+    assert!((500..=800).contains(&tick) && tick % 100 == 0, "{back}");
+    assert!(back["detected_after_ms"].is_null(), "{back}");
+    for f in &out.followers {
+        assert!(f.is_ok(), "{f:?}");
+    }
+}
+
+#[test]
+fn restarted_follower_rejoins_and_its_out_neighbour_reconnects_works() {
+    let s = paper(1.0);
+    let run = TestRun::new("rejoin");
+    let out = run_swarm(&s, &run, &["kill:F2@200"], Some((400, 1)));
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    let story = out.story();
+    let expect: Vec<(String, String)> = [
+        ("F2", "dead"),
+        ("F4", "cut-off"),
+        ("F2", "rejoined"),
+        ("F4", "reconnected"),
+    ]
+    .iter()
+    .map(|(a, b)| (a.to_string(), b.to_string()))
+    .collect();
+    assert_eq!(story, expect, "{:?}", out.faults);
+    let back = out.find("F2", "rejoined").unwrap();
+    let tick = back["tick"].as_u64().unwrap();
+    assert!((400..=700).contains(&tick), "{back}");
+    let reconnected = out.find("F4", "reconnected").unwrap();
+    assert!(reconnected["tick"].as_u64().unwrap() >= tick);
+    for f in [back, reconnected] {
+        assert!(f["detected_after_ms"].is_null(), "{f}");
+    }
+    assert_eq!(out.restarted.len(), 1);
+    assert!(out.restarted[0].is_ok(), "{:?}", out.restarted[0]);
+}
+
+#[test]
+fn leader_silent_then_back_twice_is_told_twice_works() {
+    let s = paper(1.2);
+    let run = TestRun::new("leader-hang");
+    let out = run_swarm(
+        &s,
+        &run,
+        &[
+            "stop:leader@200",
+            "cont:leader@400",
+            "stop:leader@600",
+            "cont:leader@800",
+        ],
+        None,
+    );
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    let story = out.story();
+    let leader = |k: &str| ("leader".to_string(), k.to_string());
+    assert_eq!(
+        story,
+        [
+            leader("hung"),
+            leader("resumed"),
+            leader("hung"),
+            leader("resumed")
+        ],
+        "{:?}",
+        out.faults
+    );
+    let ticks: Vec<u64> = out
+        .faults
+        .iter()
+        .map(|f| f["tick"].as_u64().unwrap())
+        .collect();
+    assert_eq!((ticks[0], ticks[2]), (200, 600), "{:?}", out.faults);
+    assert!(
+        (400..600).contains(&ticks[1]) && (800..1200).contains(&ticks[3]),
+        "{ticks:?}"
+    );
+    for hung in [&out.faults[0], &out.faults[2]] {
+        // Reported by a follower that hears the leader, timed from the injection.
+        assert!(
+            ["F1", "F2"].contains(&hung["detected_by"].as_str().unwrap()),
+            "{hung}"
+        );
+        let after = ms(hung).unwrap();
+        assert!(after >= TICK_TIMEOUT.as_secs_f64() * 1e3 / 2.0, "{hung}");
+    }
+    for back in [&out.faults[1], &out.faults[3]] {
+        assert!(back["detected_after_ms"].is_null(), "{back}");
+    }
+    assert!(out.leader.is_ok() && out.followers.iter().all(|f| f.is_ok()));
+}
+
+#[test]
+fn killed_leader_is_dead_once_and_never_hung_works() {
+    let s = paper(0.6);
+    let run = TestRun::new("leader-kill");
+    let out = run_swarm(&s, &run, &["kill:leader@300"], None);
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    assert_eq!(
+        out.story(),
+        [("leader".to_string(), "dead".to_string())],
+        "{:?}",
+        out.faults
+    );
+    let dead = &out.faults[0];
+    assert_eq!(
+        (dead["tick"].as_u64(), dead["detected_by"].as_str()),
+        (Some(300), Some("plant"))
+    );
+    assert!(
+        ms(dead).unwrap() < TICK_TIMEOUT.as_secs_f64() * 1e3,
+        "{dead}"
+    );
+    assert!(out.leader.is_err());
+    for f in &out.followers {
+        assert_eq!(f.as_ref().ok(), Some(&600));
+    }
+}
+
+#[test]
+fn lost_plant_ends_every_follower_and_the_leader_with_plant_lost_works() {
+    let s = paper(1.0);
+    let run = TestRun::new("plant-kill");
+    let out = run_swarm(&s, &run, &["kill:plant@300"], None);
+    assert!(out.plant.is_err(), "a killed plant cannot finish");
+    for f in out.followers.iter().chain([&out.leader]) {
+        assert!(matches!(f, Err(RunError::PlantLost)), "{f:?}");
+    }
+    // The plant flushed its trace before the injector killed it.
+    let trace = ptswarm_trace::read_all(run.dir.join("trace.bin")).unwrap();
+    assert!(trace.end.is_none());
+    assert_eq!(trace.ticks.len() as u64, 300 / s.run.record_every.max(1));
+    assert!(out.took < Duration::from_secs(5), "{:?}", out.took);
+}
