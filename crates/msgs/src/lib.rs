@@ -1,8 +1,9 @@
 //! Wire types and service names of a ptswarm run.
 //!
 //! Every payload that crosses a process boundary in ptswarm is defined here, once. The payloads
-//! are `#[repr(C)]`, fixed-size, contain no pointers and derive iceoryx2's
-//! [`ZeroCopySend`] with a stable `#[type_name]`, so that an
+//! are `#[repr(C)]`, fixed-size, contain no pointers, derive [`bytemuck::Pod`] (their byte
+//! views, checked at compile time) and carry a stable [`Message::TYPE_NAME`], which the iceoryx2
+//! transport announces as the service's type name, so that an
 //! iceoryx2 client written in C, C++ or Python can open the same services and read them: declare
 //! a struct with the byte layout documented below, open the service with the same type name and
 //! size, and the samples are yours.
@@ -51,29 +52,24 @@
 //! * Timestamps (`stamp*`) are `CLOCK_MONOTONIC` nanoseconds, one clock for all processes of a
 //!   host; `0` means "not stamped".
 //!
-//! # Example: the same payload in two processes
+//! # Example: the bytes on the wire
 //!
-//! ```no_run
-//! use iceoryx2::prelude::*;
-//! use ptswarm_msgs::{run_tag, ServiceNames, StateMsg};
-//! # fn main() -> Result<(), Box<dyn core::error::Error>> {
-//! let names = ServiceNames::new("demo")?;
-//! // process 1 (plant)
-//! let node = NodeBuilder::new().create::<ipc::Service>()?;
-//! let service = node
-//!     .service_builder(&names.state(0).as_str().try_into()?)
-//!     .publish_subscribe::<StateMsg>()
-//!     .open_or_create()?;
-//! let publisher = service.publisher_builder().create()?;
-//! let msg = StateMsg { run_tag: run_tag("demo"), tick: 0, ..StateMsg::default() };
-//! publisher.send_copy(msg)?;
-//! // process 2 (follower 0): open the same service and `subscriber_builder().create()?`
-//! # Ok(())
-//! # }
 //! ```
+//! use ptswarm_msgs::{run_tag, Message, StateMsg};
+//! let msg = StateMsg { run_tag: run_tag("demo"), tick: 3, ..StateMsg::default() };
+//! // What the Unix-socket transport sends, and what an iceoryx2 sample holds:
+//! let bytes: &[u8] = bytemuck::bytes_of(&msg);
+//! assert_eq!(bytes.len(), 160);
+//! assert_eq!(bytemuck::pod_read_unaligned::<StateMsg>(bytes), msg);
+//! assert_eq!(StateMsg::TYPE_NAME, "ptswarm::v1::StateMsg");
+//! assert_eq!(msg.tick(), Some(3));
+//! ```
+//!
+//! An iceoryx2 client in Rust opens the services with `ptswarm_transport_iceoryx2::Wire<M>`
+//! as payload type: `#[repr(transparent)]` over `M`, so same size, alignment and type name.
 #![warn(missing_docs)]
 
-use iceoryx2::prelude::ZeroCopySend;
+use bytemuck::{Pod, Zeroable};
 
 /// Version of every payload layout in this crate. Bumped whenever any layout changes.
 pub const LAYOUT_VERSION: u32 = 1;
@@ -189,8 +185,7 @@ pub mod stamp {
 /// | 136 | 8 | `stamp_published_ns` | u64 | monotonic ns when the plant published |
 /// | 144 | 16 | `lost_mask` | [u64; 2] | bit *j* set: follower *j* is declared lost (bit j%64 of word j/64) |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ptswarm::v1::StateMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct StateMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -261,8 +256,7 @@ impl StateMsg {
 /// | 24 | 8 | `t` | f64 | simulation time of tick *k*, s |
 /// | 32 | 8 | `stamp_published_ns` | u64 | monotonic ns when the plant published |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ptswarm::v1::ClockMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct ClockMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -316,8 +310,7 @@ impl ClockMsg {
 /// | 76 | 4 | `reserved0` | u32 | zero |
 /// | 80 | 8 | `stamp_published_ns` | u64 | monotonic ns when the sender published |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ptswarm::v1::ShareMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct ShareMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -386,8 +379,7 @@ impl ShareMsg {
 /// | 228 | 4 | `reserved0` | u32 | zero |
 /// | 232 | 64 | `stamps` | [u64; 8] | stage stamps, indices in [`stamp`] |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ptswarm::v1::CmdMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct CmdMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -482,8 +474,7 @@ impl CmdMsg {
 /// | 3120 | 1024 | `formation_error` | [f64; M] | formation error norm of each vehicle, m |
 /// | 4144 | 128 | `status` | [u8; M] | [`vehicle_status`] of each vehicle |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("ptswarm::v1::TelemetryMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct TelemetryMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -546,8 +537,7 @@ impl TelemetryMsg {
 /// | 16 | 8 | `seq` | u64 | sequence number; [`PingMsg::STOP`] ends the server |
 /// | 24 | 8 | `stamp_ns` | u64 | monotonic ns when the client sent the ping |
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("ptswarm::v1::PingMsg")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
 pub struct PingMsg {
     /// [`LAYOUT_VERSION`].
     pub layout_version: u32,
@@ -615,8 +605,95 @@ pub fn validate_run_id(run_id: &str) -> Result<(), RunIdError> {
     Ok(())
 }
 
+/// A payload of this crate: plain bytes ([`Pod`]: `#[repr(C)]`, no padding, every bit pattern
+/// valid), with its cross-language type name and the fields every receiver checks.
+///
+/// Transports send the payload's bytes ([`bytemuck::bytes_of`]) or place it in shared memory
+/// as is; the iceoryx2 transport announces [`Message::TYPE_NAME`] as the service's type name.
+pub trait Message: Pod + core::fmt::Debug + PartialEq + Send + Sync + 'static {
+    /// The type name foreign clients open the service with (`ptswarm::v1::<Type>`).
+    const TYPE_NAME: &'static str;
+    /// The `layout_version` field.
+    fn layout_version(&self) -> u32;
+    /// The `run_tag` field.
+    fn run_tag(&self) -> u64;
+    /// The tick the payload belongs to (`None` for [`PingMsg`]).
+    fn tick(&self) -> Option<u64>;
+    /// The vehicle (state, command) or sender (share) index the payload claims, if it has one.
+    fn origin(&self) -> Option<u32>;
+    /// True when every `f64` field is finite.
+    fn finite(&self) -> bool;
+}
+
+macro_rules! message {
+    ($t:ident, $tick:expr, $origin:expr, $finite:expr) => {
+        impl $t {
+            /// The type name of this payload (see [`Message::TYPE_NAME`]).
+            pub const TYPE_NAME: &'static str = concat!("ptswarm::v1::", stringify!($t));
+        }
+        impl Message for $t {
+            const TYPE_NAME: &'static str = $t::TYPE_NAME;
+            fn layout_version(&self) -> u32 {
+                self.layout_version
+            }
+            fn run_tag(&self) -> u64 {
+                self.run_tag
+            }
+            fn tick(&self) -> Option<u64> {
+                #[allow(clippy::redundant_closure_call)]
+                ($tick)(self)
+            }
+            fn origin(&self) -> Option<u32> {
+                #[allow(clippy::redundant_closure_call)]
+                ($origin)(self)
+            }
+            fn finite(&self) -> bool {
+                #[allow(clippy::redundant_closure_call)]
+                ($finite)(self)
+            }
+        }
+    };
+}
+
+message!(
+    StateMsg,
+    |m: &StateMsg| Some(m.tick),
+    |m: &StateMsg| Some(m.vehicle),
+    StateMsg::is_finite
+);
+message!(
+    ClockMsg,
+    |m: &ClockMsg| Some(m.tick),
+    |_: &ClockMsg| None,
+    ClockMsg::is_finite
+);
+message!(
+    ShareMsg,
+    |m: &ShareMsg| Some(m.tick),
+    |m: &ShareMsg| Some(m.sender),
+    ShareMsg::is_finite
+);
+message!(
+    CmdMsg,
+    |m: &CmdMsg| Some(m.tick),
+    |m: &CmdMsg| Some(m.vehicle),
+    CmdMsg::is_finite
+);
+message!(
+    TelemetryMsg,
+    |m: &TelemetryMsg| Some(m.tick),
+    |_: &TelemetryMsg| None,
+    TelemetryMsg::is_finite
+);
+message!(
+    PingMsg,
+    |_: &PingMsg| None,
+    |_: &PingMsg| None,
+    |_: &PingMsg| true
+);
+
 /// A process role of a run: names its iceoryx2 node and its wake-up event.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Role {
     /// The plant (clock) process.
     Plant,
@@ -881,14 +958,25 @@ mod tests {
 
     #[test]
     fn type_names_are_stable_works() {
-        unsafe {
-            assert_eq!(StateMsg::type_name(), "ptswarm::v1::StateMsg");
-            assert_eq!(ClockMsg::type_name(), "ptswarm::v1::ClockMsg");
-            assert_eq!(ShareMsg::type_name(), "ptswarm::v1::ShareMsg");
-            assert_eq!(CmdMsg::type_name(), "ptswarm::v1::CmdMsg");
-            assert_eq!(TelemetryMsg::type_name(), "ptswarm::v1::TelemetryMsg");
-            assert_eq!(PingMsg::type_name(), "ptswarm::v1::PingMsg");
-        }
+        assert_eq!(StateMsg::TYPE_NAME, "ptswarm::v1::StateMsg");
+        assert_eq!(ClockMsg::TYPE_NAME, "ptswarm::v1::ClockMsg");
+        assert_eq!(ShareMsg::TYPE_NAME, "ptswarm::v1::ShareMsg");
+        assert_eq!(CmdMsg::TYPE_NAME, "ptswarm::v1::CmdMsg");
+        assert_eq!(TelemetryMsg::TYPE_NAME, "ptswarm::v1::TelemetryMsg");
+        assert_eq!(PingMsg::TYPE_NAME, "ptswarm::v1::PingMsg");
+    }
+
+    #[test]
+    fn byte_views_round_trip_works() {
+        let sut = CmdMsg {
+            tick: 42,
+            thrust: 1.5,
+            ..CmdMsg::default()
+        };
+        let bytes = bytemuck::bytes_of(&sut);
+        assert_eq!(bytes.len(), 296);
+        assert_eq!(bytemuck::pod_read_unaligned::<CmdMsg>(bytes), sut);
+        assert!(bytemuck::try_pod_read_unaligned::<CmdMsg>(&bytes[1..]).is_err());
     }
 
     #[test]

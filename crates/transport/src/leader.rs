@@ -1,40 +1,32 @@
 //! The leader's endpoint: the clock in, `P_d`/`P_d'` out to its out-neighbours.
 //!
-//! | service | port |
+//! | channel | port |
 //! |---|---|
-//! | `clock` | subscriber |
-//! | `leader/share` | publisher, then notify `uav/<k>/wake` of each out-neighbour *k* |
-//! | `leader/wake` | listener |
+//! | [`Channel::Clock`] | subscriber |
+//! | [`Channel::Share`]`(None)` | publisher, read (and woken) by each out-neighbour |
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
-use iceoryx2::node::Node;
-use iceoryx2::service::ipc;
 use ptswarm_msgs::{ClockMsg, Role, ServiceNames, ShareMsg};
 
-use crate::endpoint::{create_node, take_newest, Inbox, Outbox, PlantLiveness, Wake};
-use crate::settings::SwarmServiceSettings;
-use crate::wait::Waiter;
-use crate::{DropCounters, LeaderTransport, RecvError, TransportError, WaitStrategy};
+use crate::backend::{Backend, Channel};
+use crate::error::{RecvError, TransportError};
+use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness};
+use crate::{DropCounters, LeaderTransport, WaitStrategy};
 
-/// The leader process's iceoryx2 endpoint (node `ptswarm/<run-id>/leader`).
-pub struct IceoryxLeader {
-    names: ServiceNames,
-    run_tag: u64,
-    waiter: Waiter,
-    clock: Inbox<ClockMsg>,
-    share: Outbox<ShareMsg>,
-    out_wakes: Vec<Wake>,
+/// The leader process's endpoint over backend `B` (node `ptswarm/<run-id>/leader`).
+pub struct Leader<B: Backend> {
+    clock: Inbox<B, ClockMsg>,
+    share: Outbox<B, ShareMsg>,
     plant: PlantLiveness,
-    drops: DropCounters,
-    // Dropped last: every port above belongs to it.
-    node: Node<ipc::Service>,
+    // Dropped last: every port above belongs to its node.
+    ep: Endpoint<B>,
 }
 
-impl IceoryxLeader {
-    /// Creates the leader's node and opens its services; `out_neighbours` are the followers
+impl<B: Backend> Leader<B> {
+    /// Creates the leader's node and opens its channels; `out_neighbours` are the followers
     /// that receive the leader's share.
     pub fn new(
         run_id: &str,
@@ -42,80 +34,60 @@ impl IceoryxLeader {
         n_followers: usize,
         wait: WaitStrategy,
     ) -> Result<Self, TransportError> {
-        for (pos, k) in out_neighbours.iter().enumerate() {
-            if *k >= n_followers || out_neighbours[..pos].contains(k) {
-                return Err(TransportError::InvalidArgument(format!(
-                    "leader out-neighbour {k} (swarm of {n_followers}, no repeats)"
-                )));
-            }
-        }
-        let names = ServiceNames::new(run_id)?;
-        let settings = SwarmServiceSettings::for_swarm(n_followers);
-        let node = create_node(&names.node_name(Role::Leader))?;
-        let waiter = Waiter::new(&node, names.wake(Role::Leader), &settings.wake, wait)?;
-        let clock = Inbox::new(&node, names.clock(), &settings.clock)?;
-        let share = Outbox::new(&node, names.leader_share(), &settings.share)?;
-        let out_wakes = out_neighbours
-            .iter()
-            .map(|k| Wake::new(&node, names.wake(Role::Follower(*k)), &settings.wake))
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut plant = PlantLiveness::new(&names);
-        plant.alive();
+        crate::follower::check_neighbours(
+            Role::Leader,
+            n_followers,
+            out_neighbours.iter().map(|k| Some(*k)),
+        )?;
+        let mut ep = Endpoint::<B>::new(run_id, Role::Leader, n_followers, wait)?;
+        let clock = ep.inbox(Channel::Clock)?;
+        let readers: Vec<Role> = out_neighbours.iter().map(|k| Role::Follower(*k)).collect();
+        let share = ep.outbox(Channel::Share(None), &readers, true)?;
+        let mut plant = PlantLiveness::default();
+        plant.alive(&ep.node);
         Ok(Self {
-            run_tag: names.run_tag(),
-            names,
-            waiter,
             clock,
             share,
-            out_wakes,
             plant,
-            drops: DropCounters::default(),
-            node,
+            ep,
         })
     }
 
     /// The service names of the run.
     pub fn names(&self) -> &ServiceNames {
-        &self.names
+        &self.ep.names
     }
 
     /// This endpoint's node name.
-    pub fn node_name(&self) -> &str {
-        self.node.name().as_str()
+    pub fn node_name(&self) -> String {
+        self.ep.node_name()
     }
 }
 
-impl LeaderTransport for IceoryxLeader {
+impl<B: Backend> LeaderTransport for Leader<B> {
     fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError> {
         let Self {
-            run_tag,
-            waiter,
             clock,
             share,
-            out_wakes,
             plant,
-            drops,
-            ..
+            ep,
         } = self;
+        let Endpoint {
+            run_tag,
+            waiter,
+            drops,
+            node,
+            ..
+        } = ep;
         let mut best = None;
         waiter.wait(deadline, |chores| {
-            if chores.refresh && share.refresh() {
-                for wake in out_wakes.iter() {
-                    let _ = wake.notify();
-                }
+            if chores.refresh {
+                share.refresh();
             }
             // The END clock has tick u64::MAX: no upper bound.
-            take_newest(
-                clock,
-                *run_tag,
-                None,
-                tick_at_least,
-                u64::MAX,
-                &mut best,
-                drops,
-            )?;
+            clock.take_newest(*run_tag, tick_at_least, u64::MAX, &mut best, drops)?;
             if best.is_none() && chores.liveness {
-                plant.check()?;
+                plant.check(node)?;
             }
             Ok(best.is_some())
         })?;
@@ -123,22 +95,18 @@ impl LeaderTransport for IceoryxLeader {
     }
 
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError> {
-        self.share.send(msg)?;
-        for wake in &self.out_wakes {
-            wake.notify()?;
-        }
-        Ok(())
+        self.share.send(msg)
     }
 
     fn plant_alive(&mut self) -> bool {
-        self.plant.alive()
+        self.plant.alive(&self.ep.node)
     }
 
     fn drops(&self) -> DropCounters {
-        self.drops
+        self.ep.drops
     }
 
     fn set_shutdown_flag(&mut self, flag: Arc<AtomicBool>) {
-        self.waiter.set_shutdown_flag(flag);
+        self.ep.waiter.set_shutdown_flag(flag);
     }
 }

@@ -1,187 +1,114 @@
-//! The lock-step message transport of a ptswarm run, over iceoryx2 shared memory.
+//! The lock-step message transport of a ptswarm run, independent of any backend.
 //!
 //! The transport moves whole messages ([`ptswarm_msgs`]) between the three process roles and
 //! nothing else: it knows ticks, run tags and senders so that it can drop what does not belong
-//! to the tick being collected, but it knows no control law. The runtime talks to it only through
-//! the traits [`PlantTransport`], [`FollowerTransport`] and [`LeaderTransport`], so another
-//! transport (a Unix socket, a direct in-process call) can implement the same traits.
+//! to the tick being collected, but it knows no control law. The runtime talks to it only
+//! through the traits [`PlantTransport`], [`FollowerTransport`] and [`LeaderTransport`].
+//!
+//! The protocol is written once, here ([`Plant`], [`Follower`], [`Leader`],
+//! [`TelemetryReader`], [`pingpong`]), generic over a narrow [`Backend`] interface (see
+//! [`backend`] for its shape and why). A backend only moves bytes and wakes processes:
+//!
+//! | backend | crate | what it is |
+//! |---|---|---|
+//! | iceoryx2 shared memory | `ptswarm-transport-iceoryx2` | the product: zero-copy, one service per channel |
+//! | Unix datagram sockets | `ptswarm-transport-uds` | the baseline a user would otherwise build |
+//! | in-process | [`inproc`] (here) | threads of one process: fast, deterministic unit tests |
+//!
+//! `ptswarm-transports` maps `--transport` to these endpoints; the [`conformance_suite!`]
+//! runs the same tests against every backend.
 //!
 //! # Layout
 //!
 //! | module | role |
 //! |---|---|
-//! | [`settings`] | the one function that derives every service's settings from the swarm size |
-//! | `wait` | the four [`WaitStrategy`]s over subscribers and a wake-up listener |
-//! | [`plant`], [`follower`], [`leader`] | the iceoryx2 endpoints of the three roles |
-//! | [`telemetry`] | a read-only telemetry endpoint for monitors |
-//! | [`resources`] | node liveness, stale-resource cleanup, what a run left behind |
+//! | [`backend`] | the interface a backend implements: channels, ports, wake-ups, liveness |
+//! | `protocol` | checks and drop reasons, outbox / inbox, plant liveness, the plant's peer watch |
+//! | `wait` | the [`WaitStrategy`]s and the one wait loop |
+//! | [`plant`], [`follower`], [`leader`], [`telemetry`] | the endpoints of the roles |
 //! | [`pingpong`] | the raw round-trip benchmark (the latency floor) |
+//! | [`inproc`] | the in-process backend, with hooks to kill or hang a peer |
+//! | [`conformance`] | the tests every backend must pass |
 //!
-//! # One tick, two processes side by side
+//! # One tick over the in-process backend
 //!
-//! ```no_run
+//! Every endpoint is `Plant::<B>::new(...)` etc. for a backend `B`; over [`inproc::InProcess`]
+//! the "processes" are threads (or, as here, one thread) of the test:
+//!
+//! ```
 //! use std::time::{Duration, Instant};
 //! use ptswarm_msgs::{run_tag, CmdMsg, ShareMsg, StateMsg, LEADER_INDEX};
+//! use ptswarm_transport::inproc::InProcess;
 //! use ptswarm_transport::*;
-//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! // process 1: the plant of a swarm with one follower
-//! let mut plant = IceoryxPlant::new("demo", 1, WaitStrategy::Block)?;
-//! plant.publish_state(0, &StateMsg { run_tag: run_tag("demo"), tick: 0, ..Default::default() })?;
-//! let (mut pending, mut cmds) = (vec![true], vec![CmdMsg::default()]);
-//! plant.collect_cmds(0, &mut pending, &mut cmds, Instant::now() + Duration::from_secs(1))?;
-//!
-//! // process 2: follower 0, whose only in-neighbour is the leader
-//! let mut follower = IceoryxFollower::new("demo", 0, &[None], &[], 1, WaitStrategy::Block)?;
-//! let deadline = Instant::now() + Duration::from_secs(1);
-//! let state = follower.recv_state(0, deadline)?;
+//! let run = "doc-one-tick";
+//! let deadline = || Instant::now() + Duration::from_secs(1);
+//! let mut plant = Plant::<InProcess>::new(run, 1, WaitStrategy::Block).unwrap();
+//! let mut leader = Leader::<InProcess>::new(run, &[0], 1, WaitStrategy::Block).unwrap();
+//! let mut follower = Follower::<InProcess>::new(run, 0, &[None], &[], 1, WaitStrategy::Block).unwrap();
+//! let tag = run_tag(run);
+//! plant.publish_state(0, &StateMsg { run_tag: tag, tick: 0, ..Default::default() }).unwrap();
+//! leader.publish_share(&ShareMsg { run_tag: tag, sender: LEADER_INDEX, ..Default::default() }).unwrap();
+//! let state = follower.recv_state(0, deadline()).unwrap();
 //! let (mut pending, mut shares) = (vec![true], vec![ShareMsg::default()]);
-//! follower.collect_shares(state.tick, &mut pending, &mut shares, deadline)?;
-//! follower.publish_cmd(&CmdMsg { run_tag: run_tag("demo"), tick: state.tick, ..Default::default() })?;
-//! # Ok(())
-//! # }
+//! follower.collect_shares(state.tick, &mut pending, &mut shares, deadline()).unwrap();
+//! follower.publish_cmd(&CmdMsg { run_tag: tag, tick: state.tick, ..Default::default() }).unwrap();
+//! let (mut pending, mut cmds) = (vec![true], vec![CmdMsg::default()]);
+//! plant.collect_cmds(0, &mut pending, &mut cmds, deadline()).unwrap();
+//! assert_eq!(cmds[0].tick, 0);
+//! // A peer can be made to look dead (SIGKILLed) or silent (hung):
+//! ptswarm_transport::inproc::kill(run, ptswarm_msgs::Role::Leader);
+//! assert_eq!(plant.dead_peers(), vec![ptswarm_msgs::Role::Leader]);
 //! ```
 //!
 //! # Choosing a wait strategy
 //!
-//! Measured on the 2-core development host (release build, other builds running beside it, so
-//! read the tails as an upper bound). Raw round trip between two processes,
-//! `examples/pingpong.rs`, 20 000 round trips:
-//!
-//! | strategy | p50 µs | p99 µs |
-//! |---|---:|---:|
-//! | `spin` | 1.4 | 1.7 |
-//! | `yield` | 2.3 | 3.0 |
-//! | `block` | 8.4 | 14.6 |
-//! | `hybrid:50` | 2.3 | 3.1 |
-//!
-//! Lock-step round (states out → all commands in) with plant, leader and N follower processes
-//! in a chain, `examples/lockstep.rs`, 5000 ticks; p50 / p99 µs and CPU µs per tick:
-//!
-//! | strategy | N = 2 | N = 4 | N = 8 |
-//! |---|---|---|---|
-//! | `spin` | — | 44 000 / 106 000 (50 ticks) | — |
-//! | `yield` | 6.4 / 18 (27 cpu) | 15.6 / 283 (103 cpu) | 110 / 1198 (276 cpu) |
-//! | `block` | 86 / 230 (92 cpu) | 52.6 / 199 (75 cpu) | 183 / 1708 (327 cpu) |
-//! | `hybrid:50` | 7.9 / 30 (28 cpu) | 27.3 / 93 (45 cpu) | 41.7 / 237 (126 cpu) |
-//! | `hybrid:200` | 8.4 / 20 (29 cpu) | 27.9 / 121 (47 cpu) | 39.1 / 149 (113 cpu) |
-//!
-//! `spin` wins a two-process ping-pong and is unusable as soon as a run has more processes than
-//! cores (the scheduler time-slices the spinners: tens of ms per tick, minutes to start). `block`
-//! pays a kernel wake-up per hop. `hybrid` with a 50-200 µs yield phase has the best p99 and the
-//! least CPU per tick once N + 2 > cores, so [`WaitStrategy::default`] is `hybrid:50`.
+//! The default is `hybrid:50` ([`WaitStrategy::default`]): it yields for 50 µs and then sleeps
+//! on the process's wake-up, so an idle or paced run costs almost no CPU while a lock-step
+//! round that answers within the yield phase never pays a kernel wake-up. `yield` is faster
+//! in lock-step (every hop is a poll away) but keeps every waiting process on a core, which
+//! burns both cores of a small host when the run is paced; `spin` is the floor of a
+//! two-process ping-pong and unusable once a run has more processes than cores; `block` pays
+//! a kernel wake-up on every hop. Figures: `ptswarm bench` (its report says when and where it
+//! ran); this crate quotes none.
 //!
 //! # Start-up and late joiners
 //!
-//! No start-up barrier is needed: every publish-subscribe service keeps a history of one sample,
-//! and a sender that waits (the plant in `collect_cmds`, a follower in `collect_shares`, the
-//! leader in `recv_clock`) re-delivers its last sample to subscribers that appeared since, and
-//! wakes them, every 2 ms. A follower restarted mid-run therefore receives the current state as
-//! soon as it subscribes. Constructing the endpoints of a 64-follower run takes 0.2-2 s on the
-//! development host: give tick 0 a start-up timeout, not the tick timeout.
-//!
-//! # Threads
+//! No start-up barrier is needed: a sender that waits (the plant in `collect_cmds`, a
+//! follower in `collect_shares`, the leader in `recv_clock`) asks its backend every 2 ms to
+//! re-deliver its last sample to readers that appeared since, and wakes them
+//! ([`backend::Publish::refresh`]). A follower restarted mid-run therefore receives the
+//! current state as soon as it connects. Give tick 0 a start-up timeout, not the tick timeout.
 #![warn(missing_docs)]
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use ptswarm_msgs::{ClockMsg, CmdMsg, RunIdError, ShareMsg, StateMsg, TelemetryMsg};
+use ptswarm_msgs::{ClockMsg, CmdMsg, Role, ShareMsg, StateMsg, TelemetryMsg};
 
+pub mod backend;
+pub mod conformance;
+mod error;
 pub mod follower;
+pub mod inproc;
 pub mod leader;
 pub mod pingpong;
 pub mod plant;
-pub mod resources;
-pub mod settings;
+mod protocol;
 pub mod telemetry;
 mod wait;
 
-mod endpoint;
-
-pub use follower::{check_neighbours, IceoryxFollower};
-pub use leader::IceoryxLeader;
-pub use pingpong::{ping_pong_client, ping_pong_server};
-pub use plant::IceoryxPlant;
-pub use resources::{cleanup_stale_nodes, run_resources};
-pub use settings::{EventSettings, PubSubSettings, SwarmServiceSettings};
-pub use telemetry::IceoryxTelemetryReader;
-
-/// How a process waits for the messages of a tick.
-///
-/// See the [crate docs](crate#choosing-a-wait-strategy) for measurements: `Spin` has the lowest
-/// round trip but burns a core per waiting process, which a swarm of N+2 processes on 2 cores
-/// cannot afford; `Block` costs a kernel wake-up per hop; `Hybrid` yields for a bounded time and
-/// then blocks, and is the default.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum WaitStrategy {
-    /// Busy-poll the subscribers.
-    Spin,
-    /// Poll the subscribers, calling `std::thread::yield_now()` between polls.
-    Yield,
-    /// Block on the process's wake-up listener until a sender notifies it (or the deadline).
-    Block,
-    /// Poll with yields for up to `spin`, then block as [`WaitStrategy::Block`].
-    Hybrid {
-        /// How long to poll before blocking.
-        spin: Duration,
-    },
-}
-
-impl WaitStrategy {
-    /// The default yield phase of [`WaitStrategy::Hybrid`] when parsed from `"hybrid"`.
-    pub const DEFAULT_HYBRID_SPIN: Duration = Duration::from_micros(50);
-}
-
-impl Default for WaitStrategy {
-    /// `Hybrid { spin: 50 µs }`: chosen by measurement, see the
-    /// [crate docs](crate#choosing-a-wait-strategy).
-    fn default() -> Self {
-        WaitStrategy::Hybrid {
-            spin: Self::DEFAULT_HYBRID_SPIN,
-        }
-    }
-}
-
-impl core::fmt::Display for WaitStrategy {
-    /// `spin`, `yield`, `block` or `hybrid:<µs>` (the form [`str::parse`] accepts).
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            WaitStrategy::Spin => f.write_str("spin"),
-            WaitStrategy::Yield => f.write_str("yield"),
-            WaitStrategy::Block => f.write_str("block"),
-            WaitStrategy::Hybrid { spin } => write!(f, "hybrid:{}", spin.as_micros()),
-        }
-    }
-}
-
-/// A text that is not a [`WaitStrategy`].
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "unknown wait strategy {0:?}: expected spin, yield, block, hybrid or hybrid:<microseconds>"
-)]
-pub struct ParseWaitStrategyError(pub String);
-
-impl core::str::FromStr for WaitStrategy {
-    type Err = ParseWaitStrategyError;
-
-    /// Parses `spin`, `yield`, `block`, `hybrid` (50 µs) or `hybrid:<µs>`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "spin" => Ok(WaitStrategy::Spin),
-            "yield" => Ok(WaitStrategy::Yield),
-            "block" => Ok(WaitStrategy::Block),
-            "hybrid" => Ok(WaitStrategy::default()),
-            _ => s
-                .strip_prefix("hybrid:")
-                .and_then(|us| us.parse::<u64>().ok())
-                .map(|us| WaitStrategy::Hybrid {
-                    spin: Duration::from_micros(us),
-                })
-                .ok_or_else(|| ParseWaitStrategyError(s.to_owned())),
-        }
-    }
-}
+pub use crate::backend::{Backend, BackendNode, Channel, Liveness, Sender};
+pub use crate::error::{ArgumentError, BackendError, Operation, RecvError, TransportError};
+pub use crate::protocol::{check, DropReason};
+pub use follower::{Follower, HELD_PER_SLOT};
+pub use leader::Leader;
+pub use plant::Plant;
+pub use ptswarm_msgs::Message;
+pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
+pub use wait::{
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, REFRESH_PERIOD,
+};
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -192,13 +119,13 @@ pub struct DropCounters {
     pub stale_tick: u64,
     /// Tick newer than any tick the receiver can use (commands from the future, overflowing
     /// hold queues, states and shares beyond the run's last tick, see
-    /// [`IceoryxFollower::set_last_tick`]).
+    /// [`FollowerTransport::set_last_tick`]).
     pub future_tick: u64,
     /// A non-finite `f64` field.
     pub non_finite: u64,
-    /// An unknown `layout_version`.
+    /// An unknown `layout_version` (or bytes that are no payload of the channel).
     pub bad_layout: u64,
-    /// `vehicle` / `sender` does not match the service it arrived on.
+    /// `vehicle` / `sender` (or the link's proof of the sender) does not match the channel.
     pub wrong_sender: u64,
 }
 
@@ -212,78 +139,6 @@ impl DropCounters {
             + self.bad_layout
             + self.wrong_sender
     }
-}
-
-/// Why a wait for messages ended without them.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum RecvError {
-    /// The deadline passed; partial results stay in the caller's buffers.
-    #[error("timed out")]
-    Timeout,
-    /// A peer this endpoint depends on is gone (node dead or removed); carries its node name.
-    #[error("peer {0} is lost")]
-    PeerLost(String),
-    /// The shutdown flag was raised.
-    #[error("shutdown requested")]
-    Shutdown,
-    /// iceoryx2 failed, or the call was malformed.
-    #[error("transport failure: {0}")]
-    Transport(String),
-}
-
-/// A failure to set up an endpoint or to send.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum TransportError {
-    /// The run id does not match `[A-Za-z0-9_-]{1,48}`.
-    #[error("invalid run id: {0}")]
-    InvalidRunId(#[from] RunIdError),
-    /// An argument is out of range (index, neighbour list, swarm size).
-    #[error("invalid argument: {0}")]
-    InvalidArgument(String),
-    /// The iceoryx2 node could not be created.
-    #[error("failed to create iceoryx2 node {name}: {reason}")]
-    Node {
-        /// Node name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// A service could not be opened or created (for instance because it exists with other
-    /// settings, or a different payload type).
-    #[error("failed to open or create service {name}: {reason}")]
-    Service {
-        /// Service name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// A publisher, subscriber, notifier or listener could not be created.
-    #[error("failed to create a port on service {name}: {reason}")]
-    Port {
-        /// Service name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// A sample could not be sent.
-    #[error("failed to send on service {name}: {reason}")]
-    Send {
-        /// Service name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// A wake-up could not be delivered.
-    #[error("failed to notify {name}: {reason}")]
-    Notify {
-        /// Event service name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// Nodes or services could not be listed.
-    #[error("failed to list iceoryx2 resources: {0}")]
-    List(String),
 }
 
 /// The plant's side of the lock-step: publishes states and the clock, collects commands.
@@ -308,18 +163,23 @@ pub trait PlantTransport {
     ) -> Result<(), RecvError>;
     /// Publishes a telemetry snapshot (no wake-up: telemetry readers poll).
     fn publish_telemetry(&mut self, msg: &TelemetryMsg) -> Result<(), TransportError>;
-    /// Node names of this run's followers and leader that are gone: reported `Dead` by
-    /// iceoryx2 (file-lock liveness, survives SIGKILL), or seen alive by an earlier call and now
-    /// absent (another process already cleaned them up, or the peer exited). Removes the stale
+    /// Publishes a telemetry snapshot written in place by `fill` (starting from all zeros):
+    /// zero-copy over iceoryx2 (the sample is loaned from shared memory).
+    fn publish_telemetry_with(
+        &mut self,
+        fill: &mut dyn FnMut(&mut TelemetryMsg),
+    ) -> Result<(), TransportError>;
+    /// The followers and the leader of this run that are gone: reported dead by the backend
+    /// (a lock the kernel released, survives SIGKILL), or seen alive by an earlier call and now
+    /// absent (another process already cleaned them up, or the peer exited). Removes the
     /// resources of the dead ones. Each loss is reported once; a restarted peer is watched
-    /// afresh. [`ServiceNames::role_of_node`](ptswarm_msgs::ServiceNames::role_of_node) maps a
-    /// name back to its role.
+    /// afresh. Sorted.
     ///
-    /// It lists every node of the host (about 0.1-1 ms): call it when a wait times out, not on
-    /// every tick. To detect a death within a tick, collect in slices:
+    /// It may list every node of the host (about 0.1-1 ms over iceoryx2): call it when a wait
+    /// times out, not on every tick. To detect a death within a tick, collect in slices:
     /// `collect_cmds(k, .., min(tick_deadline, now + 50 ms))`, and on `Timeout` before the tick
     /// deadline, call `dead_peers`, clear the lost vehicles' `pending` flags and collect again.
-    fn dead_peers(&mut self) -> Vec<String>;
+    fn dead_peers(&mut self) -> Vec<Role>;
     /// Samples dropped so far.
     fn drops(&self) -> DropCounters;
     /// Makes every wait return `Err(Shutdown)` soon after `flag` becomes true.
@@ -344,8 +204,13 @@ pub trait FollowerTransport {
     ) -> Result<(), RecvError>;
     /// Publishes this vehicle's command and wakes the plant.
     fn publish_cmd(&mut self, msg: &CmdMsg) -> Result<(), TransportError>;
-    /// True while the plant's iceoryx2 node is alive. Lists every node of the host.
+    /// True while the plant's process is alive (may list every node of the host).
     fn plant_alive(&mut self) -> bool;
+    /// The last tick of the run (that of the plant's END state, `duration / dt`): a state or
+    /// share of a later tick can only come from a foreign publisher, and would otherwise be
+    /// taken as the newest state or held for a tick that never comes. Such samples are dropped
+    /// and counted as `future_tick`. Unbounded until called.
+    fn set_last_tick(&mut self, last_tick: u64);
     /// Samples dropped so far.
     fn drops(&self) -> DropCounters;
     /// Makes every wait return `Err(Shutdown)` soon after `flag` becomes true.
@@ -358,7 +223,7 @@ pub trait LeaderTransport {
     fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError>;
     /// Publishes the leader's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;
-    /// True while the plant's iceoryx2 node is alive. Lists every node of the host.
+    /// True while the plant's process is alive (may list every node of the host).
     fn plant_alive(&mut self) -> bool;
     /// Samples dropped so far.
     fn drops(&self) -> DropCounters;
@@ -368,19 +233,14 @@ pub trait LeaderTransport {
 
 /// `CLOCK_MONOTONIC` in nanoseconds: the one clock every process of a host stamps with.
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    debug_assert_eq!(rc, 0);
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn wait_strategy_parse_round_trips_works() {
@@ -422,5 +282,37 @@ mod tests {
         std::thread::sleep(Duration::from_millis(2));
         let b = now_ns();
         assert!(b - a >= 2_000_000, "{a} {b}");
+    }
+
+    #[test]
+    fn check_order_works() {
+        use ptswarm_msgs::{ShareMsg, LEADER_INDEX};
+        let ch = Channel::Share(None);
+        let ok = ShareMsg {
+            run_tag: 7,
+            sender: LEADER_INDEX,
+            ..ShareMsg::default()
+        };
+        let leader = Sender::Role(Role::Leader);
+        assert_eq!(check(&ok, leader, 7, ch), Ok(()));
+        assert_eq!(check(&ok, Sender::Unknown, 7, ch), Ok(()));
+        assert_eq!(check(&ok, leader, 8, ch), Err(DropReason::ForeignRun));
+        let rogue = Sender::Role(Role::Tool("rogue"));
+        assert_eq!(check(&ok, rogue, 7, ch), Err(DropReason::WrongSender));
+        let claims_other = ShareMsg { sender: 3, ..ok };
+        assert_eq!(
+            check(&claims_other, leader, 7, ch),
+            Err(DropReason::WrongSender)
+        );
+        let bad = ShareMsg {
+            layout_version: 99,
+            ..ok
+        };
+        assert_eq!(check(&bad, rogue, 8, ch), Err(DropReason::BadLayout));
+        let nan = ShareMsg {
+            x1: [f64::NAN, 0.0, 0.0],
+            ..ok
+        };
+        assert_eq!(check(&nan, leader, 7, ch), Err(DropReason::NonFinite));
     }
 }

@@ -1,29 +1,29 @@
-//! The raw round-trip benchmark: the latency floor under every tick.
+//! The raw round-trip benchmark: the latency floor under every tick, over any backend.
 //!
-//! The client publishes a [`PingMsg`] on `bench/ping` and wakes `bench/server/wake`; the server
-//! echoes it on `bench/pong` and wakes `bench/client/wake`; the client measures the round trip
-//! with [`now_ns`](crate::now_ns()). Both sides wait with the same [`WaitStrategy`] machinery as
-//! the lock-step endpoints, so the figures are those of one hop of a tick, there and back.
+//! The client publishes a [`PingMsg`] on [`Channel::BenchPing`] and wakes the server; the
+//! server echoes it on [`Channel::BenchPong`] and wakes the client; the client measures the
+//! round trip with [`now_ns`](crate::now_ns()). Both sides wait with the same
+//! [`WaitStrategy`] loop as the lock-step endpoints, so the figures are those of one hop of a
+//! tick, there and back.
 //!
 //! ```no_run
-//! use ptswarm_transport::{ping_pong_client, ping_pong_server, pingpong::summarize, WaitStrategy};
-//! // process 1
-//! let served = ping_pong_server("bench1", WaitStrategy::Spin).unwrap();
-//! // process 2
-//! let rtts = ping_pong_client("bench1", WaitStrategy::Spin, 10_000).unwrap();
-//! println!("{:?}", summarize(&rtts));
+//! use ptswarm_transport::inproc::InProcess;
+//! use ptswarm_transport::pingpong::{ping_pong_client, ping_pong_server, RoundTripStats};
+//! use ptswarm_transport::WaitStrategy;
+//! let server = std::thread::spawn(|| ping_pong_server::<InProcess>("bench1", WaitStrategy::Yield));
+//! let rtts = ping_pong_client::<InProcess>("bench1", WaitStrategy::Yield, 10_000).unwrap();
+//! println!("{:?}", RoundTripStats::of(&rtts));
+//! # server.join().unwrap().unwrap();
 //! ```
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::node::Node;
-use iceoryx2::service::ipc;
-use ptswarm_msgs::{PingMsg, Role, ServiceNames};
+use ptswarm_msgs::{PingMsg, Role};
 
-use crate::endpoint::{create_node, Checked, Inbox, Outbox, Wake};
-use crate::settings::SwarmServiceSettings;
-use crate::wait::Waiter;
-use crate::{now_ns, RecvError, TransportError, WaitStrategy};
+use crate::backend::{Backend, Channel};
+use crate::error::{RecvError, TransportError};
+use crate::protocol::{Endpoint, Inbox, Outbox};
+use crate::{now_ns, WaitStrategy};
 
 /// The server returns when no ping arrived for this long.
 pub const SERVER_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
@@ -33,62 +33,55 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 pub const HOP_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Why a ping-pong run failed.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum PingPongError {
     /// The endpoint could not be set up or could not send.
     #[error(transparent)]
     Transport(#[from] TransportError),
     /// A ping or pong did not arrive.
-    #[error("ping-pong wait failed: {0}")]
+    #[error("ping-pong wait failed")]
     Recv(#[from] RecvError),
-    /// No server subscribed within [`CONNECT_TIMEOUT`].
+    /// No server connected within [`CONNECT_TIMEOUT`].
     #[error("no ping-pong server appeared within {0:?}")]
     NoServer(Duration),
 }
 
-struct Side {
-    run_tag: u64,
-    waiter: Waiter,
-    inbox: Inbox<PingMsg>,
-    outbox: Outbox<PingMsg>,
-    peer_wake: Wake,
-    _node: Node<ipc::Service>,
+struct Side<B: Backend> {
+    inbox: Inbox<B, PingMsg>,
+    outbox: Outbox<B, PingMsg>,
+    ep: Endpoint<B>,
 }
 
-impl Side {
+impl<B: Backend> Side<B> {
     fn new(run_id: &str, me: Role, wait: WaitStrategy) -> Result<Self, TransportError> {
-        let names = ServiceNames::new(run_id)?;
-        let settings = SwarmServiceSettings::for_swarm(1);
         let (peer, inbox, outbox) = match me {
-            Role::BenchServer => (Role::BenchClient, names.bench_ping(), names.bench_pong()),
-            _ => (Role::BenchServer, names.bench_pong(), names.bench_ping()),
+            Role::BenchServer => (Role::BenchClient, Channel::BenchPing, Channel::BenchPong),
+            _ => (Role::BenchServer, Channel::BenchPong, Channel::BenchPing),
         };
-        let node = create_node(&names.node_name(me))?;
-        let waiter = Waiter::new(&node, names.wake(me), &settings.wake, wait)?;
+        let mut ep = Endpoint::<B>::new(run_id, me, 1, wait)?;
         Ok(Self {
-            run_tag: names.run_tag(),
-            waiter,
-            inbox: Inbox::new(&node, inbox, &settings.bench)?,
-            outbox: Outbox::new(&node, outbox, &settings.bench)?,
-            peer_wake: Wake::new(&node, names.wake(peer), &settings.wake)?,
-            _node: node,
+            inbox: ep.inbox(inbox)?,
+            outbox: ep.outbox(outbox, &[peer], true)?,
+            ep,
         })
     }
 
-    fn send(&self, msg: &PingMsg) -> Result<(), TransportError> {
-        self.outbox.send(msg)?;
-        self.peer_wake.notify()
-    }
-
     fn recv(
-        &self,
+        &mut self,
         timeout: Duration,
         want: impl Fn(&PingMsg) -> bool,
     ) -> Result<PingMsg, RecvError> {
         let mut got = None;
-        self.waiter.wait(Instant::now() + timeout, |_| {
-            while let Some(msg) = self.inbox.next()? {
-                if msg.check(self.run_tag, None).is_ok() && want(&msg) {
+        let Self { inbox, ep, .. } = self;
+        let Endpoint {
+            run_tag,
+            waiter,
+            drops,
+            ..
+        } = ep;
+        waiter.wait(Instant::now() + timeout, |_| {
+            while let Some(msg) = inbox.next_valid(*run_tag, drops)? {
+                if want(&msg) {
                     got = Some(msg);
                     return Ok(true);
                 }
@@ -101,8 +94,11 @@ impl Side {
 
 /// Echoes pings of run `run_id` until the client sends [`PingMsg::STOP`] or no ping arrives for
 /// [`SERVER_IDLE_TIMEOUT`]; returns how many pings it echoed.
-pub fn ping_pong_server(run_id: &str, wait: WaitStrategy) -> Result<u64, PingPongError> {
-    let side = Side::new(run_id, Role::BenchServer, wait)?;
+pub fn ping_pong_server<B: Backend>(
+    run_id: &str,
+    wait: WaitStrategy,
+) -> Result<u64, PingPongError> {
+    let mut side = Side::<B>::new(run_id, Role::BenchServer, wait)?;
     let mut served = 0;
     loop {
         let ping = match side.recv(SERVER_IDLE_TIMEOUT, |_| true) {
@@ -113,7 +109,7 @@ pub fn ping_pong_server(run_id: &str, wait: WaitStrategy) -> Result<u64, PingPon
         if ping.seq == PingMsg::STOP {
             return Ok(served);
         }
-        side.send(&ping)?;
+        side.outbox.send(&ping)?;
         served += 1;
     }
 }
@@ -121,14 +117,14 @@ pub fn ping_pong_server(run_id: &str, wait: WaitStrategy) -> Result<u64, PingPon
 /// Sends `iterations` pings to the server of run `run_id` (after `iterations / 10`, at most
 /// 1000, unrecorded warm-up pings), then stops the server. Returns each round trip in
 /// nanoseconds, in order.
-pub fn ping_pong_client(
+pub fn ping_pong_client<B: Backend>(
     run_id: &str,
     wait: WaitStrategy,
     iterations: usize,
 ) -> Result<Vec<u64>, PingPongError> {
-    let side = Side::new(run_id, Role::BenchClient, wait)?;
+    let mut side = Side::<B>::new(run_id, Role::BenchClient, wait)?;
     let give_up = Instant::now() + CONNECT_TIMEOUT;
-    while side.outbox.number_of_subscribers() == 0 {
+    while side.outbox.subscribers() == 0 {
         if Instant::now() >= give_up {
             return Err(PingPongError::NoServer(CONNECT_TIMEOUT));
         }
@@ -137,13 +133,13 @@ pub fn ping_pong_client(
     let warmup = (iterations / 10).min(1000);
     let mut rtts = Vec::with_capacity(iterations);
     let mut ping = PingMsg {
-        run_tag: side.run_tag,
+        run_tag: side.ep.run_tag,
         ..PingMsg::default()
     };
     for seq in 0..(warmup + iterations) as u64 {
         ping.seq = seq;
         ping.stamp_ns = now_ns();
-        side.send(&ping)?;
+        side.outbox.send(&ping)?;
         side.recv(HOP_TIMEOUT, |m| m.seq == seq)?;
         let rtt = now_ns() - ping.stamp_ns;
         if seq >= warmup as u64 {
@@ -151,13 +147,14 @@ pub fn ping_pong_client(
         }
     }
     ping.seq = PingMsg::STOP;
-    side.send(&ping)?;
+    side.outbox.send(&ping)?;
     Ok(rtts)
 }
 
-/// Order statistics of a set of round trips, ns.
+/// Order statistics of a set of round trips, ns (from an [`hdrhistogram`], 3 significant
+/// digits).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Summary {
+pub struct RoundTripStats {
     /// Number of samples.
     pub count: usize,
     /// Fastest.
@@ -170,22 +167,25 @@ pub struct Summary {
     pub max: u64,
 }
 
-/// Min, p50 (nearest rank), p99 and max of `samples`.
-pub fn summarize(samples: &[u64]) -> Summary {
-    if samples.is_empty() {
-        return Summary::default();
-    }
-    let mut sorted = samples.to_vec();
-    sorted.sort_unstable();
-    let rank = |p: f64| {
-        let r = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
-        sorted[r.clamp(1, sorted.len()) - 1]
-    };
-    Summary {
-        count: sorted.len(),
-        min: sorted[0],
-        p50: rank(50.0),
-        p99: rank(99.0),
-        max: sorted[sorted.len() - 1],
+impl RoundTripStats {
+    /// Min, p50, p99 and max of `samples` (all zero when empty).
+    pub fn of(samples: &[u64]) -> Self {
+        let Ok(mut h) = hdrhistogram::Histogram::<u64>::new(3) else {
+            return Self::default();
+        };
+        for s in samples {
+            // An auto-resizing histogram records every u64 but u64::MAX-scale outliers.
+            let _ = h.record(*s);
+        }
+        if h.is_empty() {
+            return Self::default();
+        }
+        Self {
+            count: samples.len(),
+            min: h.min(),
+            p50: h.value_at_quantile(0.5),
+            p99: h.value_at_quantile(0.99),
+            max: h.max(),
+        }
     }
 }

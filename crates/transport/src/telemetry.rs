@@ -1,61 +1,61 @@
-//! A read-only telemetry endpoint for monitors (`ptswarm report --live`, a dashboard).
+//! A read-only telemetry endpoint for monitors (`ptswarm monitor`, a dashboard).
 //!
-//! | service | port |
+//! | channel | port |
 //! |---|---|
-//! | `telemetry` | subscriber (gets the latest snapshot on connect: history 1) |
+//! | [`Channel::Telemetry`] | subscriber (gets the latest snapshot on connect where the backend keeps history) |
 //!
-//! The reader has no wake-up listener: the plant does not notify telemetry readers, they poll
-//! at their own pace.
+//! The reader has no wake-up: the plant does not notify telemetry readers, they poll at their
+//! own pace. Its role is [`TELEMETRY_READER`]: over a point-to-point backend (Unix sockets) the
+//! plant sends telemetry to that role, so one reader per run.
 
-use iceoryx2::node::Node;
-use iceoryx2::service::ipc;
-use ptswarm_msgs::{Role, ServiceNames, TelemetryMsg};
+use ptswarm_msgs::{Role, TelemetryMsg};
 
-use crate::endpoint::{create_node, Checked, DropReason, Inbox};
-use crate::settings::SwarmServiceSettings;
-use crate::{DropCounters, RecvError, TransportError};
+use crate::backend::{Backend, Channel};
+use crate::error::{RecvError, TransportError};
+use crate::protocol::{DropReason, Endpoint, Inbox};
+use crate::{DropCounters, WaitStrategy};
 
-/// Reads the telemetry of one run (node `ptswarm/<run-id>/<tool>`).
-pub struct IceoryxTelemetryReader {
-    run_tag: u64,
-    inbox: Inbox<TelemetryMsg>,
-    newest_tick: Option<u64>,
-    drops: DropCounters,
-    // Dropped last: the subscriber belongs to it.
-    _node: Node<ipc::Service>,
+/// The role of a telemetry reader.
+pub const TELEMETRY_READER: Role = Role::Tool("telemetry");
+
+/// What `ptswarm monitor` reads, over any backend.
+pub trait TelemetrySource {
+    /// The newest valid snapshot received since the last call, if any (never blocks).
+    fn latest(&mut self) -> Result<Option<TelemetryMsg>, RecvError>;
+    /// Samples dropped so far.
+    fn drops(&self) -> DropCounters;
 }
 
-impl IceoryxTelemetryReader {
-    /// Opens the telemetry of run `run_id` (a swarm of `n_followers`) under the node name
-    /// `ptswarm/<run-id>/<tool>`, e.g. `tool = "monitor"`.
-    pub fn new(
-        run_id: &str,
-        n_followers: usize,
-        tool: &'static str,
-    ) -> Result<Self, TransportError> {
-        let names = ServiceNames::new(run_id)?;
-        let settings = SwarmServiceSettings::for_swarm(n_followers);
-        let node = create_node(&names.node_name(Role::Tool(tool)))?;
-        let inbox = Inbox::new(&node, names.telemetry(), &settings.telemetry)?;
+/// Reads the telemetry of one run over backend `B` (node `ptswarm/<run-id>/telemetry`).
+pub struct TelemetryReader<B: Backend> {
+    inbox: Inbox<B, TelemetryMsg>,
+    newest_tick: Option<u64>,
+    // Dropped last: the subscriber belongs to its node.
+    ep: Endpoint<B>,
+}
+
+impl<B: Backend> TelemetryReader<B> {
+    /// Opens the telemetry of run `run_id` (a swarm of `n_followers`).
+    pub fn new(run_id: &str, n_followers: usize) -> Result<Self, TransportError> {
+        let mut ep = Endpoint::<B>::new(run_id, TELEMETRY_READER, n_followers, WaitStrategy::Spin)?;
+        let inbox = ep.inbox(Channel::Telemetry)?;
         Ok(Self {
-            run_tag: names.run_tag(),
             inbox,
             newest_tick: None,
-            drops: DropCounters::default(),
-            _node: node,
+            ep,
         })
     }
+}
 
-    /// The newest valid snapshot received since the last call, if any (never blocks).
-    pub fn latest(&mut self) -> Result<Option<TelemetryMsg>, RecvError> {
+impl<B: Backend> TelemetrySource for TelemetryReader<B> {
+    fn latest(&mut self) -> Result<Option<TelemetryMsg>, RecvError> {
         let mut best: Option<TelemetryMsg> = None;
-        while let Some(msg) = self.inbox.next()? {
-            if let Err(reason) = msg.check(self.run_tag, None) {
-                self.drops.count(reason);
-            } else if self.newest_tick.is_some_and(|t| msg.tick < t)
+        let Endpoint { run_tag, drops, .. } = &mut self.ep;
+        while let Some(msg) = self.inbox.next_valid(*run_tag, drops)? {
+            if self.newest_tick.is_some_and(|t| msg.tick < t)
                 || best.is_some_and(|b| msg.tick < b.tick)
             {
-                self.drops.count(DropReason::StaleTick);
+                drops.count(DropReason::StaleTick);
             } else {
                 best = Some(msg);
             }
@@ -66,8 +66,7 @@ impl IceoryxTelemetryReader {
         Ok(best)
     }
 
-    /// Samples dropped so far.
-    pub fn drops(&self) -> DropCounters {
-        self.drops
+    fn drops(&self) -> DropCounters {
+        self.ep.drops
     }
 }

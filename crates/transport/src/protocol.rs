@@ -1,0 +1,375 @@
+//! The building blocks every endpoint is made of, written once for every backend: the node,
+//! an outbox (publisher + the notifiers of its readers), an inbox (subscriber + the checks),
+//! drop reasons, liveness of the plant and of the plant's peers.
+
+use std::collections::BTreeSet;
+
+use ptswarm_msgs::{Message, Role, ServiceNames, LAYOUT_VERSION};
+
+use crate::backend::{
+    Backend, BackendNode, Channel, Incoming, Liveness, Notify, Publish, Sender, Subscribe,
+};
+use crate::error::{Operation, RecvError, TransportError};
+use crate::wait::Waiter;
+use crate::{DropCounters, WaitStrategy};
+
+/// Why a sample was dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DropReason {
+    /// `run_tag` of another run.
+    ForeignRun,
+    /// Older than the tick being collected, or superseded.
+    StaleTick,
+    /// Newer than any tick the receiver can use.
+    FutureTick,
+    /// A non-finite `f64` field.
+    NonFinite,
+    /// An unknown `layout_version`, or bytes that are no payload of the channel.
+    BadLayout,
+    /// The claimed vehicle / sender, or the link's proof, is not the channel's writer.
+    WrongSender,
+}
+
+impl DropCounters {
+    /// Counts one drop.
+    pub fn count(&mut self, reason: DropReason) {
+        let counter = match reason {
+            DropReason::ForeignRun => &mut self.foreign_run,
+            DropReason::StaleTick => &mut self.stale_tick,
+            DropReason::FutureTick => &mut self.future_tick,
+            DropReason::NonFinite => &mut self.non_finite,
+            DropReason::BadLayout => &mut self.bad_layout,
+            DropReason::WrongSender => &mut self.wrong_sender,
+        };
+        *counter += 1;
+    }
+}
+
+/// Checks layout version, run tag, claimed origin and the link's proof, and finiteness, in
+/// that order.
+pub fn check<M: Message>(
+    msg: &M,
+    sender: Sender,
+    run_tag: u64,
+    channel: Channel,
+) -> Result<(), DropReason> {
+    let origin = match channel {
+        Channel::State(i) | Channel::Cmd(i) | Channel::Share(Some(i)) => Some(index_u32(i)),
+        Channel::Share(None) => Some(ptswarm_msgs::LEADER_INDEX),
+        _ => None,
+    };
+    if msg.layout_version() != LAYOUT_VERSION {
+        Err(DropReason::BadLayout)
+    } else if msg.run_tag() != run_tag {
+        Err(DropReason::ForeignRun)
+    } else if (origin.is_some() && msg.origin() != origin)
+        || matches!(sender, Sender::Role(r) if r != channel.writer())
+    {
+        Err(DropReason::WrongSender)
+    } else if !msg.finite() {
+        Err(DropReason::NonFinite)
+    } else {
+        Ok(())
+    }
+}
+
+/// Index as the `u32` carried in `vehicle` / `sender` fields.
+pub(crate) fn index_u32(i: usize) -> u32 {
+    u32::try_from(i).unwrap_or(u32::MAX - 1)
+}
+
+/// What every endpoint has: names, its wait loop, its counters and its node (dropped last).
+pub(crate) struct Endpoint<B: Backend> {
+    pub(crate) names: ServiceNames,
+    pub(crate) run_tag: u64,
+    pub(crate) role: Role,
+    pub(crate) waiter: Waiter<<B::Node as BackendNode>::Listener>,
+    pub(crate) drops: DropCounters,
+    pub(crate) node: B::Node,
+}
+
+pub(crate) fn backend_err<B: Backend>(
+    operation: Operation,
+) -> impl FnOnce(crate::error::BackendError) -> TransportError {
+    move |source| TransportError::Backend {
+        backend: B::NAME,
+        operation,
+        source,
+    }
+}
+
+pub(crate) fn recv_err<B: Backend>(
+    operation: Operation,
+) -> impl FnOnce(crate::error::BackendError) -> RecvError {
+    move |source| RecvError::Backend {
+        backend: B::NAME,
+        operation,
+        source,
+    }
+}
+
+impl<B: Backend> Endpoint<B> {
+    /// Creates the node of `role` and its listener.
+    pub(crate) fn new(
+        run_id: &str,
+        role: Role,
+        n_followers: usize,
+        wait: WaitStrategy,
+    ) -> Result<Self, TransportError> {
+        let names = ServiceNames::new(run_id)?;
+        let mut node = B::open_node(&names, role, n_followers)
+            .map_err(backend_err::<B>(Operation::OpenNode(role)))?;
+        // The listener first: every sample that arrives after a subscriber exists is then
+        // followed by a wake-up this listener sees.
+        let listener = node
+            .listener()
+            .map_err(backend_err::<B>(Operation::OpenListener))?;
+        Ok(Self {
+            run_tag: names.run_tag(),
+            names,
+            role,
+            waiter: Waiter::new(wait, listener, B::NAME),
+            drops: DropCounters::default(),
+            node,
+        })
+    }
+
+    pub(crate) fn outbox<M: Message>(
+        &mut self,
+        channel: Channel,
+        readers: &[Role],
+        wake: bool,
+    ) -> Result<Outbox<B, M>, TransportError> {
+        let publisher = self
+            .node
+            .publisher(channel, readers)
+            .map_err(backend_err::<B>(Operation::OpenPublisher(channel)))?;
+        let wakes = readers
+            .iter()
+            .filter(|_| wake)
+            .map(|r| {
+                self.node
+                    .notifier(*r)
+                    .map(|n| (*r, n))
+                    .map_err(backend_err::<B>(Operation::OpenNotifier(*r)))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Outbox {
+            channel,
+            publisher,
+            wakes,
+        })
+    }
+
+    pub(crate) fn inbox<M: Message>(
+        &mut self,
+        channel: Channel,
+    ) -> Result<Inbox<B, M>, TransportError> {
+        let subscriber = self
+            .node
+            .subscriber(channel)
+            .map_err(backend_err::<B>(Operation::OpenSubscriber(channel)))?;
+        Ok(Inbox {
+            channel,
+            subscriber,
+        })
+    }
+
+    pub(crate) fn node_name(&self) -> String {
+        self.names.node_name(self.role)
+    }
+}
+
+type Pub<B, M> = <<B as Backend>::Node as BackendNode>::Publisher<M>;
+type Sub<B, M> = <<B as Backend>::Node as BackendNode>::Subscriber<M>;
+type Notifier<B> = <<B as Backend>::Node as BackendNode>::Notifier;
+
+/// A publisher and the notifiers of its readers.
+pub(crate) struct Outbox<B: Backend, M: Message> {
+    channel: Channel,
+    publisher: Pub<B, M>,
+    wakes: Vec<(Role, Notifier<B>)>,
+}
+
+impl<B: Backend, M: Message> Outbox<B, M> {
+    /// Sends `msg` and wakes every reader.
+    pub(crate) fn send(&mut self, msg: &M) -> Result<(), TransportError> {
+        self.publisher
+            .send(msg)
+            .map_err(backend_err::<B>(Operation::Send(self.channel)))?;
+        self.wake()
+    }
+
+    /// Sends a sample filled in place and wakes every reader.
+    pub(crate) fn send_with(&mut self, fill: &mut dyn FnMut(&mut M)) -> Result<(), TransportError> {
+        self.publisher
+            .send_with(fill)
+            .map_err(backend_err::<B>(Operation::Send(self.channel)))?;
+        self.wake()
+    }
+
+    fn wake(&mut self) -> Result<(), TransportError> {
+        for (role, wake) in &mut self.wakes {
+            wake.notify()
+                .map_err(backend_err::<B>(Operation::Notify(*role)))?;
+        }
+        Ok(())
+    }
+
+    /// Re-delivers history to late readers and wakes them (failures retried next time).
+    pub(crate) fn refresh(&mut self) {
+        if self.publisher.refresh() {
+            for (_, wake) in &mut self.wakes {
+                let _ = wake.notify();
+            }
+        }
+    }
+
+    pub(crate) fn subscribers(&self) -> usize {
+        self.publisher.subscribers()
+    }
+}
+
+/// A subscriber and the checks of its channel.
+pub(crate) struct Inbox<B: Backend, M: Message> {
+    pub(crate) channel: Channel,
+    subscriber: Sub<B, M>,
+}
+
+impl<B: Backend, M: Message> Inbox<B, M> {
+    /// The next sample that passes [`check`]; failures are counted in `drops`.
+    pub(crate) fn next_valid(
+        &mut self,
+        run_tag: u64,
+        drops: &mut DropCounters,
+    ) -> Result<Option<M>, RecvError> {
+        loop {
+            match self
+                .subscriber
+                .next()
+                .map_err(recv_err::<B>(Operation::Receive(self.channel)))?
+            {
+                None => return Ok(None),
+                Some(Incoming::Rejected(reason)) => drops.count(reason),
+                Some(Incoming::Sample(msg, sender)) => {
+                    match check(&msg, sender, run_tag, self.channel) {
+                        Ok(()) => return Ok(Some(msg)),
+                        Err(reason) => drops.count(reason),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Drains the inbox, keeping in `best` the newest valid sample with `tick_at_least <= tick
+    /// <= tick_at_most`; older and superseded samples count as stale, later ones as future.
+    pub(crate) fn take_newest(
+        &mut self,
+        run_tag: u64,
+        tick_at_least: u64,
+        tick_at_most: u64,
+        best: &mut Option<M>,
+        drops: &mut DropCounters,
+    ) -> Result<(), RecvError> {
+        while let Some(msg) = self.next_valid(run_tag, drops)? {
+            let tick = msg.tick().unwrap_or(0);
+            if tick < tick_at_least {
+                drops.count(DropReason::StaleTick);
+            } else if tick > tick_at_most {
+                drops.count(DropReason::FutureTick);
+            } else {
+                match best {
+                    Some(b) if b.tick().unwrap_or(0) > tick => drops.count(DropReason::StaleTick),
+                    Some(_) => {
+                        drops.count(DropReason::StaleTick);
+                        *best = Some(msg);
+                    }
+                    None => *best = Some(msg),
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Liveness of the plant, as seen by a follower or the leader.
+#[derive(Debug, Default)]
+pub(crate) struct PlantLiveness {
+    seen_alive: bool,
+}
+
+impl PlantLiveness {
+    pub(crate) fn alive(&mut self, node: &impl BackendNode) -> bool {
+        let alive = node.liveness(Role::Plant) == Liveness::Alive;
+        self.seen_alive |= alive;
+        alive
+    }
+
+    /// `Err(PeerLost)` when the plant was seen alive before and is not any more; a plant that
+    /// has not started yet is not lost.
+    pub(crate) fn check(&mut self, node: &impl BackendNode) -> Result<(), RecvError> {
+        if !self.alive(node) && self.seen_alive {
+            Err(RecvError::PeerLost(Role::Plant))
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// Watches the followers and the leader of one run for peers that die (the plant's
+/// `dead_peers`). Other roles (tools, monitors, benchmarks) may come and go unreported.
+#[derive(Debug, Default)]
+pub(crate) struct PeerWatch {
+    /// Peers seen alive and not yet reported lost.
+    seen: BTreeSet<Role>,
+    /// Dead peers already reported (their cleanup may still be pending elsewhere).
+    reported: BTreeSet<Role>,
+}
+
+impl PeerWatch {
+    /// Roles of peers that died (whose resources are removed here) or vanished since the last
+    /// call, sorted. Each loss is reported once; a restarted peer is watched afresh.
+    pub(crate) fn poll(&mut self, node: &impl BackendNode) -> Vec<Role> {
+        let Ok(peers) = node.peers() else {
+            return Vec::new();
+        };
+        let watched = |r: &Role| matches!(r, Role::Follower(_) | Role::Leader);
+        let alive: BTreeSet<Role> = peers
+            .iter()
+            .filter(|(r, l)| watched(r) && *l == Liveness::Alive)
+            .map(|(r, _)| *r)
+            .collect();
+        let dead: BTreeSet<Role> = peers
+            .iter()
+            .filter(|(r, l)| watched(r) && *l == Liveness::Dead)
+            .map(|(r, _)| *r)
+            .collect();
+        let mut lost = Vec::new();
+        for role in &dead {
+            self.seen.remove(role);
+            node.remove_dead(*role);
+            if self.reported.insert(*role) {
+                lost.push(*role);
+            }
+        }
+        for role in &alive {
+            if !dead.contains(role) {
+                self.reported.remove(role);
+            }
+            self.seen.insert(*role);
+        }
+        let vanished: Vec<Role> = self
+            .seen
+            .iter()
+            .filter(|r| !alive.contains(*r) && !dead.contains(*r))
+            .copied()
+            .collect();
+        for role in vanished {
+            self.seen.remove(&role);
+            lost.push(role);
+        }
+        lost.sort();
+        lost.dedup();
+        lost
+    }
+}
