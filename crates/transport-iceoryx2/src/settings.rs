@@ -15,7 +15,7 @@ use iceoryx2::service::ipc;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use crate::TransportError;
+use crate::Iceoryx2Error;
 
 /// Capacities of one publish-subscribe service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,7 +69,7 @@ impl SwarmServiceSettings {
     ///
     /// * `max_publishers = 4` everywhere: the owner, a restarted owner whose dead predecessor
     ///   is not yet cleaned up, and room for a foreign publisher to be *detected and dropped*
-    ///   (counted in [`DropCounters`](crate::DropCounters)) instead of refused with an open
+    ///   (counted in `ptswarm_transport::DropCounters`) instead of refused with an open
     ///   error that would hide it.
     /// * point-to-point services (state, cmd, clock) admit 4 subscribers (owner, restarted
     ///   owner, 2 monitors); a share has up to `n - 1` follower out-neighbours, so it admits
@@ -79,7 +79,7 @@ impl SwarmServiceSettings {
     ///   late reader and a few rogue samples without overwriting the valid one.
     /// * `history_size = 1`: a subscriber that connects after the sender's last sample (start-up
     ///   order, a rejoining follower) still gets it; the senders re-deliver it while they wait
-    ///   (see [the crate docs](crate#start-up-and-late-joiners)), so no start-up barrier
+    ///   (see `ptswarm_transport`'s crate docs, start-up and late joiners), so no start-up barrier
     ///   is needed.
     /// * wake events admit `n + 4` notifiers (every possible sender), 4 listeners, `n + 4`
     ///   nodes.
@@ -122,13 +122,6 @@ impl SwarmServiceSettings {
 /// or removing the same service.
 pub const OPEN_RETRY_TIMEOUT: Duration = Duration::from_secs(2);
 
-pub(crate) fn service_name(name: &str) -> Result<ServiceName, TransportError> {
-    ServiceName::new(name).map_err(|e| TransportError::Service {
-        name: name.to_owned(),
-        reason: format!("{e:?}"),
-    })
-}
-
 /// Opens (or creates) the publish-subscribe service `name` with payload `T` and `settings`.
 ///
 /// Retries for up to [`OPEN_RETRY_TIMEOUT`] while the service is in flux (being created or
@@ -137,8 +130,8 @@ pub fn open_publish_subscribe<T: Debug + ZeroCopySend>(
     node: &Node<ipc::Service>,
     name: &str,
     settings: &PubSubSettings,
-) -> Result<PubSubFactory<ipc::Service, T, ()>, TransportError> {
-    let service = service_name(name)?;
+) -> Result<PubSubFactory<ipc::Service, T, ()>, Iceoryx2Error> {
+    let service = ServiceName::new(name).map_err(Iceoryx2Error::name(name))?;
     retry(name, || {
         node.service_builder(&service)
             .publish_subscribe::<T>()
@@ -150,7 +143,6 @@ pub fn open_publish_subscribe<T: Debug + ZeroCopySend>(
             .history_size(settings.history_size)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| format!("{e:?}"))
     })
 }
 
@@ -159,8 +151,8 @@ pub fn open_event(
     node: &Node<ipc::Service>,
     name: &str,
     settings: &EventSettings,
-) -> Result<EventFactory<ipc::Service>, TransportError> {
-    let service = service_name(name)?;
+) -> Result<EventFactory<ipc::Service>, Iceoryx2Error> {
+    let service = ServiceName::new(name).map_err(Iceoryx2Error::name(name))?;
     retry(name, || {
         node.service_builder(&service)
             .event()
@@ -168,24 +160,23 @@ pub fn open_event(
             .max_listeners(settings.max_listeners)
             .max_nodes(settings.max_nodes)
             .open_or_create()
-            .map_err(|e| format!("{e:?}"))
     })
 }
 
-fn retry<T>(
+fn retry<T, E: core::error::Error + Send + Sync + 'static>(
     name: &str,
-    mut attempt: impl FnMut() -> Result<T, String>,
-) -> Result<T, TransportError> {
+    mut attempt: impl FnMut() -> Result<T, E>,
+) -> Result<T, Iceoryx2Error> {
     let give_up = Instant::now() + OPEN_RETRY_TIMEOUT;
     loop {
         match attempt() {
             Ok(v) => return Ok(v),
             // Incompatible settings or types, exhausted capacity and permissions never heal:
             // fail at once. Anything else (in flux, being created or removed) is retried.
-            Err(reason) if is_permanent(&reason) || Instant::now() >= give_up => {
-                return Err(TransportError::Service {
+            Err(e) if is_permanent(&format!("{e:?}")) || Instant::now() >= give_up => {
+                return Err(Iceoryx2Error::Service {
                     name: name.to_owned(),
-                    reason,
+                    source: Box::new(e),
                 })
             }
             Err(_) => std::thread::sleep(Duration::from_millis(5)),
@@ -193,7 +184,8 @@ fn retry<T>(
     }
 }
 
-fn is_permanent(reason: &str) -> bool {
+/// Classifies an iceoryx2 open error by its variant name.
+fn is_permanent(variant: &str) -> bool {
     [
         "Incompatible",
         "DoesNotSupport",
@@ -202,7 +194,7 @@ fn is_permanent(reason: &str) -> bool {
         "VersionMismatch",
     ]
     .iter()
-    .any(|p| reason.contains(p))
+    .any(|p| variant.contains(p))
 }
 
 #[cfg(test)]

@@ -111,7 +111,11 @@ pub enum Sender {
     Role(Role),
     /// An opaque publisher identity (iceoryx2's unique publisher id); not checked yet.
     Publisher(u128),
-    /// The link proves nothing (an unbound socket, a path outside the run).
+    /// The link proves the sender holds no role of this run (an unbound socket, a path
+    /// outside the run's directory, a tool): always dropped as `wrong_sender` on a channel
+    /// with a writer.
+    Outsider,
+    /// The link proves nothing.
     Unknown,
 }
 

@@ -170,6 +170,7 @@ impl<B: Backend> TestRun<B> {
     /// A raw node of `role` in this run, to send what a well-behaved endpoint never would.
     pub fn raw(&self, role: Role, n: usize) -> Raw<B> {
         Raw {
+            ports: Vec::new(),
             node: B::open_node(&self.names(), role, n).expect("open raw node"),
         }
     }
@@ -183,17 +184,39 @@ impl<B: Backend> Drop for TestRun<B> {
 
 /// A raw node: publishes whatever a test wants on any channel.
 pub struct Raw<B: Backend> {
-    /// The node.
+    /// Publishers opened so far, kept open: a pub/sub backend may discard the unread samples
+    /// of a publisher that goes away.
+    ports: Vec<(Channel, Box<dyn std::any::Any>)>,
+    /// The node (dropped last).
     pub node: B::Node,
 }
 
 impl<B: Backend> Raw<B> {
     /// Sends `msgs` on `channel` to `reader` and wakes it.
-    pub fn send<M: Message>(&mut self, channel: Channel, reader: Role, msgs: &[M]) {
-        let mut p = self
-            .node
-            .publisher::<M>(channel, &[reader])
-            .expect("raw publisher");
+    pub fn send<M: Message>(&mut self, channel: Channel, reader: Role, msgs: &[M])
+    where
+        <B::Node as BackendNode>::Publisher<M>: 'static,
+    {
+        type P<B, M> = <<B as Backend>::Node as BackendNode>::Publisher<M>;
+        let pos = self
+            .ports
+            .iter()
+            .position(|(c, p)| *c == channel && p.is::<P<B, M>>());
+        let pos = match pos {
+            Some(pos) => pos,
+            None => {
+                let p = self
+                    .node
+                    .publisher::<M>(channel, &[reader])
+                    .expect("raw publisher");
+                self.ports.push((channel, Box::new(p)));
+                self.ports.len() - 1
+            }
+        };
+        let p = self.ports[pos]
+            .1
+            .downcast_mut::<P<B, M>>()
+            .expect("publisher of this type");
         let mut wake = self.node.notifier(reader).expect("raw notifier");
         // Let the reader connect (pub/sub backends deliver only to connected subscribers).
         let give_up = Instant::now() + Duration::from_secs(2);

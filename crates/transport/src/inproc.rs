@@ -35,6 +35,7 @@
 //!   [`resume`] ends the hang.
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, LazyLock, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -61,10 +62,35 @@ pub enum InProcError {
 pub struct InProcess;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 enum Status {
     Alive,
     Hung,
     Killed,
+}
+
+/// A node's status, read without the run's lock (spinning pollers must not contend for it).
+#[derive(Default)]
+struct StatusCell(AtomicU8);
+
+impl StatusCell {
+    fn get(&self) -> Status {
+        match self.0.load(Ordering::Acquire) {
+            0 => Status::Alive,
+            1 => Status::Hung,
+            _ => Status::Killed,
+        }
+    }
+    fn set(&self, s: Status) {
+        self.0.store(s as u8, Ordering::Release);
+    }
+}
+
+/// One subscriber's queue; `len` lets a poller see "empty" without taking the lock.
+#[derive(Default)]
+struct SubQueue {
+    len: AtomicUsize,
+    q: Mutex<VecDeque<(Vec<u8>, Role)>>,
 }
 
 struct Wake {
@@ -81,14 +107,14 @@ impl Wake {
 
 struct NodeEntry {
     role: Role,
-    status: Status,
+    status: Arc<StatusCell>,
     wake: Arc<Wake>,
 }
 
 struct SubEntry {
     channel: Channel,
     node: u64,
-    queue: VecDeque<(Vec<u8>, Role)>,
+    queue: Arc<SubQueue>,
 }
 
 #[derive(Default)]
@@ -104,7 +130,9 @@ struct RunState {
 
 impl RunState {
     fn status(&self, node: u64) -> Status {
-        self.nodes.get(&node).map_or(Status::Killed, |n| n.status)
+        self.nodes
+            .get(&node)
+            .map_or(Status::Killed, |n| n.status.get())
     }
 
     fn liveness(&self, role: Role, except: Option<u64>) -> Liveness {
@@ -113,7 +141,7 @@ impl RunState {
             if Some(*id) == except || n.role != role {
                 continue;
             }
-            match n.status {
+            match n.status.get() {
                 Status::Alive | Status::Hung => return Liveness::Alive,
                 Status::Killed => dead = true,
             }
@@ -158,8 +186,8 @@ pub fn kill(run_id: &str, role: Role) -> bool {
     let mut st = lock(&run.state);
     let mut any = false;
     for n in st.nodes.values_mut().filter(|n| n.role == role) {
-        if n.status != Status::Killed {
-            n.status = Status::Killed;
+        if n.status.get() != Status::Killed {
+            n.status.set(Status::Killed);
             n.wake.set();
             any = true;
         }
@@ -187,9 +215,9 @@ fn set_status(run_id: &str, role: Role, from: Status, to: Status) -> bool {
     for n in st
         .nodes
         .values_mut()
-        .filter(|n| n.role == role && n.status == from)
+        .filter(|n| n.role == role && n.status.get() == from)
     {
-        n.status = to;
+        n.status.set(to);
         any = true;
     }
     any
@@ -245,7 +273,7 @@ impl Backend for InProcess {
             id,
             NodeEntry {
                 role,
-                status: Status::Alive,
+                status: Arc::default(),
                 wake: Arc::new(Wake {
                     flag: Mutex::new(false),
                     cv: Condvar::new(),
@@ -269,7 +297,7 @@ impl Backend for InProcess {
             let dead: Vec<u64> = st
                 .nodes
                 .iter()
-                .filter(|(_, n)| n.status == Status::Killed)
+                .filter(|(_, n)| n.status.get() == Status::Killed)
                 .map(|(id, _)| *id)
                 .collect();
             for id in dead {
@@ -321,21 +349,31 @@ impl BackendNode for InProcNode {
         let mut st = lock(&self.run.state);
         st.next_id += 1;
         let id = st.next_id;
-        let queue = st.last.get(&channel).cloned().into_iter().collect();
+        let queue = Arc::new(SubQueue::default());
+        if let Some(last) = st.last.get(&channel).cloned() {
+            lock(&queue.q).push_back(last);
+            queue.len.store(1, Ordering::Release);
+        }
         st.subs.insert(
             id,
             SubEntry {
                 channel,
                 node: self.id,
-                queue,
+                queue: queue.clone(),
             },
         );
         *st.generation.entry(channel).or_default() += 1;
+        let status = st
+            .nodes
+            .get(&self.id)
+            .map(|n| n.status.clone())
+            .ok_or_else(|| killed(self.role))?;
         Ok(InProcSubscriber {
             run: self.run.clone(),
-            node: self.id,
+            status,
             role: self.role,
             id,
+            queue,
         })
     }
 
@@ -348,14 +386,13 @@ impl BackendNode for InProcNode {
 
     fn listener(&mut self) -> Result<InProcListener, BackendError> {
         let st = lock(&self.run.state);
-        let wake = st
+        let (wake, status) = st
             .nodes
             .get(&self.id)
-            .map(|n| n.wake.clone())
+            .map(|n| (n.wake.clone(), n.status.clone()))
             .ok_or_else(|| killed(self.role))?;
         Ok(InProcListener {
-            run: self.run.clone(),
-            node: self.id,
+            status,
             role: self.role,
             wake,
         })
@@ -368,7 +405,7 @@ impl BackendNode for InProcNode {
             .iter()
             .filter(|(id, _)| **id != self.id)
             .map(|(_, n)| {
-                let l = match n.status {
+                let l = match n.status.get() {
                     Status::Killed => Liveness::Dead,
                     _ => Liveness::Alive,
                 };
@@ -386,7 +423,7 @@ impl BackendNode for InProcNode {
         let dead: Vec<u64> = st
             .nodes
             .iter()
-            .filter(|(_, n)| n.role == role && n.status == Status::Killed)
+            .filter(|(_, n)| n.role == role && n.status.get() == Status::Killed)
             .map(|(id, _)| *id)
             .collect();
         for id in dead {
@@ -413,11 +450,13 @@ impl<M: Message> Publish<M> for InProcPublisher {
             Status::Alive => {}
         }
         let bytes = bytemuck::bytes_of(msg).to_vec();
-        for sub in st.subs.values_mut().filter(|s| s.channel == self.channel) {
-            if sub.queue.len() == QUEUE_CAPACITY {
-                sub.queue.pop_front();
+        for sub in st.subs.values().filter(|s| s.channel == self.channel) {
+            let mut q = lock(&sub.queue.q);
+            if q.len() == QUEUE_CAPACITY {
+                q.pop_front();
             }
-            sub.queue.push_back((bytes.clone(), self.role));
+            q.push_back((bytes.clone(), self.role));
+            sub.queue.len.store(q.len(), Ordering::Release);
         }
         st.last.insert(self.channel, (bytes, self.role));
         Ok(())
@@ -446,9 +485,10 @@ impl<M: Message> Publish<M> for InProcPublisher {
 /// The receiving half of an in-process channel.
 pub struct InProcSubscriber {
     run: Arc<Run>,
-    node: u64,
+    status: Arc<StatusCell>,
     role: Role,
     id: u64,
+    queue: Arc<SubQueue>,
 }
 
 impl Drop for InProcSubscriber {
@@ -459,14 +499,18 @@ impl Drop for InProcSubscriber {
 
 impl<M: Message> Subscribe<M> for InProcSubscriber {
     fn next(&mut self) -> Result<Option<Incoming<M>>, BackendError> {
-        let mut st = lock(&self.run.state);
-        if st.status(self.node) == Status::Killed {
+        if self.status.get() == Status::Killed {
             return Err(killed(self.role));
         }
-        let Some((bytes, from)) = st.subs.get_mut(&self.id).and_then(|s| s.queue.pop_front())
-        else {
+        if self.queue.len.load(Ordering::Acquire) == 0 {
+            return Ok(None);
+        }
+        let mut q = lock(&self.queue.q);
+        let Some((bytes, from)) = q.pop_front() else {
             return Ok(None);
         };
+        self.queue.len.store(q.len(), Ordering::Release);
+        drop(q);
         Ok(Some(match bytemuck::try_pod_read_unaligned::<M>(&bytes) {
             Ok(msg) => Incoming::Sample(msg, Sender::Role(from)),
             Err(_) => Incoming::Rejected(crate::DropReason::BadLayout),
@@ -492,15 +536,14 @@ impl Notify for InProcNotifier {
 
 /// An endpoint's wake-up.
 pub struct InProcListener {
-    run: Arc<Run>,
-    node: u64,
+    status: Arc<StatusCell>,
     role: Role,
     wake: Arc<Wake>,
 }
 
 impl Listen for InProcListener {
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
-        if lock(&self.run.state).status(self.node) == Status::Killed {
+        if self.status.get() == Status::Killed {
             return Err(killed(self.role));
         }
         let deadline = Instant::now() + timeout;

@@ -64,6 +64,7 @@ pub fn check<M: Message>(
         Err(DropReason::ForeignRun)
     } else if (origin.is_some() && msg.origin() != origin)
         || matches!(sender, Sender::Role(r) if r != channel.writer())
+        || sender == Sender::Outsider
     {
         Err(DropReason::WrongSender)
     } else if !msg.finite() {
