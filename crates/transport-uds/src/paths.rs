@@ -11,7 +11,7 @@
 //! `<role>` is the [`Role`]'s path with `/` replaced by `-`: `plant`, `leader`, `uav-3`,
 //! `bench-server`, `bench-client`. The kernel releases a `flock` when its process dies, however it
 //! dies (SIGKILL included), so a lock file whose lock can be taken belongs to a dead process
-//! ([`Liveness::Dead`]); that is how [`ptswarm_transport::PlantTransport::dead_peers`] and
+//! ([`Liveness::Dead`]); that is how `ptswarm_transport::PlantTransport::dead_peers` and
 //! `plant_alive` work over this transport. A lock file is created under a temporary name, locked,
 //! and then renamed into place, so a visible lock file is always locked by a live owner or
 //! belongs to a dead one, never to one that is starting.
@@ -22,13 +22,15 @@
 //! when it reports a dead peer.
 
 use std::collections::BTreeSet;
-use std::ffi::CString;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
-use std::os::unix::ffi::OsStrExt;
+use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use ptswarm_msgs::{Role, ServiceNames};
-use ptswarm_transport::TransportError;
+pub use ptswarm_transport::Liveness;
+use rustix::fs::{flock, FlockOperation};
+
+use crate::UdsError;
 
 /// Environment variable that overrides [`base_dir`].
 pub const BASE_DIR_ENV: &str = "PTSWARM_UDS_DIR";
@@ -42,17 +44,15 @@ pub fn base_dir() -> PathBuf {
     match std::env::var_os(BASE_DIR_ENV) {
         Some(d) if !d.is_empty() => PathBuf::from(d),
         _ => {
-            // SAFETY: getuid(2) cannot fail and has no preconditions.
-            let uid = unsafe { libc::getuid() };
+            let uid = rustix::process::getuid().as_raw();
             PathBuf::from(format!("/tmp/ptswarm-uds-{uid}"))
         }
     }
 }
 
 /// `<base>/<run-id>`: the directory of run `run_id`'s sockets and lock files.
-pub fn run_dir(run_id: &str) -> Result<PathBuf, TransportError> {
-    ServiceNames::new(run_id)?;
-    Ok(base_dir().join(run_id))
+pub fn run_dir(names: &ServiceNames) -> PathBuf {
+    base_dir().join(names.run_id())
 }
 
 /// File stem of a role: its [`Role`] path with `/` replaced by `-`.
@@ -88,64 +88,32 @@ pub(crate) fn lock_path(dir: &Path, stem: &str) -> PathBuf {
     dir.join(format!("{stem}.lock"))
 }
 
-/// What a lock file says about its owner.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Liveness {
-    /// The lock is held: the owner is alive.
-    Alive,
-    /// The file exists and its lock is free: the owner died without cleaning up.
-    Dead,
-    /// There is no such file.
-    Absent,
-}
-
-fn cpath(path: &Path) -> Option<CString> {
-    CString::new(path.as_os_str().as_bytes()).ok()
-}
-
 /// Probes the lock file at `path` (a shared, non-blocking `flock`, released at once).
 pub fn probe(path: &Path) -> Liveness {
-    let Some(c) = cpath(path) else {
+    let Ok(file) = File::open(path) else {
         return Liveness::Absent;
     };
-    // SAFETY: `c` is a valid NUL-terminated path; the returned fd is owned below.
-    let fd = unsafe { libc::open(c.as_ptr(), libc::O_RDONLY | libc::O_CLOEXEC) };
-    if fd < 0 {
-        return Liveness::Absent;
-    }
-    // SAFETY: `fd` is a fresh descriptor nobody else owns.
-    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
-    // SAFETY: flock(2) on a valid descriptor.
-    let rc = unsafe { libc::flock(fd.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) };
-    if rc == 0 {
+    if flock(&file, FlockOperation::NonBlockingLockShared).is_ok() {
         Liveness::Dead
     } else {
         Liveness::Alive
     }
 }
 
-fn same_file(fd: &OwnedFd, path: &Path) -> bool {
+fn same_file(file: &File, path: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
-    let Ok(on_disk) = std::fs::metadata(path) else {
-        return false;
-    };
-    // SAFETY: an all-zero `stat` is a valid value for fstat(2) to overwrite.
-    let mut st: libc::stat = unsafe { core::mem::zeroed() };
-    // SAFETY: fstat(2) on a valid descriptor with a valid out-pointer.
-    let rc = unsafe { libc::fstat(fd.as_raw_fd(), &mut st) };
-    rc == 0 && on_disk.dev() == st.st_dev && on_disk.ino() == st.st_ino
+    match (std::fs::metadata(path), file.metadata()) {
+        (Ok(on_disk), Ok(open)) => on_disk.dev() == open.dev() && on_disk.ino() == open.ino(),
+        _ => false,
+    }
 }
 
-fn create_dir(dir: &Path) -> Result<(), TransportError> {
+fn create_dir(dir: &Path) -> std::io::Result<()> {
     use std::os::unix::fs::DirBuilderExt;
     std::fs::DirBuilder::new()
         .recursive(true)
         .mode(0o700)
         .create(dir)
-        .map_err(|e| TransportError::Node {
-            name: dir.display().to_string(),
-            reason: format!("cannot create the run directory: {e}"),
-        })
 }
 
 /// A process's claim on its role in a run: the locked lock file, and the socket path it binds.
@@ -154,27 +122,21 @@ pub(crate) struct Presence {
     dir: PathBuf,
     lock_path: PathBuf,
     socket_path: PathBuf,
-    lock: OwnedFd,
+    lock: File,
 }
 
 impl Presence {
     /// Creates the run directory if needed and takes `role`'s lock file; removes a stale socket
     /// of the role. Fails if a live process holds the role.
-    pub(crate) fn claim(dir: &Path, role: Role) -> Result<Self, TransportError> {
+    pub(crate) fn claim(dir: &Path, role: Role) -> Result<Self, UdsError> {
         let stem = role_stem(role);
         let lock_path = lock_path(dir, &stem);
         let socket_path = socket_path(dir, &stem);
         if socket_path.as_os_str().len() > MAX_SOCKET_PATH {
-            return Err(TransportError::InvalidArgument(format!(
-                "socket path {} is longer than {MAX_SOCKET_PATH} bytes (set {BASE_DIR_ENV} to a shorter directory)",
-                socket_path.display()
-            )));
+            return Err(UdsError::PathTooLong(socket_path));
         }
         if probe(&lock_path) == Liveness::Alive {
-            return Err(TransportError::Node {
-                name: lock_path.display().to_string(),
-                reason: format!("role {role} of this run is held by a live process"),
-            });
+            return Err(UdsError::RoleHeld { role, lock_path });
         }
         // A concurrent cleanup may remove the directory or the unlocked temporary file between
         // our steps: start over (a few times) when that happens.
@@ -184,12 +146,7 @@ impl Presence {
             match Self::try_publish_lock(dir, &stem, &lock_path) {
                 Ok(lock) => break lock,
                 Err(e) if attempt < 5 && e.kind() == std::io::ErrorKind::NotFound => continue,
-                Err(e) => {
-                    return Err(TransportError::Node {
-                        name: lock_path.display().to_string(),
-                        reason: format!("cannot create the lock file: {e}"),
-                    })
-                }
+                Err(source) => return Err(UdsError::Lock { lock_path, source }),
             }
         };
         // Whatever socket file of this role exists belongs to a dead process.
@@ -204,32 +161,28 @@ impl Presence {
 
     /// Creates `.<stem>.lock.<pid>.<ns>`, locks it, checks that it is still the file at that
     /// path, writes the PID and renames it to `lock_path`.
-    fn try_publish_lock(dir: &Path, stem: &str, lock_path: &Path) -> std::io::Result<OwnedFd> {
-        create_dir(dir)
-            .map_err(|e| std::io::Error::new(std::io::ErrorKind::NotFound, e.to_string()))?;
+    fn try_publish_lock(dir: &Path, stem: &str, lock_path: &Path) -> std::io::Result<File> {
+        create_dir(dir)?;
         let pid = std::process::id();
         let tmp = dir.join(format!(
             ".{stem}.lock.{pid}.{}",
             ptswarm_transport::now_ns()
         ));
-        let file = std::fs::OpenOptions::new()
+        let mut lock = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(&tmp)?;
-        let lock = OwnedFd::from(file);
-        // SAFETY: flock(2) on the descriptor we just opened (a new file: uncontended).
-        if unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) } != 0 {
-            let e = std::io::Error::last_os_error();
+        // A new file: uncontended.
+        if let Err(e) = flock(&lock, FlockOperation::LockExclusive) {
             let _ = std::fs::remove_file(&tmp);
-            return Err(e);
+            return Err(e.into());
         }
         if !same_file(&lock, &tmp) {
             // Removed by a cleanup before we locked it.
             return Err(std::io::ErrorKind::NotFound.into());
         }
-        let text = format!("{pid}\n");
-        // SAFETY: write(2) of a valid buffer to our own descriptor; the PID is for humans only.
-        let _ = unsafe { libc::write(lock.as_raw_fd(), text.as_ptr().cast(), text.len()) };
+        // The PID is for humans only.
+        let _ = writeln!(lock, "{pid}");
         if let Err(e) = std::fs::rename(&tmp, lock_path) {
             let _ = std::fs::remove_file(&tmp);
             return Err(e);
@@ -299,8 +252,8 @@ fn cleanup_dir(dir: &Path) -> usize {
 
 /// Removes what dead processes of run `run_id` left in its directory (and the directory when
 /// empty). Returns how many files were removed.
-pub fn cleanup_run(run_id: &str) -> Result<usize, TransportError> {
-    Ok(cleanup_dir(&run_dir(run_id)?))
+pub fn cleanup_run(names: &ServiceNames) -> usize {
+    cleanup_dir(&run_dir(names))
 }
 
 /// [`cleanup_run`] for every run under [`base_dir`]. Call it when a run starts.
@@ -318,121 +271,52 @@ pub fn cleanup_stale_runs() -> usize {
 /// The files of run `run_id` that still exist (sockets and lock files, live or stale), and the
 /// run directory itself if it exists: empty once every endpoint of the run was dropped (or its
 /// process died and was cleaned up).
-pub fn run_resources(run_id: &str) -> Result<Vec<PathBuf>, TransportError> {
-    let dir = run_dir(run_id)?;
+pub fn run_resources(names: &ServiceNames) -> Vec<PathBuf> {
+    let dir = run_dir(names);
     let Ok(entries) = std::fs::read_dir(&dir) else {
-        return Ok(Vec::new());
+        return Vec::new();
     };
     let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
     files.sort();
     files.insert(0, dir);
-    Ok(files)
+    files
 }
 
-/// Liveness of one peer (the plant, as a follower or the leader sees it).
-pub(crate) struct PeerLiveness {
-    lock_path: PathBuf,
-    node_name: String,
-    seen_alive: bool,
-}
-
-impl PeerLiveness {
-    pub(crate) fn new(dir: &Path, names: &ServiceNames, role: Role) -> Self {
-        Self {
-            lock_path: lock_path(dir, &role_stem(role)),
-            node_name: names.node_name(role),
-            seen_alive: false,
-        }
-    }
-
-    pub(crate) fn alive(&mut self) -> bool {
-        let alive = probe(&self.lock_path) == Liveness::Alive;
-        self.seen_alive |= alive;
-        alive
-    }
-
-    /// `Err(PeerLost)` when the peer was seen alive before and is not any more; a peer that has
-    /// not started yet is not lost.
-    pub(crate) fn check(&mut self) -> Result<(), ptswarm_transport::RecvError> {
-        if !self.alive() && self.seen_alive {
-            Err(ptswarm_transport::RecvError::PeerLost(
-                self.node_name.clone(),
-            ))
-        } else {
-            Ok(())
-        }
-    }
-}
-
-/// Watches the lock files of one run for peers that die (the plant's `dead_peers`).
-pub(crate) struct PeerWatch {
-    dir: PathBuf,
-    own_stem: String,
-    names: ServiceNames,
-    /// Stems of peers seen alive and not yet reported lost.
-    seen: BTreeSet<String>,
-}
-
-impl PeerWatch {
-    pub(crate) fn new(dir: &Path, names: &ServiceNames, own: Role) -> Self {
-        Self {
-            dir: dir.to_path_buf(),
-            own_stem: role_stem(own),
-            names: names.clone(),
-            seen: BTreeSet::new(),
-        }
-    }
-
-    fn node_name(&self, stem: &str) -> String {
-        match role_of_stem(stem) {
-            Some(role) => self.names.node_name(role),
-            None => format!("{}{stem}", self.names.prefix()),
-        }
-    }
-
-    /// Node names (as [`ServiceNames::node_name`]) of peers found dead (whose files are removed
-    /// here) or vanished since the last call.
-    pub(crate) fn poll(&mut self) -> Vec<String> {
-        let Ok(entries) = std::fs::read_dir(&self.dir) else {
-            return Vec::new();
-        };
-        let mut lost = Vec::new();
-        let mut present = BTreeSet::new();
-        for entry in entries.flatten() {
+/// The roles whose lock files are in `dir` (but `own`), and what the locks say.
+pub(crate) fn peers(dir: &Path, own: Role) -> Vec<(Role, Liveness)> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let own = role_stem(own);
+    entries
+        .flatten()
+        .filter_map(|entry| {
             let name = entry.file_name().to_string_lossy().into_owned();
-            let Some(stem) = name.strip_suffix(".lock") else {
-                continue;
-            };
-            if stem.starts_with('.') || stem == self.own_stem {
-                continue;
+            let stem = name.strip_suffix(".lock")?;
+            if stem.starts_with('.') || stem == own {
+                return None;
             }
+            let role = role_of_stem(stem)?;
             match probe(&entry.path()) {
-                Liveness::Alive => {
-                    present.insert(stem.to_owned());
-                    self.seen.insert(stem.to_owned());
-                }
-                Liveness::Dead => {
-                    self.seen.remove(stem);
-                    let _ = std::fs::remove_file(socket_path(&self.dir, stem));
-                    let _ = std::fs::remove_file(entry.path());
-                    lost.push(self.node_name(stem));
-                }
-                Liveness::Absent => {}
+                Liveness::Absent => None,
+                l => Some((role, l)),
             }
-        }
-        let vanished: Vec<String> = self
-            .seen
-            .iter()
-            .filter(|s| !present.contains(*s))
-            .cloned()
-            .collect();
-        for stem in vanished {
-            self.seen.remove(&stem);
-            lost.push(self.node_name(&stem));
-        }
-        lost.sort();
-        lost.dedup();
-        lost
+        })
+        .collect()
+}
+
+/// The liveness of `role` in `dir`.
+pub(crate) fn liveness(dir: &Path, role: Role) -> Liveness {
+    probe(&lock_path(dir, &role_stem(role)))
+}
+
+/// Removes the socket and lock file of a dead `role` in `dir`.
+pub(crate) fn remove_dead(dir: &Path, role: Role) {
+    let stem = role_stem(role);
+    let lock = lock_path(dir, &stem);
+    if probe(&lock) == Liveness::Dead {
+        let _ = std::fs::remove_file(socket_path(dir, &stem));
+        let _ = std::fs::remove_file(lock);
     }
 }
 
