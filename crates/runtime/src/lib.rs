@@ -1,5 +1,5 @@
 //! The plant, leader and follower roles of a ptswarm run: in one process with direct calls
-//! ([`sim`]) or as separate OS processes over iceoryx2 shared memory.
+//! ([`sim`]) or as separate OS processes over a transport (iceoryx2, Unix sockets, in-process).
 //!
 //! # Layout
 //! - [`core`]: what each role computes per tick, shared by every mode (the bit-identity lives here).

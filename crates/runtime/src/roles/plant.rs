@@ -93,7 +93,6 @@ pub struct Plant<'a> {
     outputs: RunOutputs,
     core: PlantCore,
     tag: u64,
-    names: ServiceNames,
     followers: Vec<FollowerBook>,
     leader: LeaderHealth,
     leader_injected_at: Option<Instant>,
@@ -127,7 +126,8 @@ impl<'a> Plant<'a> {
             mode: "launch".into(),
             run_id: opts.run_id.clone(),
         };
-        let names = ServiceNames::new(&opts.run_id).map_err(transport_err)?;
+        // A run id the transport would refuse: say so before creating any output.
+        ServiceNames::new(&opts.run_id).map_err(transport_err)?;
         let outputs = RunOutputs::create(scenario, out, &info)?;
         let clock = opts.clock.as_ref();
         let now = clock.now();
@@ -140,7 +140,6 @@ impl<'a> Plant<'a> {
             outputs,
             core: PlantCore::new(scenario),
             tag: ptswarm_msgs::run_tag(&opts.run_id),
-            names,
             followers: vec![
                 FollowerBook {
                     lost: false,
@@ -336,18 +335,8 @@ impl<'a> Plant<'a> {
         Ok(Barrier::Waiting)
     }
 
-    /// The roles whose nodes the transport found gone.
-    fn dead_roles(&mut self) -> Vec<Role> {
-        let names = &self.names;
-        self.tp
-            .dead_peers()
-            .iter()
-            .filter_map(|d| names.role_of_node(d))
-            .collect()
-    }
-
     fn detect_dead(&mut self) -> Result<(), RunError> {
-        for role in self.dead_roles() {
+        for role in self.tp.dead_peers() {
             match role {
                 Role::Follower(i) if i < self.followers.len() => self.followers[i].node_dead = true,
                 Role::Leader if self.leader != LeaderHealth::Dead => {

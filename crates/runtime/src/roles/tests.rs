@@ -13,10 +13,10 @@ use std::time::{Duration, Instant};
 use ptswarm_msgs::Role;
 use ptswarm_topology::{Neighbour, Scenario};
 use ptswarm_transport::inproc::{self, InProcess};
-use ptswarm_transport::{Follower, Leader, Plant, WaitStrategy};
+use ptswarm_transport::{Follower, FollowerTransport, Leader, Plant, WaitStrategy};
 
 use super::{run_follower, run_leader, run_plant, system_clock, PeerOptions, PlantOptions};
-use crate::faults::{parse_fault, Detected, FaultInjector, FaultKind, FaultSpec, FaultTarget};
+use crate::faults::{parse_fault, FaultInjector, FaultKind, FaultSpec, FaultTarget};
 use crate::RunError;
 
 /// The plant's tick timeout in these tests (followers drop a silent neighbour after half).
