@@ -406,8 +406,14 @@ impl<'a> Plant<'a> {
                 &mut self.cmds,
                 self.clock.now() + REJOIN_WINDOW,
             );
-            for i in 0..n {
-                self.cur.got_cmd[i] |= self.cur.was_lost[i] && !rejoining[i];
+            for ((got, was_lost), still) in self
+                .cur
+                .got_cmd
+                .iter_mut()
+                .zip(&self.cur.was_lost)
+                .zip(rejoining)
+            {
+                *got |= *was_lost && !still;
             }
         }
     }
@@ -515,7 +521,7 @@ impl<'a> Plant<'a> {
             self.outputs.observe_pacing(s, self.cur.start_ns, round, p);
         }
         let every = self.scenario.run.telemetry_every;
-        if every > 0 && self.cur.tick % every == 0 {
+        if every > 0 && self.cur.tick.is_multiple_of(every) {
             let msg = self.telemetry(&record);
             let _ = self.tp.publish_telemetry(&msg);
         }
@@ -715,7 +721,7 @@ pub fn run_plant(
         }
         plant.rejoin_window();
         plant.integrate()?;
-        if tick % 100 == 0 {
+        if tick.is_multiple_of(100) {
             progress(tick);
         }
     }

@@ -297,7 +297,10 @@ fn hung_follower_is_caught_by_the_tick_timeout_and_rejoins_when_resumed_works() 
     // Lost followers are offered every tick and collected every REJOIN_EVERY ticks.
     let back = out.find("F3", "rejoined").unwrap();
     let tick = back["tick"].as_u64().unwrap();
-    assert!((500..=800).contains(&tick) && tick % 100 == 0, "{back}");
+    assert!(
+        (500..=800).contains(&tick) && tick.is_multiple_of(100),
+        "{back}"
+    );
     assert!(back["detected_after_ms"].is_null(), "{back}");
     for f in &out.followers {
         assert!(f.is_ok(), "{f:?}");
