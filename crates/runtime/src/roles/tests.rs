@@ -432,3 +432,80 @@ fn lost_plant_ends_every_follower_and_the_leader_with_plant_lost_works() {
     assert_eq!(trace.ticks.len() as u64, 300 / s.run.record_every.max(1));
     assert!(out.took < Duration::from_secs(5), "{:?}", out.took);
 }
+
+/// A clock that jumps instead of sleeping: paced runs take no wall time, and every pacing
+/// deadline the plant asks for is recorded.
+#[derive(Debug, Default)]
+struct JumpingClock {
+    offset_ns: AtomicU64,
+    sleeps: std::sync::Mutex<Vec<u64>>,
+}
+
+impl crate::clock::Clock for JumpingClock {
+    fn now(&self) -> Instant {
+        Instant::now() + Duration::from_nanos(self.offset_ns.load(Ordering::SeqCst))
+    }
+
+    fn now_ns(&self) -> u64 {
+        ptswarm_transport::now_ns() + self.offset_ns.load(Ordering::SeqCst)
+    }
+
+    fn sleep_until_ns(&self, due_ns: u64) {
+        let now = self.now_ns();
+        if due_ns > now {
+            self.offset_ns.fetch_add(due_ns - now, Ordering::SeqCst);
+        }
+        self.sleeps.lock().unwrap().push(due_ns);
+    }
+}
+
+#[test]
+fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
+    let s = paper(0.3);
+    let run = TestRun::new("paced");
+    let n = s.followers.len();
+    let clock = Arc::new(JumpingClock::default());
+    let mut tp = Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap();
+    let leader = spawn_leader(&s, &run.id);
+    let followers: Vec<_> = (0..n)
+        .map(|i| spawn_follower(&s, &run.id, i, false))
+        .collect();
+    let opts = PlantOptions {
+        run_id: run.id.clone(),
+        rate_hz: Some(100.0),
+        tick_timeout: TICK_TIMEOUT,
+        startup_timeout: Duration::from_secs(10),
+        shutdown: Arc::new(AtomicBool::new(false)),
+        extra: serde_json::json!({}),
+        faults: Vec::new(),
+        clock: clock.clone(),
+    };
+    let t0 = Instant::now();
+    let summary = run_plant(
+        &s,
+        &run.dir,
+        &opts,
+        &mut tp,
+        &mut crate::faults::NoInjector,
+        &mut |_| {},
+    )
+    .unwrap();
+    // 300 ticks at 100 Hz are 3 s of real time: the clock jumped instead.
+    assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
+    drop(tp);
+    assert!(leader.join().unwrap().is_ok());
+    for f in followers {
+        assert_eq!(f.join().unwrap().ok(), Some(300));
+    }
+    let sleeps = clock.sleeps.lock().unwrap().clone();
+    assert_eq!(
+        sleeps.len(),
+        299,
+        "tick 0 starts at once, every later tick on its deadline"
+    );
+    for (k, w) in sleeps.windows(2).enumerate() {
+        assert_eq!(w[1] - w[0], 10_000_000, "deadlines {k}, {}", k + 1);
+    }
+    let sim = crate::sim::run_sim(&s, &run.dir.join("sim"), |_| {}).unwrap();
+    assert_eq!(summary.trace_digest, sim.trace_digest);
+}
