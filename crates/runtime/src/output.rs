@@ -1,7 +1,6 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
 //! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
-//!
-//! [`FaultRecord`]: ptswarm_trace::record::FaultRecord
+
 
 use std::path::{Path, PathBuf};
 
@@ -112,7 +111,7 @@ impl RunOutputs {
         }
     }
 
-    /// Records a fault: its [`FaultRecord`] into the trace (written and flushed at once) and
+    /// Records a fault: its [`FaultRecord`](ptswarm_trace::record::FaultRecord) into the trace (written and flushed at once) and
     /// its entry into `summary.json`'s `faults`, in the order recorded.
     pub fn fault(&mut self, fault: &Fault, scenario: &Scenario) -> Result<(), RunError> {
         self.writer.write_fault(&fault.record(scenario))?;

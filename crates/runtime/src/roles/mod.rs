@@ -19,7 +19,7 @@
 //! re-publishes `state[k]` every [`RETRANSMIT`]; a follower (or the leader) that already
 //! answered tick `k` re-publishes its cached share and command, without recomputing.
 //!
-//! Every role reads time from a [`Clock`](crate::clock::Clock) passed in its options; the plant
+//! Every role reads time from a [`Clock`] passed in its options; the plant
 //! injects faults only through the [`FaultInjector`](crate::faults::FaultInjector) it is given.
 
 use std::sync::atomic::AtomicBool;
@@ -36,7 +36,7 @@ mod plant;
 mod tests;
 
 pub use crate::clock::sleep_until_ns;
-pub use follower::{run_follower, Follower, FollowerStep};
+pub use follower::{run_follower, Awaited, Collected, Follower, FollowerStep};
 pub use leader::{run_leader, Leader};
 pub use plant::{run_plant, Barrier, Plant};
 
