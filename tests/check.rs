@@ -244,9 +244,6 @@ fn launch_refuses_a_bad_file_and_starts_nothing_works() {
         "a refused launch created {}",
         out_dir.display()
     );
-    let (nodes, services) = leftovers(&run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "run {run_id}: nodes {nodes:?} services {services:?}"
-    );
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }

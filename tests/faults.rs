@@ -38,11 +38,8 @@ fn launch_with(dir: &RunDir, run_id: &str, args: &[&str]) -> std::process::Outpu
 }
 
 fn assert_clean(run_id: &str) {
-    let (nodes, services) = leftovers(run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "run {run_id} left nodes {nodes:?} services {services:?}"
-    );
+    let left = leftovers(run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
 
 fn kill(child: &Child, sig: i32) {
@@ -345,6 +342,6 @@ fn restarted_follower_rejoins_and_converges_works() {
         .sum::<f64>()
         .sqrt();
     assert!(err < 0.2, "rejoined F2 ends {err} m from its slot");
-    ptswarm_transport::cleanup_stale_nodes();
+    ptswarm_transports::cleanup_stale(ptswarm_transports::TransportKind::Iceoryx2);
     assert_clean(&run_id);
 }

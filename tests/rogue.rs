@@ -1,4 +1,4 @@
-//! A foreign publisher next to a running swarm (`tests/fixtures/rogue_publisher.rs`): its
+//! A foreign publisher next to a running swarm (`crates/transport-iceoryx2/src/bin/rogue_publisher.rs`): its
 //! samples are dropped, counted by the process that received them, and reported in
 //! `summary.json`; the run is bit-identical to the single-process one.
 
@@ -20,7 +20,7 @@ const CATEGORIES: [&str; 6] = [
 
 /// Starts the rogue on run `run_id` of `n` followers and waits until its ports exist.
 fn start_rogue(run_id: &str, n: usize) -> Child {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_rogue_publisher"))
+    let mut child = Command::new(crate::support::fixture("rogue_publisher"))
         .args([run_id, &n.to_string(), "--hz", "200", "--max-seconds", "60"])
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -151,9 +151,6 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
         let sum: u64 = by.values().map(|v| count(v, c)).sum();
         assert_eq!(count(&drops["total"], c), sum, "{c}: total is not the sum");
     }
-    let (nodes, services) = leftovers(&run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "run {run_id} left nodes {nodes:?} services {services:?}"
-    );
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }

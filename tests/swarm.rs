@@ -57,11 +57,8 @@ fn launch(
 }
 
 fn assert_clean(run_id: &str) {
-    let (nodes, services) = leftovers(run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "run {run_id} left nodes {nodes:?} services {services:?}"
-    );
+    let left = leftovers(run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
 
 /// Proves the central invariant: the paper scenario run as 6 OS processes over iceoryx2
@@ -86,6 +83,23 @@ fn launch_paper_is_bit_identical_to_sim_works() {
             "no pid for {role}"
         );
     }
+    assert_clean(&run_id);
+}
+
+/// Proves the same invariant over the Unix-socket backend: `launch --transport uds` of the
+/// paper scenario is bit-identical to the single-process run, and leaves no socket or lock
+/// file (nor anything in iceoryx2).
+#[test]
+fn launch_uds_paper_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("launch-uds-paper");
+    let run_id = unique_run_id("uds-paper");
+    launch(&topo, &dir, &run_id, &["--transport", "uds"]);
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["ticks"], 30_000);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
     assert_clean(&run_id);
 }
 

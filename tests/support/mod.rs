@@ -85,7 +85,35 @@ pub fn edited_topology(dir: &RunDir, name: &str, edits: &[(&str, &str)]) -> Path
     p
 }
 
-/// Nodes and services of `run_id` still present in iceoryx2.
-pub fn leftovers(run_id: &str) -> (Vec<String>, Vec<String>) {
-    ptswarm_transport::run_resources(run_id).expect("list iceoryx2 resources")
+/// What run `run_id` still holds on any process backend (iceoryx2 nodes and services, Unix
+/// socket files), each prefixed by its backend.
+pub fn leftovers(run_id: &str) -> Vec<String> {
+    ptswarm_transports::TransportKind::PROCESS_BACKENDS
+        .into_iter()
+        .flat_map(|kind| {
+            ptswarm_transports::run_resources(kind, run_id)
+                .expect("list run resources")
+                .into_iter()
+                .map(move |r| format!("{kind}: {r}"))
+        })
+        .collect()
+}
+
+/// A fixture binary of another workspace package (e.g. `rogue_publisher` of
+/// `ptswarm-transport-iceoryx2`), next to this test's executable in `target/<profile>/`.
+/// `cargo test --workspace` builds it; a filtered run needs
+/// `cargo build -p ptswarm-transport-iceoryx2 --bins` first.
+pub fn fixture(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "fixture {} missing: run `cargo build -p ptswarm-transport-iceoryx2 --bins` first",
+        path.display()
+    );
+    path
 }

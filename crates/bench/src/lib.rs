@@ -46,8 +46,12 @@ pub use report::{BenchReport, JitterFigures, LockstepRun, PingPongFigures, Scali
 /// The wait strategies measured, in table order (`hybrid` = the default, 50 µs of yielding).
 pub const WAITS: [&str; 4] = ["spin", "yield", "block", "hybrid"];
 
-/// The transports measured, in table order.
-pub const TRANSPORTS: [&str; 2] = ["iceoryx2", "uds"];
+/// The transports measured, in table order: every process backend of `ptswarm-transports`.
+pub fn transports() -> impl Iterator<Item = &'static str> {
+    ptswarm_transports::TransportKind::PROCESS_BACKENDS
+        .into_iter()
+        .map(|k| k.as_str())
+}
 
 /// The wait strategy of the scaling and jitter parts and of the headline targets.
 pub const DEFAULT_WAIT: &str = "hybrid";
@@ -349,14 +353,14 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let ctx = runs::Ctx::new(opts, &progress)?;
     let mut report = BenchReport::new(opts);
     if p.latency {
-        for transport in TRANSPORTS {
+        for transport in transports() {
             for wait in WAITS {
                 progress.step(&format!("ping-pong {transport} {wait}"));
                 report.pingpong.push(ctx.ping_pong(transport, wait)?);
                 progress.done();
             }
         }
-        for transport in TRANSPORTS {
+        for transport in transports() {
             for wait in WAITS {
                 progress.step(&format!("lock-step paper {transport} {wait}"));
                 let secs = if wait == "spin" {

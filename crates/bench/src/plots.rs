@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use ptswarm_trace::report::{register_font, FONT_FAMILY};
 
 use crate::report::BenchReport;
-use crate::{BenchError, DEFAULT_WAIT, TRANSPORTS};
+use crate::{transports, BenchError, DEFAULT_WAIT};
 
 type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -34,7 +34,7 @@ fn palette(i: usize) -> RGBColor {
 pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, BenchError> {
     let text = register_font(None).is_some();
     let mut files = Vec::new();
-    for transport in TRANSPORTS {
+    for transport in transports() {
         let Some(run) = report.run(transport, DEFAULT_WAIT) else {
             continue;
         };

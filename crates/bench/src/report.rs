@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::{io_err, BenchError, BenchOptions, DEFAULT_WAIT, TRANSPORTS, WAITS};
+use crate::{io_err, transports, BenchError, BenchOptions, DEFAULT_WAIT, WAITS};
 
 /// Order statistics of one distribution, µs.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -478,7 +478,7 @@ impl BenchReport {
             let _ = writeln!(m, "## (b) Lock-step round of the paper scenario\n");
             let _ = writeln!(m, "Round = state published → barrier complete (one sample per tick). `/ RTT` = round p50 over the raw ping-pong p50 of the same transport and wait.\n");
             let _ = writeln!(m, "| transport | wait | sim s | round p50 | round p99 | state hop p50 | share wait p50 | cmd hop p50 | ticks/s | × real time | / RTT |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-            for transport in TRANSPORTS {
+            for transport in transports() {
                 for wait in WAITS {
                     let Some(r) = self.run(transport, wait) else {
                         continue;

@@ -198,10 +198,13 @@ impl<'a> Ctx<'a> {
         .map(String::from)
         .to_vec();
         let (mut child, log) = self.spawn(&what, &self.exe, &args)?;
-        let rtts = match transport {
-            "uds" => ptswarm_uds::uds_ping_pong_client(&run_id, strategy, self.ping_iterations),
-            _ => ptswarm_transport::ping_pong_client(&run_id, strategy, self.ping_iterations),
-        };
+        let rtts = transport
+            .parse::<ptswarm_transports::TransportKind>()
+            .map_err(|e| e.to_string())
+            .and_then(|kind| {
+                ptswarm_transports::ping_pong_client(kind, &run_id, strategy, self.ping_iterations)
+                    .map_err(|e| e.to_string())
+            });
         let rtts = match rtts {
             Ok(r) => r,
             Err(e) => {
@@ -209,7 +212,7 @@ impl<'a> Ctx<'a> {
                 return Err(BenchError::PingPong {
                     transport: transport.into(),
                     wait: wait.into(),
-                    reason: e.to_string(),
+                    reason: e,
                 });
             }
         };

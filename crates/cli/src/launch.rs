@@ -112,7 +112,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("error: --run-id {run_id:?}: {e}");
         return ExitCode::from(2);
     }
-    ptswarm_transport::cleanup_stale_nodes();
+    ptswarm_transports::cleanup_stale(args.rt.transport);
     let shutdown = shutdown_flag();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
@@ -148,9 +148,6 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("launch: warning: --rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
     common.extend(args.rt.forward());
-    if args.rt.transport == crate::rt::TransportKind::Uds {
-        ptswarm_uds::cleanup_stale_runs();
-    }
     let mut procs: Vec<Proc> = Vec::new();
     let kill_all = |procs: &mut Vec<Proc>| {
         for p in procs.iter() {
@@ -305,23 +302,16 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         .iter_mut()
         .map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code())))
         .collect();
-    // Processes killed by a fault leave dead nodes behind: clean them up now.
-    ptswarm_transport::cleanup_stale_nodes();
-    let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
-    if !nodes.is_empty() || !services.is_empty() {
+    // Processes killed by a fault leave dead nodes (sockets, lock files) behind: clean them
+    // up now.
+    let kind = args.rt.transport;
+    ptswarm_transports::cleanup_stale(kind);
+    let left = ptswarm_transports::run_resources(kind, &run_id).unwrap_or_default();
+    if !left.is_empty() {
         eprintln!(
-            "launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services",
-            nodes.len(),
-            services.len()
+            "launch: warning: {kind} resources of run {run_id} remain: {}",
+            left.join(", ")
         );
-    }
-    if args.rt.transport == crate::rt::TransportKind::Uds {
-        // Sockets and lock files of processes killed by a fault.
-        let _ = ptswarm_uds::cleanup_run(&run_id);
-        let left = ptswarm_uds::run_resources(&run_id).unwrap_or_default();
-        if !left.is_empty() {
-            eprintln!("launch: warning: socket files of run {run_id} remain: {left:?}");
-        }
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
     println!(

@@ -207,9 +207,8 @@ pub fn print_summary(summary: &ptswarm_trace::summary::Summary) {
 
 /// Entry point of the `ptswarm` binary.
 pub fn main() -> ExitCode {
-    // iceoryx2 warns on every start that it runs with its default config; keep errors only
-    // unless the user asks for more (IOX2_LOG_LEVEL).
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    // Backends' own logs: errors only unless the user asks for more.
+    ptswarm_transports::init_backend_logs();
     let cli = Cli::parse();
     match cli.command {
         Command::Check {
@@ -325,10 +324,10 @@ pub fn main() -> ExitCode {
         }
         Command::Monitor(args) => monitor::monitor(args),
         Command::Clean => {
-            let n = ptswarm_transport::cleanup_stale_nodes();
-            println!("clean: removed the resources of {n} dead iceoryx2 nodes");
-            let files = ptswarm_uds::cleanup_stale_runs();
-            println!("clean: removed {files} stale Unix-socket files (--transport uds)");
+            for kind in rt::TransportKind::PROCESS_BACKENDS {
+                let n = ptswarm_transports::cleanup_stale(kind);
+                println!("clean: {kind}: removed what {n} dead processes left behind");
+            }
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(args),

@@ -1,5 +1,6 @@
 //! `ptswarm monitor`: live telemetry of a running swarm, read from
-//! `ptswarm/<run-id>/telemetry` like any other iceoryx2 client would.
+//! the run's telemetry channel (`ptswarm/<run-id>/telemetry` over iceoryx2, the
+//! `telemetry.sock` of the run over Unix sockets) like any other client would.
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -9,7 +10,6 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use ptswarm_msgs::vehicle_status;
-use ptswarm_transport::IceoryxTelemetryReader;
 
 /// Arguments of `ptswarm monitor`.
 #[derive(Debug, Clone, Args)]
@@ -26,6 +26,9 @@ pub struct MonitorArgs {
     /// Give up after this many seconds without telemetry.
     #[arg(long, default_value_t = 10.0)]
     pub timeout_s: f64,
+    /// Transport of the run (as given to `launch --transport`).
+    #[arg(long, value_enum, default_value_t = crate::rt::TransportKind::Iceoryx2)]
+    pub transport: crate::rt::TransportKind,
 }
 
 /// `ptswarm monitor`.
@@ -38,8 +41,11 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
         None => Vec::new(),
     };
     let shutdown = crate::shutdown_flag();
-    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, names.len().max(1), "monitor")
-    {
+    let mut reader = match ptswarm_transports::telemetry_reader(
+        args.transport,
+        &args.run_id,
+        names.len().max(1),
+    ) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);

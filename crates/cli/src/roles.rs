@@ -1,5 +1,5 @@
 //! The `plant`, `leader` and `follower` subcommands: one role per OS process over iceoryx2
-//! (default) or Unix sockets (`--transport uds`).
+//! (default) or Unix sockets (`--transport uds`), endpoints from `ptswarm-transports`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,11 +9,7 @@ use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
 use ptswarm_topology::{Neighbour, Scenario};
-use ptswarm_transport::{
-    FollowerTransport, IceoryxFollower, IceoryxLeader, IceoryxPlant, LeaderTransport,
-    PlantTransport, WaitStrategy,
-};
-use ptswarm_uds::{UdsFollower, UdsLeader, UdsPlant};
+use ptswarm_transport::WaitStrategy;
 
 use crate::rt::TransportKind;
 
@@ -132,10 +128,10 @@ pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, Exit
             ExitCode::from(2)
         }),
         None => Ok(match s.run.wait {
-            ptswarm_topology::WaitStrategy::Spin => WaitStrategy::Spin,
-            ptswarm_topology::WaitStrategy::Yield => WaitStrategy::Yield,
-            ptswarm_topology::WaitStrategy::Block => WaitStrategy::Block,
-            ptswarm_topology::WaitStrategy::Hybrid => WaitStrategy::Hybrid {
+            ptswarm_topology::WaitSetting::Spin => WaitStrategy::Spin,
+            ptswarm_topology::WaitSetting::Yield => WaitStrategy::Yield,
+            ptswarm_topology::WaitSetting::Block => WaitStrategy::Block,
+            ptswarm_topology::WaitSetting::Hybrid => WaitStrategy::Hybrid {
                 spin: Duration::from_micros(s.run.hybrid_spin_us),
             },
         }),
@@ -219,17 +215,14 @@ pub fn plant(args: PlantArgs) -> ExitCode {
             serde_json::json!({ "plant": { "pid": std::process::id() } }),
         );
     }
-    ptswarm_transport::cleanup_stale_nodes();
+    ptswarm_transports::cleanup_stale(args.peer.rt.transport);
     let shutdown = shutdown_flag();
-    let made: Result<Box<dyn PlantTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => {
-            IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-        TransportKind::Uds => {
-            ptswarm_uds::cleanup_stale_runs();
-            UdsPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-    };
+    let made = ptswarm_transports::plant(
+        args.peer.rt.transport,
+        &args.peer.run_id,
+        s.followers.len(),
+        wait,
+    );
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
@@ -293,13 +286,13 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     };
     let shutdown = shutdown_flag();
     let outs = s.leader_out_neighbours();
-    let made: Result<Box<dyn LeaderTransport>, _> = match args.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait)
-            .map(|t| Box::new(t) as _),
-        TransportKind::Uds => {
-            UdsLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-    };
+    let made = ptswarm_transports::leader(
+        args.rt.transport,
+        &args.run_id,
+        &outs,
+        s.followers.len(),
+        wait,
+    );
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
@@ -356,30 +349,20 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         })
         .collect();
     let outs = s.out_neighbours(index);
-    let made: Result<Box<dyn FollowerTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxFollower::new(
-            &args.peer.run_id,
-            index,
-            &ins,
-            &outs,
-            s.followers.len(),
-            wait,
-        )
-        .map(|mut t| {
-            // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
-            t.set_last_tick(s.ticks());
-            Box::new(t) as _
-        }),
-        TransportKind::Uds => UdsFollower::new(
-            &args.peer.run_id,
-            index,
-            &ins,
-            &outs,
-            s.followers.len(),
-            wait,
-        )
-        .map(|t| Box::new(t) as _),
-    };
+    let made = ptswarm_transports::follower(
+        args.peer.rt.transport,
+        &args.peer.run_id,
+        index,
+        &ins,
+        &outs,
+        s.followers.len(),
+        wait,
+    )
+    .map(|mut t| {
+        // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
+        t.set_last_tick(s.ticks());
+        t
+    });
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
@@ -418,10 +401,7 @@ pub fn ping_pong_server(run_id: &str, wait: &str, transport: TransportKind) -> E
             return ExitCode::from(2);
         }
     };
-    let served = match transport {
-        TransportKind::Iceoryx2 => ptswarm_transport::ping_pong_server(run_id, wait),
-        TransportKind::Uds => ptswarm_uds::uds_ping_pong_server(run_id, wait),
-    };
+    let served = ptswarm_transports::ping_pong_server(transport, run_id, wait);
     match served {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

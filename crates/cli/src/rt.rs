@@ -2,27 +2,11 @@
 //! carries the lock-step (`--transport`), and the real-time knobs (`--rt-priority`, `--cpu`,
 //! `--mlock`), each applied with a clear warning and a graceful fallback when not permitted.
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 
-/// Which transport carries the lock-step messages.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ValueEnum)]
-pub enum TransportKind {
-    /// iceoryx2 zero-copy shared memory (the product).
-    #[default]
-    Iceoryx2,
-    /// Unix datagram sockets (ptswarm-uds): the baseline a user would otherwise build.
-    Uds,
-}
-
-impl TransportKind {
-    /// The value `--transport` accepts.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TransportKind::Iceoryx2 => "iceoryx2",
-            TransportKind::Uds => "uds",
-        }
-    }
-}
+/// Which transport carries the lock-step messages (the mapping to endpoints lives in
+/// `ptswarm-transports`).
+pub use ptswarm_transports::TransportKind;
 
 /// `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
 #[derive(Debug, Clone, Default, Args)]

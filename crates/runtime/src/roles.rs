@@ -102,12 +102,11 @@ pub fn run_plant(
     let mut outputs = RunOutputs::create(scenario, out, &info)?;
     let mut core = PlantCore::new(scenario);
     let names: Vec<String> = scenario.followers.iter().map(|f| f.name.clone()).collect();
-    let service_names = ptswarm_msgs::ServiceNames::new(&opts.run_id)
+    ptswarm_msgs::ServiceNames::new(&opts.run_id)
         .map_err(|e| RunError::Transport(e.to_string()))?;
-    let node_names: Vec<String> = (0..n)
-        .map(|i| service_names.node_name(ptswarm_msgs::Role::Follower(i)))
-        .collect();
-    let leader_node = service_names.node_name(ptswarm_msgs::Role::Leader);
+    // `dead_peers` reports roles.
+    let node_names: Vec<ptswarm_msgs::Role> = (0..n).map(ptswarm_msgs::Role::Follower).collect();
+    let leader_node = ptswarm_msgs::Role::Leader;
     let mut leader_dead = false;
     let mut leader_reported = false;
     let mut cut_off_reported = vec![false; n];

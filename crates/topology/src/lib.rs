@@ -63,7 +63,7 @@ use ptswarm_model::params::{DisturbanceParams, QuadParams};
 pub use error::LoadError;
 pub use generate::{generate, GraphKind};
 pub use graph::{eq22_k_bound, reachable_from_leader, Neighbour};
-pub use run::{Failsafe, LeaderLoss, RunSettings, WaitStrategy};
+pub use run::{Failsafe, LeaderLoss, RunSettings, WaitSetting};
 
 use locate::Locator;
 

@@ -2,10 +2,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// How a process waits for the next tick of the lock-step barrier.
+/// The scenario's `[run] wait` setting: how every process waits for the next tick of the
+/// lock-step barrier (the transport's `ptswarm_transport::WaitStrategy`, with the hybrid
+/// spin time given separately as `hybrid_spin_us`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
-pub enum WaitStrategy {
+pub enum WaitSetting {
     /// Busy-poll without ever giving up the core: lowest latency, burns a core per process.
     Spin,
     /// Poll, calling `sched_yield` between polls: lets other processes run on a shared core.
@@ -46,9 +48,9 @@ pub enum LeaderLoss {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSettings {
-    /// How every process waits at the tick barrier (default [`WaitStrategy::Hybrid`]).
-    pub wait: WaitStrategy,
-    /// Spin time before blocking with [`WaitStrategy::Hybrid`], in microseconds (default 50).
+    /// How every process waits at the tick barrier (default [`WaitSetting::Hybrid`]).
+    pub wait: WaitSetting,
+    /// Spin time before blocking with [`WaitSetting::Hybrid`], in microseconds (default 50).
     pub hybrid_spin_us: u64,
     /// Record every n-th tick to the trace (default 1 = every tick; must be >= 1).
     pub record_every: u64,
@@ -69,7 +71,7 @@ pub struct RunSettings {
 impl Default for RunSettings {
     fn default() -> Self {
         Self {
-            wait: WaitStrategy::Hybrid,
+            wait: WaitSetting::Hybrid,
             hybrid_spin_us: 50,
             record_every: 1,
             tick_timeout_ms: 500.0,

@@ -3,7 +3,7 @@ use ptswarm_control::params::{
     Protocol, PtesoGains, Reading, Readings,
 };
 use ptswarm_model::params::{DisturbanceParams, QuadParams};
-use ptswarm_topology::{Failsafe, LeaderLoss, Neighbour, RunSettings, Scenario, WaitStrategy};
+use ptswarm_topology::{Failsafe, LeaderLoss, Neighbour, RunSettings, Scenario, WaitSetting};
 
 use crate::common::topologies_dir;
 
@@ -145,7 +145,7 @@ fn paper_toml_has_the_spec_numbers_works() {
     assert_eq!(
         sut.run,
         RunSettings {
-            wait: WaitStrategy::Hybrid,
+            wait: WaitSetting::Hybrid,
             hybrid_spin_us: 50,
             record_every: 1,
             tick_timeout_ms: 500.0,

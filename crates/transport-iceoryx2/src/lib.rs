@@ -157,6 +157,11 @@ impl Iceoryx2Error {
     }
 }
 
+/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, errors only by default.
+pub fn init_logs() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}
+
 /// The iceoryx2 backend (`ipc::Service`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Iceoryx2;
@@ -541,30 +546,5 @@ impl Listen for Iceoryx2Listener {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(Iceoryx2Error::io("wait", &self.name)(e)),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ptswarm_msgs::{ClockMsg, CmdMsg, PingMsg, ShareMsg, StateMsg, TelemetryMsg};
-
-    #[test]
-    fn wire_keeps_layout_and_type_names_works() {
-        fn check<M: Message>(size: usize) {
-            assert_eq!(core::mem::size_of::<Wire<M>>(), size);
-            assert_eq!(core::mem::align_of::<Wire<M>>(), 8);
-            // SAFETY: type_name has no preconditions; it is unsafe only to implement.
-            assert_eq!(
-                unsafe { <Wire<M> as ZeroCopySend>::type_name() },
-                M::TYPE_NAME
-            );
-        }
-        check::<StateMsg>(160);
-        check::<ClockMsg>(40);
-        check::<ShareMsg>(88);
-        check::<CmdMsg>(296);
-        check::<TelemetryMsg>(4272);
-        check::<PingMsg>(32);
     }
 }

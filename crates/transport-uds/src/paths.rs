@@ -17,7 +17,7 @@
 //! belongs to a dead one, never to one that is starting.
 //!
 //! Each endpoint removes its files when dropped, and the last one removes the run directory.
-//! Files of killed processes are removed by [`cleanup_run`] / [`cleanup_stale_runs`] (called by
+//! Files of killed processes are removed by [`cleanup_stale_runs`] (called by
 //! `ptswarm launch` and `ptswarm plant` at start and by the launcher at exit), and by the plant
 //! when it reports a dead peer.
 
@@ -250,13 +250,9 @@ fn cleanup_dir(dir: &Path) -> usize {
     removed
 }
 
-/// Removes what dead processes of run `run_id` left in its directory (and the directory when
-/// empty). Returns how many files were removed.
-pub fn cleanup_run(names: &ServiceNames) -> usize {
-    cleanup_dir(&run_dir(names))
-}
-
-/// [`cleanup_run`] for every run under [`base_dir`]. Call it when a run starts.
+/// Removes what dead processes left in every run directory under [`base_dir`] (stale lock
+/// files, their sockets, sockets without a lock file, abandoned temporary lock files), and the
+/// directories left empty. Returns how many files were removed.
 pub fn cleanup_stale_runs() -> usize {
     let Ok(entries) = std::fs::read_dir(base_dir()) else {
         return 0;
@@ -271,7 +267,7 @@ pub fn cleanup_stale_runs() -> usize {
 /// The files of run `run_id` that still exist (sockets and lock files, live or stale), and the
 /// run directory itself if it exists: empty once every endpoint of the run was dropped (or its
 /// process died and was cleaned up).
-pub fn run_resources(names: &ServiceNames) -> Vec<PathBuf> {
+pub(crate) fn run_resources(names: &ServiceNames) -> Vec<PathBuf> {
     let dir = run_dir(names);
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return Vec::new();

@@ -96,6 +96,12 @@ impl core::str::FromStr for TransportKind {
     }
 }
 
+/// Keeps the backends' own logs at errors unless the user asks for more (iceoryx2 warns on
+/// every start that it runs with its default config; `IOX2_LOG_LEVEL` overrides).
+pub fn init_backend_logs() {
+    ptswarm_transport_iceoryx2::init_logs();
+}
+
 /// The plant's endpoint of run `run_id` with `n_followers` followers.
 pub fn plant(
     kind: TransportKind,
