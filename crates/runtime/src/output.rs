@@ -1,7 +1,6 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
 //! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
 
-
 use std::path::{Path, PathBuf};
 
 use ptswarm_topology::Scenario;
