@@ -241,8 +241,8 @@ fn launch_with_a_fault_records_latency_and_faults_works() {
         logs.iter().any(|l| l == "F2: lost (failsafe applied)"),
         "{logs:?}"
     );
-    let (nodes, services) = leftovers(&run_id);
-    assert!(nodes.is_empty() && services.is_empty());
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 /// Proves `ptswarm monitor --foxglove` serves a live swarm over the Foxglove WebSocket
@@ -319,11 +319,8 @@ fn monitor_foxglove_serves_tf_of_a_live_swarm_works() {
         let p = t.translation.as_ref().unwrap();
         assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
     }
-    let (nodes, services) = leftovers(&run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "{nodes:?} {services:?}"
-    );
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 /// Proves `monitor --foxglove` on a taken port exits at once with a clear error naming it.
@@ -349,11 +346,8 @@ fn monitor_foxglove_on_a_taken_port_is_a_clear_error_works() {
         err.contains(&addr) && err.contains("already in use"),
         "{err}"
     );
-    let (nodes, services) = leftovers(&run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "{nodes:?} {services:?}"
-    );
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 fn receive_tf(addr: &str) -> FrameTransforms {

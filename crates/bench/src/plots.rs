@@ -11,7 +11,7 @@ use ptswarm_report::plot::{color, draw_legend, legend_line, text_style, DrawResu
 use ptswarm_report::register_font;
 
 use crate::report::BenchReport;
-use crate::{BenchError, DEFAULT_WAIT, TRANSPORTS};
+use crate::{transports, BenchError, DEFAULT_WAIT};
 
 const SIZE: (u32, u32) = (1024, 640);
 
@@ -19,7 +19,7 @@ const SIZE: (u32, u32) = (1024, 640);
 pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, BenchError> {
     let text = register_font(None).is_some();
     let mut files = Vec::new();
-    for transport in TRANSPORTS {
+    for transport in transports() {
         let Some(run) = report.run(transport, DEFAULT_WAIT) else {
             continue;
         };

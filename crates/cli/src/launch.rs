@@ -89,6 +89,7 @@ fn signal(p: &Proc, sig: i32) {
 
 /// `ptswarm launch`.
 pub fn launch(args: LaunchArgs) -> ExitCode {
+    let _span = tracing::info_span!("launch").entered();
     let mut scenario = match load_scenario(&args.topology) {
         Ok(s) => s,
         Err(c) => return c,
@@ -118,7 +119,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("error: --run-id {run_id:?}: {e}");
         return ExitCode::from(2);
     }
-    ptswarm_transport::cleanup_stale_nodes();
+    ptswarm_transports::cleanup_stale(args.rt.transport);
     let shutdown = shutdown_flag();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
@@ -151,12 +152,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         return ExitCode::from(2);
     }
     if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
-        eprintln!("launch: warning: --rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
+        tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
     common.extend(args.rt.forward());
-    if args.rt.transport == crate::rt::TransportKind::Uds {
-        ptswarm_uds::cleanup_stale_runs();
-    }
     let mut procs: Vec<Proc> = Vec::new();
     let kill_all = |procs: &mut Vec<Proc>| {
         for p in procs.iter() {
@@ -194,7 +192,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         match spawn(role, a) {
             Ok(p) => procs.push(p),
             Err(e) => {
-                eprintln!("error: cannot start {role}: {e}");
+                tracing::error!("cannot start {role}: {e}");
                 kill_all(&mut procs);
                 return ExitCode::FAILURE;
             }
@@ -213,7 +211,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         .map(|f| {
             let pid = procs
                 .iter()
-                .find(|p| p.role == f.target)
+                .find(|p| p.role == f.target.name(&scenario))
                 .map(|p| p.child.id())
                 .unwrap_or(0);
             format!("{}={pid}", f.spec)
@@ -244,7 +242,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let plant = match spawn("plant", &plant_args) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("error: cannot start plant: {e}");
+            tracing::error!("cannot start plant: {e}");
             kill_all(&mut procs);
             return ExitCode::FAILURE;
         }
@@ -296,11 +294,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         if term_at.is_some_and(|t| t.elapsed() > Duration::from_millis(800)) {
             for p in procs.iter_mut() {
                 if !matches!(p.child.try_wait(), Ok(Some(_))) {
-                    eprintln!(
-                        "launch: {} (pid {}) did not stop; killing it",
-                        p.role,
-                        p.child.id()
-                    );
+                    tracing::warn!("{} (pid {}) did not stop; killing it", p.role, p.child.id());
                     signal(p, libc::SIGKILL);
                     let _ = p.child.wait();
                 }
@@ -312,23 +306,16 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         .iter_mut()
         .map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code())))
         .collect();
-    // Processes killed by a fault leave dead nodes behind: clean them up now.
-    ptswarm_transport::cleanup_stale_nodes();
-    let (nodes, services) = ptswarm_transport::run_resources(&run_id).unwrap_or_default();
-    if !nodes.is_empty() || !services.is_empty() {
-        eprintln!(
-            "launch: warning: iceoryx2 resources of run {run_id} remain: {} nodes, {} services",
-            nodes.len(),
-            services.len()
+    // Processes killed by a fault leave dead nodes (sockets, lock files) behind: clean them
+    // up now.
+    let kind = args.rt.transport;
+    ptswarm_transports::cleanup_stale(kind);
+    let left = ptswarm_transports::run_resources(kind, &run_id).unwrap_or_default();
+    if !left.is_empty() {
+        tracing::warn!(
+            "{kind} resources of run {run_id} remain: {}",
+            left.join(", ")
         );
-    }
-    if args.rt.transport == crate::rt::TransportKind::Uds {
-        // Sockets and lock files of processes killed by a fault.
-        let _ = ptswarm_uds::cleanup_run(&run_id);
-        let left = ptswarm_uds::run_resources(&run_id).unwrap_or_default();
-        if !left.is_empty() {
-            eprintln!("launch: warning: socket files of run {run_id} remain: {left:?}");
-        }
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
     println!(
@@ -348,9 +335,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if args.out.join("summary.json").exists() {
         let peers: Vec<String> = specs.iter().map(|(role, _)| role.clone()).collect();
         if let Err(e) = ptswarm_runtime::drops::merge_process_drops(&args.out, &peers) {
-            eprintln!(
-                "launch: warning: dropped-sample counts of leader and followers not merged: {e}"
-            );
+            tracing::warn!("dropped-sample counts of leader and followers not merged: {e}");
         }
         crate::maybe_report(&args.out, args.no_report);
     }

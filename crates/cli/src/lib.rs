@@ -6,11 +6,17 @@
 //! - [`limits`]: open-file limits a swarm of N needs, raised or refused before anything starts.
 //! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2 or UDS.
 //! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
+//! - [`inject`]: the plant's fault injector (signals to the launcher's PIDs).
+//!
+//! Logs go through `tracing` to stderr ([`init_logging`]: level `info` unless `RUST_LOG` says
+//! otherwise, e.g. `RUST_LOG=debug` or `RUST_LOG=ptswarm_runtime=warn`). Refusals of bad input
+//! (exit code 2) are plain `error: ...` lines, not logs.
 //! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
 //! - [`monitor`]: live telemetry.
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod inject;
 pub mod launch;
 pub mod limits;
 pub mod monitor;
@@ -293,11 +299,25 @@ fn export(run_dir: &Path, mcap: bool, topology: Option<&Path>, every: u64) -> Ex
     }
 }
 
+/// Installs the process's log subscriber once: `tracing` events to stderr, filtered by
+/// `RUST_LOG` (default `info`), coloured only on a terminal. Later calls do nothing.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .try_init();
+}
+
 /// Entry point of the `ptswarm` binary.
 pub fn main() -> ExitCode {
-    // iceoryx2 warns on every start that it runs with its default config; keep errors only
-    // unless the user asks for more (IOX2_LOG_LEVEL).
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    init_logging();
+    // Backends' own logs: errors only unless the user asks for more.
+    ptswarm_transports::init_backend_logs();
     let cli = Cli::parse();
     match cli.command {
         Command::Check {
@@ -419,10 +439,10 @@ pub fn main() -> ExitCode {
         }
         Command::Monitor(args) => monitor::monitor(args),
         Command::Clean => {
-            let n = ptswarm_transport::cleanup_stale_nodes();
-            println!("clean: removed the resources of {n} dead iceoryx2 nodes");
-            let files = ptswarm_uds::cleanup_stale_runs();
-            println!("clean: removed {files} stale Unix-socket files (--transport uds)");
+            for kind in rt::TransportKind::PROCESS_BACKENDS {
+                let n = ptswarm_transports::cleanup_stale(kind);
+                println!("clean: {kind}: removed what {n} dead processes left behind");
+            }
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(args),

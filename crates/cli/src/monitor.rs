@@ -1,5 +1,6 @@
 //! `ptswarm monitor`: live telemetry of a running swarm, read from
-//! `ptswarm/<run-id>/telemetry` like any other iceoryx2 client would; printed, or with
+//! the run's telemetry channel (`ptswarm/<run-id>/telemetry` over iceoryx2, the
+//! `telemetry.sock` of the run over Unix sockets) like any other client would; printed, or with
 //! `--foxglove` served over the Foxglove WebSocket protocol.
 
 use std::io::{IsTerminal, Write};
@@ -10,7 +11,6 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use ptswarm_msgs::vehicle_status;
-use ptswarm_transport::IceoryxTelemetryReader;
 
 /// Arguments of `ptswarm monitor`.
 #[derive(Debug, Clone, Args)]
@@ -35,6 +35,9 @@ pub struct MonitorArgs {
     #[cfg(feature = "foxglove-live")]
     #[arg(long, default_value = ptswarm_foxglove::DEFAULT_BIND, requires = "foxglove")]
     pub bind: std::net::SocketAddr,
+    /// Transport of the run (as given to `launch --transport`).
+    #[arg(long, value_enum, default_value_t = crate::rt::TransportKind::Iceoryx2)]
+    pub transport: crate::rt::TransportKind,
 }
 
 /// `ptswarm monitor`.
@@ -51,8 +54,11 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
         return serve_foxglove(&args);
     }
     let shutdown = crate::shutdown_flag();
-    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, names.len().max(1), "monitor")
-    {
+    let mut reader = match ptswarm_transports::telemetry_reader(
+        args.transport,
+        &args.run_id,
+        names.len().max(1),
+    ) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
@@ -164,7 +170,7 @@ fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
         }
     };
     let shutdown = crate::shutdown_flag();
-    let mut reader = match IceoryxTelemetryReader::new(&args.run_id, n, "monitor") {
+    let mut reader = match ptswarm_transports::telemetry_reader(args.transport, &args.run_id, n) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);

@@ -1,5 +1,5 @@
 //! The `plant`, `leader` and `follower` subcommands: one role per OS process over iceoryx2
-//! (default) or Unix sockets (`--transport uds`).
+//! (default) or Unix sockets (`--transport uds`), endpoints from `ptswarm-transports`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,11 +9,7 @@ use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
 use ptswarm_topology::{Neighbour, Scenario};
-use ptswarm_transport::{
-    FollowerTransport, IceoryxFollower, IceoryxLeader, IceoryxPlant, LeaderTransport,
-    PlantTransport, WaitStrategy,
-};
-use ptswarm_uds::{UdsFollower, UdsLeader, UdsPlant};
+use ptswarm_transport::WaitStrategy;
 
 use crate::rt::TransportKind;
 
@@ -51,7 +47,7 @@ pub struct PeerArgs {
 fn report_drops(peer: &PeerArgs, process: &str, drops: ptswarm_transport::DropCounters) {
     if let Some(dir) = &peer.drops_dir {
         if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, process, &drops) {
-            eprintln!("ptswarm {process}: warning: dropped-sample counts not written: {e}");
+            tracing::warn!("dropped-sample counts not written: {e}");
         }
     }
 }
@@ -136,10 +132,10 @@ pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, Exit
             ExitCode::from(2)
         }),
         None => Ok(match s.run.wait {
-            ptswarm_topology::WaitStrategy::Spin => WaitStrategy::Spin,
-            ptswarm_topology::WaitStrategy::Yield => WaitStrategy::Yield,
-            ptswarm_topology::WaitStrategy::Block => WaitStrategy::Block,
-            ptswarm_topology::WaitStrategy::Hybrid => WaitStrategy::Hybrid {
+            ptswarm_topology::WaitSetting::Spin => WaitStrategy::Spin,
+            ptswarm_topology::WaitSetting::Yield => WaitStrategy::Yield,
+            ptswarm_topology::WaitSetting::Block => WaitStrategy::Block,
+            ptswarm_topology::WaitSetting::Hybrid => WaitStrategy::Hybrid {
                 spin: Duration::from_micros(s.run.hybrid_spin_us),
             },
         }),
@@ -163,11 +159,11 @@ pub fn parse_rate(rate: &str) -> Result<Option<f64>, ExitCode> {
 fn exit_for(role: &str, e: &RunError) -> ExitCode {
     match e {
         RunError::Interrupted => {
-            eprintln!("ptswarm {role}: interrupted");
+            tracing::info!("{role}: interrupted");
             ExitCode::from(130)
         }
         _ => {
-            eprintln!("ptswarm {role}: error: {e}");
+            tracing::error!("{role}: {e}");
             ExitCode::FAILURE
         }
     }
@@ -226,21 +222,18 @@ pub fn plant(args: PlantArgs) -> ExitCode {
             serde_json::json!({ "plant": { "pid": std::process::id() } }),
         );
     }
-    ptswarm_transport::cleanup_stale_nodes();
+    ptswarm_transports::cleanup_stale(args.peer.rt.transport);
     let shutdown = shutdown_flag();
-    let made: Result<Box<dyn PlantTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => {
-            IceoryxPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-        TransportKind::Uds => {
-            ptswarm_uds::cleanup_stale_runs();
-            UdsPlant::new(&args.peer.run_id, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-    };
+    let made = ptswarm_transports::plant(
+        args.peer.rt.transport,
+        &args.peer.run_id,
+        s.followers.len(),
+        wait,
+    );
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("ptswarm plant: error: cannot open the run's services: {e}");
+            tracing::error!("plant: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -256,14 +249,16 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         shutdown,
         extra,
         faults,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
+    let mut injector = crate::inject::SignalInjector::from_specs(&opts.faults);
     let started = std::time::Instant::now();
     let pb = if args.progress {
         crate::progress_bar(s.ticks())
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut |k| {
+    let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut injector, &mut |k| {
         pb.set_position(k)
     });
     pb.finish_and_clear();
@@ -300,17 +295,17 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     };
     let shutdown = shutdown_flag();
     let outs = s.leader_out_neighbours();
-    let made: Result<Box<dyn LeaderTransport>, _> = match args.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxLeader::new(&args.run_id, &outs, s.followers.len(), wait)
-            .map(|t| Box::new(t) as _),
-        TransportKind::Uds => {
-            UdsLeader::new(&args.run_id, &outs, s.followers.len(), wait).map(|t| Box::new(t) as _)
-        }
-    };
+    let made = ptswarm_transports::leader(
+        args.rt.transport,
+        &args.run_id,
+        &outs,
+        s.followers.len(),
+        wait,
+    );
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("ptswarm leader: error: cannot open the run's services: {e}");
+            tracing::error!("leader: cannot open the run's services: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -324,6 +319,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         idle_timeout: IDLE_TIMEOUT,
         rejoin: false,
         neighbour_timeout: tick_timeout(&args, &s, s.run.rate_hz) / 2,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_leader(&s, &opts, tp.as_mut());
     report_drops(&args, "leader", tp.drops());
@@ -363,37 +359,24 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         })
         .collect();
     let outs = s.out_neighbours(index);
-    let made: Result<Box<dyn FollowerTransport>, _> = match args.peer.rt.transport {
-        TransportKind::Iceoryx2 => IceoryxFollower::new(
-            &args.peer.run_id,
-            index,
-            &ins,
-            &outs,
-            s.followers.len(),
-            wait,
-        )
-        .map(|mut t| {
-            // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
-            t.set_last_tick(s.ticks());
-            Box::new(t) as _
-        }),
-        TransportKind::Uds => UdsFollower::new(
-            &args.peer.run_id,
-            index,
-            &ins,
-            &outs,
-            s.followers.len(),
-            wait,
-        )
-        .map(|t| Box::new(t) as _),
-    };
+    let made = ptswarm_transports::follower(
+        args.peer.rt.transport,
+        &args.peer.run_id,
+        index,
+        &ins,
+        &outs,
+        s.followers.len(),
+        wait,
+    )
+    .map(|mut t| {
+        // A state or share beyond the END tick is a foreign publisher's: dropped, counted.
+        t.set_last_tick(s.ticks());
+        t
+    });
     let mut tp = match made {
         Ok(t) => t,
         Err(e) => {
-            eprintln!(
-                "ptswarm follower {}: error: cannot open the run's services: {e}",
-                args.id
-            );
+            tracing::error!("follower {}: cannot open the run's services: {e}", args.id);
             return ExitCode::FAILURE;
         }
     };
@@ -407,6 +390,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         idle_timeout: IDLE_TIMEOUT,
         rejoin: args.rejoin,
         neighbour_timeout: tick_timeout(&args.peer, &s, s.run.rate_hz) / 2,
+        clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_follower(&s, index, &opts, tp.as_mut());
     report_drops(&args.peer, &args.id, tp.drops());
@@ -425,14 +409,11 @@ pub fn ping_pong_server(run_id: &str, wait: &str, transport: TransportKind) -> E
             return ExitCode::from(2);
         }
     };
-    let served = match transport {
-        TransportKind::Iceoryx2 => ptswarm_transport::ping_pong_server(run_id, wait),
-        TransportKind::Uds => ptswarm_uds::uds_ping_pong_server(run_id, wait),
-    };
+    let served = ptswarm_transports::ping_pong_server(transport, run_id, wait);
     match served {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("ping-pong-server: {e}");
+            tracing::error!("ping-pong-server: {e}");
             ExitCode::FAILURE
         }
     }

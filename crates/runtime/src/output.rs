@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use ptswarm_eval::{Criteria, LatencyBuilder, RunSummary, SummaryBuilder, SummaryConfig};
 use ptswarm_foxglove::{McapOptions, McapRecorder, RunDescription, Verdict, MCAP_FILE};
 use ptswarm_topology::Scenario;
-use ptswarm_trace::record::{FaultRecord, TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
+use ptswarm_trace::record::{TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
 use ptswarm_trace::{TraceDigest, TraceWriter};
 
+use crate::faults::Fault;
 use crate::RunError;
 
 /// Identity of a run, as written into its header and summary.
@@ -29,7 +30,7 @@ pub struct RunOutputs {
     summary: SummaryBuilder,
     latency: Option<LatencyBuilder>,
     record_every: u64,
-    faults: Vec<FaultRecord>,
+    faults: Vec<serde_json::Value>,
     mcap: Option<McapRecorder>,
 }
 
@@ -128,13 +129,15 @@ impl RunOutputs {
         }
     }
 
-    /// Records a fault (written and flushed at once).
-    pub fn fault(&mut self, fault: FaultRecord) -> Result<(), RunError> {
-        self.writer.write_fault(&fault)?;
+    /// Records a fault: its [`FaultRecord`](ptswarm_trace::record::FaultRecord) into the trace (written and flushed at once) and
+    /// its entry into `summary.json`'s `faults`, in the order recorded.
+    pub fn fault(&mut self, fault: &Fault, scenario: &Scenario) -> Result<(), RunError> {
+        let record = fault.record(scenario);
+        self.writer.write_fault(&record)?;
         if let Some(m) = self.mcap.as_mut() {
-            m.fault(&fault);
+            m.fault(&record);
         }
-        self.faults.push(fault);
+        self.faults.push(fault.summary_json(scenario));
         Ok(())
     }
 
@@ -151,7 +154,7 @@ impl RunOutputs {
         self.writer.finish(ticks, &digest)?;
         if let serde_json::Value::Object(m) = &mut extra {
             m.entry("faults")
-                .or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
+                .or_insert_with(|| serde_json::Value::Array(self.faults));
         }
         let summary = self.summary.finish(ticks, &digest, extra);
         let json = serde_json::to_value(&summary).map_err(|e| RunError::Io(e.to_string()))?;
