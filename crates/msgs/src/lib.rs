@@ -37,7 +37,7 @@
 //! All services are publish-subscribe without a user header; the wake-up events
 //! `<role>/wake` carry no payload. A foreign client should `open` them (the run creates
 //! them); a client that may create them must request exactly the capacities of
-//! `ptswarm_transport::SwarmServiceSettings::for_swarm(n)`.
+//! `ptswarm_transport_iceoryx2::SwarmServiceSettings::for_swarm(n)`.
 //!
 //! # Common rules
 //!
