@@ -250,6 +250,12 @@ fn cleanup_dir(dir: &Path) -> usize {
     removed
 }
 
+/// Removes what dead processes of run `names` left in its directory (and the directory when
+/// empty). Returns how many files were removed.
+pub fn cleanup_run(names: &ServiceNames) -> usize {
+    cleanup_dir(&run_dir(names))
+}
+
 /// Removes what dead processes left in every run directory under [`base_dir`] (stale lock
 /// files, their sockets, sockets without a lock file, abandoned temporary lock files), and the
 /// directories left empty. Returns how many files were removed.

@@ -727,12 +727,25 @@ pub fn late_subscriber_gets_last_state<B: Backend>() {
         plant.publish_state(0, &state).expect("publish");
         let mut sut =
             Follower::<B>::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).expect("follower");
+        // The plant re-delivers while it waits for commands (every 2 ms); on a loaded host a
+        // 30 ms wait may be descheduled before its first refresh, so it waits again, up to 2 s.
         let (mut pending, mut out) = ([true], [CmdMsg::default()]);
-        assert!(matches!(
-            plant.collect_cmds(0, &mut pending, &mut out, soon(30)),
-            Err(RecvError::Timeout)
-        ));
-        assert_eq!(sut.recv_state(0, soon(100)).expect("late state"), state);
+        let mut got = None;
+        for _ in 0..20 {
+            assert!(matches!(
+                plant.collect_cmds(0, &mut pending, &mut out, soon(30)),
+                Err(RecvError::Timeout)
+            ));
+            match sut.recv_state(0, soon(100)) {
+                Ok(s) => {
+                    got = Some(s);
+                    break;
+                }
+                Err(RecvError::Timeout) => {}
+                Err(e) => panic!("late state: {e}"),
+            }
+        }
+        assert_eq!(got, Some(state), "the late follower never got the state");
     }
     run.assert_no_resources_left();
 }

@@ -39,7 +39,7 @@ pub enum PingPongError {
     #[error(transparent)]
     Transport(#[from] TransportError),
     /// A ping or pong did not arrive.
-    #[error("ping-pong wait failed")]
+    #[error("ping-pong wait failed: {0}")]
     Recv(#[from] RecvError),
     /// No server connected within [`CONNECT_TIMEOUT`].
     #[error("no ping-pong server appeared within {0:?}")]
