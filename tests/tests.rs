@@ -10,6 +10,8 @@ mod check;
 mod faults;
 /// Generated scenarios: every graph kind keeps its followers more than 0.5 m apart.
 mod generated;
+/// Networked control: delay, jitter and loss, bit-identical across modes and transports; sweeps.
+mod network;
 /// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.
 mod paper;
 /// Reports: figures, report.md, CSV round trip, latency plots.

@@ -8,6 +8,7 @@
 //! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
 //! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
 //! - [`monitor`]: live telemetry.
+//! - [`sweep`]: `ptswarm sweep`, parameter studies over any scenario key.
 #![warn(missing_docs)]
 
 pub mod bench;
@@ -16,6 +17,7 @@ pub mod limits;
 pub mod monitor;
 pub mod roles;
 pub mod rt;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -66,6 +68,9 @@ enum Command {
         /// Run directory (holds trace.bin and summary.json).
         run_dir: PathBuf,
     },
+    /// Parameter sweep: run the cartesian product of `--set KEY=V1,V2,...` in parallel and
+    /// tabulate and plot formation error, settle time, bounds and separation per run.
+    Sweep(sweep::SweepArgs),
     /// Scenario-file tools.
     Topology {
         #[command(subcommand)]
@@ -324,6 +329,7 @@ pub fn main() -> ExitCode {
             }
         }
         Command::Monitor(args) => monitor::monitor(args),
+        Command::Sweep(args) => sweep::sweep(args),
         Command::Clean => {
             let n = ptswarm_transport::cleanup_stale_nodes();
             println!("clean: removed the resources of {n} dead iceoryx2 nodes");

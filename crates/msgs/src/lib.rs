@@ -29,7 +29,7 @@
 //! | [`StateMsg`] | `ptswarm::v1::StateMsg` | 160 | 8 | `uav/<i>/state` |
 //! | [`ClockMsg`] | `ptswarm::v1::ClockMsg` | 40 | 8 | `clock` |
 //! | [`ShareMsg`] | `ptswarm::v1::ShareMsg` | 88 | 8 | `uav/<j>/share`, `leader/share` |
-//! | [`CmdMsg`] | `ptswarm::v1::CmdMsg` | 296 | 8 | `uav/<i>/cmd` |
+//! | [`CmdMsg`] | `ptswarm::v1::CmdMsg` | 328 | 8 | `uav/<i>/cmd` |
 //! | [`TelemetryMsg`] | `ptswarm::v1::TelemetryMsg` | 4272 | 8 | `telemetry` |
 //! | [`PingMsg`] | `ptswarm::v1::PingMsg` | 32 | 8 | `bench/ping`, `bench/pong` |
 //!
@@ -76,7 +76,11 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every payload layout in this crate. Bumped whenever any layout changes.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
+
+/// Slots of [`CmdMsg::share_age`]: the first in-neighbours (file order) whose share ages are
+/// reported.
+pub const SHARE_AGE_SLOTS: usize = 8;
 
 /// `sender` value of a [`ShareMsg`] published by the virtual leader.
 pub const LEADER_INDEX: u32 = u32::MAX;
@@ -364,7 +368,7 @@ impl ShareMsg {
 
 /// Follower *i* → plant: the command of vehicle *i* for tick *k*, with diagnostics and stamps.
 ///
-/// Service `ptswarm/<run-id>/uav/<i>/cmd`, type name `ptswarm::v1::CmdMsg`, 296 bytes,
+/// Service `ptswarm/<run-id>/uav/<i>/cmd`, type name `ptswarm::v1::CmdMsg`, 328 bytes,
 /// alignment 8.
 ///
 /// | offset | size | field | type | meaning |
@@ -385,6 +389,7 @@ impl ShareMsg {
 /// | 224 | 4 | `health` | u32 | [`health`] bits, others zero |
 /// | 228 | 4 | `reserved0` | u32 | zero |
 /// | 232 | 64 | `stamps` | [u64; 8] | stage stamps, indices in [`stamp`] |
+/// | 296 | 32 | `share_age` | [u32; 8] | age (ticks) of the share used per in-neighbour, `u32::MAX` = none |
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("ptswarm::v1::CmdMsg")]
@@ -421,6 +426,9 @@ pub struct CmdMsg {
     pub reserved0: u32,
     /// Stage stamps (monotonic ns), indices in [`stamp`].
     pub stamps: [u64; stamp::COUNT],
+    /// Age in ticks of the share used for each in-neighbour (file order, the first
+    /// [`SHARE_AGE_SLOTS`]); `u32::MAX` where none was used.
+    pub share_age: [u32; SHARE_AGE_SLOTS],
 }
 
 impl Default for CmdMsg {
@@ -442,6 +450,7 @@ impl Default for CmdMsg {
             health: 0,
             reserved0: 0,
             stamps: [0; stamp::COUNT],
+            share_age: [u32::MAX; SHARE_AGE_SLOTS],
         }
     }
 }
@@ -832,7 +841,7 @@ mod tests {
 
     #[test]
     fn cmd_msg_layout_matches_documented_table_works() {
-        assert_eq!(size_of::<CmdMsg>(), 296);
+        assert_eq!(size_of::<CmdMsg>(), 328);
         assert_eq!(align_of::<CmdMsg>(), 8);
         assert_eq!(offset_of!(CmdMsg, layout_version), 0);
         assert_eq!(offset_of!(CmdMsg, vehicle), 4);
@@ -850,6 +859,7 @@ mod tests {
         assert_eq!(offset_of!(CmdMsg, health), 224);
         assert_eq!(offset_of!(CmdMsg, reserved0), 228);
         assert_eq!(offset_of!(CmdMsg, stamps), 232);
+        assert_eq!(offset_of!(CmdMsg, share_age), 296);
     }
 
     #[test]

@@ -157,7 +157,8 @@ impl PlantCore {
 
     /// Integrates every vehicle over `[t, t + dt]` with its command held and returns the tick's
     /// record (states at the start of the tick, commands, diagnostics). `status[i]` says how the
-    /// command of vehicle `i` was obtained; `stamps[i]` are its stage stamps.
+    /// command of vehicle `i` was obtained; `stamps[i]` are its stage stamps. The record's
+    /// `share_age`s are left at "none": the caller fills in what the followers used.
     pub fn step(
         &mut self,
         cmds: &[FollowerOutput],
@@ -197,6 +198,8 @@ impl PlantCore {
                 rotor_w2: step.rotor_w2,
                 status: status[i],
                 stamps: stamps[i],
+                share_age: [ptswarm_trace::record::SHARE_AGE_NONE;
+                    ptswarm_trace::record::SHARE_AGE_SLOTS],
             });
             *x = step.state;
         }

@@ -4,6 +4,8 @@
 //! # Layout
 //! - [`core`]: what each role computes per tick, shared by every mode (the bit-identity lives here).
 //! - [`sim`]: the single-process reference run.
+//! - [`network`]: the seeded `[network]` model (delay, jitter, loss) and the zero-order hold of
+//!   the neighbour shares, shared by `sim` and the follower process.
 //! - [`output`]: the files a run writes.
 //! - [`roles`]: the plant, leader and follower process loops over a transport.
 //! - [`faults`]: fault-injection specs.
@@ -13,6 +15,7 @@
 pub mod core;
 pub mod drops;
 pub mod faults;
+pub mod network;
 pub mod output;
 pub mod roles;
 pub mod sim;

@@ -1,5 +1,7 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
 //! plant process: `trace.bin`, `summary.json`, `trace.csv` and (multi-process) `latency.json`.
+//! With `[run] trace = false` only `summary.json` (and `latency.json`): the digest and the
+//! summary cover every tick either way.
 
 use std::path::{Path, PathBuf};
 
@@ -23,7 +25,8 @@ pub struct RunInfo {
 /// The writers of one run directory.
 pub struct RunOutputs {
     dir: PathBuf,
-    writer: TraceWriter,
+    /// `None` with `[run] trace = false`.
+    writer: Option<TraceWriter>,
     digest: TraceDigest,
     summary: SummaryBuilder,
     latency: Option<LatencyBuilder>,
@@ -48,7 +51,11 @@ impl RunOutputs {
             record_every: scenario.run.record_every,
             followers: followers.clone(),
         };
-        let writer = TraceWriter::create(dir.join("trace.bin"), &header)?;
+        let writer = if scenario.run.trace {
+            Some(TraceWriter::create(dir.join("trace.bin"), &header)?)
+        } else {
+            None
+        };
         let a = &scenario.controller.attitude;
         let p = &scenario.controller.position;
         let cfg = SummaryConfig {
@@ -90,8 +97,10 @@ impl RunOutputs {
         if let Some(l) = self.latency.as_mut() {
             l.observe(record);
         }
-        if record.tick.is_multiple_of(self.record_every) {
-            self.writer.write_tick(record)?;
+        if let Some(w) = self.writer.as_mut() {
+            if record.tick.is_multiple_of(self.record_every) {
+                w.write_tick(record)?;
+            }
         }
         Ok(())
     }
@@ -111,22 +120,29 @@ impl RunOutputs {
 
     /// Records a fault (written and flushed at once).
     pub fn fault(&mut self, fault: FaultRecord) -> Result<(), RunError> {
-        self.writer.write_fault(&fault)?;
+        if let Some(w) = self.writer.as_mut() {
+            w.write_fault(&fault)?;
+        }
         self.faults.push(fault);
         Ok(())
     }
 
     /// Flushes the trace to the OS.
     pub fn flush(&mut self) -> Result<(), RunError> {
-        self.writer.flush()?;
+        if let Some(w) = self.writer.as_mut() {
+            w.flush()?;
+        }
         Ok(())
     }
 
     /// Ends the trace, writes `summary.json` (with `extra` merged in), `latency.json` and
-    /// `trace.csv`; returns the summary.
+    /// `trace.csv` (the trace files only with `[run] trace`); returns the summary.
     pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<Summary, RunError> {
         let digest = self.digest.finish();
-        self.writer.finish(ticks, &digest)?;
+        let traced = self.writer.is_some();
+        if let Some(w) = self.writer {
+            w.finish(ticks, &digest)?;
+        }
         if let serde_json::Value::Object(m) = &mut extra {
             m.entry("faults")
                 .or_insert_with(|| serde_json::to_value(&self.faults).unwrap_or_default());
@@ -137,8 +153,10 @@ impl RunOutputs {
         if let Some(l) = self.latency {
             write_json(&self.dir.join("latency.json"), &l.finish())?;
         }
-        let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
-        ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+        if traced {
+            let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
+            ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+        }
         Ok(summary)
     }
 }

@@ -26,6 +26,7 @@ use ptswarm_trace::record::{FaultRecord, VehicleStatus, STAGE_COUNT};
 use ptswarm_transport::{now_ns, FollowerTransport, LeaderTransport, PlantTransport, RecvError};
 
 use crate::core::{tick_time, FollowerRole, LeaderRole, PlantCore};
+use crate::network::{hold_when_starved, NeighbourInbox, SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::output::{RunInfo, RunOutputs};
 use crate::RunError;
 
@@ -127,6 +128,7 @@ pub fn run_plant(
     let mut status = vec![VehicleStatus::Active; n];
     let mut stamps = vec![[0u64; STAGE_COUNT]; n];
     let mut pending = vec![false; n];
+    let mut ages = vec![[SHARE_AGE_NONE; SHARE_AGE_SLOTS]; n];
     let ticks = scenario.ticks();
     let period_ns = opts.rate_hz.map(|r| (1e9 / r) as u64);
     let mut t0_ns = 0u64;
@@ -351,6 +353,7 @@ pub fn run_plant(
                     outputs.fault(fault)?;
                 }
                 outs[i] = cmd_to_output(&cmds[i]);
+                ages[i] = cmds[i].share_age;
                 answered[i] = true;
                 last_cmd[i] = outs[i];
                 last_seen[i] = Instant::now();
@@ -395,6 +398,7 @@ pub fn run_plant(
                 stamps[i][stamp::BARRIER_COMPLETE] = barrier_ns;
             } else {
                 outs[i] = core.failsafe(scenario.run.failsafe, &last_cmd[i]);
+                ages[i] = [SHARE_AGE_NONE; SHARE_AGE_SLOTS];
                 status[i] = VehicleStatus::Lost;
                 stamps[i] = [0; STAGE_COUNT];
             }
@@ -402,6 +406,9 @@ pub fn run_plant(
         let _ = rounds.record(barrier_ns.saturating_sub(state_stamp).max(1));
         let mut record = core.step(&outs, &status, &stamps);
         record.tick_start_ns = start_ns;
+        for (v, a) in record.vehicles.iter_mut().zip(&ages) {
+            v.share_age = *a;
+        }
         outputs.observe(&record)?;
         if let (Some(p), Some(s)) = (period_ns, scheduled) {
             outputs.observe_pacing(s, start_ns, barrier_ns.saturating_sub(state_stamp), p);
@@ -625,6 +632,10 @@ pub fn run_follower(
     let mut leader_lost = false;
     // Cut off from the leader: the formation point held.
     let mut anchor: Option<Share> = None;
+    // The [network] model of the in-edges and the zero-order hold of their shares.
+    let mut inbox = NeighbourInbox::new(scenario, index);
+    // Nothing delivered yet by any in-edge (delay, loss): the point held meanwhile.
+    let mut net_anchor: Option<Share> = None;
     loop {
         let st = wait_state(tp, at_least, opts, computed > 0 || !first)?;
         last_plant_check = Instant::now();
@@ -686,11 +697,15 @@ pub fn run_follower(
         tp.publish_share(&share)
             .map_err(|e| RunError::Transport(e.to_string()))?;
         stamps[stamp::SHARE_PUBLISHED] = share.stamp_published_ns;
+        // The model decides which of this tick's shares will ever arrive: never wait for one
+        // it drops; a delayed one is received now and held back until its arrival tick.
+        inbox.begin_tick(tick);
         for (k, nb) in slots.iter().enumerate() {
-            pending[k] = match nb {
-                Neighbour::Leader => !leader_lost,
-                Neighbour::Follower(j) => !bit(&lost_mask, *j) && !cut_off,
-            };
+            pending[k] = inbox.expects(k)
+                && match nb {
+                    Neighbour::Leader => !leader_lost,
+                    Neighbour::Follower(j) => !bit(&lost_mask, *j) && !cut_off,
+                };
             if pending[k] {
                 got[k].tick = u64::MAX; // marks "not received this tick" for `heard`
             }
@@ -803,16 +818,26 @@ pub fn run_follower(
         for (k, h) in heard.iter_mut().enumerate() {
             *h |= got[k].tick == tick;
         }
+        for (k, g) in got.iter().enumerate() {
+            if g.tick == tick && inbox.expects(k) {
+                inbox.receive(k, Share { x1: g.x1, x2: g.x2 });
+            }
+        }
+        let used = inbox.select();
         stamps[stamp::LAST_SHARE_RECEIVED] = now_ns();
         neighbour_buf.clear();
         let mut leader_share = None;
         for (k, nb) in slots.iter().enumerate() {
             match nb {
                 Neighbour::Leader if !leader_lost => {
-                    last_leader = Some(got[k]);
-                    leader_share = Some(Share {
-                        x1: got[k].x1,
-                        x2: got[k].x2,
+                    leader_share = used[k].map(|u| {
+                        last_leader = Some(ShareMsg {
+                            tick: u.sent,
+                            x1: u.share.x1,
+                            x2: u.share.x2,
+                            ..got[k]
+                        });
+                        u.share
                     });
                 }
                 Neighbour::Leader => {
@@ -835,17 +860,21 @@ pub fn run_follower(
                     });
                 }
                 Neighbour::Follower(j) => {
-                    if !bit(&lost_mask, *j) && !cut_off {
-                        neighbour_buf.push(Share {
-                            x1: got[k].x1,
-                            x2: got[k].x2,
-                        });
+                    if let Some(u) = used[k].filter(|_| !bit(&lost_mask, *j) && !cut_off) {
+                        neighbour_buf.push(u.share);
                     }
                 }
             }
         }
         if leader_lost && role.hears_leader() {
             health_bits |= health::LEADER_LOST;
+        }
+        let net_hold = hold_when_starved(inbox.starved(), &own, &mut net_anchor);
+        if let Some(a) = net_hold.filter(|_| !cut_off) {
+            // No in-edge delivered anything yet (or ever: loss 1.0): hold, as when cut off.
+            neighbour_buf.clear();
+            leader_share = Some(a);
+            health_bits |= health::HOLDING;
         }
         if cut_off {
             // Hold the formation point of the moment the path to the leader was lost.
@@ -878,6 +907,7 @@ pub fn run_follower(
             att_cmd: fo.att_cmd,
             health: health_bits,
             stamps,
+            share_age: inbox.ages(),
             ..CmdMsg::default()
         };
         tp.publish_cmd(&cmd)

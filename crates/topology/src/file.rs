@@ -10,6 +10,7 @@ use ptswarm_control::params::{
 };
 use ptswarm_model::params::{DisturbanceParams, QuadParams};
 
+use crate::network::{GilbertElliott, Jitter};
 use crate::run::RunSettings;
 
 /// The whole file.
@@ -39,6 +40,8 @@ pub(crate) struct RawFile {
     pub(crate) readings: Readings,
     #[serde(default)]
     pub(crate) run: RunSettings,
+    #[serde(default)]
+    pub(crate) network: RawNetwork,
     #[serde(default)]
     pub(crate) follower: Vec<RawFollower>,
 }
@@ -82,4 +85,80 @@ pub(crate) struct RawFollower {
     pub(crate) neighbours: Vec<String>,
     #[serde(default)]
     pub(crate) k: Option<f64>,
+}
+
+/// The impairment keys shared by `[network]` and `[[network.edge]]` (all optional).
+#[derive(Debug, Default, Clone, Copy)]
+pub(crate) struct RawImpairment {
+    pub(crate) delay_ms: Option<f64>,
+    pub(crate) delay_ticks: Option<u64>,
+    pub(crate) jitter: Option<Jitter>,
+    pub(crate) loss: Option<f64>,
+    pub(crate) burst: Option<GilbertElliott>,
+}
+
+/// `[network]`: absent = no impairment.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawNetwork {
+    #[serde(default)]
+    pub(crate) seed: u64,
+    #[serde(default)]
+    pub(crate) leader: bool,
+    #[serde(default)]
+    pub(crate) delay_ms: Option<f64>,
+    #[serde(default)]
+    pub(crate) delay_ticks: Option<u64>,
+    #[serde(default)]
+    pub(crate) jitter: Option<Jitter>,
+    #[serde(default)]
+    pub(crate) loss: Option<f64>,
+    #[serde(default)]
+    pub(crate) burst: Option<GilbertElliott>,
+    #[serde(default)]
+    pub(crate) edge: Vec<RawEdge>,
+}
+
+impl RawNetwork {
+    /// The impairment keys of the table itself.
+    pub(crate) fn impairment(&self) -> RawImpairment {
+        RawImpairment {
+            delay_ms: self.delay_ms,
+            delay_ticks: self.delay_ticks,
+            jitter: self.jitter,
+            loss: self.loss,
+            burst: self.burst,
+        }
+    }
+}
+
+/// One `[[network.edge]]` override.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawEdge {
+    pub(crate) from: String,
+    pub(crate) to: String,
+    #[serde(default)]
+    pub(crate) delay_ms: Option<f64>,
+    #[serde(default)]
+    pub(crate) delay_ticks: Option<u64>,
+    #[serde(default)]
+    pub(crate) jitter: Option<Jitter>,
+    #[serde(default)]
+    pub(crate) loss: Option<f64>,
+    #[serde(default)]
+    pub(crate) burst: Option<GilbertElliott>,
+}
+
+impl RawEdge {
+    /// The impairment keys of the override.
+    pub(crate) fn impairment(&self) -> RawImpairment {
+        RawImpairment {
+            delay_ms: self.delay_ms,
+            delay_ticks: self.delay_ticks,
+            jitter: self.jitter,
+            loss: self.loss,
+            burst: self.burst,
+        }
+    }
 }

@@ -23,7 +23,7 @@
 //! dt = 0.001              # s
 //! duration = 30.0         # s
 //! # [leader] [plant] [disturbance] [formation] [position] [eso] [attitude] [pteso]
-//! # [fixed_time] [readings] [run]
+//! # [fixed_time] [readings] [run] [network]
 //! [[follower]]
 //! name = "F1"
 //! p0 = [0.5, 0.5, 0.0]
@@ -38,6 +38,8 @@
 //! - `lib.rs`: [`Scenario`], [`FollowerSpec`] and the graph queries the runtime needs.
 //! - [`error`]: [`LoadError`], the one error of loading, with file, line and field.
 //! - [`run`]: [`RunSettings`], the `[run]` table (wait strategy, timeouts, failsafe, pacing).
+//! - [`network`](mod@network): [`NetworkSettings`], the `[network]` table (per-edge delay,
+//!   jitter, loss, bursty loss, seed).
 //! - [`graph`]: [`Neighbour`], [`reachable_from_leader`] (Assumption 1, also on a graph with
 //!   faulty vertices removed) and [`eq22_k_bound`].
 //! - [`generate`](mod@generate): scenario files for chain, ring, star, tree and random graphs of any size.
@@ -52,6 +54,7 @@ mod file;
 pub mod generate;
 pub mod graph;
 mod locate;
+pub mod network;
 pub mod run;
 mod validate;
 
@@ -63,6 +66,7 @@ use ptswarm_model::params::{DisturbanceParams, QuadParams};
 pub use error::LoadError;
 pub use generate::{generate, GraphKind};
 pub use graph::{eq22_k_bound, reachable_from_leader, Neighbour};
+pub use network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
 pub use run::{Failsafe, LeaderLoss, RunSettings, WaitStrategy};
 
 use locate::Locator;
@@ -101,6 +105,8 @@ pub struct Scenario {
     pub controller: ControllerParams,
     /// The `[run]` table.
     pub run: RunSettings,
+    /// The `[network]` table: delay, jitter and loss of the shares on each edge.
+    pub network: NetworkSettings,
     /// The followers; file order is the vehicle index.
     pub followers: Vec<FollowerSpec>,
 }
@@ -332,6 +338,37 @@ impl Scenario {
         );
         if self.protocol == Protocol::FixedTime {
             let _ = writeln!(s, "Eq. 22 does not apply to the fixed-time protocol");
+        }
+        let _ = writeln!(s, "{}", self.network_summary());
+        s
+    }
+}
+
+impl Scenario {
+    /// One line on the `[network]` model for `ptswarm check`.
+    pub fn network_summary(&self) -> String {
+        let n = &self.network;
+        if n.is_ideal() {
+            return "network: ideal (every share arrives in the tick it is sent)".into();
+        }
+        let d = &n.default;
+        let mut s = format!(
+            "network: seed {}, delay {} ticks, jitter {}, loss {}",
+            n.seed,
+            d.delay_ticks,
+            d.jitter.name(),
+            validate::short(d.loss)
+        );
+        if let Some(b) = d.burst {
+            s += &format!(", bursty loss (mean {})", validate::short(b.mean_loss()));
+        }
+        s += if n.impair_leader {
+            ", leader's share impaired too"
+        } else {
+            ", leader's share not impaired"
+        };
+        if !n.edges.is_empty() {
+            s += &format!(", {} edge overrides", n.edges.len());
         }
         s
     }

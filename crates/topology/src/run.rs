@@ -52,6 +52,10 @@ pub struct RunSettings {
     pub hybrid_spin_us: u64,
     /// Record every n-th tick to the trace (default 1 = every tick; must be >= 1).
     pub record_every: u64,
+    /// Write the trace files (`trace.bin`, `trace.csv`) at all (default true). With `false` a
+    /// run writes only `summary.json` (digest and figures over every tick, as always): what
+    /// `ptswarm sweep` uses unless `--keep-traces`.
+    pub trace: bool,
     /// The plant declares a follower hung when its command for a tick has not arrived after
     /// this many milliseconds (default 500; must be > 0), and applies `failsafe`.
     pub tick_timeout_ms: f64,
@@ -72,6 +76,7 @@ impl Default for RunSettings {
             wait: WaitStrategy::Hybrid,
             hybrid_spin_us: 50,
             record_every: 1,
+            trace: true,
             tick_timeout_ms: 500.0,
             failsafe: Failsafe::Hold,
             leader_loss: LeaderLoss::Hold,

@@ -6,9 +6,10 @@ use std::path::Path;
 
 use ptswarm_control::params::{ControllerParams, PositionGains, Protocol};
 
-use crate::file::{RawFile, RawFollower};
+use crate::file::{RawFile, RawFollower, RawImpairment, RawNetwork};
 use crate::graph::{bfs_depths, eq22_k_bound, Neighbour};
 use crate::locate::{FieldPath, Locator};
+use crate::network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
 use crate::{FollowerSpec, LoadError, Scenario, MAX_FOLLOWERS, MAX_TICKS, MIN_SLOT_SPACING};
 
 /// The longest vehicle or scenario name accepted (they become service and file names).
@@ -146,6 +147,9 @@ pub(crate) fn build(
     check_spacing(&mut c, &raw.follower, |f| f.p0, "p0", "initial positions");
     c.finish()?;
 
+    let network = check_network(&mut c, &raw, &neighbours);
+    c.finish()?;
+
     let followers = raw
         .follower
         .iter()
@@ -183,6 +187,7 @@ pub(crate) fn build(
             fixed_time: raw.fixed_time,
         },
         run: raw.run,
+        network,
         followers,
     })
 }
@@ -630,5 +635,212 @@ fn check_spacing(
                 break;
             }
         }
+    }
+}
+
+/// Checks `[network]` and its `[[network.edge]]` overrides and resolves them (names into
+/// indices, milliseconds into ticks, overrides merged over the table's values).
+fn check_network(c: &mut Checker<'_>, raw: &RawFile, nbrs: &[Vec<Neighbour>]) -> NetworkSettings {
+    let net: &RawNetwork = &raw.network;
+    let dt = raw.scenario.dt;
+    let ticks = (raw.scenario.duration / dt).round() as u64;
+    let base = FieldPath::keys(&["network"]);
+    let default = resolve_impairment(c, &base, &net.impairment(), &Impairment::NONE, dt, ticks);
+    let index: HashMap<&str, usize> = raw
+        .follower
+        .iter()
+        .enumerate()
+        .map(|(i, f)| (f.name.as_str(), i))
+        .collect();
+    let mut edges: Vec<EdgeOverride> = Vec::new();
+    for (n, e) in net.edge.iter().enumerate() {
+        let fp = base.clone().key("edge").index(n);
+        let from = if e.from == "leader" {
+            Some(Neighbour::Leader)
+        } else if let Some(&j) = index.get(e.from.as_str()) {
+            Some(Neighbour::Follower(j))
+        } else {
+            c.fail(
+                fp.clone().key("from"),
+                format!(
+                    "unknown vehicle {:?} (known: {})",
+                    e.from,
+                    known_list(&raw.follower)
+                ),
+            );
+            None
+        };
+        let to = match index.get(e.to.as_str()) {
+            Some(&i) => Some(i),
+            None => {
+                c.fail(
+                    fp.clone().key("to"),
+                    format!(
+                        "unknown follower {:?} (an edge ends at a follower; known: {})",
+                        e.to,
+                        known_list(&raw.follower)
+                    ),
+                );
+                None
+            }
+        };
+        let inherited = match from {
+            Some(Neighbour::Leader) if !net.leader => Impairment::NONE,
+            _ => default,
+        };
+        let impairment = resolve_impairment(c, &fp, &e.impairment(), &inherited, dt, ticks);
+        let (Some(from), Some(to)) = (from, to) else {
+            continue;
+        };
+        if !nbrs[to].contains(&from) {
+            c.fail(
+                fp.clone().key("to"),
+                format!(
+                    "the edge {} -> {} is not in the graph: {} does not list {:?} in its \
+                     neighbours",
+                    e.from, e.to, e.to, e.from
+                ),
+            );
+            continue;
+        }
+        if let Some(first) = edges.iter().position(|x| x.from == from && x.to == to) {
+            c.fail(
+                fp.clone().key("to"),
+                format!(
+                    "duplicate override of the edge {} -> {} (also network.edge[{first}])",
+                    e.from, e.to
+                ),
+            );
+            continue;
+        }
+        edges.push(EdgeOverride {
+            from,
+            to,
+            impairment,
+        });
+    }
+    NetworkSettings {
+        seed: net.seed,
+        impair_leader: net.leader,
+        default,
+        edges,
+    }
+}
+
+/// Checks the impairment keys at `fp` and merges them over `inherited`.
+fn resolve_impairment(
+    c: &mut Checker<'_>,
+    fp: &FieldPath,
+    raw: &RawImpairment,
+    inherited: &Impairment,
+    dt: f64,
+    ticks: u64,
+) -> Impairment {
+    let mut out = *inherited;
+    match (raw.delay_ms, raw.delay_ticks) {
+        (Some(_), Some(_)) => c.fail(
+            fp.clone().key("delay_ticks"),
+            "give the fixed delay either as delay_ms or as delay_ticks, not both",
+        ),
+        (Some(ms), None) => {
+            let f = fp.clone().key("delay_ms");
+            if c.finite(f.clone(), ms) {
+                let n = ms / 1e3 / dt;
+                if ms < 0.0 {
+                    c.fail(f, format!("must be >= 0 ms, got {ms}"));
+                } else if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                    c.fail(
+                        f,
+                        format!(
+                            "must be a whole number of ticks: {ms} ms / dt = {} ticks (dt = {} ms)",
+                            short(n),
+                            short(dt * 1e3)
+                        ),
+                    );
+                } else {
+                    out.delay_ticks = n.round() as u64;
+                }
+            }
+        }
+        (None, Some(n)) => out.delay_ticks = n,
+        (None, None) => {}
+    }
+    let delay_field = if raw.delay_ticks.is_some() {
+        fp.clone().key("delay_ticks")
+    } else {
+        fp.clone().key("delay_ms")
+    };
+    if let Some(j) = raw.jitter {
+        let jf = fp.clone().key("jitter");
+        let nn = |c: &mut Checker<'_>, key: &str, v: f64| {
+            c.non_negative(jf.clone().key(key), v, "a time in ms")
+        };
+        match j {
+            Jitter::None => {}
+            Jitter::Uniform { min_ms, max_ms } => {
+                nn(c, "min_ms", min_ms);
+                nn(c, "max_ms", max_ms);
+                if min_ms.is_finite() && max_ms.is_finite() && max_ms < min_ms {
+                    c.fail(
+                        jf.clone().key("max_ms"),
+                        format!("must be >= min_ms = {min_ms}, got {max_ms}"),
+                    );
+                }
+            }
+            Jitter::Exponential { mean_ms } => {
+                c.positive(jf.clone().key("mean_ms"), mean_ms, "a mean delay in ms")
+            }
+            Jitter::Normal { mean_ms, std_ms } => {
+                nn(c, "mean_ms", mean_ms);
+                nn(c, "std_ms", std_ms);
+            }
+        }
+        out.jitter = j;
+    }
+    if let Some(p) = raw.loss {
+        probability(c, fp.clone().key("loss"), p);
+        out.loss = p;
+    }
+    if let Some(b) = raw.burst {
+        let bf = fp.clone().key("burst");
+        let GilbertElliott {
+            p_gb,
+            p_bg,
+            loss_good,
+            loss_bad,
+        } = b;
+        probability(c, bf.clone().key("p_gb"), p_gb);
+        probability(c, bf.clone().key("p_bg"), p_bg);
+        probability(c, bf.clone().key("loss_good"), loss_good);
+        probability(c, bf.clone().key("loss_bad"), loss_bad);
+        out.burst = Some(b);
+    }
+    // A share that cannot arrive within the run is a mistake (e.g. seconds given as ms).
+    let jitter_ticks = out.jitter.typical_ms() / 1e3 / dt;
+    let longest = out.delay_ticks as f64
+        + if jitter_ticks.is_finite() {
+            jitter_ticks
+        } else {
+            0.0
+        };
+    if ticks > 0 && longest >= ticks as f64 {
+        c.fail(
+            delay_field,
+            format!(
+                "the delay ({} ticks fixed + {} ticks {} jitter) is not shorter than the run \
+                 ({ticks} ticks): no share would ever arrive",
+                out.delay_ticks,
+                short(jitter_ticks),
+                out.jitter.name()
+            ),
+        );
+    }
+    out
+}
+
+/// A probability: finite and in `[0, 1]`.
+fn probability(c: &mut Checker<'_>, field: FieldPath, p: f64) {
+    if c.finite(field.clone(), p) && !(0.0..=1.0).contains(&p) {
+        c.fail(field, format!("a probability must be in [0, 1], got {p}"));
     }
 }

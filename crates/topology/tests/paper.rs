@@ -148,6 +148,7 @@ fn paper_toml_has_the_spec_numbers_works() {
             wait: WaitStrategy::Hybrid,
             hybrid_spin_us: 50,
             record_every: 1,
+            trace: true,
             tick_timeout_ms: 500.0,
             failsafe: Failsafe::Hold,
             leader_loss: LeaderLoss::Hold,

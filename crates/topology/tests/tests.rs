@@ -10,6 +10,8 @@ mod generate;
 mod graph;
 /// Every file of the scenario library loads.
 mod library;
+/// The `[network]` table: resolution, overrides, and its refusals with file and line.
+mod network;
 /// The paper scenario files load with exactly the spec's numbers.
 mod paper;
 /// `Scenario::load` refusals: one test per validation rule, each checking file, line and field.

@@ -138,6 +138,7 @@ mod tests {
             rotor_w2: [next(), next(), next(), next()],
             status: VehicleStatus::Active,
             stamps: [0; STAGE_COUNT],
+            share_age: [0; crate::record::SHARE_AGE_SLOTS],
         }
     }
 

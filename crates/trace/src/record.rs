@@ -4,7 +4,15 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the trace layout; bump on any change of the types in this module.
-pub const TRACE_LAYOUT_VERSION: u32 = 1;
+pub const TRACE_LAYOUT_VERSION: u32 = 2;
+
+/// Share-age slots per vehicle and tick ([`VehicleRecord::share_age`]): the first in-neighbours
+/// in file order.
+pub const SHARE_AGE_SLOTS: usize = 8;
+
+/// [`VehicleRecord::share_age`] of a slot without a share (no such in-neighbour, nothing arrived
+/// yet, or the vehicle was lost).
+pub const SHARE_AGE_NONE: u32 = u32::MAX;
 
 /// Number of stage stamps per vehicle per tick (see [`Stage`]).
 pub const STAGE_COUNT: usize = 8;
@@ -104,6 +112,11 @@ pub struct VehicleRecord {
     pub status: VehicleStatus,
     /// CLOCK_MONOTONIC stamps (ns) of the [`Stage`]s; 0 where not applicable (sim).
     pub stamps: [u64; STAGE_COUNT],
+    /// Age (ticks) of the share the follower used for each in-neighbour (file order), under the
+    /// `[network]` model: 0 = this tick's share; [`SHARE_AGE_NONE`] where none was used. Not
+    /// part of the digest (it is a function of the seeded model, and its effect on the
+    /// vehicle is in the hashed fields).
+    pub share_age: [u32; SHARE_AGE_SLOTS],
 }
 
 /// One recorded tick of the whole swarm.

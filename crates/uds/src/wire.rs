@@ -159,10 +159,10 @@ mod tests {
             ..CmdMsg::default()
         };
         let bytes = bytes_of(&sut);
-        assert_eq!(bytes.len(), 296);
+        assert_eq!(bytes.len(), 328);
         assert_eq!(read::<CmdMsg>(bytes), Some(sut));
         assert_eq!(read::<CmdMsg>(&bytes[1..]), None);
-        assert!(is::<CmdMsg>(296) && !is::<StateMsg>(296));
+        assert!(is::<CmdMsg>(328) && !is::<StateMsg>(328));
     }
 
     #[test]
