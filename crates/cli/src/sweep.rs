@@ -379,9 +379,9 @@ fn fill_from_summary(row: &mut Row, s: &Json) {
             .collect();
     }
     let fe = row.final_error_m.unwrap_or(f64::NAN);
-    row.formation_lost = !(fe <= FORMATION_LOST_M);
+    row.formation_lost = fe.is_nan() || fe > FORMATION_LOST_M;
     row.margin_lost = row.min_separation_m.is_some_and(|d| d < MARGIN_LOST_M);
-    row.status = if row.nan || !(fe <= DIVERGED_M) {
+    row.status = if row.nan || fe.is_nan() || fe > DIVERGED_M {
         "diverged".into()
     } else {
         "ok".into()
@@ -846,7 +846,9 @@ mod plots {
         ))?;
         // One series per combination of the other swept keys.
         let others: Vec<usize> = swept.iter().copied().filter(|&j| j != k).collect();
-        let mut groups: Vec<(Vec<String>, Vec<(f64, f64, bool)>)> = Vec::new();
+        // (values of the other keys, points (x, y, bad)).
+        type Group = (Vec<String>, Vec<(f64, f64, bool)>);
+        let mut groups: Vec<Group> = Vec::new();
         for r in rows {
             let key: Vec<String> = others.iter().map(|&j| r.set[j].1.clone()).collect();
             let xi = x[value_index(a, r, k)];
