@@ -601,6 +601,12 @@ fn wait_state(
 /// own, longer timeout then decides). If no path to the leader remains, the follower holds its
 /// last formation point and says so (`CUT_OFF_FROM_LEADER`). If the leader is lost (plant flag
 /// or silence), the last leader share is held or extrapolated (`[run] leader_loss`).
+///
+/// Network (`[network]`, [`crate::network`]): at tick `k` the follower waits only for the
+/// in-neighbours' `share[k]` the seeded model will deliver, holds a delayed one back until its
+/// arrival tick, and hands the controller, per in-neighbour, the newest share arrived so far
+/// (zero-order hold; its age goes into `CmdMsg::share_age`). While no in-edge has delivered
+/// anything (a long delay at the start, loss 1.0) it holds, as when cut off (`HOLDING`).
 pub fn run_follower(
     scenario: &Scenario,
     index: usize,
