@@ -705,7 +705,15 @@ fn table(axes: &[Axis], rows: &[Row]) -> String {
         keys.join(" | ")
     );
     s += &format!("|{}\n", "---|".repeat(keys.len() + 8));
-    let f = |x: Option<f64>, p: usize| x.map_or("-".to_string(), |x| format!("{x:.p$}"));
+    let f = |x: Option<f64>, p: usize| {
+        x.map_or("-".to_string(), |x| {
+            if x.abs() >= 1e6 {
+                format!("{x:.1e}")
+            } else {
+                format!("{x:.p$}")
+            }
+        })
+    };
     for r in rows {
         let vals: Vec<&str> = r.set.iter().map(|(_, v)| v.as_str()).collect();
         let mut status = r.status.clone();
@@ -904,15 +912,24 @@ mod plots {
         Ok(())
     }
 
-    /// Green (small error) to red (large), on log10 of the error between FLOOR and 10 m.
+    /// Green below [`FORMATION_LOST_M`] (lighter towards the threshold), then yellow to red
+    /// up to 10 m, on log10 of the error.
     fn color_of(e: f64) -> RGBColor {
-        let t = ((e.max(FLOOR).log10() - FLOOR.log10()) / (1.0 - FLOOR.log10())).clamp(0.0, 1.0);
-        let (r, g) = if t < 0.5 {
-            ((510.0 * t) as u8, 200u8)
-        } else {
-            (255u8, (200.0 * (2.0 - 2.0 * t)) as u8)
+        let lerp = |a: (f64, f64, f64), b: (f64, f64, f64), t: f64| {
+            let t = t.clamp(0.0, 1.0);
+            RGBColor(
+                (a.0 + (b.0 - a.0) * t) as u8,
+                (a.1 + (b.1 - a.1) * t) as u8,
+                (a.2 + (b.2 - a.2) * t) as u8,
+            )
         };
-        RGBColor(r, g, 60)
+        let l = e.max(FLOOR).log10();
+        let th = FORMATION_LOST_M.log10();
+        if e < FORMATION_LOST_M {
+            lerp((60.0, 170.0, 90.0), (190.0, 230.0, 140.0), (l + 3.0) / (th + 3.0))
+        } else {
+            lerp((250.0, 210.0, 70.0), (220.0, 50.0, 40.0), (l - th) / (1.0 - th))
+        }
     }
 
     fn heatmap(
@@ -986,7 +1003,7 @@ mod plots {
         }
         root.draw(&Text::new(
             format!(
-                "green < {FORMATION_LOST_M} m ... red >= 10 m (log); \"!sep\": min separation < {} m",
+                "green: < {FORMATION_LOST_M} m (formation kept); yellow to red: 0.1 to 10 m (log); \"!sep\": min separation < {} m",
                 super::MARGIN_LOST_M
             ),
             (20, 600),

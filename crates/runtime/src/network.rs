@@ -66,6 +66,8 @@ pub struct EdgeChannel {
     key: u64,
     /// Milliseconds per tick.
     tick_ms: f64,
+    /// Shares sent before this tick are delivered at once.
+    start: u64,
     /// Gilbert-Elliott state at tick `burst_at` (`true` = bad).
     burst_bad: bool,
     burst_at: u64,
@@ -80,6 +82,13 @@ impl EdgeChannel {
             edge_key(from, to),
             scenario.dt * 1e3,
         )
+        .starting_at(scenario.network.start_tick)
+    }
+
+    /// The same edge, ideal for the shares sent before `tick`.
+    pub fn starting_at(mut self, tick: u64) -> Self {
+        self.start = tick;
+        self
     }
 
     /// An edge with impairment `imp`, seed `seed`, key `key` and `tick_ms` ms per tick.
@@ -89,6 +98,7 @@ impl EdgeChannel {
             seed,
             key,
             tick_ms,
+            start: 0,
             burst_bad: false,
             burst_at: 0,
         }
@@ -150,7 +160,7 @@ impl EdgeChannel {
 
     /// What happens to the share sent at `tick`.
     pub fn delivery(&mut self, tick: u64) -> Delivery {
-        if self.imp.is_none() {
+        if self.imp.is_none() || tick < self.start {
             return Delivery::At(tick);
         }
         let mut lost = self.imp.loss > 0.0 && self.u(tick, STREAM_LOSS) < self.imp.loss;
@@ -346,6 +356,21 @@ mod tests {
         assert_ne!(draw(1, 7, 3, 1), draw(2, 7, 3, 1));
         assert_ne!(draw(1, 7, 3, 1), draw(1, 8, 3, 1));
         assert_ne!(draw(1, 7, 3, 1), draw(1, 7, 3, 2));
+    }
+
+    #[test]
+    fn impairment_starts_at_its_start_tick_works() {
+        let imp = Impairment {
+            delay_ticks: 4,
+            ..Impairment::NONE
+        };
+        let mut ch = channel(imp, 3).starting_at(10);
+        for k in 0..10 {
+            assert_eq!(ch.delivery(k), Delivery::At(k));
+        }
+        for k in 10..20 {
+            assert_eq!(ch.delivery(k), Delivery::At(k + 4));
+        }
     }
 
     #[test]

@@ -106,6 +106,8 @@ pub(crate) struct RawNetwork {
     #[serde(default)]
     pub(crate) leader: bool,
     #[serde(default)]
+    pub(crate) start_s: f64,
+    #[serde(default)]
     pub(crate) delay_ms: Option<f64>,
     #[serde(default)]
     pub(crate) delay_ticks: Option<u64>,

@@ -370,6 +370,9 @@ impl Scenario {
         if !n.edges.is_empty() {
             s += &format!(", {} edge overrides", n.edges.len());
         }
+        if n.start_tick > 0 {
+            s += &format!(", from tick {}", n.start_tick);
+        }
         s
     }
 }

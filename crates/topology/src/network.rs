@@ -6,6 +6,7 @@
 //! [network]
 //! seed = 7                 # drives every random draw (default 0)
 //! leader = false           # also impair the leader's share (default false)
+//! start_s = 0.0            # the network is ideal before this time (default 0: from the start)
 //! delay_ms = 20.0          # fixed delay, a whole number of ticks (or delay_ticks = 20)
 //! jitter = { dist = "uniform", min_ms = 0.0, max_ms = 5.0 }  # or "exponential" (mean_ms),
 //!                          # "normal" (mean_ms, std_ms, clipped at 0), "none" (the default)
@@ -161,6 +162,9 @@ pub struct NetworkSettings {
     /// Whether the `[network]` values also apply to the leader's edges (overrides of a leader
     /// edge always apply).
     pub impair_leader: bool,
+    /// Shares sent before this tick are delivered at once, unimpaired (`start_s / dt`): the
+    /// network degrades at `start_s` instead of from the first tick.
+    pub start_tick: u64,
     /// The `[network]` values: every follower-to-follower edge without an override.
     pub default: Impairment,
     /// The `[[network.edge]]` overrides, in file order.

@@ -719,9 +719,34 @@ fn check_network(c: &mut Checker<'_>, raw: &RawFile, nbrs: &[Vec<Neighbour>]) ->
             impairment,
         });
     }
+    let mut start_tick = 0;
+    let sf = base.clone().key("start_s");
+    if c.finite(sf.clone(), net.start_s) {
+        let n = net.start_s / dt;
+        if net.start_s < 0.0 || n >= ticks as f64 {
+            c.fail(
+                sf,
+                format!(
+                    "must be in [0, duration = {} s), got {}",
+                    raw.scenario.duration, net.start_s
+                ),
+            );
+        } else if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+            c.fail(
+                sf,
+                format!(
+                    "must be a whole number of ticks (dt = {} s), got {}",
+                    dt, net.start_s
+                ),
+            );
+        } else {
+            start_tick = n.round() as u64;
+        }
+    }
     NetworkSettings {
         seed: net.seed,
         impair_leader: net.leader,
+        start_tick,
         default,
         edges,
     }

@@ -233,6 +233,27 @@ fn bad_jitter_parameters_are_refused_works() {
 }
 
 #[test]
+fn start_time_resolves_and_is_checked_works() {
+    let sut = load(&with("[network]\nstart_s = 0.25\nloss = 0.5\n")).unwrap();
+    assert_eq!(sut.network.start_tick, 250);
+    assert_eq!(load(BASE).unwrap().network.start_tick, 0);
+    let text = with("[network]\nstart_s = 1.0\n");
+    refused(
+        &text,
+        "start_s = 1.0",
+        "network.start_s",
+        "must be in [0, duration",
+    );
+    let text = with("[network]\nstart_s = 0.0005\n");
+    refused(
+        &text,
+        "start_s = 0.0005",
+        "network.start_s",
+        "whole number of ticks",
+    );
+}
+
+#[test]
 fn unknown_network_key_is_refused_works() {
     let text = with("[network]\ndelay = 3\n");
     refused(&text, "delay = 3", "network.delay", "unknown field `delay`");
