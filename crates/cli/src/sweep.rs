@@ -791,6 +791,17 @@ mod plots {
         let swept: Vec<usize> = (0..axes.len())
             .filter(|&k| axes[k].values.len() > 1)
             .collect();
+        // The keys set to one value, named in the title.
+        let fixed: Vec<String> = axes
+            .iter()
+            .filter(|a| a.values.len() == 1)
+            .map(|a| format!("{}={}", a.key, super::show(&a.values[0])))
+            .collect();
+        let name = if fixed.is_empty() {
+            name
+        } else {
+            format!("{name} ({})", fixed.join(", "))
+        };
         let mut files = Vec::new();
         for &k in &swept {
             let path = out.join(format!("error_vs_{}.png", safe(&axes[k].key)));
@@ -835,8 +846,8 @@ mod plots {
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                format!("{name}: final formation error vs {}", a.key),
-                (FONT_FAMILY, 18),
+                format!("{name}: final error vs {}", a.key),
+                (FONT_FAMILY, 14),
             )
             .margin(12)
             .x_label_area_size(40)
@@ -926,9 +937,17 @@ mod plots {
         let l = e.max(FLOOR).log10();
         let th = FORMATION_LOST_M.log10();
         if e < FORMATION_LOST_M {
-            lerp((60.0, 170.0, 90.0), (190.0, 230.0, 140.0), (l + 3.0) / (th + 3.0))
+            lerp(
+                (60.0, 170.0, 90.0),
+                (190.0, 230.0, 140.0),
+                (l + 3.0) / (th + 3.0),
+            )
         } else {
-            lerp((250.0, 210.0, 70.0), (220.0, 50.0, 40.0), (l - th) / (1.0 - th))
+            lerp(
+                (250.0, 210.0, 70.0),
+                (220.0, 50.0, 40.0),
+                (l - th) / (1.0 - th),
+            )
         }
     }
 
@@ -941,14 +960,15 @@ mod plots {
         name: &str,
     ) -> Result<()> {
         let (na, nb) = (axes[a].values.len(), axes[b].values.len());
-        let root = BitMapBackend::new(path, (820, 620)).into_drawing_area();
+        let root = BitMapBackend::new(path, (820, 650)).into_drawing_area();
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
                 format!("{name}: max final formation error (m)"),
-                (FONT_FAMILY, 18),
+                (FONT_FAMILY, 14),
             )
             .margin(12)
+            .margin_bottom(40)
             .x_label_area_size(50)
             .y_label_area_size(70)
             .build_cartesian_2d(0f64..na as f64, 0f64..nb as f64)?;
@@ -995,10 +1015,11 @@ mod plots {
             if r.margin_lost {
                 label += " !sep";
             }
+            let ink = if r.status == "ok" { BLACK } else { WHITE };
             chart.draw_series([Text::new(
                 label,
                 (i + 0.12, j + 0.55),
-                (FONT_FAMILY, 14).into_font().color(&BLACK),
+                (FONT_FAMILY, 14).into_font().color(&ink),
             )])?;
         }
         root.draw(&Text::new(
@@ -1006,7 +1027,7 @@ mod plots {
                 "green: < {FORMATION_LOST_M} m (formation kept); yellow to red: 0.1 to 10 m (log); \"!sep\": min separation < {} m",
                 super::MARGIN_LOST_M
             ),
-            (20, 600),
+            (20, 628),
             (FONT_FAMILY, 12).into_font(),
         ))?;
         root.present()?;
