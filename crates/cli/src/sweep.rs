@@ -751,7 +751,7 @@ mod plots {
     use plotters::prelude::*;
 
     use super::{number, Axis, Row, FORMATION_LOST_M};
-    use ptswarm_trace::report::{register_font, FONT_FAMILY};
+    use ptswarm_report::{register_font, FONT_FAMILY};
 
     fn safe(key: &str) -> String {
         key.chars()
