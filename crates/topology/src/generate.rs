@@ -243,7 +243,7 @@ pub fn generate(kind: GraphKind, n: usize, seed: u64) -> String {
     let _ = writeln!(s, "[scenario]");
     let _ = writeln!(s, "name = {name:?}");
     let _ = writeln!(s, "protocol = \"proposed\"");
-    let _ = writeln!(s, "dt = 0.001          # s, RK4 step (spec section 1)");
+    let _ = writeln!(s, "dt = 0.001          # s, RK4 step (model doc section 1)");
     let _ = writeln!(s, "duration = {DURATION:?}     # s");
 
     let slots = lattice(n);
