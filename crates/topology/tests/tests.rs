@@ -12,7 +12,7 @@ mod graph;
 mod library;
 /// The `[network]` table: resolution, overrides, and its refusals with file and line.
 mod network;
-/// The paper scenario files load with exactly the spec's numbers.
+/// The paper scenario files load with exactly the model doc's numbers.
 mod paper;
 /// `Scenario::load` refusals: one test per validation rule, each checking file, line and field.
 mod validation;
