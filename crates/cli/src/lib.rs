@@ -13,6 +13,7 @@
 //! (exit code 2) are plain `error: ...` lines, not logs.
 //! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
 //! - [`monitor`]: live telemetry.
+//! - [`sweep`]: `ptswarm sweep`, parameter studies over any scenario key.
 #![warn(missing_docs)]
 
 pub mod bench;
@@ -22,6 +23,7 @@ pub mod limits;
 pub mod monitor;
 pub mod roles;
 pub mod rt;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -87,6 +89,9 @@ enum Command {
         /// Run directory (holds trace.bin and summary.json).
         run_dir: PathBuf,
     },
+    /// Parameter sweep: run the cartesian product of `--set KEY=V1,V2,...` in parallel and
+    /// tabulate and plot formation error, settle time, bounds and separation per run.
+    Sweep(sweep::SweepArgs),
     /// Scenario-file tools.
     Topology {
         #[command(subcommand)]
@@ -438,6 +443,7 @@ pub fn main() -> ExitCode {
             }
         }
         Command::Monitor(args) => monitor::monitor(args),
+        Command::Sweep(args) => sweep::sweep(args),
         Command::Clean => {
             for kind in rt::TransportKind::PROCESS_BACKENDS {
                 let n = ptswarm_transports::cleanup_stale(kind);

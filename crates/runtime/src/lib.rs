@@ -4,6 +4,8 @@
 //! # Layout
 //! - [`core`]: what each role computes per tick, shared by every mode (the bit-identity lives here).
 //! - [`sim`]: the single-process reference run.
+//! - [`network`]: the seeded `[network]` model (delay, jitter, loss) and the zero-order hold of
+//!   the neighbour shares, shared by `sim` and the follower process.
 //! - [`output`]: the files a run writes.
 //! - [`roles`]: the plant, leader and follower state machines over a transport.
 //! - [`clock`]: the clock the roles read and pace with.
@@ -15,6 +17,7 @@ pub mod clock;
 pub mod core;
 pub mod drops;
 pub mod faults;
+pub mod network;
 pub mod output;
 pub mod roles;
 pub mod sim;

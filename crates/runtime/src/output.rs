@@ -1,6 +1,8 @@
 //! What every run writes into its output directory, fed one tick at a time by `sim` or by the
 //! plant process: `trace.bin`, `summary.json`, `trace.csv`, (multi-process) `latency.json`
-//! and, unless `[run] mcap = false`, `trace.mcap` (the Foxglove recording).
+//! and, unless `[run] mcap = false`, `trace.mcap` (the Foxglove recording). With
+//! `[run] trace = false` only `summary.json` (and `latency.json`): the digest and the summary
+//! cover every tick either way.
 
 use std::path::{Path, PathBuf};
 
@@ -25,7 +27,8 @@ pub struct RunInfo {
 /// The writers of one run directory.
 pub struct RunOutputs {
     dir: PathBuf,
-    writer: TraceWriter,
+    /// `None` with `[run] trace = false`.
+    writer: Option<TraceWriter>,
     digest: TraceDigest,
     summary: SummaryBuilder,
     latency: Option<LatencyBuilder>,
@@ -51,7 +54,11 @@ impl RunOutputs {
             record_every: scenario.run.record_every,
             followers: followers.clone(),
         };
-        let writer = TraceWriter::create(dir.join("trace.bin"), &header)?;
+        let writer = if scenario.run.trace {
+            Some(TraceWriter::create(dir.join("trace.bin"), &header)?)
+        } else {
+            None
+        };
         let a = &scenario.controller.attitude;
         let p = &scenario.controller.position;
         let cfg = SummaryConfig {
@@ -107,8 +114,10 @@ impl RunOutputs {
         if let Some(l) = self.latency.as_mut() {
             l.observe(record);
         }
-        if record.tick.is_multiple_of(self.record_every) {
-            self.writer.write_tick(record)?;
+        if let Some(w) = self.writer.as_mut() {
+            if record.tick.is_multiple_of(self.record_every) {
+                w.write_tick(record)?;
+            }
         }
         if let Some(m) = self.mcap.as_mut() {
             m.observe(record);
@@ -133,7 +142,9 @@ impl RunOutputs {
     /// its entry into `summary.json`'s `faults`, in the order recorded.
     pub fn fault(&mut self, fault: &Fault, scenario: &Scenario) -> Result<(), RunError> {
         let record = fault.record(scenario);
-        self.writer.write_fault(&record)?;
+        if let Some(w) = self.writer.as_mut() {
+            w.write_fault(&record)?;
+        }
         if let Some(m) = self.mcap.as_mut() {
             m.fault(&record);
         }
@@ -143,15 +154,21 @@ impl RunOutputs {
 
     /// Flushes the trace to the OS.
     pub fn flush(&mut self) -> Result<(), RunError> {
-        self.writer.flush()?;
+        if let Some(w) = self.writer.as_mut() {
+            w.flush()?;
+        }
         Ok(())
     }
 
     /// Ends the trace, writes `summary.json` (with `extra` merged in), `latency.json` and
-    /// `trace.csv`, and closes `trace.mcap` with the claims verdicts; returns the summary.
+    /// `trace.csv` (the trace files only with `[run] trace`), and closes `trace.mcap` with the
+    /// claims verdicts; returns the summary.
     pub fn finish(self, ticks: u64, mut extra: serde_json::Value) -> Result<RunSummary, RunError> {
         let digest = self.digest.finish();
-        self.writer.finish(ticks, &digest)?;
+        let traced = self.writer.is_some();
+        if let Some(w) = self.writer {
+            w.finish(ticks, &digest)?;
+        }
         if let serde_json::Value::Object(m) = &mut extra {
             m.entry("faults")
                 .or_insert_with(|| serde_json::Value::Array(self.faults));
@@ -176,8 +193,10 @@ impl RunOutputs {
             let json = serde_json::to_value(l.finish()).map_err(|e| RunError::Io(e.to_string()))?;
             write_json(&self.dir.join("latency.json"), &json)?;
         }
-        let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
-        ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+        if traced {
+            let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
+            ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+        }
         Ok(summary)
     }
 }

@@ -13,6 +13,7 @@ use ptswarm_transport::{FollowerTransport, RecvError};
 use super::{
     bit, on_plant_silence, set_bit, transport_err, PeerOptions, PLANT_CHECK, STARTUP_TIMEOUT,
 };
+use crate::network::{hold_when_starved, NeighbourInbox};
 use crate::clock::Clock;
 use crate::core::{tick_time, FollowerRole};
 use crate::RunError;
@@ -98,6 +99,10 @@ pub struct Follower<'a> {
     leader_lost: bool,
     /// Cut off from the leader: the formation point held.
     anchor: Option<Share>,
+    /// The `[network]` model of the in-edges and the zero-order hold of their shares.
+    inbox: NeighbourInbox,
+    /// Nothing delivered yet by any in-edge (delay, loss): the point held meanwhile.
+    net_anchor: Option<Share>,
     cur: Option<TickState>,
 }
 
@@ -139,6 +144,8 @@ impl<'a> Follower<'a> {
             last_leader: None,
             leader_lost: false,
             anchor: None,
+            inbox: NeighbourInbox::new(scenario, index),
+            net_anchor: None,
             cur: None,
         }
     }
@@ -266,11 +273,15 @@ impl<'a> Follower<'a> {
         };
         self.tp.publish_share(&share).map_err(transport_err)?;
         stamps[stamp::SHARE_PUBLISHED] = share.stamp_published_ns;
+        // The model decides which of this tick's shares will ever arrive: never wait for one
+        // it drops; a delayed one is received now and held back until its arrival tick.
+        self.inbox.begin_tick(tick);
         for (k, nb) in self.slots.iter().enumerate() {
-            self.pending[k] = match nb {
-                Neighbour::Leader => !self.leader_lost,
-                Neighbour::Follower(j) => !bit(&lost_mask, *j) && !cut_off,
-            };
+            self.pending[k] = self.inbox.expects(k)
+                && match nb {
+                    Neighbour::Leader => !self.leader_lost,
+                    Neighbour::Follower(j) => !bit(&lost_mask, *j) && !cut_off,
+                };
             if self.pending[k] {
                 self.got[k].tick = u64::MAX; // marks "not received this tick" for `heard`
             }
@@ -363,6 +374,11 @@ impl<'a> Follower<'a> {
         for (k, h) in self.heard.iter_mut().enumerate() {
             *h |= self.got[k].tick == tick;
         }
+        for (k, g) in self.got.iter().enumerate() {
+            if g.tick == tick && self.inbox.expects(k) {
+                self.inbox.receive(k, Share { x1: g.x1, x2: g.x2 });
+            }
+        }
         cur.stamps[stamp::LAST_SHARE_RECEIVED] = self.clock.now_ns();
         self.cur = Some(cur);
         Ok(Collected::Done)
@@ -444,15 +460,22 @@ impl<'a> Follower<'a> {
             return CmdMsg::default();
         };
         let dt = self.scenario.dt;
+        let used = self.inbox.select();
         self.neighbour_buf.clear();
         let mut leader_share = None;
         for (k, nb) in self.slots.iter().enumerate() {
             match nb {
                 Neighbour::Leader if !self.leader_lost => {
-                    self.last_leader = Some(self.got[k]);
-                    leader_share = Some(Share {
-                        x1: self.got[k].x1,
-                        x2: self.got[k].x2,
+                    let got = self.got[k];
+                    let last_leader = &mut self.last_leader;
+                    leader_share = used[k].map(|u| {
+                        *last_leader = Some(ShareMsg {
+                            tick: u.sent,
+                            x1: u.share.x1,
+                            x2: u.share.x2,
+                            ..got
+                        });
+                        u.share
                     });
                 }
                 Neighbour::Leader => {
@@ -461,17 +484,22 @@ impl<'a> Follower<'a> {
                         .map(|l| held_leader(self.scenario.run.leader_loss, &l, cur.t, dt));
                 }
                 Neighbour::Follower(j) => {
-                    if !bit(&cur.lost_mask, *j) && !cur.cut_off {
-                        self.neighbour_buf.push(Share {
-                            x1: self.got[k].x1,
-                            x2: self.got[k].x2,
-                        });
+                    if let Some(u) = used[k].filter(|_| !bit(&cur.lost_mask, *j) && !cur.cut_off)
+                    {
+                        self.neighbour_buf.push(u.share);
                     }
                 }
             }
         }
         if self.leader_lost && self.role.hears_leader() {
             cur.health |= health::LEADER_LOST;
+        }
+        let net_hold = hold_when_starved(self.inbox.starved(), &cur.own, &mut self.net_anchor);
+        if let Some(a) = net_hold.filter(|_| !cur.cut_off) {
+            // No in-edge delivered anything yet (or ever: loss 1.0): hold, as when cut off.
+            self.neighbour_buf.clear();
+            leader_share = Some(a);
+            cur.health |= health::HOLDING;
         }
         if cur.cut_off {
             // Hold the formation point of the moment the path to the leader was lost.
@@ -511,6 +539,7 @@ impl<'a> Follower<'a> {
             att_cmd: fo.att_cmd,
             health: cur.health,
             stamps: cur.stamps,
+            share_age: self.inbox.ages(),
             ..CmdMsg::default()
         }
     }

@@ -16,6 +16,7 @@ use ptswarm_transport::{PlantTransport, RecvError};
 use super::{
     bit, clear_bit, set_bit, transport_err, PlantOptions, REJOIN_EVERY, REJOIN_WINDOW, RETRANSMIT,
 };
+use crate::network::{SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::clock::Clock;
 use crate::core::PlantCore;
 use crate::faults::{Detected, Fault, FaultInjector, FaultKind, FaultSpec, FaultTarget, Policy};
@@ -516,6 +517,13 @@ impl<'a> Plant<'a> {
         let _ = self.rounds.record(round.max(1));
         let mut record = self.core.step(&self.outs, &self.status, &self.stamps);
         record.tick_start_ns = self.cur.start_ns;
+        for (i, v) in record.vehicles.iter_mut().enumerate() {
+            v.share_age = if self.cur.got_cmd[i] {
+                self.cmds[i].share_age
+            } else {
+                [SHARE_AGE_NONE; SHARE_AGE_SLOTS]
+            };
+        }
         self.outputs.observe(&record)?;
         if let (Some(p), Some(s)) = (self.period_ns, self.cur.scheduled) {
             self.outputs.observe_pacing(s, self.cur.start_ns, round, p);
