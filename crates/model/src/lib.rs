@@ -17,10 +17,12 @@
 //! - [`mixer`]: the x-type mixer of Eq. 6 and the implied rotor speeds.
 //! - [`quadrotor`]: Eq. 1 dynamics and the RK4 step with zero-order-hold inputs.
 //! - [`rk4`]: the fixed-step RK4 integrator shared with the observers of `ptswarm-control`.
+//! - [`failsafe`]: the vehicle's own autopilot flown when its follower is lost (land, position hold).
 #![warn(missing_docs)]
 // Per-axis laws index several arrays with the same axis, as the paper writes them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod failsafe;
 pub mod mixer;
 pub mod params;
 pub mod quadrotor;
