@@ -12,12 +12,20 @@
 //!   "nan_first": null | {"tick", "t_s", "vehicle"},
 //!   "min_separation_m": null (fewer than 2 vehicles) | m, over all vehicles and all ticks,
 //!   "min_separation_at": null | {"tick", "t_s", "a", "b"},
+//!   "separation_violations": [{"a", "b", "tick", "from_s", "to_s", "min_m", "min_at_s",
+//!                              "a_status", "b_status", "after_fault", "cause"}],
+//!   "separation_violations_total", "separation_violated_after_fault": bool,
 //!   "trace_digest": hex,
 //!   "followers": { "<name>": {            (object in follower order)
-//!       "samples": ticks used (Active only, up to the first tick it was not),
+//!       "samples": Active ticks of the whole run,
 //!       "lost_at_s": null | time of the first tick whose status was not Active,
-//!       "lost_status": null | "Lost" | "CutOff",
-//!       "final_position_error_m", "rms_position_error_last10s_m",
+//!       "lost_status": null | "Lost" | "CutOff" (the status of that tick),
+//!       "status_at_end": "Active" | "Lost" | "CutOff", "lost_for_good": bool (Lost at the end),
+//!       "lost_intervals": [[from_s, to_s], ...], "cut_off_intervals": [[from_s, to_s], ...],
+//!       "healthy_intervals": [{"from_s", "to_s", "samples", "final_position_error_m",
+//!                              "rms_position_error_m", "max_position_error_m"}],
+//!       "final_position_error_m" (at the last Active tick), "final_position_error_at_s",
+//!       "rms_position_error_last10s_m",
 //!       "position_settle_s", "attitude_settle_s", "surface_settle_s": null = never,
 //!       "max_abs_us": [x,y,z], "max_abs_tau_cmd": [3], "max_abs_tau": [3], "max_abs_x2": [3],
 //!       "max_speed_mps", "max_abs_roll_pitch_rad", "roll_pitch_oscillation_last20s_rad" } },
@@ -31,8 +39,10 @@
 //! ```
 //!
 //! Non-finite numbers appear as `null`. A "settle" time is the time of the first sample after
-//! which the quantity stays below its tolerance until the last sample. A follower's metrics use
-//! only its samples before the first tick at which its status was not Active (noted in `notes`).
+//! which the quantity stays below its tolerance until the last sample (counted from the last
+//! return after a loss). A follower's figures use its Active samples over the whole run: a
+//! follower that rejoins is judged on its samples after the return too; one lost for good on
+//! its samples before the loss (both noted in `notes`).
 
 use std::collections::VecDeque;
 use std::fmt;
@@ -166,6 +176,17 @@ impl Settle {
     }
 }
 
+/// `[a, b) s` pairs as text, `none` when empty.
+fn intervals_text(v: &[[f64; 2]]) -> String {
+    if v.is_empty() {
+        return "none".into();
+    }
+    v.iter()
+        .map(|[a, b]| format!("{a:.3}-{b:.3} s"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 fn max3(acc: &mut [f64; 3], x: &[f64; 3]) {
     for k in 0..3 {
         acc[k] = acc[k].max(x[k].abs());
@@ -184,11 +205,38 @@ fn max_abs(x: &[f64; 3]) -> f64 {
     )
 }
 
+/// A run of consecutive ticks with one status.
+#[derive(Debug, Clone, Copy)]
+struct Stretch {
+    status: VehicleStatus,
+    from: f64,
+}
+
+/// The figures of one healthy (Active) interval being accumulated.
+#[derive(Debug, Clone, Copy)]
+struct HealthyAcc {
+    from: f64,
+    to: f64,
+    samples: u64,
+    sum_err2: f64,
+    max_err: f64,
+    final_err: f64,
+}
+
 #[derive(Debug, Clone, Default)]
 struct FollowerAcc {
     samples: u64,
+    /// The first tick that was not Active.
     lost: Option<(f64, VehicleStatus)>,
-    final_err: Option<f64>,
+    /// The current stretch of equal status.
+    stretch: Option<Stretch>,
+    /// Closed stretches of Lost and of CutOff: `[from, to)`.
+    lost_intervals: Vec<[f64; 2]>,
+    cut_off_intervals: Vec<[f64; 2]>,
+    healthy: Vec<HealthyInterval>,
+    healthy_now: Option<HealthyAcc>,
+    /// |P - target| and time of the last Active sample.
+    final_err: Option<(f64, f64)>,
     pos: Settle,
     att: Settle,
     surf: Settle,
@@ -203,12 +251,40 @@ struct FollowerAcc {
 }
 
 impl FollowerAcc {
-    fn observe(&mut self, t: f64, v: &VehicleRecord, cfg: &Criteria) {
-        if self.lost.is_some() {
+    /// Closes the current stretch at `t` (the time of the first tick of the next one).
+    fn close_stretch(&mut self, t: f64) {
+        let Some(st) = self.stretch.take() else {
             return;
+        };
+        match st.status {
+            VehicleStatus::Lost => self.lost_intervals.push([st.from, t]),
+            VehicleStatus::CutOff => self.cut_off_intervals.push([st.from, t]),
+            VehicleStatus::Active => {
+                if let Some(h) = self.healthy_now.take() {
+                    self.healthy.push(h.finish());
+                }
+            }
+        }
+    }
+
+    fn observe(&mut self, t: f64, v: &VehicleRecord, cfg: &Criteria) {
+        if self.stretch.is_none_or(|s| s.status != v.status) {
+            self.close_stretch(t);
+            self.stretch = Some(Stretch {
+                status: v.status,
+                from: t,
+            });
+            if v.status == VehicleStatus::Active && self.lost.is_some() {
+                // Back after a loss: "settled for good" counts from the return.
+                self.pos = Settle::default();
+                self.att = Settle::default();
+                self.surf = Settle::default();
+            }
         }
         if v.status != VehicleStatus::Active {
-            self.lost = Some((t, v.status));
+            if self.lost.is_none() {
+                self.lost = Some((t, v.status));
+            }
             return;
         }
         self.samples += 1;
@@ -217,7 +293,24 @@ impl FollowerAcc {
             v.p[1] - v.target[1],
             v.p[2] - v.target[2],
         ]);
-        self.final_err = Some(err);
+        self.final_err = Some((err, t));
+        let h = self.healthy_now.get_or_insert(HealthyAcc {
+            from: t,
+            to: t,
+            samples: 0,
+            sum_err2: 0.0,
+            max_err: 0.0,
+            final_err: err,
+        });
+        h.to = t;
+        h.samples += 1;
+        h.sum_err2 += err * err;
+        h.max_err = if err.is_nan() {
+            f64::NAN
+        } else {
+            h.max_err.max(err)
+        };
+        h.final_err = err;
         self.pos.observe(t, err < cfg.position_tol_m);
         self.att.observe(t, max_abs(&v.x3) < cfg.attitude_tol);
         self.surf.observe(t, max_abs(&v.s) < cfg.surface_tol);
@@ -246,7 +339,8 @@ impl FollowerAcc {
         );
     }
 
-    fn finish(&self, name: &str) -> FollowerSummary {
+    /// The summary; `t_end` is the time of the last tick observed (the end of an open stretch).
+    fn finish(&self, name: &str, t_end: Option<f64>) -> FollowerSummary {
         let rms = (!self.err_window.is_empty()).then(|| {
             let sum: f64 = self.err_window.iter().map(|s| s.1).sum();
             (sum / self.err_window.len() as f64).sqrt()
@@ -259,12 +353,31 @@ impl FollowerAcc {
             });
             vp.sqrt().max(vt.sqrt())
         });
+        // The open stretch ends with the run.
+        let mut lost_intervals = self.lost_intervals.clone();
+        let mut cut_off_intervals = self.cut_off_intervals.clone();
+        let mut healthy = self.healthy.clone();
+        if let Some(st) = self.stretch {
+            let end = t_end.unwrap_or(st.from);
+            match st.status {
+                VehicleStatus::Lost => lost_intervals.push([st.from, end]),
+                VehicleStatus::CutOff => cut_off_intervals.push([st.from, end]),
+                VehicleStatus::Active => healthy.extend(self.healthy_now.map(|h| h.finish())),
+            }
+        }
+        let status_at_end = self.stretch.map(|s| s.status);
         FollowerSummary {
             name: name.to_string(),
             samples: self.samples,
             lost_at_s: self.lost.map(|l| l.0),
             lost_status: self.lost.map(|l| l.1),
-            final_position_error_m: self.final_err,
+            status_at_end,
+            lost_for_good: status_at_end == Some(VehicleStatus::Lost),
+            lost_intervals,
+            cut_off_intervals,
+            healthy_intervals: healthy,
+            final_position_error_m: self.final_err.map(|e| e.0),
+            final_position_error_at_s: self.final_err.map(|e| e.1),
             rms_position_error_last10s_m: rms,
             position_settle_s: self.pos.0,
             attitude_settle_s: self.att.0,
@@ -278,6 +391,39 @@ impl FollowerAcc {
             roll_pitch_oscillation_last20s_rad: osc,
         }
     }
+}
+
+impl HealthyAcc {
+    fn finish(self) -> HealthyInterval {
+        HealthyInterval {
+            from_s: self.from,
+            to_s: self.to,
+            samples: self.samples,
+            final_position_error_m: Some(self.final_err),
+            rms_position_error_m: Some((self.sum_err2 / self.samples.max(1) as f64).sqrt()),
+            max_position_error_m: Some(self.max_err),
+        }
+    }
+}
+
+/// The figures of one healthy interval: consecutive ticks at which the follower flew its
+/// vehicle in formation (status Active).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HealthyInterval {
+    /// Time of the first Active tick (s).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub from_s: f64,
+    /// Time of the last Active tick (s).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub to_s: f64,
+    /// Ticks in the interval.
+    pub samples: u64,
+    /// |P - target| at its last tick (m).
+    pub final_position_error_m: Option<f64>,
+    /// RMS of |P - target| over the interval (m).
+    pub rms_position_error_m: Option<f64>,
+    /// max |P - target| over the interval (m).
+    pub max_position_error_m: Option<f64>,
 }
 
 /// Appends `sample` and drops samples older than `from` (with a margin of a nanosecond, so
@@ -315,6 +461,104 @@ pub struct SeparationAt {
     pub b: String,
 }
 
+/// A stretch of ticks at which two vehicles were closer than the separation tolerance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeparationViolation {
+    /// One vehicle of the pair.
+    pub a: String,
+    /// The other vehicle of the pair.
+    pub b: String,
+    /// First tick of the stretch.
+    pub tick: u64,
+    /// Time of that tick (s).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub from_s: f64,
+    /// Time of the last tick of the stretch (s).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub to_s: f64,
+    /// Smallest distance in the stretch (m).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub min_m: f64,
+    /// When it was smallest (s).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub min_at_s: f64,
+    /// Status of `a` at the first tick.
+    pub a_status: VehicleStatus,
+    /// Status of `b` at the first tick.
+    pub b_status: VehicleStatus,
+    /// At or after a fault (some vehicle not Active before or at the first tick, or an entry
+    /// of `faults` at or before it).
+    pub after_fault: bool,
+    /// The vehicles' statuses and the latest fault of each (or the latest fault of the run).
+    pub cause: String,
+}
+
+/// One entry of the `faults` array the runtime hands to [`SummaryBuilder::finish`].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+struct FaultEntry {
+    tick: u64,
+    #[serde(default)]
+    t: f64,
+    target: String,
+    kind: String,
+    #[serde(default)]
+    policy: String,
+}
+
+impl FaultEntry {
+    /// The entries of `extra["faults"]` that parse, in tick order.
+    fn from_extra(extra: &serde_json::Value) -> Vec<FaultEntry> {
+        let mut v: Vec<FaultEntry> = extra
+            .get("faults")
+            .and_then(|f| f.as_array())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|e| serde_json::from_value(e.clone()).ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort_by_key(|f| f.tick);
+        v
+    }
+
+    fn text(&self) -> String {
+        let mut s = format!("{} {} at {:.3} s", self.target, self.kind, self.t);
+        if !self.policy.is_empty() {
+            s += &format!(", policy {}", self.policy);
+        }
+        s
+    }
+}
+
+impl SeparationViolation {
+    /// Fills `cause` and completes `after_fault` from the run's fault entries.
+    fn explain(&mut self, faults: &[FaultEntry]) {
+        let before: Vec<&FaultEntry> = faults.iter().filter(|f| f.tick <= self.tick).collect();
+        self.after_fault |= !before.is_empty();
+        let latest_of = |who: &str| before.iter().rev().find(|f| f.target == who);
+        let mut parts = Vec::new();
+        let mut named = false;
+        for (who, status) in [(&self.a, self.a_status), (&self.b, self.b_status)] {
+            match latest_of(who) {
+                Some(f) => {
+                    named = true;
+                    parts.push(format!("{who} {status:?} (last fault: {})", f.text()));
+                }
+                None => parts.push(format!("{who} {status:?}")),
+            }
+        }
+        let mut cause = parts.join(", ");
+        if !named {
+            if let Some(f) = before.last() {
+                cause += &format!("; latest fault: {}", f.text());
+            } else if !self.after_fault {
+                cause += "; before any fault";
+            }
+        }
+        self.cause = cause;
+    }
+}
+
 /// Accumulates the summary online: call [`SummaryBuilder::observe`] for every tick (recorded
 /// or not), then [`SummaryBuilder::finish`] once.
 #[derive(Debug, Clone)]
@@ -326,7 +570,16 @@ pub struct SummaryBuilder {
     nan: Option<(u64, f64, usize)>,
     /// Squared distance, tick, t, pair.
     min_sep2: Option<(f64, u64, f64, usize, usize)>,
+    /// First tick at which some vehicle was not Active.
+    first_fault: Option<u64>,
+    /// Per pair `i * n + j`, the open violation (index into `violations`), if any.
+    open_violation: Vec<Option<usize>>,
+    violations: Vec<SeparationViolation>,
+    violations_total: u64,
 }
+
+/// At most this many separation violations are listed (all are counted).
+pub const MAX_VIOLATIONS_LISTED: usize = 64;
 
 impl SummaryBuilder {
     /// A builder for a run described by `cfg`.
@@ -339,6 +592,10 @@ impl SummaryBuilder {
             t_end: None,
             nan: None,
             min_sep2: None,
+            first_fault: None,
+            open_violation: Vec::new(),
+            violations: Vec::new(),
+            violations_total: 0,
         }
     }
 
@@ -374,6 +631,19 @@ impl SummaryBuilder {
         for (acc, v) in self.acc.iter_mut().zip(&tick.vehicles) {
             acc.observe(tick.t, v, &self.cfg.criteria);
         }
+        if self.first_fault.is_none()
+            && tick
+                .vehicles
+                .iter()
+                .any(|v| v.status != VehicleStatus::Active)
+        {
+            self.first_fault = Some(tick.tick);
+        }
+        if self.open_violation.len() < n * n {
+            self.open_violation.resize(n * n, None);
+        }
+        let tol = self.cfg.criteria.min_separation_tol_m;
+        let tol2 = tol * tol;
         let mut best = self.min_sep2.map_or(f64::INFINITY, |m| m.0);
         for i in 0..n {
             let pi = tick.vehicles[i].p;
@@ -385,7 +655,52 @@ impl SummaryBuilder {
                     best = d2;
                     self.min_sep2 = Some((d2, tick.tick, tick.t, i, j));
                 }
+                self.track_violation(tick, i, j, n, d2 < tol2, d2.sqrt());
             }
+        }
+    }
+
+    /// Opens, extends or closes the violation of pair `(i, j)`.
+    fn track_violation(
+        &mut self,
+        tick: &TickRecord,
+        i: usize,
+        j: usize,
+        n: usize,
+        close: bool,
+        d: f64,
+    ) {
+        let slot = i * n + j;
+        match (close, self.open_violation[slot]) {
+            (true, Some(k)) => {
+                let v = &mut self.violations[k];
+                v.to_s = tick.t;
+                if d < v.min_m {
+                    v.min_m = d;
+                    v.min_at_s = tick.t;
+                }
+            }
+            (true, None) => {
+                self.violations_total += 1;
+                if self.violations.len() < MAX_VIOLATIONS_LISTED {
+                    self.open_violation[slot] = Some(self.violations.len());
+                    self.violations.push(SeparationViolation {
+                        a: self.name(i),
+                        b: self.name(j),
+                        tick: tick.tick,
+                        from_s: tick.t,
+                        to_s: tick.t,
+                        min_m: d,
+                        min_at_s: tick.t,
+                        a_status: tick.vehicles[i].status,
+                        b_status: tick.vehicles[j].status,
+                        after_fault: self.first_fault.is_some(),
+                        cause: String::new(),
+                    });
+                }
+            }
+            (false, Some(_)) => self.open_violation[slot] = None,
+            (false, None) => {}
         }
     }
 
@@ -405,14 +720,27 @@ impl SummaryBuilder {
             .acc
             .iter()
             .enumerate()
-            .map(|(i, a)| a.finish(&self.name(i)))
+            .map(|(i, a)| a.finish(&self.name(i), self.t_end))
             .collect();
         let mut notes = Vec::new();
         for f in &followers {
-            if let (Some(t), Some(status)) = (f.lost_at_s, f.lost_status) {
+            if f.lost_for_good {
+                if let Some([from, _]) = f.lost_intervals.last() {
+                    notes.push(format!(
+                        "{} was Lost from t = {from:.3} s to the end (lost for good): its figures \
+                         use only its healthy samples before",
+                        f.name
+                    ));
+                }
+            } else if let (Some(t), Some(status)) = (f.lost_at_s, f.lost_status) {
                 notes.push(format!(
-                    "{} was {status:?} from t = {t:.3} s: its metrics use only the samples before",
-                    f.name
+                    "{} was {status:?} from t = {t:.3} s and flew in formation again (lost {}, \
+                     cut off {}): its figures use its healthy samples, final error at {}",
+                    f.name,
+                    intervals_text(&f.lost_intervals),
+                    intervals_text(&f.cut_off_intervals),
+                    f.final_position_error_at_s
+                        .map_or("-".into(), |t| format!("{t:.3} s")),
                 ));
             }
         }
@@ -434,6 +762,18 @@ impl SummaryBuilder {
             a: self.name(a),
             b: self.name(b),
         });
+        let faults = FaultEntry::from_extra(&extra);
+        let mut violations = self.violations.clone();
+        for v in &mut violations {
+            v.explain(&faults);
+        }
+        let violated_after_fault = violations.iter().any(|v| v.after_fault);
+        for v in violations.iter().filter(|v| v.after_fault) {
+            notes.push(format!(
+                "separation {:.3} m < {} m between {} and {} at t = {:.3} s, after a fault: {}",
+                v.min_m, self.cfg.criteria.min_separation_tol_m, v.a, v.b, v.min_at_s, v.cause
+            ));
+        }
         let mut summary = RunSummary {
             scenario: self.cfg.scenario.clone(),
             mode: self.cfg.mode.clone(),
@@ -447,6 +787,9 @@ impl SummaryBuilder {
             nan_first,
             min_separation_m: self.min_sep2.map(|m| m.0.sqrt()),
             min_separation_at,
+            separation_violations: violations,
+            separation_violations_total: self.violations_total,
+            separation_violated_after_fault: violated_after_fault,
             trace_digest: digest.to_string(),
             followers,
             claims: Vec::new(),
@@ -466,14 +809,34 @@ pub struct FollowerSummary {
     /// Follower name (the key in summary.json, not repeated inside).
     #[serde(skip)]
     pub name: String,
-    /// Ticks used (Active, before the first non-Active tick).
+    /// Ticks used: every Active tick of the run.
     pub samples: u64,
     /// Time of the first tick at which the status was not Active.
     pub lost_at_s: Option<f64>,
     /// That status (Lost or CutOff; `"Lost"` / `"CutOff"` in the JSON).
     pub lost_status: Option<VehicleStatus>,
-    /// |P - target| at the last sample (m).
+    /// Status at the last tick observed (None if no tick was).
+    #[serde(default)]
+    pub status_at_end: Option<VehicleStatus>,
+    /// Lost at the end of the run (its last stretch is Lost): the figures stop at the loss.
+    #[serde(default)]
+    pub lost_for_good: bool,
+    /// Every stretch of Lost ticks, `[from_s, to_s]`: from the first Lost tick to the first
+    /// tick that was not Lost (or the last tick of the run, if lost for good).
+    #[serde(default)]
+    pub lost_intervals: Vec<[f64; 2]>,
+    /// Every stretch of CutOff ticks, as `lost_intervals`.
+    #[serde(default)]
+    pub cut_off_intervals: Vec<[f64; 2]>,
+    /// Every stretch of Active ticks, with its own figures.
+    #[serde(default)]
+    pub healthy_intervals: Vec<HealthyInterval>,
+    /// |P - target| at the last Active sample (m): the end of the run for a follower that
+    /// flies in formation at the end.
     pub final_position_error_m: Option<f64>,
+    /// Time of that sample (s).
+    #[serde(default)]
+    pub final_position_error_at_s: Option<f64>,
     /// RMS of |P - target| over the last 10 s of samples (m).
     pub rms_position_error_last10s_m: Option<f64>,
     /// Time after which |P - target| < `position_tol_m` for good (s); None = never.
@@ -534,6 +897,17 @@ pub struct RunSummary {
     pub min_separation_m: Option<f64>,
     /// Where the minimum separation occurred.
     pub min_separation_at: Option<SeparationAt>,
+    /// Every stretch of ticks at which a pair was closer than `min_separation_tol_m` (the
+    /// first [`MAX_VIOLATIONS_LISTED`]), with its cause.
+    #[serde(default)]
+    pub separation_violations: Vec<SeparationViolation>,
+    /// How many such stretches there were.
+    #[serde(default)]
+    pub separation_violations_total: u64,
+    /// Some violation happened at or after a fault (a vehicle not Active, or an entry of
+    /// `faults`): the flag of a failsafe or fault handling that endangers the survivors.
+    #[serde(default)]
+    pub separation_violated_after_fault: bool,
     /// Hex digest over every tick.
     pub trace_digest: String,
     /// Per follower, in follower order (a JSON object keyed by name, in that order).
@@ -594,7 +968,7 @@ fn null_as_nan3<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
 }
 
 /// Keys of [`RunSummary`] that `extra` must not shadow.
-const SUMMARY_KEYS: [&str; 18] = [
+const SUMMARY_KEYS: [&str; 21] = [
     "scenario",
     "mode",
     "protocol",
@@ -607,6 +981,9 @@ const SUMMARY_KEYS: [&str; 18] = [
     "nan_first",
     "min_separation_m",
     "min_separation_at",
+    "separation_violations",
+    "separation_violations_total",
+    "separation_violated_after_fault",
     "trace_digest",
     "followers",
     "claims",
@@ -926,6 +1303,150 @@ mod tests {
             formation.figure.contains("F2 from 10.00 s"),
             "{formation:?}"
         );
+    }
+
+    #[test]
+    fn summary_figures_cover_a_rejoin_and_the_end_of_the_run_works() {
+        // F2 lost 3-5 s (far off), cut off 5-6 s, back in formation from 6 s to the end.
+        let sut = run(cfg(2, "proposed"), 30.0, |i, t| {
+            let mut v = good_vehicle(i, t);
+            if i == 1 {
+                if (3.0..5.0).contains(&t) {
+                    v.status = VehicleStatus::Lost;
+                    v.p[0] += 1.6;
+                } else if (5.0..6.0).contains(&t) {
+                    v.status = VehicleStatus::CutOff;
+                    v.p[0] += 0.8;
+                } else if t >= 6.0 {
+                    v.p[0] = v.target[0] + 0.03;
+                }
+            }
+            v
+        });
+        let f2 = &sut.followers[1];
+        assert!(near(f2.lost_at_s, 3.0));
+        assert_eq!(f2.lost_status, Some(VehicleStatus::Lost));
+        assert!(!f2.lost_for_good);
+        assert_eq!(f2.status_at_end, Some(VehicleStatus::Active));
+        assert_eq!(f2.lost_intervals.len(), 1);
+        assert!((f2.lost_intervals[0][0] - 3.0).abs() < 1e-9);
+        assert!((f2.lost_intervals[0][1] - 5.0).abs() < 1e-9);
+        assert_eq!(f2.cut_off_intervals.len(), 1);
+        assert!((f2.cut_off_intervals[0][1] - 6.0).abs() < 1e-9);
+        // The final error is the one at the end of the run, not at the loss.
+        assert!(near(f2.final_position_error_m, 0.03), "{f2:?}");
+        assert!(near(f2.final_position_error_at_s, 30.0));
+        assert_eq!(f2.samples, 3001 - 300);
+        let h = &f2.healthy_intervals;
+        assert_eq!(h.len(), 2, "{h:?}");
+        assert!(near(Some(h[0].from_s), 0.0) && (h[0].to_s - 2.99).abs() < 1e-9);
+        assert_eq!(h[0].samples, 300);
+        assert!(near(h[0].final_position_error_m, 0.01));
+        assert!((h[1].from_s - 6.0).abs() < 1e-9 && near(Some(h[1].to_s), 30.0));
+        assert_eq!(h[1].samples, 2401);
+        assert!(near(h[1].rms_position_error_m, 0.03));
+        // Settled for good counts from the return.
+        assert!(near(f2.position_settle_s, 6.0), "{f2:?}");
+        assert!(sut
+            .notes
+            .iter()
+            .any(|n| n.contains("F2 was Lost from t = 3.000 s and flew")));
+        // Round trip through the JSON keeps the new fields.
+        let back: RunSummary = serde_json::from_str(&sut.to_json_pretty()).unwrap();
+        assert_eq!(back.followers[1].lost_intervals, f2.lost_intervals);
+        assert_eq!(back.followers[1].healthy_intervals.len(), 2);
+    }
+
+    #[test]
+    fn summary_says_lost_for_good_works() {
+        let sut = run(cfg(2, "proposed"), 10.0, |i, t| {
+            let mut v = good_vehicle(i, t);
+            if i == 0 && t >= 4.0 {
+                v.status = VehicleStatus::Lost;
+            }
+            v
+        });
+        let f1 = &sut.followers[0];
+        assert!(f1.lost_for_good);
+        assert_eq!(f1.status_at_end, Some(VehicleStatus::Lost));
+        assert_eq!(f1.lost_intervals.len(), 1);
+        assert!((f1.lost_intervals[0][0] - 4.0).abs() < 1e-9);
+        assert!(near(Some(f1.lost_intervals[0][1]), 10.0));
+        assert!((f1.final_position_error_at_s.unwrap() - 3.99).abs() < 1e-9);
+        assert!(sut
+            .notes
+            .iter()
+            .any(|n| n.contains("F1 was Lost from t = 4.000 s to the end (lost for good)")));
+        assert!(!sut.followers[1].lost_for_good);
+    }
+
+    #[test]
+    fn summary_flags_separation_violation_after_a_fault_with_its_cause_works() {
+        // F2 lost at 2 s drifts into F1 (4 m away) at 1 m/s: closer than 0.5 m from 5.5 s.
+        let mut b = SummaryBuilder::new(cfg(3, "proposed"));
+        for k in 0..=1000u64 {
+            let t = k as f64 * DT;
+            let vehicles = (0..3)
+                .map(|i| {
+                    let mut v = good_vehicle(i, t);
+                    v.p = [4.0 * i as f64, 0.0, 10.0];
+                    if i == 1 && t >= 2.0 {
+                        v.status = VehicleStatus::Lost;
+                        v.p[0] = 4.0 - (t - 2.0);
+                    }
+                    v
+                })
+                .collect();
+            b.observe(&TickRecord {
+                tick: k,
+                t,
+                vehicles,
+                ..Default::default()
+            });
+        }
+        let faults = serde_json::json!({"faults": [
+            {"tick": 200, "t": 2.0, "target": "F2", "kind": "dead", "detected_by": "plant",
+             "detected_after_ms": 3.0, "policy": "hold"},
+            {"tick": 900, "t": 9.0, "target": "leader", "kind": "hung", "detected_by": "F1",
+             "detected_after_ms": null, "policy": "hold"}
+        ]});
+        let sut = b.finish(1001, "x", faults);
+        assert!(sut.separation_violated_after_fault);
+        assert_eq!(sut.separation_violations_total, 1);
+        let v = &sut.separation_violations[0];
+        assert_eq!((v.a.as_str(), v.b.as_str()), ("F1", "F2"));
+        assert!((v.from_s - 5.51).abs() < 1e-9, "{v:?}");
+        assert!(v.after_fault);
+        assert_eq!(v.b_status, VehicleStatus::Lost);
+        assert!(
+            v.cause
+                .contains("F2 Lost (last fault: F2 dead at 2.000 s, policy hold)"),
+            "{}",
+            v.cause
+        );
+        assert!(!v.cause.contains("leader"), "{}", v.cause);
+        assert!(sut
+            .notes
+            .iter()
+            .any(|n| n.contains("between F1 and F2") && n.contains("after a fault")));
+        let json: serde_json::Value = serde_json::from_str(&sut.to_json_pretty()).unwrap();
+        assert_eq!(json["separation_violated_after_fault"], true);
+        assert_eq!(json["separation_violations"][0]["b_status"], "Lost");
+    }
+
+    #[test]
+    fn summary_violation_before_any_fault_is_not_flagged_works() {
+        let sut = run(cfg(2, "proposed"), 2.0, |i, t| {
+            let mut v = good_vehicle(i, t);
+            v.p = [0.3 * i as f64 + t, 0.0, 10.0];
+            v
+        });
+        assert_eq!(sut.separation_violations.len(), 1);
+        assert!(!sut.separation_violated_after_fault);
+        assert!(sut.separation_violations[0]
+            .cause
+            .contains("before any fault"));
+        assert!(!sut.claim("no_collision").unwrap().holds);
     }
 
     #[test]

@@ -101,7 +101,10 @@ impl Cascade {
         for i in 0..3 {
             let e = p_r[i] - x.p[i];
             self.integral[i] = (self.integral[i] + e * dt).clamp(-g.integral_max, g.integral_max);
-            acc[i] = kp * e + kd * (v_r[i] - x.v[i]) + ki * self.integral[i] + q.k_p[i] / q.mass * x.v[i];
+            acc[i] = kp * e
+                + kd * (v_r[i] - x.v[i])
+                + ki * self.integral[i]
+                + q.k_p[i] / q.mass * x.v[i];
         }
         // Thrust vector: vertical share at least min_lift g, horizontal share within the tilt.
         let fz = (acc[2] + q.g).max(g.min_lift * q.g);
@@ -232,12 +235,8 @@ impl Land {
         }
         let rate = self.cascade.gains.descent_rate;
         let z_r = self.start[2] - rate * (t - self.t0);
-        self.cascade.step(
-            t,
-            x,
-            [self.start[0], self.start[1], z_r],
-            [0.0, 0.0, -rate],
-        )
+        self.cascade
+            .step(t, x, [self.start[0], self.start[1], z_r], [0.0, 0.0, -rate])
     }
 }
 
@@ -348,7 +347,11 @@ mod tests {
         let end = path.last().unwrap();
         assert_eq!(end.p[2], 0.0);
         assert_eq!(end.v, [0.0; 3]);
-        assert!(dist_xy(&end.p, xy) < 0.3, "landed {} m off", dist_xy(&end.p, xy));
+        assert!(
+            dist_xy(&end.p, xy) < 0.3,
+            "landed {} m off",
+            dist_xy(&end.p, xy)
+        );
         assert!(path.iter().all(|x| x.p[2] > -0.01));
     }
 
@@ -373,7 +376,9 @@ mod tests {
         let mut sut = Land::new(QuadParams::default(), 5.0, &x0);
         let path = fly(x0, 4.0, |t, x| (sut.step(t, x), sut.on_ground()));
         let late = &path[(2.0 / DT) as usize..];
-        assert!(late.iter().all(|x| x.theta[0].abs() < 0.4 && x.theta[1].abs() < 0.4));
+        assert!(late
+            .iter()
+            .all(|x| x.theta[0].abs() < 0.4 && x.theta[1].abs() < 0.4));
         assert!(path.iter().all(|x| x.is_finite()));
     }
 

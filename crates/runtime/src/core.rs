@@ -6,7 +6,9 @@ use ptswarm_control::{
     FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory,
     OuterOutput, Share,
 };
+use ptswarm_model::failsafe::{on_the_ground, Land, PositionHold};
 use ptswarm_model::{Input, Quadrotor, VehicleState};
+use ptswarm_topology::Failsafe;
 use ptswarm_topology::{Neighbour, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
 
@@ -106,6 +108,22 @@ impl FollowerRole {
     }
 }
 
+/// The autopilot flying a lost vehicle, started at the moment of loss.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Autopilot {
+    /// [`Failsafe::Land`].
+    Land(Land),
+    /// [`Failsafe::PositionHold`].
+    PositionHold(PositionHold),
+}
+
+impl Autopilot {
+    /// Whether the vehicle rests on the ground with its motors stopped.
+    pub fn on_ground(&self) -> bool {
+        matches!(self, Autopilot::Land(l) if l.on_ground())
+    }
+}
+
 /// The plant: the 6-DOF state of every vehicle and the RK4 step of the whole swarm.
 #[derive(Debug, Clone)]
 pub struct PlantCore {
@@ -113,6 +131,9 @@ pub struct PlantCore {
     quad: Quadrotor,
     leader: LeaderTrajectory,
     spacing: Vec<FormationSpacing>,
+    /// The autopilot of every vehicle whose follower is lost (started at the loss, dropped
+    /// when a tick is stepped with the vehicle not [`VehicleStatus::Lost`]).
+    autopilots: Vec<Option<Autopilot>>,
     /// Current state of every vehicle (at the start of the current tick).
     pub states: Vec<VehicleState>,
     /// Current tick.
@@ -122,7 +143,7 @@ pub struct PlantCore {
 impl PlantCore {
     /// All vehicles of `scenario` at rest at their initial positions.
     pub fn new(scenario: &Scenario) -> Self {
-        let states = scenario
+        let states: Vec<VehicleState> = scenario
             .followers
             .iter()
             .map(|f| VehicleState::at_rest(f.p0, f.yaw0))
@@ -144,6 +165,7 @@ impl PlantCore {
             dt: scenario.dt,
             quad: Quadrotor::new(scenario.quad, scenario.disturbance),
             leader: LeaderTrajectory::new(scenario.leader),
+            autopilots: vec![None; states.len()],
             spacing,
             states,
             tick: 0,
@@ -169,15 +191,29 @@ impl PlantCore {
         let mut vehicles = Vec::with_capacity(self.states.len());
         for (i, x) in self.states.iter_mut().enumerate() {
             let c = &cmds[i];
-            let step = self.quad.step(
-                t,
-                self.dt,
-                x,
-                &Input {
-                    thrust: c.thrust,
-                    tau: c.tau,
-                },
-            );
+            if status[i] != VehicleStatus::Lost {
+                // Its follower flies it (again): the autopilot of a past loss is done.
+                self.autopilots[i] = None;
+            }
+            let grounded = self.autopilots[i].is_some_and(|a| a.on_ground());
+            let step = if grounded {
+                // Landed: it rests on the ground, motors stopped.
+                ptswarm_model::PlantStep {
+                    state: on_the_ground(x),
+                    rotor_w2: [0.0; 4],
+                    applied: Input::default(),
+                }
+            } else {
+                self.quad.step(
+                    t,
+                    self.dt,
+                    x,
+                    &Input {
+                        thrust: c.thrust,
+                        tau: c.tau,
+                    },
+                )
+            };
             let (d, _, _) = self.spacing[i].at(t);
             vehicles.push(VehicleRecord {
                 p: x.p,
@@ -212,25 +248,50 @@ impl PlantCore {
         record
     }
 
-    /// The failsafe command for a lost vehicle.
+    /// The failsafe command for vehicle `index`, whose follower is lost, for the current tick:
+    /// `last` is the follower's last command. [`Failsafe::Land`] and
+    /// [`Failsafe::PositionHold`] start the vehicle's autopilot from its state at the first
+    /// tick of the loss and keep it until a tick is stepped with the vehicle not lost.
     pub fn failsafe(
-        &self,
-        policy: ptswarm_topology::Failsafe,
+        &mut self,
+        index: usize,
+        policy: Failsafe,
         last: &FollowerOutput,
     ) -> FollowerOutput {
         let mut out = *last;
-        match policy {
-            ptswarm_topology::Failsafe::Hold => {}
-            ptswarm_topology::Failsafe::Cut => {
-                out.thrust = 0.0;
-                out.tau = [0.0; 3];
-            }
-            ptswarm_topology::Failsafe::Hover => {
+        let t = self.t();
+        let x = self.states[index];
+        let input = match policy {
+            Failsafe::Hold => return out,
+            Failsafe::Cut => Input::default(),
+            Failsafe::Hover => {
                 let q = self.quad.params();
-                out.thrust = q.mass * q.g;
-                out.tau = [0.0; 3];
+                Input {
+                    thrust: q.mass * q.g,
+                    tau: [0.0; 3],
+                }
             }
-        }
+            Failsafe::Land | Failsafe::PositionHold => {
+                let params = *self.quad.params();
+                let pilot = self.autopilots[index].get_or_insert_with(|| match policy {
+                    Failsafe::PositionHold => {
+                        Autopilot::PositionHold(PositionHold::new(params, t, &x))
+                    }
+                    _ => Autopilot::Land(Land::new(params, t, &x)),
+                });
+                match pilot {
+                    Autopilot::Land(l) => l.step(t, &x),
+                    Autopilot::PositionHold(h) => h.step(t, &x),
+                }
+            }
+        };
+        out.thrust = input.thrust;
+        out.tau = input.tau;
         out
+    }
+
+    /// The autopilot flying vehicle `index`, if its follower is lost.
+    pub fn autopilot(&self, index: usize) -> Option<&Autopilot> {
+        self.autopilots[index].as_ref()
     }
 }

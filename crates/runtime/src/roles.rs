@@ -294,7 +294,7 @@ pub fn run_plant(
                             .duration_since(injected_at[i].take().unwrap_or(last_seen[i]))
                             .as_secs_f64()
                             * 1e3,
-                        policy: format!("{:?}", scenario.run.failsafe).to_lowercase(),
+                        policy: scenario.run.failsafe.as_str().into(),
                     };
                     eprintln!(
                         "ptswarm plant: tick {tick}: follower {} {} (after {:.1} ms), failsafe {}",
@@ -394,7 +394,7 @@ pub fn run_plant(
                 stamps[i][stamp::STATE_PUBLISHED] = state_stamp;
                 stamps[i][stamp::BARRIER_COMPLETE] = barrier_ns;
             } else {
-                outs[i] = core.failsafe(scenario.run.failsafe, &last_cmd[i]);
+                outs[i] = core.failsafe(i, scenario.run.failsafe, &last_cmd[i]);
                 status[i] = VehicleStatus::Lost;
                 stamps[i] = [0; STAGE_COUNT];
             }

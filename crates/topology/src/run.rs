@@ -22,13 +22,34 @@ pub enum WaitStrategy {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Failsafe {
-    /// Keep applying the last thrust and torques received from the follower (the default).
+    /// The vehicle's own autopilot lands it: holds the x-y and heading of the moment of loss,
+    /// descends at a fixed rate and stops its motors on the ground `z = 0`
+    /// (`ptswarm_model::failsafe::Land`; the default).
     #[default]
+    Land,
+    /// The vehicle's own autopilot holds the position and heading of the moment of loss
+    /// (`ptswarm_model::failsafe::PositionHold`).
+    PositionHold,
+    /// Keep applying the last thrust and torques received from the follower: the vehicle
+    /// flies on blind, possibly into the others.
     Hold,
     /// Cut the motors: zero thrust and torque; the vehicle falls.
     Cut,
     /// Level hover: thrust `m g`, zero torques.
     Hover,
+}
+
+impl Failsafe {
+    /// The spelling in the scenario file and in `summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Failsafe::Land => "land",
+            Failsafe::PositionHold => "position-hold",
+            Failsafe::Hold => "hold",
+            Failsafe::Cut => "cut",
+            Failsafe::Hover => "hover",
+        }
+    }
 }
 
 /// What a follower uses as the leader's state when leader samples stop arriving.
@@ -55,7 +76,7 @@ pub struct RunSettings {
     /// The plant declares a follower hung when its command for a tick has not arrived after
     /// this many milliseconds (default 500; must be > 0), and applies `failsafe`.
     pub tick_timeout_ms: f64,
-    /// What the plant applies to a hung follower (default [`Failsafe::Hold`]).
+    /// What the plant applies to a lost follower's vehicle (default [`Failsafe::Land`]).
     pub failsafe: Failsafe,
     /// What followers do when the leader stops publishing (default [`LeaderLoss::Hold`]).
     pub leader_loss: LeaderLoss,
@@ -73,7 +94,7 @@ impl Default for RunSettings {
             hybrid_spin_us: 50,
             record_every: 1,
             tick_timeout_ms: 500.0,
-            failsafe: Failsafe::Hold,
+            failsafe: Failsafe::Land,
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,

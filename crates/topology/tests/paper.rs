@@ -149,7 +149,7 @@ fn paper_toml_has_the_spec_numbers_works() {
             hybrid_spin_us: 50,
             record_every: 1,
             tick_timeout_ms: 500.0,
-            failsafe: Failsafe::Hold,
+            failsafe: Failsafe::Land,
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,

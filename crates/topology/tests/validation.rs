@@ -638,3 +638,41 @@ fn inline_and_dotted_fields_are_located_works() {
         "unknown field `eso`",
     );
 }
+
+#[test]
+fn failsafe_spellings_and_default_works() {
+    use ptswarm_topology::Failsafe;
+    assert_eq!(load(BASE).unwrap().run.failsafe, Failsafe::Land);
+    for (word, want) in [
+        ("land", Failsafe::Land),
+        ("position-hold", Failsafe::PositionHold),
+        ("hold", Failsafe::Hold),
+        ("cut", Failsafe::Cut),
+        ("hover", Failsafe::Hover),
+    ] {
+        let text = format!("{BASE}\n[run]\nfailsafe = \"{word}\"\n");
+        assert_eq!(load(&text).unwrap().run.failsafe, want, "{word}");
+    }
+    let text = format!("{BASE}\n[run]\nfailsafe = \"parachute\"\n");
+    refused(
+        &text,
+        "failsafe = \"parachute\"",
+        "run.failsafe",
+        "unknown variant `parachute`",
+    );
+}
+
+#[test]
+fn failsafe_as_str_is_the_file_spelling_works() {
+    use ptswarm_topology::Failsafe;
+    for f in [
+        Failsafe::Land,
+        Failsafe::PositionHold,
+        Failsafe::Hold,
+        Failsafe::Cut,
+        Failsafe::Hover,
+    ] {
+        let text = format!("{BASE}\n[run]\nfailsafe = \"{}\"\n", f.as_str());
+        assert_eq!(load(&text).unwrap().run.failsafe, f);
+    }
+}
