@@ -345,6 +345,123 @@ fn restarted_follower_rejoins_and_converges_works() {
         .sum::<f64>()
         .sqrt();
     assert!(err < 0.2, "rejoined F2 ends {err} m from its slot");
+    // The summary covers the whole run: F2's final error is the one at the end, its loss an
+    // interval that ends with the rejoin, and it is not lost for good.
+    let f2 = &s["followers"]["F2"];
+    let fin = f2["final_position_error_m"].as_f64().unwrap();
+    assert!(
+        (fin - err).abs() < 1e-9,
+        "summary final error {fin} vs trace {err}"
+    );
+    assert_eq!(f2["lost_for_good"], false, "{f2}");
+    assert_eq!(f2["status_at_end"], "Active", "{f2}");
+    let lost = f2["lost_intervals"].as_array().unwrap();
+    assert!(!lost.is_empty(), "{f2}");
+    let back_t = back["t"].as_f64().unwrap();
+    assert!(
+        lost[0][0].as_f64().unwrap() >= 3.0 && lost[0][1].as_f64().unwrap() <= back_t + 1e-9,
+        "{f2}"
+    );
+    assert!(
+        f2["healthy_intervals"].as_array().unwrap().len() >= 2,
+        "{f2}"
+    );
     ptswarm_transport::cleanup_stale_nodes();
     assert_clean(&run_id);
+}
+
+/// Proves the default failsafe (`land`) keeps the survivors safe in the double kill
+/// (`kill:F3@10s`, `kill:F4@10s`): with the old default (`hold`, the last thrust and torques
+/// kept) F3 flew off and passed 0.44 m from F1. Now both lost vehicles land under the x-y of
+/// their loss, rest on the ground, and no pair comes within 0.5 m after the fault.
+#[test]
+fn double_kill_with_the_default_failsafe_keeps_the_survivors_safe_works() {
+    let _guard = serial();
+    let dir = RunDir::new("fault-kill2");
+    let run_id = unique_run_id("fkill2");
+    let out = launch_with(
+        &dir,
+        &run_id,
+        &[
+            "--tick-timeout-ms",
+            "3000",
+            "--fault",
+            "kill:F3@10s",
+            "--fault",
+            "kill:F4@10s",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    let fs = faults(&s);
+    for f in ["F3", "F4"] {
+        let dead = find(&fs, f, "dead").unwrap_or_else(|| panic!("no {f} dead in {fs:?}"));
+        assert_eq!(dead["policy"], "land", "{dead}");
+        assert_eq!(s["followers"][f]["lost_for_good"], true, "{f}");
+    }
+    let min = s["min_separation_m"].as_f64().unwrap();
+    assert!(
+        min > 0.5,
+        "min separation {min} m: {}",
+        s["min_separation_at"]
+    );
+    assert_eq!(
+        s["separation_violated_after_fault"], false,
+        "{}",
+        s["separation_violations"]
+    );
+    assert_eq!(s["nan"], false);
+    // The survivors keep the formation.
+    assert!(final_error(&s, "F1") < 0.1 && final_error(&s, "F2") < 0.1);
+    assert_clean(&run_id);
+}
+
+/// Proves the default failsafe keeps the survivors apart in every single and double follower
+/// kill of the paper scenario at 10 s (the F3+F4 pair has its own test above): minimum
+/// separation > 0.5 m and no violation flagged after the fault.
+#[test]
+fn every_single_and_double_kill_keeps_the_survivors_apart_works() {
+    let _guard = serial();
+    let names = ["F1", "F2", "F3", "F4"];
+    let mut cases: Vec<Vec<&str>> = names.iter().map(|n| vec![*n]).collect();
+    for i in 0..4 {
+        for j in i + 1..4 {
+            if (names[i], names[j]) != ("F3", "F4") {
+                cases.push(vec![names[i], names[j]]);
+            }
+        }
+    }
+    let mut report = Vec::new();
+    for case in cases {
+        let dir = RunDir::new(&format!("fault-sweep-{}", case.join("")));
+        let run_id = unique_run_id("fsweep");
+        let specs: Vec<String> = case.iter().map(|f| format!("kill:{f}@10s")).collect();
+        let mut args = vec!["--tick-timeout-ms", "3000"];
+        for s in &specs {
+            args.extend(["--fault", s.as_str()]);
+        }
+        let out = launch_with(&dir, &run_id, &args);
+        assert!(
+            out.status.success(),
+            "{case:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = summary(&dir.0);
+        let min = s["min_separation_m"].as_f64().unwrap();
+        report.push(format!("{}: {min:.3} m", case.join("+")));
+        assert!(
+            min > 0.5,
+            "{case:?}: min separation {min} m at {}",
+            s["min_separation_at"]
+        );
+        assert_eq!(s["separation_violated_after_fault"], false, "{case:?}");
+        assert_eq!(s["nan"], false, "{case:?}");
+        assert_clean(&run_id);
+    }
+    eprintln!("min separations: {}", report.join(", "));
 }
