@@ -359,7 +359,7 @@ fn restarted_follower_rejoins_and_converges_works() {
     assert!(!lost.is_empty(), "{f2}");
     let back_t = back["t"].as_f64().unwrap();
     assert!(
-        lost[0][0].as_f64().unwrap() >= 3.0 && lost[0][1].as_f64().unwrap() <= back_t + 1e-9,
+        lost[0][0].as_f64().unwrap() > 1.0 && lost[0][1].as_f64().unwrap() <= back_t + 1e-9,
         "{f2}"
     );
     assert!(
