@@ -306,14 +306,12 @@ pub enum Policy {
 }
 
 impl Policy {
-    /// The spelling in `summary.json`: `hold`, `cut`, `hover` (failsafes), `hold`,
+    /// The spelling in `summary.json`: `land`, `position-hold`, `hold`, `cut`, `hover` (failsafes), `hold`,
     /// `extrapolate` (leader loss), `resume`, `rejoin`, `hold-formation-point`,
     /// `follow-formation`.
     pub fn as_str(self) -> &'static str {
         match self {
-            Policy::Failsafe(Failsafe::Hold) => "hold",
-            Policy::Failsafe(Failsafe::Cut) => "cut",
-            Policy::Failsafe(Failsafe::Hover) => "hover",
+            Policy::Failsafe(f) => f.as_str(),
             Policy::LeaderLoss(LeaderLoss::Hold) => "hold",
             Policy::LeaderLoss(LeaderLoss::Extrapolate) => "extrapolate",
             Policy::Resume => "resume",

@@ -150,7 +150,7 @@ fn paper_toml_has_the_spec_numbers_works() {
             record_every: 1,
             trace: true,
             tick_timeout_ms: 500.0,
-            failsafe: Failsafe::Hold,
+            failsafe: Failsafe::Land,
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,

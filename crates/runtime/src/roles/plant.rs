@@ -430,7 +430,7 @@ impl<'a> Plant<'a> {
             if !self.cur.got_cmd[i] {
                 self.outs[i] = self
                     .core
-                    .failsafe(self.scenario.run.failsafe, &self.followers[i].last_cmd);
+                    .failsafe(i, self.scenario.run.failsafe, &self.followers[i].last_cmd);
                 self.status[i] = VehicleStatus::Lost;
                 self.stamps[i] = [0; STAGE_COUNT];
                 continue;
