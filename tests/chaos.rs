@@ -44,9 +44,6 @@ fn chaos_minute_of_follower_faults_is_told_one_for_one_works() {
         fds[1].as_u64() <= fds[0].as_u64().map(|f| f + 4),
         "fds grew: {r}"
     );
-    let (nodes, services) = leftovers(&run_id);
-    assert!(
-        nodes.is_empty() && services.is_empty(),
-        "{nodes:?} {services:?}"
-    );
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
