@@ -73,6 +73,8 @@ pub fn tick(k: u64, n: usize, stamps: bool, lost_from: Option<u64>) -> TickRecor
                     _ => VehicleStatus::Active,
                 },
                 stamps: st,
+                share_age: [ptswarm_trace::record::SHARE_AGE_NONE;
+                    ptswarm_trace::record::SHARE_AGE_SLOTS],
             }
         })
         .collect();

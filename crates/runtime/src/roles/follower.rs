@@ -13,9 +13,9 @@ use ptswarm_transport::{FollowerTransport, RecvError};
 use super::{
     bit, on_plant_silence, set_bit, transport_err, PeerOptions, PLANT_CHECK, STARTUP_TIMEOUT,
 };
-use crate::network::{hold_when_starved, NeighbourInbox};
 use crate::clock::Clock;
 use crate::core::{tick_time, FollowerRole};
+use crate::network::{hold_when_starved, NeighbourInbox};
 use crate::RunError;
 
 /// How one step of a [`Follower`] ended.
@@ -484,8 +484,7 @@ impl<'a> Follower<'a> {
                         .map(|l| held_leader(self.scenario.run.leader_loss, &l, cur.t, dt));
                 }
                 Neighbour::Follower(j) => {
-                    if let Some(u) = used[k].filter(|_| !bit(&cur.lost_mask, *j) && !cur.cut_off)
-                    {
+                    if let Some(u) = used[k].filter(|_| !bit(&cur.lost_mask, *j) && !cur.cut_off) {
                         self.neighbour_buf.push(u.share);
                     }
                 }

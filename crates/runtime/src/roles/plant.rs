@@ -4,22 +4,22 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use ptswarm_control::FollowerOutput;
+use ptswarm_eval::RunSummary as Summary;
 use ptswarm_msgs::{
     health, stamp, state_flags, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg,
     LAYOUT_VERSION,
 };
 use ptswarm_topology::{Neighbour, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleStatus, STAGE_COUNT};
-use ptswarm_eval::RunSummary as Summary;
 use ptswarm_transport::{PlantTransport, RecvError};
 
 use super::{
     bit, clear_bit, set_bit, transport_err, PlantOptions, REJOIN_EVERY, REJOIN_WINDOW, RETRANSMIT,
 };
-use crate::network::{SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::clock::Clock;
 use crate::core::PlantCore;
 use crate::faults::{Detected, Fault, FaultInjector, FaultKind, FaultSpec, FaultTarget, Policy};
+use crate::network::{SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::output::{RunInfo, RunOutputs};
 use crate::RunError;
 
@@ -428,9 +428,9 @@ impl<'a> Plant<'a> {
         let mut leader_heard_by = None;
         for i in 0..self.followers.len() {
             if !self.cur.got_cmd[i] {
-                self.outs[i] = self
-                    .core
-                    .failsafe(i, self.scenario.run.failsafe, &self.followers[i].last_cmd);
+                self.outs[i] =
+                    self.core
+                        .failsafe(i, self.scenario.run.failsafe, &self.followers[i].last_cmd);
                 self.status[i] = VehicleStatus::Lost;
                 self.stamps[i] = [0; STAGE_COUNT];
                 continue;
