@@ -14,7 +14,8 @@
 # (expected one for one: kill -> dead, restart -> rejoined, follower stop -> hung,
 # follower cont -> rejoined, leader stop -> hung, leader cont -> resumed), ticks completed,
 # NaN, minimum separation, open fds and RSS of the plant at start and end, and the iceoryx2
-# files created during the run that are left after it. Exits 1 when a figure is off.
+# files created on the host during the run that are left after it (any run's). Exits 1 when the
+# plant failed, a fault is not told one for one, or a value is NaN.
 set -euo pipefail
 topo=${1:?usage: scripts/chaos.sh <scenario> <minutes> <seed> [out-dir]}
 minutes=${2:?minutes}
@@ -126,7 +127,8 @@ r = {
 }
 json.dump(r, open(f"{out}/chaos.json", "w"), indent=1)
 print(json.dumps(r, indent=1))
-ok = (r["plant_exit"] == 0 and not mism and not r["nan"] and r["iceoryx2_left"] == 0
-      and r["faults_injected"] > 0)
+# iceoryx2_left counts every iceoryx2 file of the host created during the soak (another run's
+# too), so it is reported, not judged; tests/chaos.rs checks this run's resources exactly.
+ok = r["plant_exit"] == 0 and not mism and not r["nan"] and r["faults_injected"] > 0
 sys.exit(0 if ok else 1)
 EOF

@@ -38,7 +38,8 @@ fn chaos_minute_of_follower_faults_is_told_one_for_one_works() {
     assert_eq!(r["mismatched"], serde_json::json!({}), "{r}");
     assert_eq!(r["ticks"], 60_000);
     assert_eq!(r["nan"], false);
-    assert_eq!(r["iceoryx2_left"], 0);
+    // The script's `iceoryx2_left` counts every iceoryx2 file of the host created during the
+    // soak (other runs included); what this run left is checked exactly by `leftovers` below.
     let fds = r["plant_fds"].as_array().unwrap();
     assert!(
         fds[1].as_u64() <= fds[0].as_u64().map(|f| f + 4),
