@@ -2,7 +2,7 @@
 //! every pair of followers more than 0.5 m apart in a sim of its first seconds, where paths
 //! used to cross.
 
-use ptswarm_topology::{generate, GraphKind, Scenario};
+use ptswarm_scenario::{generate, GraphKind, Scenario};
 
 use crate::support::RunDir;
 

@@ -2,7 +2,7 @@
 //! the working readings, and the printed readings fail the way the model doc says.
 
 use ptswarm_control::Reading;
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 
 use crate::support::{topology, RunDir};
 

@@ -31,7 +31,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 
 /// Zero-copy multi-process quadrotor swarm runtime (Wang et al., Drones 2025).
 #[derive(Debug, Parser)]
@@ -413,20 +413,20 @@ pub fn main() -> ExitCode {
             command: TopologyCommand::Generate { kind, n, seed, out },
         } => {
             let kind = match kind {
-                Kind::Chain => ptswarm_topology::GraphKind::Chain,
-                Kind::Ring => ptswarm_topology::GraphKind::Ring,
-                Kind::Star => ptswarm_topology::GraphKind::Star,
-                Kind::Tree => ptswarm_topology::GraphKind::Tree,
-                Kind::Random => ptswarm_topology::GraphKind::Random,
+                Kind::Chain => ptswarm_scenario::GraphKind::Chain,
+                Kind::Ring => ptswarm_scenario::GraphKind::Ring,
+                Kind::Star => ptswarm_scenario::GraphKind::Star,
+                Kind::Tree => ptswarm_scenario::GraphKind::Tree,
+                Kind::Random => ptswarm_scenario::GraphKind::Random,
             };
-            if n == 0 || n > ptswarm_topology::MAX_FOLLOWERS {
+            if n == 0 || n > ptswarm_scenario::MAX_FOLLOWERS {
                 eprintln!(
                     "error: --n {n}: must be 1..={}",
-                    ptswarm_topology::MAX_FOLLOWERS
+                    ptswarm_scenario::MAX_FOLLOWERS
                 );
                 return ExitCode::from(2);
             }
-            let text = ptswarm_topology::generate(kind, n, seed);
+            let text = ptswarm_scenario::generate(kind, n, seed);
             if let Err(e) = std::fs::write(&out, text) {
                 eprintln!("error: cannot write {}: {e}", out.display());
                 return ExitCode::from(2);

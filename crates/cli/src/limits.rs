@@ -10,7 +10,7 @@
 //! limit up to what the swarm needs (children of `ptswarm launch` inherit it), and a swarm
 //! whose needs exceed the hard limit is refused up front with the limit and the largest swarm
 //! that fits. The swarm size itself is capped by the scenario loader at
-//! [`MAX_FOLLOWERS`](ptswarm_topology::MAX_FOLLOWERS) = 128 (the width of the lost-follower
+//! [`MAX_FOLLOWERS`](ptswarm_scenario::MAX_FOLLOWERS) = 128 (the width of the lost-follower
 //! mask and of the telemetry arrays).
 
 use std::process::ExitCode;

@@ -8,7 +8,7 @@ use std::time::Duration;
 use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_transport::WaitStrategy;
 
 use crate::rt::TransportKind;
@@ -132,10 +132,10 @@ pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, Exit
             ExitCode::from(2)
         }),
         None => Ok(match s.run.wait {
-            ptswarm_topology::WaitSetting::Spin => WaitStrategy::Spin,
-            ptswarm_topology::WaitSetting::Yield => WaitStrategy::Yield,
-            ptswarm_topology::WaitSetting::Block => WaitStrategy::Block,
-            ptswarm_topology::WaitSetting::Hybrid => WaitStrategy::Hybrid {
+            ptswarm_scenario::WaitSetting::Spin => WaitStrategy::Spin,
+            ptswarm_scenario::WaitSetting::Yield => WaitStrategy::Yield,
+            ptswarm_scenario::WaitSetting::Block => WaitStrategy::Block,
+            ptswarm_scenario::WaitSetting::Hybrid => WaitStrategy::Hybrid {
                 spin: Duration::from_micros(s.run.hybrid_spin_us),
             },
         }),

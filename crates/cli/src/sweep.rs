@@ -23,7 +23,7 @@ use serde::Serialize;
 use serde_json::Value as Json;
 use toml_edit::{DocumentMut, Item, Table, Value};
 
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 
 /// Final formation error above which a run counts as having lost the formation (m).
 pub const FORMATION_LOST_M: f64 = 0.1;

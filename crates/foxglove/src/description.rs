@@ -1,6 +1,6 @@
 //! [`RunDescription`]: what a recording needs to know about a run besides its ticks.
 
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_trace::record::TraceHeader;
 
 /// The identity and communication graph of a run, written into the MCAP metadata and drawn

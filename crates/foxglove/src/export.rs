@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 
 use crate::description::RunDescription;
 use crate::error::ExportError;

@@ -10,7 +10,7 @@ use foxglove::messages::{
     FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate,
     SpherePrimitive, TextPrimitive, Timestamp, Vector3,
 };
-use ptswarm_topology::Neighbour;
+use ptswarm_scenario::Neighbour;
 
 use crate::description::RunDescription;
 use crate::schema::Status;

@@ -8,8 +8,8 @@ use ptswarm_control::{
 };
 use ptswarm_model::failsafe::{on_the_ground, Land, PositionHold};
 use ptswarm_model::{Input, Quadrotor, VehicleState};
-use ptswarm_topology::Failsafe;
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::Failsafe;
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
 
 /// Simulated time of tick `k`: `t = k dt`, computed the same way everywhere.

@@ -9,7 +9,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use ptswarm_topology::{Failsafe, LeaderLoss, Scenario};
+use ptswarm_scenario::{Failsafe, LeaderLoss, Scenario};
 use ptswarm_trace::record::FaultRecord;
 
 /// What to do to the target process.

@@ -16,7 +16,7 @@
 //! ideal lock-step of old, bit for bit.
 
 use ptswarm_control::Share;
-use ptswarm_topology::{Impairment, Jitter, Neighbour, Scenario};
+use ptswarm_scenario::{Impairment, Jitter, Neighbour, Scenario};
 
 /// The model's answer for one share.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,7 +115,7 @@ impl EdgeChannel {
 
     /// The Gilbert-Elliott state at `tick` (stepped from tick 0; queries in increasing tick
     /// order cost one step each, an earlier tick replays from 0).
-    fn burst_state(&mut self, ge: &ptswarm_topology::GilbertElliott, tick: u64) -> bool {
+    fn burst_state(&mut self, ge: &ptswarm_scenario::GilbertElliott, tick: u64) -> bool {
         if tick < self.burst_at {
             self.burst_bad = false;
             self.burst_at = 0;
@@ -331,7 +331,7 @@ pub fn hold_when_starved(starved: bool, own: &Share, anchor: &mut Option<Share>)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ptswarm_topology::GilbertElliott;
+    use ptswarm_scenario::GilbertElliott;
 
     fn share(x: f64) -> Share {
         Share {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use ptswarm_eval::{Criteria, LatencyBuilder, RunSummary, SummaryBuilder, SummaryConfig};
 use ptswarm_foxglove::{McapOptions, McapRecorder, RunDescription, Verdict, MCAP_FILE};
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 use ptswarm_trace::record::{TickRecord, TraceHeader, TRACE_LAYOUT_VERSION};
 use ptswarm_trace::{TraceDigest, TraceWriter};
 

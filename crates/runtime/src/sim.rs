@@ -4,7 +4,7 @@
 //! as in the follower process.
 
 use ptswarm_control::{FollowerOutput, Share};
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_trace::record::{VehicleStatus, STAGE_COUNT};
 
 use crate::core::{tick_time, FollowerRole, LeaderRole, PlantCore};

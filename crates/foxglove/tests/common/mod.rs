@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use ptswarm_foxglove::RunDescription;
-use ptswarm_topology::Neighbour;
+use ptswarm_scenario::Neighbour;
 use ptswarm_trace::record::{TickRecord, VehicleRecord, VehicleStatus, STAGE_COUNT};
 
 pub const DT: f64 = 0.001;

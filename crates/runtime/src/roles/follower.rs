@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use ptswarm_control::Share;
 use ptswarm_model::VehicleState;
 use ptswarm_msgs::{health, stamp, state_flags, CmdMsg, ShareMsg, StateMsg, LAYOUT_VERSION};
-use ptswarm_topology::{reachable_from_leader, LeaderLoss, Neighbour, Scenario};
+use ptswarm_scenario::{reachable_from_leader, LeaderLoss, Neighbour, Scenario};
 use ptswarm_trace::record::STAGE_COUNT;
 use ptswarm_transport::{FollowerTransport, RecvError};
 

@@ -4,7 +4,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use ptswarm_msgs::{ClockMsg, ShareMsg, LAYOUT_VERSION, LEADER_INDEX};
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 use ptswarm_transport::{LeaderTransport, RecvError};
 
 use super::{on_plant_silence, transport_err, PeerOptions, PLANT_CHECK};

@@ -9,7 +9,7 @@ use ptswarm_msgs::{
     health, stamp, state_flags, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg,
     LAYOUT_VERSION,
 };
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleStatus, STAGE_COUNT};
 use ptswarm_transport::{PlantTransport, RecvError};
 

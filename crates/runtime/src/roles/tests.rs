@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ptswarm_msgs::Role;
-use ptswarm_topology::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_transport::inproc::{self, InProcess};
 use ptswarm_transport::{Follower, FollowerTransport, Leader, Plant, WaitStrategy};
 

@@ -3,7 +3,7 @@
 //! and [`Scenario::load`] refuses a bad one with `file:line:col: field: message`.
 //!
 //! ```no_run
-//! use ptswarm_topology::Scenario;
+//! use ptswarm_scenario::Scenario;
 //!
 //! let sut = Scenario::load("topologies/paper.toml").unwrap_or_else(|e| {
 //!     eprintln!("{e}"); // topologies/paper.toml:12:8: scenario.dt: ...

@@ -1,4 +1,4 @@
-use ptswarm_topology::{GilbertElliott, Impairment, Jitter, LoadError, Neighbour};
+use ptswarm_scenario::{GilbertElliott, Impairment, Jitter, LoadError, Neighbour};
 
 use crate::common::{load, refused, BASE};
 

@@ -1,4 +1,4 @@
-use ptswarm_topology::{generate, GraphKind, LoadError, Scenario, MAX_FOLLOWERS};
+use ptswarm_scenario::{generate, GraphKind, LoadError, Scenario, MAX_FOLLOWERS};
 
 use crate::common::{edit, line_of, load, refused, BASE, FILE};
 
@@ -137,7 +137,7 @@ fn missing_scenario_name_is_refused_works() {
 
 #[test]
 fn non_utf8_file_is_refused_works() {
-    let dir = std::env::temp_dir().join(format!("ptswarm-topology-utf8-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("ptswarm-scenario-utf8-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bin.toml");
     let mut bytes = BASE.as_bytes().to_vec();
@@ -647,7 +647,7 @@ fn inline_and_dotted_fields_are_located_works() {
 
 #[test]
 fn failsafe_spellings_and_default_works() {
-    use ptswarm_topology::Failsafe;
+    use ptswarm_scenario::Failsafe;
     assert_eq!(load(BASE).unwrap().run.failsafe, Failsafe::Land);
     for (word, want) in [
         ("land", Failsafe::Land),
@@ -670,7 +670,7 @@ fn failsafe_spellings_and_default_works() {
 
 #[test]
 fn failsafe_as_str_is_the_file_spelling_works() {
-    use ptswarm_topology::Failsafe;
+    use ptswarm_scenario::Failsafe;
     for f in [
         Failsafe::Land,
         Failsafe::PositionHold,

@@ -1,5 +1,5 @@
 use proptest::prelude::*;
-use ptswarm_topology::{reachable_from_leader, Neighbour, Scenario};
+use ptswarm_scenario::{reachable_from_leader, Neighbour, Scenario};
 
 use Neighbour::{Follower as F, Leader};
 

@@ -1,4 +1,4 @@
-use ptswarm_topology::{eq22_k_bound, generate, GraphKind, Neighbour, Scenario};
+use ptswarm_scenario::{eq22_k_bound, generate, GraphKind, Neighbour, Scenario};
 
 fn load(kind: GraphKind, n: usize, seed: u64) -> Scenario {
     let text = generate(kind, n, seed);

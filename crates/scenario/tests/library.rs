@@ -1,4 +1,4 @@
-use ptswarm_topology::Scenario;
+use ptswarm_scenario::Scenario;
 
 use crate::common::topologies_dir;
 
@@ -104,7 +104,7 @@ fn library_graph_shapes_works() {
 /// header), so regenerating them is a no-op and the generator cannot drift from the library.
 #[test]
 fn library_generated_files_match_generator_works() {
-    use ptswarm_topology::{generate, GraphKind};
+    use ptswarm_scenario::{generate, GraphKind};
     for (name, kind, n) in [
         ("chain-8", GraphKind::Chain, 8),
         ("ring-16", GraphKind::Ring, 16),

@@ -1,6 +1,6 @@
 use std::path::{Path, PathBuf};
 
-use ptswarm_topology::{LoadError, Scenario};
+use ptswarm_scenario::{LoadError, Scenario};
 
 /// The path every in-memory fixture claims to come from (checked in every message).
 pub const FILE: &str = "fixtures/bad.toml";

@@ -1,4 +1,4 @@
-//! Tests of `ptswarm-topology`, one module per area.
+//! Tests of `ptswarm-scenario`, one module per area.
 
 /// Shared fixtures: a small valid scenario and assertion helpers.
 mod common;

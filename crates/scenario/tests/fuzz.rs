@@ -1,5 +1,5 @@
 use proptest::prelude::*;
-use ptswarm_topology::{LoadError, Scenario};
+use ptswarm_scenario::{LoadError, Scenario};
 
 use crate::common::topologies_dir;
 

@@ -3,7 +3,7 @@ use ptswarm_control::params::{
     Protocol, PtesoGains, Reading, Readings,
 };
 use ptswarm_model::params::{DisturbanceParams, QuadParams};
-use ptswarm_topology::{Failsafe, LeaderLoss, Neighbour, RunSettings, Scenario, WaitSetting};
+use ptswarm_scenario::{Failsafe, LeaderLoss, Neighbour, RunSettings, Scenario, WaitSetting};
 
 use crate::common::topologies_dir;
 
