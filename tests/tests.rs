@@ -4,7 +4,6 @@
 
 mod support;
 
-/// Chaos soak: a minute of random follower kills, restarts and hangs, told one for one.
 /// Bad scenario files: `check` and `launch` exit 2 naming file, line and field; nothing starts.
 mod check;
 /// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.
