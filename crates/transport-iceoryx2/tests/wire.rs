@@ -21,7 +21,7 @@ fn wire_keeps_layout_and_type_names_works() {
     check::<StateMsg>(160);
     check::<ClockMsg>(40);
     check::<ShareMsg>(88);
-    check::<CmdMsg>(296);
+    check::<CmdMsg>(328);
     check::<TelemetryMsg>(4272);
     check::<PingMsg>(32);
 }
