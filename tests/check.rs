@@ -83,6 +83,15 @@ const BAD: &[Bad] = &[
         says: "unknown vehicle \"F9\"",
     },
     Bad {
+        name: "unknown-host",
+        from: "neighbours = [\"F2\"]  ",
+        to: "host = \"z\"\nneighbours = [\"F2\"]  ",
+        at: "host = \"z\"",
+        in_header: false,
+        field: "follower[3].host",
+        says: "unknown host \"z\": the file has no [[host]] table",
+    },
+    Bad {
         name: "self-loop",
         from: "neighbours = [\"F1\"]  ",
         to: "neighbours = [\"F3\"]  ",

@@ -12,6 +12,8 @@ mod faults;
 mod foxglove;
 /// Generated scenarios: every graph kind keeps its followers more than 0.5 m apart.
 mod generated;
+/// Several hosts: `--transport zenoh`, and the paper scenario over two test hosts (namespaces).
+mod multihost;
 /// Networked control: delay, jitter and loss, bit-identical across modes and transports; sweeps.
 mod network;
 /// Foundation: the paper scenario in one process meets the paper's claims; printed readings fail.

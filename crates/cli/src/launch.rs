@@ -9,7 +9,10 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 
-use crate::{load_scenario, shutdown_flag};
+use ptswarm_scenario::{Placed, Scenario};
+
+use crate::rt::TransportKind;
+use crate::{load_scenario, multihost, shutdown_flag};
 
 /// Arguments of `ptswarm launch`.
 #[derive(Debug, Clone, Args)]
@@ -46,6 +49,11 @@ pub struct LaunchArgs {
     /// Transport and real-time options, forwarded to every child process.
     #[command(flatten)]
     pub rt: crate::rt::RtArgs,
+    /// Start only the processes the scenario's `[[host]]` placement puts on host NAME (one
+    /// launcher per host, the same --run-id on every host): iceoryx2 inside the host, Zenoh
+    /// to the others.
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -62,10 +70,13 @@ struct Proc {
     child: Child,
 }
 
-fn spawn(role: &str, args: &[String]) -> std::io::Result<Proc> {
+fn spawn(role: &str, args: &[String], env: &[(&'static str, String)]) -> std::io::Result<Proc> {
     let exe = std::env::current_exe()?;
     let mut cmd = Command::new(exe);
     cmd.args(args).stdin(Stdio::null());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
     // SAFETY: prctl is async-signal-safe; it only asks the kernel to SIGTERM the child when
     // the launcher dies, so no orphan outlives it.
     unsafe {
@@ -119,7 +130,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("error: --run-id {run_id:?}: {e}");
         return ExitCode::from(2);
     }
-    ptswarm_transports::cleanup_stale(args.rt.transport);
+    let placement = match Placement::of(&args, &scenario) {
+        Ok(p) => p,
+        Err(c) => return c,
+    };
+    let mut rt = args.rt.clone();
+    rt.transport = placement.kind;
+    ptswarm_transports::cleanup_stale(rt.transport);
     let shutdown = shutdown_flag();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
@@ -154,7 +171,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
-    common.extend(args.rt.forward());
+    common.extend(rt.forward());
     let mut procs: Vec<Proc> = Vec::new();
     let kill_all = |procs: &mut Vec<Proc>| {
         for p in procs.iter() {
@@ -167,16 +184,24 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Leader and followers first: the plant injects faults by PID and records every PID.
     // Leader and followers leave their dropped-sample counts in --out (folded in at the end).
     let drops_dir = vec!["--drops-dir".to_string(), args.out.display().to_string()];
-    let mut specs: Vec<(String, Vec<String>)> = vec![(
-        "leader".into(),
-        [
-            vec!["leader".to_string()],
-            common.clone(),
-            drops_dir.clone(),
-        ]
-        .concat(),
-    )];
-    for f in &scenario.followers {
+    let mut specs: Vec<(String, Vec<String>)> = Vec::new();
+    let mut spec_env: Vec<Vec<(&'static str, String)>> = Vec::new();
+    if placement.is_local(Placed::Leader) {
+        specs.push((
+            "leader".into(),
+            [
+                vec!["leader".to_string()],
+                common.clone(),
+                drops_dir.clone(),
+            ]
+            .concat(),
+        ));
+        spec_env.push(placement.env_of(Placed::Leader));
+    }
+    for (i, f) in scenario.followers.iter().enumerate() {
+        if !placement.is_local(Placed::Follower(i)) {
+            continue;
+        }
         specs.push((
             f.name.clone(),
             [
@@ -187,9 +212,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             ]
             .concat(),
         ));
+        spec_env.push(placement.env_of(Placed::Follower(i)));
     }
-    for (role, a) in &specs {
-        match spawn(role, a) {
+    for ((role, a), env) in specs.iter().zip(&spec_env) {
+        match spawn(role, a, env) {
             Ok(p) => procs.push(p),
             Err(e) => {
                 tracing::error!("cannot start {role}: {e}");
@@ -204,7 +230,24 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         serde_json::json!({ "pid": std::process::id() }),
     );
     for p in &procs {
-        processes.insert(p.role.clone(), serde_json::json!({ "pid": p.child.id() }));
+        let mut entry = serde_json::json!({ "pid": p.child.id() });
+        if let Some(h) = &placement.host_name {
+            entry["host"] = h.clone().into();
+        }
+        processes.insert(p.role.clone(), entry);
+    }
+    // Processes of other hosts: where they run (their PIDs are theirs).
+    for (name, host) in &placement.remote {
+        processes.insert(name.clone(), serde_json::json!({ "host": host }));
+    }
+    if let Some(h) = &placement.host_name {
+        processes.insert(
+            "launcher".into(),
+            serde_json::json!({ "pid": std::process::id(), "host": h }),
+        );
+        if placement.is_local(Placed::Plant) {
+            processes.insert("plant".into(), serde_json::json!({ "host": h }));
+        }
     }
     let fault_pids: Vec<String> = faults
         .iter()
@@ -217,42 +260,52 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             format!("{}={pid}", f.spec)
         })
         .collect();
-    let mut plant_args = [
-        vec!["plant".to_string()],
-        common.clone(),
-        vec![
-            "--out".into(),
-            args.out.display().to_string(),
-            "--rate".into(),
-            args.rate.clone(),
-        ],
-    ]
-    .concat();
-    for f in &fault_pids {
-        plant_args.extend(["--fault".into(), f.clone()]);
-    }
-    plant_args.extend(args.mcap.forward());
-    use std::io::IsTerminal;
-    if std::io::stderr().is_terminal() {
-        plant_args.push("--progress".into());
-    }
-    // The plant's own PID is added by the plant itself.
-    let extra = serde_json::json!({ "processes": processes });
-    plant_args.extend(["--extra-json".into(), extra.to_string()]);
-    let plant = match spawn("plant", &plant_args) {
-        Ok(p) => p,
-        Err(e) => {
-            tracing::error!("cannot start plant: {e}");
-            kill_all(&mut procs);
-            return ExitCode::FAILURE;
+    let plant_local = placement.is_local(Placed::Plant);
+    if plant_local {
+        let mut plant_args = [
+            vec!["plant".to_string()],
+            common.clone(),
+            vec![
+                "--out".into(),
+                args.out.display().to_string(),
+                "--rate".into(),
+                args.rate.clone(),
+            ],
+        ]
+        .concat();
+        for f in &fault_pids {
+            plant_args.extend(["--fault".into(), f.clone()]);
         }
-    };
-    println!(
-        "launch: run id {run_id}, plant pid {}, leader + {} followers",
-        plant.child.id(),
-        scenario.followers.len()
-    );
-    procs.insert(0, plant);
+        plant_args.extend(args.mcap.forward());
+        use std::io::IsTerminal;
+        if std::io::stderr().is_terminal() {
+            plant_args.push("--progress".into());
+        }
+        // The plant's own PID is added by the plant itself.
+        let extra = serde_json::json!({ "processes": processes });
+        plant_args.extend(["--extra-json".into(), extra.to_string()]);
+        let plant = match spawn("plant", &plant_args, &placement.env_of(Placed::Plant)) {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::error!("cannot start plant: {e}");
+                kill_all(&mut procs);
+                return ExitCode::FAILURE;
+            }
+        };
+        println!(
+            "launch: run id {run_id}, plant pid {}, leader + {} followers",
+            plant.child.id(),
+            scenario.followers.len()
+        );
+        procs.insert(0, plant);
+    } else {
+        println!(
+            "launch: run id {run_id}, host {}: {} processes (the plant runs on host {})",
+            placement.host_name.as_deref().unwrap_or("-"),
+            procs.len(),
+            placement.plant_host.as_deref().unwrap_or("-")
+        );
+    }
     let started = Instant::now();
     let mut term_at: Option<Instant> = None;
     let mut plant_done_at: Option<Instant> = None;
@@ -266,7 +319,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 signal(p, libc::SIGTERM);
             }
         }
-        if plant_status.is_none() {
+        if plant_local && plant_status.is_none() {
             if let Ok(Some(st)) = procs[0].child.try_wait() {
                 plant_status = Some(st);
                 plant_done_at = Some(Instant::now());
@@ -308,7 +361,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         .collect();
     // Processes killed by a fault leave dead nodes (sockets, lock files) behind: clean them
     // up now.
-    let kind = args.rt.transport;
+    let kind = rt.transport;
     ptswarm_transports::cleanup_stale(kind);
     let left = ptswarm_transports::run_resources(kind, &run_id).unwrap_or_default();
     if !left.is_empty() {
@@ -342,9 +395,111 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if shutdown.load(Ordering::SeqCst) {
         return ExitCode::from(130);
     }
-    if plant_ok {
+    let others_ok = statuses.iter().all(|(_, code)| *code == Some(0));
+    if (plant_local && plant_ok) || (!plant_local && others_ok) {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
+    }
+}
+
+/// Which processes start here, over which transport, with which network environment.
+struct Placement {
+    kind: TransportKind,
+    local: Vec<Placed>,
+    env: Vec<(Placed, Vec<(&'static str, String)>)>,
+    /// This host's name (`--host`).
+    host_name: Option<String>,
+    /// The plant's host (`--host`).
+    plant_host: Option<String>,
+    /// The processes of other hosts: name, host.
+    remote: Vec<(String, String)>,
+}
+
+impl Placement {
+    fn of(args: &LaunchArgs, scenario: &Scenario) -> Result<Placement, ExitCode> {
+        let everyone = multihost::all(scenario);
+        let Some(name) = &args.host else {
+            let env = if args.rt.transport == TransportKind::Zenoh {
+                multihost::single_host_env(scenario).map_err(|e| {
+                    eprintln!("error: --transport zenoh: no free local ports: {e}");
+                    ExitCode::FAILURE
+                })?
+            } else {
+                Vec::new()
+            };
+            if args.rt.transport == TransportKind::Routed {
+                eprintln!("error: --transport routed is what --host NAME runs; give --host");
+                return Err(ExitCode::from(2));
+            }
+            return Ok(Placement {
+                kind: args.rt.transport,
+                local: everyone,
+                env,
+                host_name: None,
+                plant_host: None,
+                remote: Vec::new(),
+            });
+        };
+        let file = args.topology.display();
+        let Some(hosts) = &scenario.hosts else {
+            eprintln!("error: --host {name}: {file} has no [[host]] tables");
+            return Err(ExitCode::from(2));
+        };
+        let Some(h) = hosts.index(name) else {
+            let known: Vec<&str> = hosts.hosts.iter().map(|h| h.name.as_str()).collect();
+            eprintln!(
+                "error: --host {name}: {file} has no such host (known: {})",
+                known.join(", ")
+            );
+            return Err(ExitCode::from(2));
+        };
+        if !matches!(
+            args.rt.transport,
+            TransportKind::Iceoryx2 | TransportKind::Routed
+        ) {
+            eprintln!(
+                "error: --host runs iceoryx2 inside the host and Zenoh between hosts; drop --transport {}",
+                args.rt.transport
+            );
+            return Err(ExitCode::from(2));
+        }
+        if args.run_id.is_none() {
+            eprintln!("error: --host {name}: give the same --run-id to the launcher of every host");
+            return Err(ExitCode::from(2));
+        }
+        let (local, remote): (Vec<Placed>, Vec<Placed>) =
+            everyone.into_iter().partition(|p| hosts.host_of(*p) == h);
+        Ok(Placement {
+            kind: TransportKind::Routed,
+            env: local
+                .iter()
+                .map(|p| (*p, multihost::routed_env(scenario, hosts, *p)))
+                .collect(),
+            local,
+            host_name: Some(name.clone()),
+            plant_host: Some(hosts.hosts[hosts.plant].name.clone()),
+            remote: remote
+                .into_iter()
+                .map(|p| {
+                    (
+                        multihost::process_name(scenario, p),
+                        hosts.hosts[hosts.host_of(p)].name.clone(),
+                    )
+                })
+                .collect(),
+        })
+    }
+
+    fn is_local(&self, p: Placed) -> bool {
+        self.local.contains(&p)
+    }
+
+    fn env_of(&self, p: Placed) -> Vec<(&'static str, String)> {
+        self.env
+            .iter()
+            .find(|(q, _)| *q == p)
+            .map(|(_, e)| e.clone())
+            .unwrap_or_default()
     }
 }

@@ -3,6 +3,7 @@
 //! # Layout
 //! - `lib.rs`: argument parsing (clap) and dispatch.
 //! - [`launch`]: the launcher that spawns and supervises plant, leader and followers.
+//! - [`multihost`]: the Zenoh endpoints and host placement `launch` hands its children.
 //! - [`limits`]: open-file limits a swarm of N needs, raised or refused before anything starts.
 //! - [`roles`]: the `plant`, `leader` and `follower` subcommands over iceoryx2 or UDS.
 //! - [`rt`]: `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
@@ -21,6 +22,7 @@ pub mod inject;
 pub mod launch;
 pub mod limits;
 pub mod monitor;
+pub mod multihost;
 pub mod roles;
 pub mod rt;
 pub mod sweep;

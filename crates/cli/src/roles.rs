@@ -212,10 +212,14 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     };
     let mut extra = extra;
     if let Some(p) = extra.get_mut("processes").and_then(|p| p.as_object_mut()) {
-        p.insert(
-            "plant".into(),
-            serde_json::json!({ "pid": std::process::id() }),
-        );
+        // The launcher may have said where the plant runs (`--host`): keep it.
+        let entry = p
+            .entry("plant")
+            .or_insert_with(|| serde_json::json!({}));
+        if !entry.is_object() {
+            *entry = serde_json::json!({});
+        }
+        entry["pid"] = std::process::id().into();
     } else if let serde_json::Value::Object(m) = &mut extra {
         m.insert(
             "processes".into(),

@@ -44,6 +44,31 @@ pub(crate) struct RawFile {
     pub(crate) network: RawNetwork,
     #[serde(default)]
     pub(crate) follower: Vec<RawFollower>,
+    #[serde(default)]
+    pub(crate) host: Vec<RawHost>,
+    #[serde(default)]
+    pub(crate) placement: Option<RawPlacement>,
+}
+
+/// One `[[host]]`: a machine of a multi-host run.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawHost {
+    pub(crate) name: String,
+    #[serde(default)]
+    pub(crate) listen: Option<String>,
+    #[serde(default)]
+    pub(crate) connect: Option<String>,
+}
+
+/// `[placement]`: where the plant and the leader run (default: the first host).
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawPlacement {
+    #[serde(default)]
+    pub(crate) plant: Option<String>,
+    #[serde(default)]
+    pub(crate) leader: Option<String>,
 }
 
 /// `[scenario]`: `name` is required, the rest defaults to the paper scenario.
@@ -85,6 +110,8 @@ pub(crate) struct RawFollower {
     pub(crate) neighbours: Vec<String>,
     #[serde(default)]
     pub(crate) k: Option<f64>,
+    #[serde(default)]
+    pub(crate) host: Option<String>,
 }
 
 /// The impairment keys shared by `[network]` and `[[network.edge]]` (all optional).

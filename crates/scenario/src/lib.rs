@@ -37,6 +37,7 @@
 //!
 //! - `lib.rs`: [`Scenario`], [`FollowerSpec`] and the graph queries the runtime needs.
 //! - [`error`]: [`LoadError`], the one error of loading, with file, line and field.
+//! - [`hosts`]: [`Hosts`], the `[[host]]` tables and `host` keys of a multi-host run.
 //! - [`run`]: [`RunSettings`], the `[run]` table (wait strategy, timeouts, failsafe, pacing).
 //! - [`network`](mod@network): [`NetworkSettings`], the `[network]` table (per-edge delay,
 //!   jitter, loss, bursty loss, seed).
@@ -53,6 +54,7 @@ pub mod error;
 mod file;
 pub mod generate;
 pub mod graph;
+pub mod hosts;
 mod locate;
 pub mod network;
 pub mod run;
@@ -66,6 +68,7 @@ use ptswarm_model::params::{DisturbanceParams, QuadParams};
 pub use error::LoadError;
 pub use generate::{generate, GraphKind};
 pub use graph::{eq22_k_bound, reachable_from_leader, Neighbour};
+pub use hosts::{Endpoint, HostSpec, Hosts, Placed};
 pub use network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
 pub use run::{Failsafe, LeaderLoss, RunSettings, WaitSetting};
 
@@ -109,6 +112,8 @@ pub struct Scenario {
     pub network: NetworkSettings,
     /// The followers; file order is the vehicle index.
     pub followers: Vec<FollowerSpec>,
+    /// `[[host]]` and the `host` keys: where each process runs (`None`: all on one host).
+    pub hosts: Option<Hosts>,
 }
 
 /// One follower of a [`Scenario`].

@@ -10,6 +10,7 @@ use crate::file::{RawFile, RawFollower, RawImpairment, RawNetwork};
 use crate::graph::{bfs_depths, eq22_k_bound, Neighbour};
 use crate::locate::{FieldPath, Locator};
 use crate::network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
+use crate::hosts::{Endpoint, HostSpec, Hosts};
 use crate::{FollowerSpec, LoadError, Scenario, MAX_FOLLOWERS, MAX_TICKS, MIN_SLOT_SPACING};
 
 /// The longest vehicle or scenario name accepted (they become service and file names).
@@ -150,6 +151,9 @@ pub(crate) fn build(
     let network = check_network(&mut c, &raw, &neighbours);
     c.finish()?;
 
+    let hosts = check_hosts(&mut c, &raw);
+    c.finish()?;
+
     let followers = raw
         .follower
         .iter()
@@ -189,7 +193,172 @@ pub(crate) fn build(
         run: raw.run,
         network,
         followers,
+        hosts,
     })
+}
+
+/// `[[host]]`, `[placement]` and the followers' `host` keys: known hosts, an endpoint per
+/// host, no two hosts on the same ports.
+fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
+    let named: Vec<(FieldPath, &str)> = raw
+        .follower
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| Some((FieldPath::follower(i).key("host"), f.host.as_deref()?)))
+        .chain(raw.placement.iter().flat_map(|p| {
+            [("plant", p.plant.as_deref()), ("leader", p.leader.as_deref())]
+                .into_iter()
+                .filter_map(|(k, v)| Some((keys(&["placement", k]), v?)))
+        }))
+        .collect();
+    if raw.host.is_empty() {
+        for (field, name) in named {
+            c.fail(
+                field,
+                format!("unknown host {name:?}: the file has no [[host]] table"),
+            );
+        }
+        if raw.placement.is_some() {
+            c.fail(
+                keys(&["placement"]),
+                "[placement] needs [[host]] tables",
+            );
+        }
+        return None;
+    }
+    let mut hosts: Vec<HostSpec> = Vec::new();
+    let mut seen: HashMap<&str, usize> = HashMap::new();
+    for (i, h) in raw.host.iter().enumerate() {
+        let fp = keys(&["host"]).index(i);
+        c.name(fp.clone().key("name"), &h.name, MAX_NAME_LEN);
+        if let Some(first) = seen.insert(h.name.as_str(), i) {
+            c.fail(
+                fp.clone().key("name"),
+                format!("host {:?} is already defined by host[{first}]", h.name),
+            );
+        }
+        let Some(listen) = &h.listen else {
+            c.fail(
+                fp.clone().key("name"),
+                format!(
+                    "host {:?} has no endpoints: set listen = \"tcp/<address>:<port>\"",
+                    h.name
+                ),
+            );
+            continue;
+        };
+        let listen = match Endpoint::parse(listen) {
+            Ok(e) => e,
+            Err(m) => {
+                c.fail(fp.clone().key("listen"), m);
+                continue;
+            }
+        };
+        let connect = match h.connect.as_deref().map(Endpoint::parse) {
+            None => listen.clone(),
+            Some(Ok(e)) => e,
+            Some(Err(m)) => {
+                c.fail(fp.clone().key("connect"), m);
+                continue;
+            }
+        };
+        hosts.push(HostSpec {
+            name: h.name.clone(),
+            listen,
+            connect,
+        });
+    }
+    if hosts.len() != raw.host.len() {
+        return None;
+    }
+    let index: HashMap<&str, usize> = hosts
+        .iter()
+        .enumerate()
+        .map(|(i, h)| (h.name.as_str(), i))
+        .collect();
+    let known = hosts
+        .iter()
+        .map(|h| h.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut resolve = |c: &mut Checker<'_>, field: FieldPath, name: Option<&str>| match name {
+        None => Some(0),
+        Some(n) => match index.get(n) {
+            Some(i) => Some(*i),
+            None => {
+                c.fail(field, format!("unknown host {n:?} (known: {known})"));
+                None
+            }
+        },
+    };
+    let placement = raw.placement.as_ref();
+    let plant = resolve(
+        c,
+        keys(&["placement", "plant"]),
+        placement.and_then(|p| p.plant.as_deref()),
+    );
+    let leader = resolve(
+        c,
+        keys(&["placement", "leader"]),
+        placement.and_then(|p| p.leader.as_deref()),
+    );
+    let followers: Vec<Option<usize>> = raw
+        .follower
+        .iter()
+        .enumerate()
+        .map(|(i, f)| resolve(c, FieldPath::follower(i).key("host"), f.host.as_deref()))
+        .collect();
+    let (Some(plant), Some(leader)) = (plant, leader) else {
+        return None;
+    };
+    let followers: Option<Vec<usize>> = followers.into_iter().collect();
+    let placed = Hosts {
+        hosts,
+        plant,
+        leader,
+        followers: followers?,
+    };
+    // Each host's roles take consecutive ports from its base: the ranges of two hosts on the
+    // same address must not overlap, and must fit below 65536.
+    let ranges: Vec<(usize, u32, u32)> = (0..placed.hosts.len())
+        .map(|h| {
+            let base = u32::from(placed.hosts[h].listen.port);
+            (h, base, base + placed.roles_on(h).len().max(1) as u32)
+        })
+        .collect();
+    for &(h, base, end) in &ranges {
+        let fp = keys(&["host"]).index(h).key("listen");
+        if end - 1 > u32::from(u16::MAX) {
+            c.fail(
+                fp.clone(),
+                format!(
+                    "host {:?} runs {} processes on ports {base}..{}: past 65535",
+                    placed.hosts[h].name,
+                    end - base,
+                    end - 1
+                ),
+            );
+        }
+        for &(g, gbase, gend) in &ranges[..h] {
+            let same = placed.hosts[g].listen.address == placed.hosts[h].listen.address;
+            if same && base < gend && gbase < end {
+                c.fail(
+                    fp.clone(),
+                    format!(
+                        "duplicate endpoints: host {:?} uses ports {base}..{} of {}, host {:?} \
+                         already {gbase}..{} (each process of a host takes one port from the \
+                         base)",
+                        placed.hosts[h].name,
+                        end - 1,
+                        placed.hosts[h].listen.address,
+                        placed.hosts[g].name,
+                        gend - 1
+                    ),
+                );
+            }
+        }
+    }
+    Some(placed)
 }
 
 fn check_sections(c: &mut Checker<'_>, raw: &RawFile) {

@@ -42,6 +42,7 @@ fn library_files_load() {
             "mixed-6",
             "paper",
             "paper-fixed-time",
+            "paper-two-hosts",
             "ring-16",
             "star-32",
             "tree-64"

@@ -8,6 +8,8 @@ mod fuzz;
 mod generate;
 /// Graph queries and the spanning-tree check against an independent closure.
 mod graph;
+/// `[[host]]`, `[placement]` and `host` keys: placement, ports, and their refusals.
+mod hosts;
 /// Every file of the scenario library loads.
 mod library;
 /// The `[network]` table: resolution, overrides, and its refusals with file and line.

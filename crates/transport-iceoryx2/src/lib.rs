@@ -539,6 +539,27 @@ pub struct Iceoryx2Listener {
     listener: Listener<ipc::Service>,
 }
 
+impl Iceoryx2Listener {
+    /// The descriptor that becomes readable when the listener is notified, to `poll(2)` it
+    /// together with other wake-ups (a backend that routes some channels elsewhere).
+    pub fn fd(&self) -> std::os::fd::BorrowedFd<'_> {
+        use iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: the descriptor is the listener's own and stays open while `self` lives,
+        // which bounds the borrow.
+        unsafe {
+            std::os::fd::BorrowedFd::borrow_raw(self.listener.file_descriptor().native_handle())
+        }
+    }
+
+    /// Consumes the pending wake-ups without blocking.
+    pub fn drain(&mut self) -> Result<(), BackendError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(Iceoryx2Error::io("wait", &self.name))
+    }
+}
+
 impl Listen for Iceoryx2Listener {
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
         // The callback receives the drained event ids; the wake-up alone is what matters.

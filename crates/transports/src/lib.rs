@@ -23,6 +23,11 @@ use ptswarm_transport::{
 };
 use ptswarm_transport_iceoryx2::Iceoryx2;
 use ptswarm_transport_uds::Uds;
+use ptswarm_transport_zenoh::Zenoh;
+
+pub mod routed;
+
+pub use routed::Routed;
 
 /// Which backend carries a run's messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
@@ -33,6 +38,12 @@ pub enum TransportKind {
     Iceoryx2,
     /// Unix datagram sockets: the baseline a user would otherwise build.
     Uds,
+    /// Zenoh over TCP for every edge, even on one host: what a user would otherwise pick for
+    /// several hosts (`ptswarm launch --transport zenoh` gives each process its endpoints).
+    Zenoh,
+    /// iceoryx2 inside a host, Zenoh between hosts (what `ptswarm launch --host` runs; the
+    /// roles on other hosts come from `PTSWARM_REMOTE_ROLES`, see [`routed`]).
+    Routed,
     /// Threads of one process (tests only: the roles of a run must share the process).
     #[cfg_attr(feature = "clap", value(skip))]
     InProcess,
@@ -40,7 +51,7 @@ pub enum TransportKind {
 
 /// A text that names no transport; carries the text.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown transport {0:?}: expected iceoryx2, uds or in-process")]
+#[error("unknown transport {0:?}: expected iceoryx2, uds, zenoh, routed or in-process")]
 pub struct ParseTransportKindError(pub String);
 
 /// Runs `$body` with `$b` the backend type of `$kind`: the only match on the kind.
@@ -55,6 +66,14 @@ macro_rules! with_backend {
                 type $b = Uds;
                 $body
             }
+            TransportKind::Zenoh => {
+                type $b = Zenoh;
+                $body
+            }
+            TransportKind::Routed => {
+                type $b = Routed;
+                $body
+            }
             TransportKind::InProcess => {
                 type $b = InProcess;
                 $body
@@ -65,15 +84,20 @@ macro_rules! with_backend {
 
 impl TransportKind {
     /// Every backend.
-    pub const ALL: [TransportKind; 3] = [
+    pub const ALL: [TransportKind; 5] = [
         TransportKind::Iceoryx2,
         TransportKind::Uds,
+        TransportKind::Zenoh,
+        TransportKind::Routed,
         TransportKind::InProcess,
     ];
-    /// The backends that connect separate processes (what `launch`, `bench` and `clean` use).
+    /// The backends that connect separate processes of one host with nothing to configure
+    /// (what `launch`, `bench` and `clean` iterate). Zenoh needs endpoints per process
+    /// (`ptswarm launch --transport zenoh` hands them out) and leaves nothing on the host.
     pub const PROCESS_BACKENDS: [TransportKind; 2] = [TransportKind::Iceoryx2, TransportKind::Uds];
 
-    /// Its name (`iceoryx2`, `uds`, `in-process`): what `--transport` accepts.
+    /// Its name (`iceoryx2`, `uds`, `zenoh`, `routed`, `in-process`): what `--transport`
+    /// accepts.
     pub fn as_str(self) -> &'static str {
         with_backend!(self, B => B::NAME)
     }

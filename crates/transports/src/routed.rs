@@ -1,0 +1,291 @@
+//! The per-edge backend of a swarm spread over several hosts: iceoryx2 between the processes
+//! of one host, Zenoh between hosts.
+//!
+//! A process learns which roles run on other hosts from [`REMOTE_ENV`] (set by
+//! `ptswarm launch --host`); every other role (and every tool) is on its own host. Per
+//! channel:
+//!
+//! | port | local peer | remote peer |
+//! |---|---|---|
+//! | publisher | iceoryx2 publisher when some reader is local | Zenoh publisher when some reader is remote (both when both) |
+//! | subscriber | iceoryx2 when the writer is local | Zenoh when the writer is remote |
+//! | notifier | iceoryx2 wake event | nothing (the Zenoh sample wakes the reader) |
+//! | liveness | iceoryx2 node state | Zenoh liveliness token |
+//!
+//! The process's listener `poll(2)`s its iceoryx2 wake event and the `eventfd` its Zenoh
+//! subscribers signal, so a remote sample wakes it exactly as a local one does and every wait
+//! strategy works unchanged. The Zenoh session is opened only by a process that opens a
+//! remote port: with no remote role (the default), this is iceoryx2 and nothing else.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::time::Duration;
+
+use ptswarm_msgs::{Message, Role, ServiceNames};
+use ptswarm_transport::backend::{
+    Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Subscribe,
+};
+use ptswarm_transport::BackendError;
+use ptswarm_transport_iceoryx2::{
+    Iceoryx2, Iceoryx2Listener, Iceoryx2Node, Iceoryx2Notifier, Iceoryx2Publisher,
+    Iceoryx2Subscriber,
+};
+use ptswarm_transport_zenoh::{
+    poll_readable, Wake, Zenoh, ZenohNode, ZenohPublisher, ZenohSubscriber,
+};
+
+/// Environment variable: the roles of the run that run on other hosts, comma-separated role
+/// paths (`plant`, `leader`, `uav/3`).
+pub const REMOTE_ENV: &str = "PTSWARM_REMOTE_ROLES";
+
+/// The per-edge backend (iceoryx2 inside a host, Zenoh between hosts).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Routed;
+
+/// The roles in [`REMOTE_ENV`].
+pub fn remote_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError> {
+    let Ok(list) = std::env::var(REMOTE_ENV) else {
+        return Ok(BTreeSet::new());
+    };
+    list.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            names
+                .role_of_node(&format!("{}{s}", names.prefix()))
+                .ok_or_else(|| -> BackendError { format!("{REMOTE_ENV}: {s:?} is no role").into() })
+        })
+        .collect()
+}
+
+impl Backend for Routed {
+    type Node = RoutedNode;
+    const NAME: &'static str = "routed";
+
+    fn open_node(
+        names: &ServiceNames,
+        role: Role,
+        n_followers: usize,
+    ) -> Result<RoutedNode, BackendError> {
+        let remote = remote_roles(names)?;
+        Ok(RoutedNode {
+            names: names.clone(),
+            role,
+            local: Iceoryx2::open_node(names, role, n_followers)?,
+            remote,
+            zenoh: None,
+            wake: Arc::new(Wake::new()?),
+        })
+    }
+
+    fn cleanup_stale() -> usize {
+        Iceoryx2::cleanup_stale()
+    }
+
+    fn run_resources(names: &ServiceNames) -> Result<Vec<String>, BackendError> {
+        let mut all = Iceoryx2::run_resources(names)?;
+        all.extend(Zenoh::run_resources(names)?);
+        Ok(all)
+    }
+}
+
+/// A process's iceoryx2 node and, once it opened a remote port, its Zenoh node.
+pub struct RoutedNode {
+    names: ServiceNames,
+    role: Role,
+    local: Iceoryx2Node,
+    remote: BTreeSet<Role>,
+    zenoh: Option<ZenohNode>,
+    wake: Arc<Wake>,
+}
+
+impl RoutedNode {
+    fn is_remote(&self, role: Role) -> bool {
+        self.remote.contains(&role)
+    }
+
+    fn zenoh(&mut self) -> Result<&mut ZenohNode, BackendError> {
+        if self.zenoh.is_none() {
+            self.zenoh = Some(ZenohNode::open(&self.names, self.role, self.wake.clone())?);
+        }
+        Ok(self.zenoh.as_mut().expect("just opened"))
+    }
+
+    /// True once this process opened its Zenoh node (it has a remote edge).
+    pub fn uses_zenoh(&self) -> bool {
+        self.zenoh.is_some()
+    }
+}
+
+impl BackendNode for RoutedNode {
+    type Publisher<M: Message> = RoutedPublisher<M>;
+    type Subscriber<M: Message> = RoutedSubscriber<M>;
+    type Notifier = RoutedNotifier;
+    type Listener = RoutedListener;
+
+    fn publisher<M: Message>(
+        &mut self,
+        channel: Channel,
+        readers: &[Role],
+    ) -> Result<RoutedPublisher<M>, BackendError> {
+        let (remote, local): (Vec<Role>, Vec<Role>) =
+            readers.iter().copied().partition(|r| self.is_remote(*r));
+        let local_pub = if local.is_empty() && !remote.is_empty() {
+            None
+        } else {
+            Some(self.local.publisher::<M>(channel, &local)?)
+        };
+        let remote_pub = if remote.is_empty() {
+            None
+        } else {
+            Some(self.zenoh()?.publisher::<M>(channel, &remote)?)
+        };
+        Ok(RoutedPublisher {
+            local: local_pub,
+            remote: remote_pub,
+        })
+    }
+
+    fn subscriber<M: Message>(
+        &mut self,
+        channel: Channel,
+    ) -> Result<RoutedSubscriber<M>, BackendError> {
+        Ok(if self.is_remote(channel.writer()) {
+            RoutedSubscriber::Remote(self.zenoh()?.subscriber::<M>(channel)?)
+        } else {
+            RoutedSubscriber::Local(self.local.subscriber::<M>(channel)?)
+        })
+    }
+
+    fn notifier(&mut self, target: Role) -> Result<RoutedNotifier, BackendError> {
+        Ok(RoutedNotifier(if self.is_remote(target) {
+            None
+        } else {
+            Some(self.local.notifier(target)?)
+        }))
+    }
+
+    fn listener(&mut self) -> Result<RoutedListener, BackendError> {
+        Ok(RoutedListener {
+            local: self.local.listener()?,
+            wake: self.wake.clone(),
+        })
+    }
+
+    fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {
+        let mut peers: Vec<(Role, Liveness)> = self
+            .local
+            .peers()?
+            .into_iter()
+            .filter(|(r, _)| !self.is_remote(*r))
+            .collect();
+        if let Some(z) = &self.zenoh {
+            peers.extend(z.peers()?.into_iter().filter(|(r, _)| self.is_remote(*r)));
+        }
+        Ok(peers)
+    }
+
+    fn liveness(&self, role: Role) -> Liveness {
+        if !self.is_remote(role) {
+            self.local.liveness(role)
+        } else if let Some(z) = &self.zenoh {
+            z.liveness(role)
+        } else {
+            Liveness::Absent
+        }
+    }
+
+    fn remove_dead(&self, role: Role) {
+        if !self.is_remote(role) {
+            self.local.remove_dead(role);
+        }
+    }
+
+    fn send_drops(&self) -> u64 {
+        self.local.send_drops()
+    }
+}
+
+/// A channel's publisher on this host, on the network, or both.
+pub struct RoutedPublisher<M: Message> {
+    local: Option<Iceoryx2Publisher<M>>,
+    remote: Option<ZenohPublisher<M>>,
+}
+
+impl<M: Message> Publish<M> for RoutedPublisher<M> {
+    fn send(&mut self, msg: &M) -> Result<(), BackendError> {
+        if let Some(p) = &mut self.local {
+            p.send(msg)?;
+        }
+        if let Some(p) = &mut self.remote {
+            p.send(msg)?;
+        }
+        Ok(())
+    }
+
+    fn send_with(&mut self, fill: &mut dyn FnMut(&mut M)) -> Result<(), BackendError> {
+        match (&mut self.local, &mut self.remote) {
+            (Some(local), None) => local.send_with(fill),
+            _ => {
+                let mut msg = M::zeroed();
+                fill(&mut msg);
+                self.send(&msg)
+            }
+        }
+    }
+
+    fn refresh(&mut self) -> bool {
+        let local = self.local.as_mut().is_some_and(|p| p.refresh());
+        let remote = self.remote.as_mut().is_some_and(|p| p.refresh());
+        local || remote
+    }
+
+    fn subscribers(&self) -> usize {
+        self.local.as_ref().map_or(0, |p| p.subscribers())
+            + self.remote.as_ref().map_or(0, |p| p.subscribers())
+    }
+}
+
+/// A channel's subscriber: iceoryx2 for a local writer, Zenoh for a remote one.
+pub enum RoutedSubscriber<M: Message> {
+    /// The writer runs on this host.
+    Local(Iceoryx2Subscriber<M>),
+    /// The writer runs on another host.
+    Remote(ZenohSubscriber<M>),
+}
+
+impl<M: Message> Subscribe<M> for RoutedSubscriber<M> {
+    fn next(&mut self) -> Result<Option<Incoming<M>>, BackendError> {
+        match self {
+            RoutedSubscriber::Local(s) => s.next(),
+            RoutedSubscriber::Remote(s) => s.next(),
+        }
+    }
+}
+
+/// Wakes a local role (iceoryx2 event); nothing for a remote one.
+pub struct RoutedNotifier(Option<Iceoryx2Notifier>);
+
+impl Notify for RoutedNotifier {
+    fn notify(&mut self) -> Result<(), BackendError> {
+        match &mut self.0 {
+            Some(n) => n.notify(),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Waits on the iceoryx2 wake event and the Zenoh subscribers' `eventfd` at once.
+pub struct RoutedListener {
+    local: Iceoryx2Listener,
+    wake: Arc<Wake>,
+}
+
+impl Listen for RoutedListener {
+    fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
+        poll_readable(&[self.local.fd(), self.wake.fd()], timeout)?;
+        self.local.drain()?;
+        self.wake.drain();
+        Ok(())
+    }
+}

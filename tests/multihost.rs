@@ -1,0 +1,345 @@
+//! Several hosts: `--transport zenoh` (every edge over Zenoh on one host), and the paper
+//! scenario split over two test hosts (network + mount namespaces of
+//! `scripts/lib/testhosts.sh`), each run by its own `ptswarm launch --host`: bit-identical to
+//! the single-process run, with nothing left behind.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use crate::support::{leftovers, ptswarm, repo, serial, summary, topology, unique_run_id, RunDir};
+
+fn sim_digest(topo: &Path) -> String {
+    let dir = RunDir::new("mh-sim");
+    let out = ptswarm()
+        .arg("sim")
+        .arg(topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .arg("--no-report")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    summary(&dir.0)["trace_digest"].as_str().unwrap().to_string()
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// Test hosts `<name>-<host>` (see `scripts/lib/testhosts.sh`), removed when dropped.
+struct TestHosts {
+    name: String,
+}
+
+impl TestHosts {
+    fn script() -> PathBuf {
+        repo().join("scripts/lib/testhosts.sh")
+    }
+
+    fn up(hosts: &[&str]) -> Self {
+        static N: AtomicU32 = AtomicU32::new(0);
+        assert!(
+            // SAFETY: geteuid(2) has no preconditions.
+            unsafe { libc::geteuid() } == 0,
+            "test hosts need root (network and mount namespaces)"
+        );
+        let name = format!(
+            "m{:x}{}",
+            std::process::id() & 0xfff,
+            N.fetch_add(1, Ordering::SeqCst)
+        );
+        let sut = TestHosts { name };
+        let out = Command::new(Self::script())
+            .arg("up")
+            .arg(&sut.name)
+            .args(hosts)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "testhosts up: {}", text(&out));
+        sut
+    }
+
+    /// `ptswarm` on `host`.
+    fn ptswarm(&self, host: &str) -> Command {
+        let mut c = Command::new(Self::script());
+        c.args(["exec", &self.name, host, env!("CARGO_BIN_EXE_ptswarm")]);
+        c
+    }
+
+    fn namespaces(&self) -> Vec<String> {
+        let out = Command::new("ip").args(["netns", "list"]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|n| n.starts_with(&format!("{}-", self.name)))
+            .map(str::to_owned)
+            .collect()
+    }
+}
+
+impl Drop for TestHosts {
+    fn drop(&mut self) {
+        let _ = Command::new(Self::script())
+            .args(["down", &self.name])
+            .status();
+    }
+}
+
+/// The launcher of one host of a multi-host run, started in the background.
+fn launch_on(
+    hosts: &TestHosts,
+    host: &str,
+    topo: &Path,
+    run_id: &str,
+    out: &Path,
+) -> std::process::Child {
+    hosts
+        .ptswarm(host)
+        .arg("launch")
+        .arg(topo)
+        .args(["--host", host, "--run-id", run_id, "--no-report"])
+        .arg("--out")
+        .arg(out)
+        // Bit-identity, not fault detection: a loaded machine must not make anyone look hung.
+        .args(["--tick-timeout-ms", "10000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Proves `launch --transport zenoh` (6 processes, every edge a Zenoh TCP link on
+/// 127.0.0.1) gives the same trace as the single-process run, and leaves nothing behind.
+#[test]
+fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("launch-zenoh");
+    let run_id = unique_run_id("zenoh");
+    let out = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--run-id", &run_id, "--no-report", "--transport", "zenoh"])
+        .args(["--tick-timeout-ms", "10000"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "launch failed: {}", text(&out));
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["ticks"], 30_000);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo));
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
+/// Proves the paper scenario with F3 and F4 on a second host (own network and shared-memory
+/// namespace: the only way between the hosts is TCP) gives the same trace as the
+/// single-process run; the summary, written on the plant's host, says which host ran which
+/// process; both launchers exit 0 and no namespace remains.
+#[test]
+fn two_hosts_paper_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("paper-two-hosts.toml");
+    let run_id = unique_run_id("2h");
+    let (dir_a, dir_b) = (RunDir::new("mh-a"), RunDir::new("mh-b"));
+    let hosts = TestHosts::up(&["a", "b"]);
+    let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0);
+    let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    assert!(b.status.success(), "host b: {}", text(&b));
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["ticks"], 30_000);
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo));
+    let procs = &s["processes"];
+    for (role, host) in [
+        ("plant", "a"),
+        ("leader", "a"),
+        ("F1", "a"),
+        ("F2", "a"),
+        ("F3", "b"),
+        ("F4", "b"),
+    ] {
+        assert_eq!(procs[role]["host"], host, "{role}: {procs}");
+    }
+    assert!(!dir_b.join("summary.json").exists());
+    let ns = hosts.namespaces();
+    drop(hosts);
+    assert!(!ns.is_empty());
+    let out = Command::new("ip").args(["netns", "list"]).output().unwrap();
+    let list = String::from_utf8_lossy(&out.stdout).to_string();
+    for n in ns {
+        assert!(!list.contains(&n), "namespace {n} left: {list}");
+    }
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
+/// The processes a launcher started, by their `--id` (followers) or subcommand.
+fn children_of(pid: u32) -> Vec<(u32, String)> {
+    let list = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default();
+    list.split_whitespace()
+        .filter_map(|p| p.parse::<u32>().ok())
+        .map(|p| {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            let args: Vec<String> = cmd
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let id = args
+                .iter()
+                .position(|a| a == "--id")
+                .and_then(|i| args.get(i + 1).cloned())
+                .or_else(|| args.get(1).cloned())
+                .unwrap_or_default();
+            (p, id)
+        })
+        .collect()
+}
+
+fn pid_of(launcher: &std::process::Child, id: &str) -> u32 {
+    let give_up = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        if let Some((p, _)) = children_of(launcher.id()).into_iter().find(|(_, i)| i == id) {
+            return p;
+        }
+        assert!(std::time::Instant::now() < give_up, "no process {id}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a process this test's launchers started.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+/// Launchers of a paced run (`--rate 1000`: wall time = simulated time) on both hosts.
+fn paced(hosts: &TestHosts, topo: &Path, run_id: &str, outs: [&Path; 2], secs: &str) -> [std::process::Child; 2] {
+    let start = |host: &str, out: &Path| {
+        hosts
+            .ptswarm(host)
+            .arg("launch")
+            .arg(topo)
+            .args(["--host", host, "--run-id", run_id, "--no-report"])
+            .arg("--out")
+            .arg(out)
+            .args(["--rate", "1000", "--duration", secs, "--tick-timeout-ms", "3000"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let b = start("b", outs[1]);
+    let a = start("a", outs[0]);
+    [a, b]
+}
+
+/// Proves a follower on the other host that is SIGKILLed (its TCP links close) or SIGSTOPped
+/// (it goes silent: the 100 ms Zenoh lease expires) is detected as lost by the plant through
+/// its liveliness token, long before the 3 s tick timeout would call it hung; the run
+/// completes on the plant's host.
+#[test]
+fn remote_follower_kill_and_stop_are_detected_works() {
+    let _guard = serial();
+    let topo = topology("paper-two-hosts.toml");
+    let run_id = unique_run_id("2hkill");
+    let (dir_a, dir_b) = (RunDir::new("mh-ka"), RunDir::new("mh-kb"));
+    let hosts = TestHosts::up(&["a", "b"]);
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
+    let (f3, f4) = (pid_of(&b, "F3"), pid_of(&b, "F4"));
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    signal(f3, libc::SIGKILL);
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    signal(f4, libc::SIGSTOP);
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    signal(f4, libc::SIGCONT);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    // F3 was killed: host b's launcher says so.
+    assert!(!b.status.success(), "host b: {}", text(&b));
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true);
+    let faults = s["faults"].as_array().cloned().unwrap_or_default();
+    for f in ["F3", "F4"] {
+        let lost = faults
+            .iter()
+            .find(|x| x["target"] == f && x["kind"] == "dead")
+            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
+        println!(
+            "remote {f} ({}) detected after {} ms",
+            if f == "F3" { "SIGKILL" } else { "SIGSTOP" },
+            lost["detected_after_ms"]
+        );
+    }
+    assert!(
+        !faults.iter().any(|x| x["kind"] == "hung"),
+        "a tick timeout, not the liveliness token, caught it: {faults:?}"
+    );
+}
+
+/// Proves that when the plant's host is lost (every process on it SIGKILLed), the followers
+/// on the other host notice through Zenoh liveliness, exit non-zero with a message that names
+/// the plant, and their launcher exits non-zero.
+#[test]
+fn plant_host_lost_remote_roles_exit_nonzero_works() {
+    let _guard = serial();
+    let topo = topology("paper-two-hosts.toml");
+    let run_id = unique_run_id("2hlost");
+    let (dir_a, dir_b) = (RunDir::new("mh-la"), RunDir::new("mh-lb"));
+    let hosts = TestHosts::up(&["a", "b"]);
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "30");
+    pid_of(&b, "F3");
+    pid_of(&a, "plant");
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let out = Command::new("ip")
+        .args(["netns", "pids", &format!("{}-a", hosts.name)])
+        .output()
+        .unwrap();
+    let lost_at = std::time::Instant::now();
+    for p in String::from_utf8_lossy(&out.stdout).split_whitespace() {
+        signal(p.parse().unwrap(), libc::SIGKILL);
+    }
+    let b = b.wait_with_output().unwrap();
+    let took = lost_at.elapsed();
+    let _ = a.wait_with_output();
+    println!("host b's launcher exited {took:?} after host a was lost");
+    assert!(!b.status.success(), "host b: {}", text(&b));
+    let said = text(&b);
+    assert!(said.to_lowercase().contains("plant"), "host b: {said}");
+}
+
+/// Proves `launch --host` refuses what it cannot run with exit code 2 and starts nothing: a
+/// file without `[[host]]`, an unknown host, a missing `--run-id`.
+#[test]
+fn launch_host_refusals_exit_2_works() {
+    let dir = RunDir::new("mh-refuse");
+    for (topo, args, says) in [
+        ("paper.toml", vec!["--host", "a", "--run-id", "x1"], "has no [[host]] tables"),
+        ("paper-two-hosts.toml", vec!["--host", "z", "--run-id", "x2"], "no such host (known: a, b)"),
+        ("paper-two-hosts.toml", vec!["--host", "a"], "same --run-id"),
+    ] {
+        let out = ptswarm()
+            .arg("launch")
+            .arg(topology(topo))
+            .arg("--out")
+            .arg(&dir.0)
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", text(&out));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    assert!(!dir.join("summary.json").exists());
+}
