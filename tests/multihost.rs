@@ -19,8 +19,15 @@ fn sim_digest(topo: &Path) -> String {
         .arg("--no-report")
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    summary(&dir.0)["trace_digest"].as_str().unwrap().to_string()
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    summary(&dir.0)["trace_digest"]
+        .as_str()
+        .unwrap()
+        .to_string()
 }
 
 fn text(out: &Output) -> String {
@@ -185,8 +192,8 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
 
 /// The processes a launcher started, by their `--id` (followers) or subcommand.
 fn children_of(pid: u32) -> Vec<(u32, String)> {
-    let list = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
-        .unwrap_or_default();
+    let list =
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
     list.split_whitespace()
         .filter_map(|p| p.parse::<u32>().ok())
         .map(|p| {
@@ -209,7 +216,10 @@ fn children_of(pid: u32) -> Vec<(u32, String)> {
 fn pid_of(launcher: &std::process::Child, id: &str) -> u32 {
     let give_up = std::time::Instant::now() + std::time::Duration::from_secs(10);
     loop {
-        if let Some((p, _)) = children_of(launcher.id()).into_iter().find(|(_, i)| i == id) {
+        if let Some((p, _)) = children_of(launcher.id())
+            .into_iter()
+            .find(|(_, i)| i == id)
+        {
             return p;
         }
         assert!(std::time::Instant::now() < give_up, "no process {id}");
@@ -225,7 +235,13 @@ fn signal(pid: u32, sig: i32) {
 }
 
 /// Launchers of a paced run (`--rate 1000`: wall time = simulated time) on both hosts.
-fn paced(hosts: &TestHosts, topo: &Path, run_id: &str, outs: [&Path; 2], secs: &str) -> [std::process::Child; 2] {
+fn paced(
+    hosts: &TestHosts,
+    topo: &Path,
+    run_id: &str,
+    outs: [&Path; 2],
+    secs: &str,
+) -> [std::process::Child; 2] {
     let start = |host: &str, out: &Path| {
         hosts
             .ptswarm(host)
@@ -234,7 +250,14 @@ fn paced(hosts: &TestHosts, topo: &Path, run_id: &str, outs: [&Path; 2], secs: &
             .args(["--host", host, "--run-id", run_id, "--no-report"])
             .arg("--out")
             .arg(out)
-            .args(["--rate", "1000", "--duration", secs, "--tick-timeout-ms", "3000"])
+            .args([
+                "--rate",
+                "1000",
+                "--duration",
+                secs,
+                "--tick-timeout-ms",
+                "3000",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -325,8 +348,16 @@ fn plant_host_lost_remote_roles_exit_nonzero_works() {
 fn launch_host_refusals_exit_2_works() {
     let dir = RunDir::new("mh-refuse");
     for (topo, args, says) in [
-        ("paper.toml", vec!["--host", "a", "--run-id", "x1"], "has no [[host]] tables"),
-        ("paper-two-hosts.toml", vec!["--host", "z", "--run-id", "x2"], "no such host (known: a, b)"),
+        (
+            "paper.toml",
+            vec!["--host", "a", "--run-id", "x1"],
+            "has no [[host]] tables",
+        ),
+        (
+            "paper-two-hosts.toml",
+            vec!["--host", "z", "--run-id", "x2"],
+            "no such host (known: a, b)",
+        ),
         ("paper-two-hosts.toml", vec!["--host", "a"], "same --run-id"),
     ] {
         let out = ptswarm()

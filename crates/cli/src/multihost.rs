@@ -89,7 +89,10 @@ pub fn single_host_env(
     }
     drop(held);
     let endpoint = |p: Placed| {
-        let k = everyone.iter().position(|q| *q == p).expect("known process");
+        let k = everyone
+            .iter()
+            .position(|q| *q == p)
+            .expect("known process");
         format!("tcp/127.0.0.1:{}", ports[k])
     };
     Ok(everyone

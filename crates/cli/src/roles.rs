@@ -213,9 +213,7 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     let mut extra = extra;
     if let Some(p) = extra.get_mut("processes").and_then(|p| p.as_object_mut()) {
         // The launcher may have said where the plant runs (`--host`): keep it.
-        let entry = p
-            .entry("plant")
-            .or_insert_with(|| serde_json::json!({}));
+        let entry = p.entry("plant").or_insert_with(|| serde_json::json!({}));
         if !entry.is_object() {
             *entry = serde_json::json!({});
         }

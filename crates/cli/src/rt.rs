@@ -11,7 +11,9 @@ pub use ptswarm_transports::TransportKind;
 /// `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RtArgs {
-    /// Transport of the lock-step: iceoryx2 (shared memory) or uds (Unix datagram sockets).
+    /// Transport of the lock-step: iceoryx2 (shared memory), uds (Unix datagram sockets),
+    /// zenoh (every edge over Zenoh/TCP; `launch` hands out the endpoints) or routed (what
+    /// `launch --host` runs: iceoryx2 inside a host, Zenoh between hosts).
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
     /// Run under SCHED_FIFO at this priority (1-99); without permission (CAP_SYS_NICE or

@@ -8,9 +8,9 @@ use ptswarm_control::params::{ControllerParams, PositionGains, Protocol};
 
 use crate::file::{RawFile, RawFollower, RawImpairment, RawNetwork};
 use crate::graph::{bfs_depths, eq22_k_bound, Neighbour};
+use crate::hosts::{Endpoint, HostSpec, Hosts};
 use crate::locate::{FieldPath, Locator};
 use crate::network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
-use crate::hosts::{Endpoint, HostSpec, Hosts};
 use crate::{FollowerSpec, LoadError, Scenario, MAX_FOLLOWERS, MAX_TICKS, MIN_SLOT_SPACING};
 
 /// The longest vehicle or scenario name accepted (they become service and file names).
@@ -206,9 +206,12 @@ fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
         .enumerate()
         .filter_map(|(i, f)| Some((FieldPath::follower(i).key("host"), f.host.as_deref()?)))
         .chain(raw.placement.iter().flat_map(|p| {
-            [("plant", p.plant.as_deref()), ("leader", p.leader.as_deref())]
-                .into_iter()
-                .filter_map(|(k, v)| Some((keys(&["placement", k]), v?)))
+            [
+                ("plant", p.plant.as_deref()),
+                ("leader", p.leader.as_deref()),
+            ]
+            .into_iter()
+            .filter_map(|(k, v)| Some((keys(&["placement", k]), v?)))
         }))
         .collect();
     if raw.host.is_empty() {
@@ -219,10 +222,7 @@ fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
             );
         }
         if raw.placement.is_some() {
-            c.fail(
-                keys(&["placement"]),
-                "[placement] needs [[host]] tables",
-            );
+            c.fail(keys(&["placement"]), "[placement] needs [[host]] tables");
         }
         return None;
     }
@@ -281,7 +281,7 @@ fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
         .map(|h| h.name.as_str())
         .collect::<Vec<_>>()
         .join(", ");
-    let mut resolve = |c: &mut Checker<'_>, field: FieldPath, name: Option<&str>| match name {
+    let resolve = |c: &mut Checker<'_>, field: FieldPath, name: Option<&str>| match name {
         None => Some(0),
         Some(n) => match index.get(n) {
             Some(i) => Some(*i),

@@ -14,7 +14,13 @@ connect = "tcp/10.77.0.2:7447"
 "#;
 
 fn two_hosts() -> String {
-    let text = edit(BASE, &[("neighbours = [\"F1\"]", "neighbours = [\"F1\"]\nhost = \"b\"")]);
+    let text = edit(
+        BASE,
+        &[(
+            "neighbours = [\"F1\"]",
+            "neighbours = [\"F1\"]\nhost = \"b\"",
+        )],
+    );
     format!("{text}{HOSTS}")
 }
 
@@ -32,15 +38,30 @@ fn hosts_place_each_process_and_number_its_port_works() {
     // Defaults: the plant, the leader and F1 on the first host.
     assert_eq!((h.plant, h.leader, h.followers.clone()), (0, 0, vec![0, 1]));
     assert!(h.is_split());
-    assert_eq!(h.roles_on(0), [Placed::Plant, Placed::Leader, Placed::Follower(0)]);
-    assert_eq!(h.listen_endpoint(Placed::Leader).to_string(), "tcp/10.77.0.1:7448");
-    assert_eq!(h.listen_endpoint(Placed::Follower(1)).to_string(), "tcp/0.0.0.0:7447");
-    assert_eq!(h.connect_endpoint(Placed::Follower(1)).to_string(), "tcp/10.77.0.2:7447");
+    assert_eq!(
+        h.roles_on(0),
+        [Placed::Plant, Placed::Leader, Placed::Follower(0)]
+    );
+    assert_eq!(
+        h.listen_endpoint(Placed::Leader).to_string(),
+        "tcp/10.77.0.1:7448"
+    );
+    assert_eq!(
+        h.listen_endpoint(Placed::Follower(1)).to_string(),
+        "tcp/0.0.0.0:7447"
+    );
+    assert_eq!(
+        h.connect_endpoint(Placed::Follower(1)).to_string(),
+        "tcp/10.77.0.2:7447"
+    );
 }
 
 #[test]
 fn placement_moves_the_plant_and_the_leader_works() {
-    let text = format!("{}\n[placement]\nplant = \"b\"\nleader = \"b\"\n", two_hosts());
+    let text = format!(
+        "{}\n[placement]\nplant = \"b\"\nleader = \"b\"\n",
+        two_hosts()
+    );
     let h = load(&text).unwrap().hosts.unwrap();
     assert_eq!((h.plant, h.leader), (1, 1));
     assert_eq!(h.roles_on(1)[2], Placed::Follower(1));
@@ -49,19 +70,40 @@ fn placement_moves_the_plant_and_the_leader_works() {
 #[test]
 fn unknown_host_is_refused_works() {
     let text = two_hosts().replace("host = \"b\"", "host = \"c\"");
-    refused(&text, "host = \"c\"", "follower[1].host", "unknown host \"c\" (known: a, b)");
+    refused(
+        &text,
+        "host = \"c\"",
+        "follower[1].host",
+        "unknown host \"c\" (known: a, b)",
+    );
 }
 
 #[test]
 fn host_without_a_host_table_is_refused_works() {
-    let text = edit(BASE, &[("neighbours = [\"F1\"]", "neighbours = [\"F1\"]\nhost = \"b\"")]);
-    refused(&text, "host = \"b\"", "follower[1].host", "no [[host]] table");
+    let text = edit(
+        BASE,
+        &[(
+            "neighbours = [\"F1\"]",
+            "neighbours = [\"F1\"]\nhost = \"b\"",
+        )],
+    );
+    refused(
+        &text,
+        "host = \"b\"",
+        "follower[1].host",
+        "no [[host]] table",
+    );
 }
 
 #[test]
 fn unknown_placement_host_is_refused_works() {
     let text = format!("{}\n[placement]\nplant = \"z\"\n", two_hosts());
-    refused(&text, "plant = \"z\"", "placement.plant", "unknown host \"z\"");
+    refused(
+        &text,
+        "plant = \"z\"",
+        "placement.plant",
+        "unknown host \"z\"",
+    );
 }
 
 #[test]
@@ -76,15 +118,30 @@ fn duplicate_endpoints_are_refused_works() {
     let text = two_hosts()
         .replace("tcp/0.0.0.0:7447", "tcp/10.77.0.1:7449")
         .replace("connect = \"tcp/10.77.0.2:7447\"\n", "");
-    refused(&text, "listen = \"tcp/10.77.0.1:7449\"", "host[1].listen", "duplicate endpoints");
+    refused(
+        &text,
+        "listen = \"tcp/10.77.0.1:7449\"",
+        "host[1].listen",
+        "duplicate endpoints",
+    );
 }
 
 #[test]
 fn bad_endpoint_is_refused_works() {
     let text = two_hosts().replace("tcp/10.77.0.1:7447", "udp/10.77.0.1:7447");
-    refused(&text, "listen = \"udp/", "host[0].listen", "expected tcp/<address>:<port>");
+    refused(
+        &text,
+        "listen = \"udp/",
+        "host[0].listen",
+        "expected tcp/<address>:<port>",
+    );
     let text = two_hosts().replace("tcp/10.77.0.1:7447", "tcp/10.77.0.1:0");
-    refused(&text, "listen = \"tcp/10.77.0.1:0\"", "host[0].listen", "port must be 1 to 65535");
+    refused(
+        &text,
+        "listen = \"tcp/10.77.0.1:0\"",
+        "host[0].listen",
+        "port must be 1 to 65535",
+    );
 }
 
 #[test]
@@ -92,5 +149,10 @@ fn duplicate_host_name_is_refused_works() {
     let text = two_hosts()
         .replace("host = \"b\"", "host = \"a\"")
         .replace("name = \"b\"", "name = \"a\" # again");
-    refused(&text, "name = \"a\" # again", "host[1].name", "already defined");
+    refused(
+        &text,
+        "name = \"a\" # again",
+        "host[1].name",
+        "already defined",
+    );
 }

@@ -7,17 +7,18 @@
 //! | interface | Zenoh |
 //! |---|---|
 //! | session | one per process ([`Plan`]: peer mode, multicast and gossip scouting off, explicit TCP listen/connect endpoints, link lease [`DEFAULT_LEASE_MS`] with 4 keep-alives per lease), opened by the first node and kept for the process's life; a process that opens no Zenoh node opens no session |
-//! | node of a role | a liveliness token `ptswarm/<run-id>/alive/<host>/<role>` and a liveliness subscriber on `ptswarm/<run-id>/**` (history on) that keeps the run's live tokens |
+//! | node of a role | a liveliness token `ptswarm/<run-id>/alive/<host>/<zid>/<role>` (`zid`: the session's Zenoh id) and a liveliness subscriber on `ptswarm/<run-id>/**` (history on) that keeps the other sessions' live tokens |
 //! | publisher / subscriber of a [`Channel`] | key expression [`Channel::service_name`]; publishers express, real-time priority, drop on congestion; subscribers with a callback that files the sample in a bounded ring ([`QUEUE_CAPACITY`], the oldest dropped and counted as stale) and wakes the process's listener |
-//! | payload | an 8-byte header ([`wire`]: magic and layout fingerprint) and the payload's raw `#[repr(C)]` bytes; a foreign header or length is `bad_layout` |
-//! | refresh | each subscriber declares a token `ptswarm/<run-id>/zsub/<channel>/<id>`; a publisher re-sends its last sample when that set changes (late subscribers get history) |
+//! | payload | a 24-byte header ([`wire`]: magic, layout fingerprint, publisher id, sequence number) and the payload's raw `#[repr(C)]` bytes; a foreign header or length is `bad_layout` |
+//! | refresh | each subscriber declares a token `ptswarm/<run-id>/zsub/<channel>/<zid>-<n>`; a publisher re-sends its last sample when that set changes (late subscribers get history); a subscriber that already has that sample (same publisher, sequence not newer) drops the re-send silently |
 //! | sender proof | none ([`Sender::Unknown`]): the core checks the payload's own fields |
 //! | notifier / listener | the subscriber callback is the wake-up: the notifier does nothing, the listener `poll(2)`s an `eventfd` the callbacks write ([`Wake`]) |
 //! | liveness | the role's token: present = alive, else absent (the core reports a peer seen alive, then absent, as lost). A killed process's TCP links close at once; a stopped or unreachable one is dropped when its lease (100 ms) expires |
 //! | cleanup | nothing persists on the host: a process's tokens and ports go with it |
 //!
-//! Tokens of nodes of the same process are also kept in a process-wide table, so several
-//! nodes in one process (the tests) see each other whatever Zenoh delivers locally.
+//! Tokens of nodes of the same process are kept in a process-wide table (Zenoh's own view of
+//! them is ignored: it reports a local token's undeclaration late, if at all), so several
+//! nodes in one process (the tests) see each other at once.
 #![warn(missing_docs)]
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -206,7 +207,7 @@ impl Plan {
     pub fn config(&self) -> Result<zenoh::Config, BackendError> {
         let mut c = zenoh::Config::default();
         let json = |v: &[String]| serde_json_list(v);
-        let settings: [(&str, String); 10] = [
+        let settings: [(&str, String); 9] = [
             ("mode", "\"peer\"".into()),
             ("scouting/multicast/enabled", "false".into()),
             // An explicit clique: every process connects to the ones it was told of.
@@ -215,15 +216,18 @@ impl Plan {
             ("connect/endpoints", json(&self.connect)),
             // Peers that are not up yet are retried in the background (the peer default), and
             // quickly: a run starts in well under a second.
-            ("connect/retry/period_init_ms", "20".into()),
-            ("connect/retry/period_max_ms", "500".into()),
+            (
+                "connect/retry",
+                "{ period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2 }".into(),
+            ),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
             ("transport/link/tx/keep_alive", "4".into()),
             ("timestamping/enabled", "false".into()),
         ];
         for (key, value) in settings {
-            c.insert_json5(key, &value)
-                .map_err(|e| -> BackendError { format!("zenoh config {key}={value}: {e}").into() })?;
+            c.insert_json5(key, &value).map_err(|e| -> BackendError {
+                format!("zenoh config {key}={value}: {e}").into()
+            })?;
         }
         Ok(c)
     }
@@ -240,8 +244,12 @@ fn serde_json_list(v: &[String]) -> String {
 /// This process's session and the plan it was opened with.
 struct Process {
     session: zenoh::Session,
+    /// The session's Zenoh id, as text: it marks this process's own tokens.
+    zid: String,
     plan: Plan,
     ids: AtomicU64,
+    /// Base of publisher ids (random per process).
+    pub_base: u64,
 }
 
 static PROCESS: Mutex<Option<Arc<Process>>> = Mutex::new(None);
@@ -263,10 +271,18 @@ fn process() -> Result<Arc<Process>, BackendError> {
             connect: plan.connect.clone(),
             source,
         })?;
+    let pub_base = {
+        use std::hash::{BuildHasher, Hasher};
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u32(std::process::id());
+        h.finish()
+    };
     let made = Arc::new(Process {
+        zid: session.zid().to_string(),
         session,
         plan,
         ids: AtomicU64::new(0),
+        pub_base,
     });
     *p = Some(made.clone());
     Ok(made)
@@ -478,6 +494,7 @@ impl ZenohNode {
         });
         let watched = format!("{prefix}**");
         let seen = tokens.clone();
+        let own = process.zid.clone();
         let watch = process
             .session
             .liveliness()
@@ -485,6 +502,10 @@ impl ZenohNode {
             .history(true)
             .callback(move |sample| {
                 let key = sample.key_expr().as_str().to_owned();
+                if key.contains(own.as_str()) {
+                    // This process's own: in LOCAL.
+                    return;
+                }
                 let mut remote = lock(&seen.remote);
                 match sample.kind() {
                     SampleKind::Put => {
@@ -497,7 +518,7 @@ impl ZenohNode {
             })
             .wait()
             .map_err(io_err("liveliness subscriber", &watched))?;
-        let alive_key = format!("{prefix}alive/{}/{role}", process.plan.host);
+        let alive_key = format!("{prefix}alive/{}/{}/{role}", process.plan.host, process.zid);
         let token = declare_token(&process.session, &alive_key)?;
         Ok(Self {
             process,
@@ -528,7 +549,8 @@ impl ZenohNode {
             .under(&start)
             .into_iter()
             .filter_map(|key| {
-                let (host, role) = key.strip_prefix(&start)?.split_once('/')?;
+                let (host, rest) = key.strip_prefix(&start)?.split_once('/')?;
+                let (_zid, role) = rest.split_once('/')?;
                 let role = self
                     .names
                     .role_of_node(&format!("{}{role}", self.tokens.prefix))?;
@@ -569,9 +591,12 @@ impl BackendNode for ZenohNode {
             .map_err(io_err("declare publisher", &key))?;
         let subs_prefix = self.subs_prefix(channel);
         let seen = self.tokens.under(&subs_prefix);
+        let id = self.process.ids.fetch_add(1, Ordering::Relaxed);
         Ok(ZenohPublisher {
             key,
             publisher,
+            id: self.process.pub_base.wrapping_add(id),
+            seq: 0,
             tokens: self.tokens.clone(),
             subs_prefix,
             seen,
@@ -595,6 +620,14 @@ impl BackendNode for ZenohNode {
                 let bytes = sample.payload().to_bytes().into_owned();
                 {
                     let mut r = lock(&filed);
+                    if let Some((publisher, seq)) = wire::origin(&bytes) {
+                        let last = r.last_seq.entry(publisher).or_insert(0);
+                        if seq <= *last {
+                            // A re-send of what this subscriber already has.
+                            return;
+                        }
+                        *last = seq;
+                    }
                     if r.items.len() == QUEUE_CAPACITY {
                         r.items.pop_front();
                         r.overflowed += 1;
@@ -663,6 +696,8 @@ impl ZenohNode {
 pub struct ZenohPublisher<M: Message> {
     key: String,
     publisher: zenoh::pubsub::Publisher<'static>,
+    id: u64,
+    seq: u64,
     tokens: Arc<Tokens>,
     subs_prefix: String,
     seen: BTreeSet<String>,
@@ -672,8 +707,10 @@ pub struct ZenohPublisher<M: Message> {
 
 impl<M: Message> Publish<M> for ZenohPublisher<M> {
     fn send(&mut self, msg: &M) -> Result<(), BackendError> {
+        self.seq += 1;
         self.last.clear();
-        self.last.extend_from_slice(&wire::header::<M>());
+        self.last
+            .extend_from_slice(&wire::header::<M>(self.id, self.seq));
         self.last.extend_from_slice(bytemuck::bytes_of(msg));
         self.publisher
             .put(self.last.clone())
@@ -703,6 +740,8 @@ impl<M: Message> Publish<M> for ZenohPublisher<M> {
 struct Ring {
     items: VecDeque<Vec<u8>>,
     overflowed: u64,
+    /// The newest sequence number seen per publisher id.
+    last_seq: BTreeMap<u64, u64>,
 }
 
 /// Receives a channel's samples (filed by Zenoh's callback).
@@ -720,10 +759,12 @@ impl<M: Message> Subscribe<M> for ZenohSubscriber<M> {
             r.overflowed -= 1;
             return Ok(Some(Incoming::Rejected(DropReason::StaleTick)));
         }
-        Ok(r.items.pop_front().map(|bytes| match wire::decode::<M>(&bytes) {
-            Some(msg) => Incoming::Sample(msg, Sender::Unknown),
-            None => Incoming::Rejected(DropReason::BadLayout),
-        }))
+        Ok(r.items
+            .pop_front()
+            .map(|bytes| match wire::decode::<M>(&bytes) {
+                Some(msg) => Incoming::Sample(msg, Sender::Unknown),
+                None => Incoming::Rejected(DropReason::BadLayout),
+            }))
     }
 }
 
