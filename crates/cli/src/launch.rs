@@ -185,7 +185,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Leader and followers leave their dropped-sample counts in --out (folded in at the end).
     let drops_dir = vec!["--drops-dir".to_string(), args.out.display().to_string()];
     let mut specs: Vec<(String, Vec<String>)> = Vec::new();
-    let mut spec_env: Vec<Vec<(&'static str, String)>> = Vec::new();
+    let mut spec_env: Vec<multihost::Env> = Vec::new();
     if placement.is_local(Placed::Leader) {
         specs.push((
             "leader".into(),
@@ -407,7 +407,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
 struct Placement {
     kind: TransportKind,
     local: Vec<Placed>,
-    env: Vec<(Placed, Vec<(&'static str, String)>)>,
+    env: Vec<(Placed, multihost::Env)>,
     /// This host's name (`--host`).
     host_name: Option<String>,
     /// The plant's host (`--host`).
@@ -495,7 +495,7 @@ impl Placement {
         self.local.contains(&p)
     }
 
-    fn env_of(&self, p: Placed) -> Vec<(&'static str, String)> {
+    fn env_of(&self, p: Placed) -> multihost::Env {
         self.env
             .iter()
             .find(|(q, _)| *q == p)

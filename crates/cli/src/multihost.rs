@@ -14,6 +14,9 @@ use ptswarm_scenario::{Hosts, Neighbour, Placed, Scenario};
 use ptswarm_transport_zenoh as zenoh;
 use ptswarm_transports::routed::REMOTE_ENV;
 
+/// Environment variables of one child process.
+pub type Env = Vec<(&'static str, String)>;
+
 /// The processes `p` exchanges messages with.
 pub fn partners(scenario: &Scenario, p: Placed) -> BTreeSet<Placed> {
     let n = scenario.followers.len();
@@ -75,9 +78,7 @@ pub fn all(scenario: &Scenario) -> Vec<Placed> {
 
 /// The environment of each process of `--transport zenoh` on one host: a free port on
 /// `127.0.0.1` each, connections to earlier partners.
-pub fn single_host_env(
-    scenario: &Scenario,
-) -> std::io::Result<Vec<(Placed, Vec<(&'static str, String)>)>> {
+pub fn single_host_env(scenario: &Scenario) -> std::io::Result<Vec<(Placed, Env)>> {
     let everyone = all(scenario);
     let mut ports = Vec::new();
     // Hold every listener until all ports are chosen, so that no two processes get the same.
@@ -115,7 +116,7 @@ pub fn single_host_env(
 
 /// The environment of process `p` on its host in a multi-host run: its host name, the roles
 /// on other hosts (routed over Zenoh) and, when it has a partner there, its Zenoh endpoints.
-pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed) -> Vec<(&'static str, String)> {
+pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed) -> Env {
     let h = hosts.host_of(p);
     let remote: Vec<Placed> = all(scenario)
         .into_iter()

@@ -206,14 +206,13 @@ impl Plan {
     /// The Zenoh configuration.
     pub fn config(&self) -> Result<zenoh::Config, BackendError> {
         let mut c = zenoh::Config::default();
-        let json = |v: &[String]| serde_json_list(v);
         let settings: [(&str, String); 9] = [
             ("mode", "\"peer\"".into()),
             ("scouting/multicast/enabled", "false".into()),
             // An explicit clique: every process connects to the ones it was told of.
             ("scouting/gossip/enabled", "false".into()),
-            ("listen/endpoints", json(&self.listen)),
-            ("connect/endpoints", json(&self.connect)),
+            ("listen/endpoints", serde_json_list(&self.listen)),
+            ("connect/endpoints", serde_json_list(&self.connect)),
             // Peers that are not up yet are retried in the background (the peer default), and
             // quickly: a run starts in well under a second.
             (

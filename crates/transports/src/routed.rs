@@ -224,14 +224,12 @@ impl<M: Message> Publish<M> for RoutedPublisher<M> {
     }
 
     fn send_with(&mut self, fill: &mut dyn FnMut(&mut M)) -> Result<(), BackendError> {
-        match (&mut self.local, &mut self.remote) {
-            (Some(local), None) => local.send_with(fill),
-            _ => {
-                let mut msg = M::zeroed();
-                fill(&mut msg);
-                self.send(&msg)
-            }
+        if let (Some(local), None) = (&mut self.local, &self.remote) {
+            return local.send_with(fill);
         }
+        let mut msg = M::zeroed();
+        fill(&mut msg);
+        self.send(&msg)
     }
 
     fn refresh(&mut self) -> bool {
