@@ -6,7 +6,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{description, tick, TempDir, DT};
+use common::{description, temp_dir, tick, DT};
 use foxglove::messages::{FrameTransforms, Log, SceneUpdate};
 use prost::Message as _;
 use ptswarm_foxglove::scene::{quaternion_from_euler, target_frame, LEADER_FRAME, WORLD_FRAME};
@@ -105,13 +105,13 @@ fn record(dir: &Path, n: usize, ticks: u64, options: McapOptions, stamps: bool) 
 
 #[test]
 fn every_channel_is_present_with_its_schema_and_one_message_per_tick() {
-    let dir = TempDir::new("every");
+    let dir = temp_dir("every");
     let options = McapOptions {
         every: 1,
         scene_every: 50,
         compress: true,
     };
-    let sut = record(&dir.0, 3, 1_000, options, true);
+    let sut = record(dir.path(), 3, 1_000, options, true);
     let mut want = vec![
         ("/tf", "foxglove.FrameTransforms"),
         ("/scene", "foxglove.SceneUpdate"),
@@ -196,7 +196,7 @@ fn every_channel_is_present_with_its_schema_and_one_message_per_tick() {
 
 #[test]
 fn decimated_recordings_hold_one_tick_in_every() {
-    let dir = TempDir::new("decimated");
+    let dir = temp_dir("decimated");
     let options = McapOptions {
         every: 10,
         scene_every: 25,
@@ -207,7 +207,7 @@ fn decimated_recordings_hold_one_tick_in_every() {
         30,
         "rounded up to a multiple of every"
     );
-    let sut = record(&dir.0, 2, 1_000, options, false);
+    let sut = record(dir.path(), 2, 1_000, options, false);
     assert_eq!(sut.count("/tf"), 100);
     assert_eq!(sut.count("/follower/F2"), 100);
     assert_eq!(sut.count("/scene"), 34, "ticks 0, 30, ..., 990");
@@ -275,7 +275,7 @@ fn assert_pose_bits(tf: &FrameTransforms, rec: &TickRecord) {
 
 #[test]
 fn export_matches_trace_bin_bit_for_bit_and_carries_the_faults() {
-    let dir = TempDir::new("export");
+    let dir = temp_dir("export");
     let n = 3;
     let ticks: Vec<TickRecord> = (0..600).map(|k| tick(k, n, true, Some(400))).collect();
     let fault = FaultRecord {
@@ -294,9 +294,9 @@ fn export_matches_trace_bin_bit_for_bit_and_carries_the_faults() {
         detected_after_ms: 3.0,
         policy: "hold".into(),
     };
-    write_trace(&dir.0, &ticks, &[(400, fault.clone()), (550, rejoin)]);
+    write_trace(dir.path(), &ticks, &[(400, fault.clone()), (550, rejoin)]);
     std::fs::write(
-        dir.0.join("summary.json"),
+        dir.path().join("summary.json"),
         r#"{"claims": [{"id": "no_nan", "claim": "no NaN", "figure": "none", "holds": true}]}"#,
     )
     .unwrap();
@@ -305,13 +305,13 @@ fn export_matches_trace_bin_bit_for_bit_and_carries_the_faults() {
         scene_every: 100,
         compress: true,
     };
-    let path = export_run(&dir.0, None, options).unwrap();
-    assert_eq!(path, dir.0.join("trace.mcap"));
+    let path = export_run(dir.path(), None, options).unwrap();
+    assert_eq!(path, dir.path().join("trace.mcap"));
     let sut = read(&path);
     // First and last poses equal trace.bin's, bit for bit.
     let tf = &sut.messages["/tf"];
     assert_eq!(tf.len(), 600);
-    let back = ptswarm_trace::read_all(dir.0.join("trace.bin")).unwrap();
+    let back = ptswarm_trace::read_all(dir.path().join("trace.bin")).unwrap();
     assert_pose_bits(
         &FrameTransforms::decode(tf[0].1.as_slice()).unwrap(),
         &back.ticks[0],
@@ -351,8 +351,8 @@ fn export_matches_trace_bin_bit_for_bit_and_carries_the_faults() {
 
 #[test]
 fn a_status_change_between_scene_ticks_adds_a_scene() {
-    let dir = TempDir::new("status");
-    let path = dir.0.join("trace.mcap");
+    let dir = temp_dir("status");
+    let path = dir.path().join("trace.mcap");
     let options = McapOptions {
         every: 1,
         scene_every: 100,

@@ -147,7 +147,7 @@ pub fn write_report_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testutil::TempDir;
+    use crate::testutil::temp_dir;
     use ptswarm_eval::{LatencyBuilder, SummaryBuilder, SummaryConfig};
     use ptswarm_trace::record::{
         FaultRecord, TickRecord, TraceHeader, VehicleRecord, TRACE_LAYOUT_VERSION,
@@ -322,7 +322,7 @@ mod tests {
 
     #[test]
     fn report_writes_every_figure_as_decodable_png_works() {
-        let dir = TempDir::new("report");
+        let dir = temp_dir("report");
         synthetic_run(dir.path(), "proposed", true);
         let sut = write_report(dir.path()).unwrap();
         let names: Vec<String> = sut
@@ -351,7 +351,7 @@ mod tests {
 
     #[test]
     fn report_without_latency_or_text_works() {
-        let dir = TempDir::new("report-notext");
+        let dir = temp_dir("report-notext");
         synthetic_run(dir.path(), "fixed-time", false);
         std::fs::remove_file(dir.path().join("summary.json")).unwrap();
         let opts = ReportOptions {
@@ -372,7 +372,7 @@ mod tests {
 
     #[test]
     fn report_plots_a_truncated_trace_works() {
-        let dir = TempDir::new("report-trunc");
+        let dir = temp_dir("report-trunc");
         synthetic_run(dir.path(), "proposed", false);
         let path = dir.path().join("trace.bin");
         let bytes = std::fs::read(&path).unwrap();
@@ -426,8 +426,8 @@ mod tests {
         // The report never searches the system's fonts: with no font file given, every text
         // is drawn with the embedded font. Draw the same run with and without text and look
         // at the title band, which holds nothing but the title.
-        let with = TempDir::new("report-text");
-        let without = TempDir::new("report-no-text");
+        let with = temp_dir("report-text");
+        let without = temp_dir("report-no-text");
         for dir in [&with, &without] {
             synthetic_run(dir.path(), "proposed", false);
         }

@@ -351,7 +351,7 @@ fn push_row(row: RowIn, out: &mut CsvTrace) -> Result<(), CsvLayoutError> {
 mod tests {
     use super::*;
     use crate::reader::TraceEnd;
-    use crate::testutil::{sample_header, sample_tick, TempDir};
+    use crate::testutil::{sample_header, sample_tick, temp_dir};
 
     fn sample_trace() -> Trace {
         let mut ticks: Vec<TickRecord> = (0..20).map(|k| sample_tick(k, 3)).collect();
@@ -375,7 +375,7 @@ mod tests {
 
     #[test]
     fn csv_round_trip_is_bit_exact_works() {
-        let dir = TempDir::new("csv");
+        let dir = temp_dir("csv");
         let path = dir.path().join("trace.csv");
         let trace = sample_trace();
         assert_eq!(write_csv(&trace, &path).unwrap(), 60);
@@ -403,7 +403,7 @@ mod tests {
 
     #[test]
     fn csv_layout_is_one_header_row_with_units_works() {
-        let dir = TempDir::new("csv-layout");
+        let dir = temp_dir("csv-layout");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(2);
@@ -447,7 +447,7 @@ mod tests {
 
     #[test]
     fn csv_reports_bad_rows_with_line_numbers_works() {
-        let dir = TempDir::new("csv-bad");
+        let dir = temp_dir("csv-bad");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(1);
@@ -463,7 +463,7 @@ mod tests {
 
     #[test]
     fn csv_quotes_awkward_names_works() {
-        let dir = TempDir::new("csv-quote");
+        let dir = temp_dir("csv-quote");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(2);

@@ -265,7 +265,7 @@ pub fn read_all(path: impl AsRef<Path>) -> Result<Trace, TraceError> {
 mod tests {
     use super::*;
     use crate::codec::encode_frame;
-    use crate::testutil::{sample_fault, sample_header, sample_tick, TempDir};
+    use crate::testutil::{sample_fault, sample_header, sample_tick, temp_dir};
     use crate::writer::TraceWriter;
 
     fn write_sample(path: &Path, ticks: u64) -> (Vec<TickRecord>, FaultRecord) {
@@ -285,7 +285,7 @@ mod tests {
 
     #[test]
     fn reader_round_trip_works() {
-        let dir = TempDir::new("round-trip");
+        let dir = temp_dir("round-trip");
         let path = dir.path().join("trace.bin");
         let (ticks, fault) = write_sample(&path, 5);
         let sut = read_all(&path).unwrap();
@@ -306,7 +306,7 @@ mod tests {
 
     #[test]
     fn reader_stops_at_truncation_at_every_byte_offset_works() {
-        let dir = TempDir::new("truncate");
+        let dir = temp_dir("truncate");
         let full_path = dir.path().join("full.bin");
         let (ticks, fault) = write_sample(&full_path, 6);
         let full = std::fs::read(&full_path).unwrap();
@@ -352,7 +352,7 @@ mod tests {
 
     #[test]
     fn reader_verifies_the_end_digest_works() {
-        let dir = TempDir::new("verify");
+        let dir = temp_dir("verify");
         let path = dir.path().join("trace.bin");
         let ticks: Vec<TickRecord> = (0..4).map(|k| sample_tick(k, 2)).collect();
         let digest = crate::digest::digest_ticks(&ticks);
@@ -371,7 +371,7 @@ mod tests {
 
     #[test]
     fn reader_stops_at_corrupt_last_frame_works() {
-        let dir = TempDir::new("corrupt");
+        let dir = temp_dir("corrupt");
         let path = dir.path().join("trace.bin");
         let (ticks, _) = write_sample(&path, 3);
         let mut bytes = std::fs::read(&path).unwrap();
@@ -400,7 +400,7 @@ mod tests {
 
     #[test]
     fn writer_flushes_every_100_ticks_works() {
-        let dir = TempDir::new("flush");
+        let dir = temp_dir("flush");
         let path = dir.path().join("trace.bin");
         let mut sut = TraceWriter::create(&path, &sample_header(1)).unwrap();
         assert_eq!(read_all(&path).unwrap().ticks.len(), 0);
@@ -422,7 +422,7 @@ mod tests {
 
     #[test]
     fn reader_rejects_bad_files_works() {
-        let dir = TempDir::new("bad");
+        let dir = temp_dir("bad");
         let path = dir.path().join("trace.bin");
         std::fs::write(&path, b"NOTATRACE").unwrap();
         assert!(matches!(

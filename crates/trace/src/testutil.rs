@@ -1,44 +1,22 @@
 //! Fixtures shared by the unit tests: a unique temporary directory per test and sample records.
 
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use crate::record::{
     FaultRecord, TickRecord, TraceHeader, VehicleRecord, VehicleStatus, STAGE_COUNT,
     TRACE_LAYOUT_VERSION,
 };
 
-/// A directory unique to one test, removed on drop.
-pub(crate) struct TempDir(PathBuf);
-
-impl TempDir {
-    pub(crate) fn new(name: &str) -> Self {
-        static NEXT: AtomicU64 = AtomicU64::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!(
-            "ptswarm-trace-test-{}-{n}-{name}",
-            std::process::id()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
+/// A directory unique to one test, removed on drop; kept (and named on stderr) when
+/// `PTSWARM_TRACE_KEEP_TEST_DIRS` is set, to look at the files a test wrote.
+pub(crate) fn temp_dir(name: &str) -> tempfile::TempDir {
+    let mut dir = tempfile::Builder::new()
+        .prefix(&format!("ptswarm-trace-test-{name}-"))
+        .tempdir()
+        .expect("temporary directory");
+    if std::env::var_os("PTSWARM_TRACE_KEEP_TEST_DIRS").is_some() {
+        dir.disable_cleanup(true);
+        eprintln!("kept {}", dir.path().display());
     }
-
-    pub(crate) fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    /// Removes the directory, unless `PTSWARM_TRACE_KEEP_TEST_DIRS` is set (to look at the
-    /// files a test wrote, e.g. the report's PNGs).
-    fn drop(&mut self) {
-        if std::env::var_os("PTSWARM_TRACE_KEEP_TEST_DIRS").is_some() {
-            eprintln!("kept {}", self.0.display());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
+    dir
 }
 
 pub(crate) fn follower_names(n: usize) -> Vec<String> {
