@@ -9,6 +9,12 @@
 #   PTSWARM_BIN     the ptswarm binary (default: target/release/ptswarm, built if missing)
 #   CHAOS_TARGETS   "all" (default) or "followers" (no leader faults)
 #   CHAOS_RUN_ID    run id (default chaos-<seed>-<pid>)
+#   CHAOS_TICK_TIMEOUT_MS  every role's --tick-timeout-ms (default 1000): the plant declares a
+#                   silent follower hung after it, a follower drops a silent leader after half.
+#                   The paced default (100 ms, 50 ms for the leader) is below the scheduling
+#                   noise of a shared 2-vCPU host: a process descheduled that long is a real but
+#                   uninjected hang, and the soak checks the injected faults' story. The
+#                   injected stops last 1.5-1.9 s, longer than the timeout.
 #
 # Prints, and writes to <out-dir>/chaos.json: faults injected vs faults in summary.json
 # (expected one for one: kill -> dead, restart -> rejoined, follower stop -> hung,
@@ -27,6 +33,7 @@ if [ ! -x "$bin" ]; then
   (cd "$here" && cargo build --release --quiet -p ptswarm-cli)
 fi
 targets=${CHAOS_TARGETS:-all}
+tick_timeout=${CHAOS_TICK_TIMEOUT_MS:-1000}
 run_id=${CHAOS_RUN_ID:-chaos-$seed-$$}
 duration=$(python3 -c "print(float('$minutes') * 60)")
 mkdir -p "$out"
@@ -46,7 +53,8 @@ trap 'cleanup; exit 130' INT TERM
 
 start_role() { # name args...
   local name=$1; shift
-  "$bin" "$@" "$topo" --run-id "$run_id" --duration "$duration" >> "$out/$name.log" 2>&1 &
+  "$bin" "$@" "$topo" --run-id "$run_id" --duration "$duration" \
+    --tick-timeout-ms "$tick_timeout" >> "$out/$name.log" 2>&1 &
   pid[$name]=$!
   all_pids+=($!)
 }
@@ -54,7 +62,7 @@ start_role() { # name args...
 start_role leader leader
 for f in "${followers[@]}"; do start_role "$f" follower --id "$f"; done
 "$bin" plant "$topo" --run-id "$run_id" --duration "$duration" --rate 1000 --out "$out" \
-  > "$out/plant.log" 2>&1 &
+  --tick-timeout-ms "$tick_timeout" > "$out/plant.log" 2>&1 &
 plant=$!
 all_pids+=($plant)
 

@@ -4,6 +4,8 @@
 
 mod support;
 
+/// Chaos soak: a minute of random follower kills, restarts and hangs, told one for one.
+mod chaos;
 /// Bad scenario files: `check` and `launch` exit 2 naming file, line and field; nothing starts.
 mod check;
 /// Fault injection: killed and hung followers, leader and plant; Ctrl-C; rejoin.

@@ -10,6 +10,7 @@ use crate::formation::{FormationSlot, FormationSpacing};
 use crate::params::{ControllerParams, PositionGains, Protocol};
 use crate::pteso::Pteso;
 use crate::ptsmac::{Ptsmac, PtsmacInput};
+use crate::reentry::ReEntry;
 
 /// What a vehicle shares with its out-neighbours each tick: `X1 = P - Delta`, `X2 = V - Delta'`
 /// (for the leader, `P_d` and `P_d'`).
@@ -90,6 +91,8 @@ pub struct FollowerController {
     fixed: FixedTimeConsensus,
     ptsmac: Ptsmac,
     obs: Option<Observers>,
+    /// A re-entry in progress: its offset shifts the formation slot until it ends.
+    reentry: Option<ReEntry>,
 }
 
 impl FollowerController {
@@ -109,7 +112,30 @@ impl FollowerController {
             fixed: FixedTimeConsensus::new(p.fixed_time),
             ptsmac: Ptsmac::new(p.attitude, p.readings, quad.inertia),
             obs: None,
+            reentry: None,
         }
+    }
+
+    /// The follower's formation spacing.
+    pub fn spacing(&self) -> &FormationSpacing {
+        &self.spacing
+    }
+
+    /// Starts flying `reentry`: from its start to its end, the slot is shifted by its offset
+    /// `r(t)` (the share becomes `X1 = P - Delta - r`, `X2 = V - Delta' - r'`), so the
+    /// consensus drives the vehicle along the re-entry path instead of straight to its slot.
+    pub fn begin_reentry(&mut self, reentry: ReEntry) {
+        self.reentry = Some(reentry);
+    }
+
+    /// Drops the re-entry in progress, if any.
+    pub fn end_reentry(&mut self) {
+        self.reentry = None;
+    }
+
+    /// The re-entry in progress, if any.
+    pub fn reentry(&self) -> Option<&ReEntry> {
+        self.reentry.as_ref()
     }
 
     /// Forgets every observer state: the next tick re-initialises them from its measurement
@@ -125,12 +151,22 @@ impl FollowerController {
     }
 
     /// The share `X1 = P - Delta(t)`, `X2 = V - Delta'(t)` of measurement `meas` (Sec. 3.2).
+    ///
+    /// During a re-entry ([`begin_reentry`](Self::begin_reentry)) the slot is shifted by its
+    /// offset: `X1 = P - Delta - r`, `X2 = V - Delta' - r'`.
     pub fn share(&self, t: f64, meas: &VehicleState) -> Share {
         let (d, dd, _) = self.spacing.at(t);
         let mut s = Share::default();
         for a in 0..3 {
             s.x1[a] = meas.p[a] - d[a];
             s.x2[a] = meas.v[a] - dd[a];
+        }
+        if let Some(re) = &self.reentry {
+            let (r, rd) = re.at(t);
+            for a in 0..3 {
+                s.x1[a] -= r[a];
+                s.x2[a] -= rd[a];
+            }
         }
         s
     }
@@ -230,6 +266,10 @@ impl FollowerController {
         obs.pteso.step(t, dt, meas.theta, f_phi, tau_obs);
         if let Some(filter) = obs.filter.as_mut() {
             filter.step(dt, phi_d);
+        }
+        if self.reentry.as_ref().is_some_and(|re| t + dt >= re.end()) {
+            // Back in its slot: the formation's own law from the next tick on.
+            self.reentry = None;
         }
         FollowerOutput {
             thrust,

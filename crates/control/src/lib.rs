@@ -29,6 +29,8 @@
 //! - [`pteso`]: prescribed-time scaling (Lemma 1) and the PTESO (Lemma 2).
 //! - [`ptsmac`]: the prescribed-time sliding-mode attitude controller (Eqs. 31-33, 26).
 //! - [`follower`]: one follower's full controller, outer and inner loop.
+//! - [`reentry`]: a safe path back into the formation for a follower that rejoins or
+//!   reconnects.
 #![warn(missing_docs)]
 // Per-axis laws index several arrays with the same axis, as the paper writes them.
 #![allow(clippy::needless_range_loop)]
@@ -42,6 +44,7 @@ pub mod laws;
 pub mod params;
 pub mod pteso;
 pub mod ptsmac;
+pub mod reentry;
 
 pub use follower::{FollowerController, FollowerOutput, OuterOutput, Share};
 pub use formation::{FormationSlot, FormationSpacing, LeaderTrajectory};

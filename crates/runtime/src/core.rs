@@ -2,6 +2,8 @@
 //! compute at one tick. `sim` calls these directly; the process roles call them between
 //! transport operations. Same code, same operation order: bit-identical traces.
 
+use ptswarm_control::consensus::ConsensusErrors;
+use ptswarm_control::reentry::{ReEntry, ReEntryParams};
 use ptswarm_control::{
     FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory,
     OuterOutput, Share,
@@ -45,6 +47,8 @@ pub struct FollowerRole {
     /// In-neighbours in file order (the leader may be one of them).
     pub in_neighbours: Vec<Neighbour>,
     controller: FollowerController,
+    /// The other followers' slots (a re-entry keeps clear of them).
+    others: Vec<FormationSpacing>,
 }
 
 impl FollowerRole {
@@ -55,6 +59,21 @@ impl FollowerRole {
             delta0: f.delta0,
             delta_inf: f.delta_inf,
         };
+        let others = scenario
+            .followers
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != index)
+            .map(|(_, o)| {
+                FormationSpacing::new(
+                    FormationSlot {
+                        delta0: o.delta0,
+                        delta_inf: o.delta_inf,
+                    },
+                    scenario.controller.formation,
+                )
+            })
+            .collect();
         Self {
             index,
             in_neighbours: f.neighbours.clone(),
@@ -64,7 +83,43 @@ impl FollowerRole {
                 slot,
                 f.position,
             ),
+            others,
         }
+    }
+
+    /// The vehicle's offset from its slot, `r0 = P - (P_d + Delta)`, as this tick's shares
+    /// tell it: the consensus error `eta / d` of `own` against `neighbours` and `leader`;
+    /// `None` without any share.
+    pub fn offset_from_slot(
+        &self,
+        own: &Share,
+        neighbours: &[Share],
+        leader: Option<&Share>,
+    ) -> Option<[f64; 3]> {
+        let ce = ConsensusErrors::new(own, neighbours, leader);
+        (ce.d > 0.0).then(|| ce.eta.map(|e| e / ce.d))
+    }
+
+    /// Starts a safe re-entry into the formation ([`ReEntry`]) at time `t` from the vehicle
+    /// `meas`, `r0` off its slot (see [`offset_from_slot`](Self::offset_from_slot)): from now
+    /// on its shares are those of the re-entry's shifted slot, so its consensus error starts
+    /// at zero and its out-neighbours see it where the formation expects it.
+    pub fn begin_reentry(&mut self, t: f64, meas: &VehicleState, r0: [f64; 3]) -> ReEntry {
+        let plan = ReEntry::plan(
+            t,
+            r0,
+            meas.p[2] - r0[2],
+            self.controller.spacing(),
+            &self.others,
+            &ReEntryParams::default(),
+        );
+        self.controller.begin_reentry(plan.clone());
+        plan
+    }
+
+    /// Drops a re-entry in progress (the follower was lost again).
+    pub fn end_reentry(&mut self) {
+        self.controller.end_reentry();
     }
 
     /// The follower's share for this tick's measurement.

@@ -265,11 +265,17 @@ pub enum Detected {
     CutOff,
     /// A cut-off follower has a path to the leader again.
     Reconnected,
+    /// A peer lost as [`Hung`](Detected::Hung) (silent, its node still alive) is found dead
+    /// afterwards: a SIGKILLed process whose death the kernel and the backend showed only after
+    /// the tick timeout, or a hung process killed later. Not a new loss: it is an event of the
+    /// trace, the recording and the log, and in `summary.json` the loss entry itself becomes
+    /// `dead` (see [`Fault::found_dead`]).
+    FoundDead,
 }
 
 impl Detected {
     /// The spelling in `summary.json` and the trace: `dead`, `hung`, `resumed`, `rejoined`,
-    /// `cut-off`, `reconnected`.
+    /// `cut-off`, `reconnected`, `found-dead` (trace only).
     pub fn as_str(self) -> &'static str {
         match self {
             Detected::Dead => "dead",
@@ -278,6 +284,7 @@ impl Detected {
             Detected::Rejoined => "rejoined",
             Detected::CutOff => "cut-off",
             Detected::Reconnected => "reconnected",
+            Detected::FoundDead => "found-dead",
         }
     }
 }
@@ -329,7 +336,7 @@ impl fmt::Display for Policy {
 }
 
 /// One detected fault (or return), as the plant records it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fault {
     /// Tick at which it was detected.
     pub tick: u64,
@@ -346,6 +353,19 @@ pub struct Fault {
     pub detected_after: Option<Duration>,
     /// What the swarm does about it.
     pub policy: Policy,
+    /// A loss first seen as [`Detected::Hung`] and found dead later, before any return: when it
+    /// was found dead. `kind` is then [`Detected::Dead`], while `tick`, `t` and
+    /// `detected_after` still say when the loss itself was detected (and the failsafe began).
+    pub found_dead: Option<FoundDead>,
+}
+
+/// When a loss first seen as hung was found dead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FoundDead {
+    /// Tick at which the peer's node was found dead.
+    pub tick: u64,
+    /// Simulated time of that tick (s).
+    pub t: f64,
 }
 
 impl Fault {
@@ -368,9 +388,10 @@ impl Fault {
     }
 
     /// The `summary.json` entry: `tick`, `t`, `target`, `kind`, `detected_by`,
-    /// `detected_after_ms` (`null` when unknown) and `policy`.
+    /// `detected_after_ms` (`null` when unknown) and `policy`; a loss found dead after it was
+    /// seen hung adds `first_seen_as: "hung"`, `found_dead_tick` and `found_dead_t`.
     pub fn summary_json(&self, scenario: &Scenario) -> serde_json::Value {
-        serde_json::json!({
+        let mut j = serde_json::json!({
             "tick": self.tick,
             "t": self.t,
             "target": self.target.name(scenario),
@@ -378,7 +399,29 @@ impl Fault {
             "detected_by": self.detected_by.name(scenario),
             "detected_after_ms": self.detected_after_ms(),
             "policy": self.policy.as_str(),
-        })
+        });
+        if let (Some(fd), serde_json::Value::Object(m)) = (self.found_dead, &mut j) {
+            m.insert("first_seen_as".into(), Detected::Hung.as_str().into());
+            m.insert("found_dead_tick".into(), fd.tick.into());
+            m.insert("found_dead_t".into(), fd.t.into());
+        }
+        j
+    }
+
+    /// Turns this loss, recorded as [`Detected::Hung`], into [`Detected::Dead`] found at
+    /// `tick` / `t`; returns the trace's event for the finding ([`Detected::FoundDead`], nobody
+    /// knows how long the process was dead before: `detected_after` unknown).
+    pub fn found_dead_at(&mut self, tick: u64, t: f64) -> Fault {
+        self.kind = Detected::Dead;
+        self.found_dead = Some(FoundDead { tick, t });
+        Fault {
+            tick,
+            t,
+            kind: Detected::FoundDead,
+            detected_after: None,
+            found_dead: None,
+            ..*self
+        }
     }
 }
 
@@ -389,6 +432,9 @@ impl fmt::Display for Fault {
         match self.detected_after_ms() {
             Some(ms) => write!(f, " (detected by {:?} after {ms:.1} ms)", self.detected_by)?,
             None => write!(f, " (detected by {:?})", self.detected_by)?,
+        }
+        if let Some(fd) = self.found_dead {
+            write!(f, ", silent first, found dead at tick {}", fd.tick)?;
         }
         write!(f, "; policy {}", self.policy)
     }
@@ -476,6 +522,7 @@ mod tests {
             detected_by: FaultTarget::Plant,
             detected_after: None,
             policy: Policy::HoldFormationPoint,
+            found_dead: None,
         };
         let r = sut.record(&s);
         assert_eq!((r.target.as_str(), r.kind.as_str()), ("F4", "cut-off"));
@@ -500,5 +547,37 @@ mod tests {
         assert_eq!(j["detected_by"], "F1");
         assert_eq!(j["detected_after_ms"].as_f64(), Some(250.0));
         assert_eq!(j["policy"], "extrapolate");
+    }
+
+    #[test]
+    fn hung_loss_found_dead_is_one_dead_entry_and_a_trace_event_works() {
+        let s = paper();
+        let mut sut = Fault {
+            tick: 3000,
+            t: 3.0,
+            target: FaultTarget::Follower(1),
+            kind: Detected::Hung,
+            detected_by: FaultTarget::Plant,
+            detected_after: Some(Duration::from_millis(100)),
+            policy: Policy::Failsafe(Failsafe::Land),
+            found_dead: None,
+        };
+        let event = sut.found_dead_at(3100, 3.1);
+        let j = sut.summary_json(&s);
+        assert_eq!(
+            (j["kind"].as_str(), j["tick"].as_u64()),
+            (Some("dead"), Some(3000))
+        );
+        assert_eq!(j["detected_after_ms"].as_f64(), Some(100.0));
+        assert_eq!(j["first_seen_as"], "hung");
+        assert_eq!(j["found_dead_tick"], 3100);
+        assert_eq!(j["policy"], "land");
+        let r = event.record(&s);
+        assert_eq!(
+            (r.tick, r.target.as_str(), r.kind.as_str()),
+            (3100, "F2", "found-dead")
+        );
+        assert!(r.detected_after_ms.is_nan());
+        assert!(sut.to_string().contains("found dead at tick 3100"), "{sut}");
     }
 }

@@ -152,6 +152,30 @@ impl RunOutputs {
         Ok(())
     }
 
+    /// Records that the loss at `index` (in the order of [`fault`](Self::fault)), recorded as
+    /// hung, was found dead: the `event` ([`Detected::FoundDead`](crate::faults::Detected))
+    /// goes into the trace and the recording as it happens, and the loss's `summary.json`
+    /// entry is replaced by `amended` (one loss, one entry).
+    pub fn found_dead(
+        &mut self,
+        index: usize,
+        amended: &Fault,
+        event: &Fault,
+        scenario: &Scenario,
+    ) -> Result<(), RunError> {
+        let record = event.record(scenario);
+        if let Some(w) = self.writer.as_mut() {
+            w.write_fault(&record)?;
+        }
+        if let Some(m) = self.mcap.as_mut() {
+            m.fault(&record);
+        }
+        if let Some(entry) = self.faults.get_mut(index) {
+            *entry = amended.summary_json(scenario);
+        }
+        Ok(())
+    }
+
     /// Flushes the trace to the OS.
     pub fn flush(&mut self) -> Result<(), RunError> {
         if let Some(w) = self.writer.as_mut() {
@@ -194,8 +218,12 @@ impl RunOutputs {
             write_json(&self.dir.join("latency.json"), &json)?;
         }
         if traced {
-            let trace = ptswarm_trace::read_all(self.dir.join("trace.bin"))?;
-            ptswarm_trace::csv::write_csv(&trace, self.dir.join("trace.csv"))?;
+            // Streamed: a long run's trace does not fit in memory (a 10-minute paced soak is
+            // 600 000 ticks of ~1.8 KB).
+            ptswarm_trace::trace_file_to_csv(
+                self.dir.join("trace.bin"),
+                self.dir.join("trace.csv"),
+            )?;
         }
         Ok(summary)
     }

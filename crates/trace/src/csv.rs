@@ -223,6 +223,37 @@ pub fn write_csv(trace: &Trace, path: impl AsRef<Path>) -> Result<u64, TraceErro
     Ok(rows)
 }
 
+/// Converts the trace file `bin` to the CSV file `csv`, streaming: one tick in memory at a
+/// time, whatever the length of the run. Returns the rows written.
+pub fn trace_file_to_csv(bin: impl AsRef<Path>, csv: impl AsRef<Path>) -> Result<u64, TraceError> {
+    let reader = crate::TraceReader::open(bin)?;
+    let followers = reader.header().followers.clone();
+    let path = csv.as_ref();
+    let file = File::create(path).map_err(TraceError::io("create", path))?;
+    let mut out = BufWriter::with_capacity(1 << 20, file);
+    let mut failed = None;
+    let ticks = reader
+        .map_while(|frame| match frame {
+            Ok(crate::record::Frame::Tick(t)) => Some(Some(t)),
+            Ok(_) => Some(None),
+            Err(e) => {
+                failed = Some(e);
+                None
+            }
+        })
+        .flatten();
+    let rows = write_csv_to(&followers, ticks, &mut out).map_err(|source| TraceError::Csv {
+        path: path.to_path_buf(),
+        line: 0,
+        source,
+    })?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    out.flush().map_err(TraceError::io("write", path))?;
+    Ok(rows)
+}
+
 /// Writes the CSV of any sequence of ticks (for instance straight from a
 /// [`crate::TraceReader`]) to `out`; `followers` names the vehicles by index (a vehicle without
 /// a name is called `V<index>`). Returns the rows written.

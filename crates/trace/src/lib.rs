@@ -53,7 +53,9 @@ pub mod writer;
 #[cfg(test)]
 mod testutil;
 
-pub use crate::csv::{csv_columns, read_csv, write_csv, write_csv_to, CsvTrace, CSV_COLUMN_COUNT};
+pub use crate::csv::{
+    csv_columns, read_csv, trace_file_to_csv, write_csv, write_csv_to, CsvTrace, CSV_COLUMN_COUNT,
+};
 pub use digest::{digest_ticks, TraceDigest};
 pub use error::TraceError;
 pub use fields::{vehicle_f64s, VEHICLE_F64_COLUMNS, VEHICLE_F64_COUNT};

@@ -103,6 +103,16 @@ pub struct Follower<'a> {
     inbox: NeighbourInbox,
     /// Nothing delivered yet by any in-edge (delay, loss): the point held meanwhile.
     net_anchor: Option<Share>,
+    /// The plant flies this vehicle with its failsafe (its own bit in the lost mask, or a
+    /// `--rejoin` start): its commands are not applied.
+    was_lost: bool,
+    /// Cut off from the leader at the last tick.
+    was_cut_off: bool,
+    /// The vehicle's offset from its slot at the last tick computed while lost.
+    lost_offset: Option<[f64; 3]>,
+    /// A re-entry into the formation is due at the next computed tick (reconnected, or taken
+    /// back without a known offset): planned from that tick's shares.
+    reentry_due: bool,
     cur: Option<TickState>,
 }
 
@@ -146,6 +156,10 @@ impl<'a> Follower<'a> {
             anchor: None,
             inbox: NeighbourInbox::new(scenario, index),
             net_anchor: None,
+            was_lost: false,
+            was_cut_off: false,
+            lost_offset: None,
+            reentry_due: false,
             cur: None,
         }
     }
@@ -231,6 +245,7 @@ impl<'a> Follower<'a> {
                 "rejoining; observers start from this measurement"
             );
             self.role.reinitialise();
+            self.was_lost = true;
         }
         self.first = false;
         let mut stamps = [0u64; STAGE_COUNT];
@@ -243,6 +258,21 @@ impl<'a> Follower<'a> {
             theta: st.theta,
             omega: st.omega,
         };
+        if bit(&st.lost_mask, self.index) {
+            // The plant flies the vehicle with its failsafe: our commands are not applied.
+            self.was_lost = true;
+            self.role.end_reentry();
+        } else if std::mem::take(&mut self.was_lost) {
+            // Taken back: the vehicle is wherever the failsafe flew it, and the observers
+            // integrated commands that were not applied. Restart them and re-enter from here,
+            // with this tick's share already that of the re-entry (the out-neighbours follow
+            // the formation, not the vehicle's detour).
+            self.role.reinitialise();
+            match self.lost_offset.take() {
+                Some(r0) => self.begin_reentry(tick, t, &meas, r0),
+                None => self.reentry_due = true,
+            }
+        }
         let own = self.role.share(t, &meas);
         let lost_mask = st.lost_mask;
         if st.flags & state_flags::LEADER_LOST != 0 && !self.leader_lost && self.role.hears_leader()
@@ -255,6 +285,11 @@ impl<'a> Follower<'a> {
             .map(|j| j == self.index || !bit(&lost_mask, j))
             .collect();
         let cut_off = !reachable_from_leader(&self.neighbour_lists, &alive)[self.index];
+        if std::mem::replace(&mut self.was_cut_off, cut_off) && !cut_off {
+            // Reconnected: the formation moved on while the point was held. Re-enter, from
+            // where this tick's shares say the vehicle is.
+            self.reentry_due = true;
+        }
         let health = if cut_off {
             health::CUT_OFF_FROM_LEADER | health::HOLDING
         } else {
@@ -511,6 +546,19 @@ impl<'a> Follower<'a> {
         } else {
             self.anchor = None;
         }
+        if self.was_lost || (self.reentry_due && !cur.cut_off) {
+            let r0 =
+                self.role
+                    .offset_from_slot(&cur.own, &self.neighbour_buf, leader_share.as_ref());
+            if self.was_lost {
+                // Where the vehicle is while the failsafe flies it: the start of its re-entry.
+                self.lost_offset = r0.or(self.lost_offset);
+            } else if let Some(r0) = r0 {
+                self.reentry_due = false;
+                self.begin_reentry(cur.tick, cur.t, &cur.meas, r0);
+                cur.own = self.role.share(cur.t, &cur.meas);
+            }
+        }
         let outer = self.role.outer(
             cur.t,
             &cur.meas,
@@ -541,6 +589,21 @@ impl<'a> Follower<'a> {
             share_age: self.inbox.ages(),
             ..CmdMsg::default()
         }
+    }
+
+    /// Starts a safe re-entry into the formation, `r0` off its slot (see
+    /// [`FollowerRole::begin_reentry`](crate::core::FollowerRole::begin_reentry)).
+    fn begin_reentry(&mut self, tick: u64, t: f64, meas: &VehicleState, r0: [f64; 3]) {
+        let plan = self.role.begin_reentry(t, meas, r0);
+        tracing::info!(
+            tick,
+            "re-entering the formation from [{:.2}, {:.2}, {:.2}] m off its slot, clear of the \
+             others' altitudes; back in its slot in {:.1} s",
+            r0[0],
+            r0[1],
+            r0[2],
+            plan.end() - plan.start()
+        );
     }
 
     /// Publishes the tick's command and caches it (with the share) for re-offers.

@@ -40,6 +40,8 @@ struct FollowerBook {
     last_cmd: FollowerOutput,
     /// Whether it last said it is cut off from the leader.
     cut_off: bool,
+    /// The index in the plant's faults of its current loss (until it rejoins).
+    loss: Option<usize>,
 }
 
 /// What the plant knows about the leader.
@@ -97,6 +99,8 @@ pub struct Plant<'a> {
     followers: Vec<FollowerBook>,
     leader: LeaderHealth,
     leader_injected_at: Option<Instant>,
+    /// The index in the plant's faults of the leader's current hang.
+    leader_hang: Option<usize>,
     lost_mask: [u64; 2],
     pending: Vec<bool>,
     cmds: Vec<CmdMsg>,
@@ -150,11 +154,13 @@ impl<'a> Plant<'a> {
                     last_seen: now,
                     last_cmd: FollowerOutput::default(),
                     cut_off: false,
+                    loss: None,
                 };
                 n
             ],
             leader: LeaderHealth::Alive,
             leader_injected_at: None,
+            leader_hang: None,
             lost_mask: [0; 2],
             pending: vec![false; n],
             cmds: vec![CmdMsg::default(); n],
@@ -336,25 +342,69 @@ impl<'a> Plant<'a> {
         Ok(Barrier::Waiting)
     }
 
+    /// Polls the peers' liveness: marks dead followers (a follower already lost as hung is
+    /// found dead: its loss entry becomes `dead`, see [`Plant::found_dead`]) and records a dead
+    /// leader (or, if it was found silent before, turns that hang into its death).
     fn detect_dead(&mut self) -> Result<(), RunError> {
         for role in self.tp.dead_peers() {
             match role {
-                Role::Follower(i) if i < self.followers.len() => self.followers[i].node_dead = true,
+                Role::Follower(i) if i < self.followers.len() => {
+                    let f = &mut self.followers[i];
+                    let seen_hung = f.lost && !f.node_dead;
+                    f.node_dead = true;
+                    if let (true, Some(index)) = (seen_hung, f.loss) {
+                        self.found_dead(index)?;
+                    }
+                }
                 Role::Leader if self.leader != LeaderHealth::Dead => {
+                    let hang = match self.leader {
+                        LeaderHealth::Hung => self.leader_hang.take(),
+                        _ => None,
+                    };
                     self.leader = LeaderHealth::Dead;
-                    let after = self.leader_injected_at.take().map(|i| self.clock.now() - i);
-                    self.record(
-                        FaultTarget::Leader,
-                        Detected::Dead,
-                        FaultTarget::Plant,
-                        after,
-                        Policy::LeaderLoss(self.scenario.run.leader_loss),
-                    )?;
+                    match hang {
+                        Some(index) => self.found_dead(index)?,
+                        None => {
+                            let after =
+                                self.leader_injected_at.take().map(|i| self.clock.now() - i);
+                            self.record(
+                                FaultTarget::Leader,
+                                Detected::Dead,
+                                FaultTarget::Plant,
+                                after,
+                                Policy::LeaderLoss(self.scenario.run.leader_loss),
+                            )?;
+                        }
+                    }
                 }
                 _ => {}
             }
         }
         Ok(())
+    }
+
+    /// The loss `faults[index]`, recorded as hung, is found dead now: one fault, one loss
+    /// entry. `summary.json` tells it as `dead` (with `first_seen_as: hung` and when it was
+    /// found dead); the trace, the recording and the log get a `found-dead` event now.
+    fn found_dead(&mut self, index: usize) -> Result<(), RunError> {
+        let Some(loss) = self.faults.get_mut(index) else {
+            return Ok(());
+        };
+        if loss.kind != Detected::Hung {
+            return Ok(());
+        }
+        let event = loss.found_dead_at(self.cur.tick, self.cur.t);
+        let amended = *loss;
+        log_fault(self.scenario, &event);
+        self.outputs
+            .found_dead(index, &amended, &event, self.scenario)?;
+        Ok(())
+    }
+
+    /// Whether a lost follower or the leader was declared hung and not found dead (nor back)
+    /// since: its liveness is worth re-checking.
+    fn hung_unconfirmed(&self) -> bool {
+        self.leader == LeaderHealth::Hung || self.followers.iter().any(|f| f.lost && !f.node_dead)
     }
 
     fn detect_hung(&mut self) -> Result<(), RunError> {
@@ -379,6 +429,7 @@ impl<'a> Plant<'a> {
             let last_seen = f.last_seen;
             let since = self.followers[i].injected_at.take().unwrap_or(last_seen);
             self.followers[i].lost = true;
+            self.followers[i].loss = Some(self.faults.len());
             set_bit(&mut self.lost_mask, i);
             self.record(
                 FaultTarget::Follower(i),
@@ -392,14 +443,22 @@ impl<'a> Plant<'a> {
     }
 
     /// Notes whose command arrived this tick (a follower live at the start of the tick that is
-    /// not pending any more) and, every [`REJOIN_EVERY`] ticks, gives lost followers
+    /// not pending any more) and, every [`REJOIN_EVERY`] ticks, re-checks the liveness of the
+    /// peers declared hung (one found dead since is told so) and gives lost followers
     /// [`REJOIN_WINDOW`] to answer.
-    pub fn rejoin_window(&mut self) {
+    pub fn rejoin_window(&mut self) -> Result<(), RunError> {
         let n = self.followers.len();
         for i in 0..n {
             self.cur.got_cmd[i] = !self.cur.was_lost[i] && !self.pending[i];
         }
-        if self.cur.was_lost.iter().any(|l| *l) && self.cur.tick.is_multiple_of(REJOIN_EVERY) {
+        let due = self.cur.tick.is_multiple_of(REJOIN_EVERY);
+        if due && self.hung_unconfirmed() {
+            // A kill races the tick timeout: under load the node of a SIGKILLed process can
+            // look alive for longer than the timeout, and nothing polls liveness while the
+            // barrier completes without the lost follower. Look again.
+            self.detect_dead()?;
+        }
+        if self.cur.was_lost.iter().any(|l| *l) && due {
             let mut rejoining = self.cur.was_lost.clone();
             let _ = self.tp.collect_cmds(
                 self.cur.tick,
@@ -417,6 +476,7 @@ impl<'a> Plant<'a> {
                 *got |= *was_lost && !still;
             }
         }
+        Ok(())
     }
 
     /// Applies every command that arrived (taking rejoining followers back, noting cut-offs
@@ -436,10 +496,19 @@ impl<'a> Plant<'a> {
                 continue;
             }
             if self.followers[i].lost {
-                // A restarted (or resumed) follower answered: take it back.
+                // A restarted (or resumed) follower answered. If it was lost as hung, ask once
+                // more whether that process died meanwhile (its loss is then told `dead`
+                // before the return); the poll also sees the new process alive, so that its
+                // own death is reported later even if someone else cleans its node up first.
+                if !self.followers[i].node_dead {
+                    self.detect_dead()?;
+                }
+                // Take it back.
                 let f = &mut self.followers[i];
                 f.lost = false;
                 f.node_dead = false;
+                f.loss = None;
+                f.injected_at = None;
                 clear_bit(&mut self.lost_mask, i);
                 self.record(
                     FaultTarget::Follower(i),
@@ -480,6 +549,7 @@ impl<'a> Plant<'a> {
                     if self.leader == LeaderHealth::Alive {
                         // A follower found the leader silent (hung: its node still looks alive).
                         self.leader = LeaderHealth::Hung;
+                        self.leader_hang = Some(self.faults.len());
                         let after = self
                             .leader_injected_at
                             .take()
@@ -505,6 +575,7 @@ impl<'a> Plant<'a> {
         {
             // Every follower that hears the leader and answered heard it this tick.
             self.leader = LeaderHealth::Alive;
+            self.leader_hang = None;
             self.record(
                 FaultTarget::Leader,
                 Detected::Resumed,
@@ -552,6 +623,7 @@ impl<'a> Plant<'a> {
             detected_by,
             detected_after,
             policy,
+            found_dead: None,
         };
         log_fault(self.scenario, &fault);
         self.outputs.fault(&fault, self.scenario)?;
@@ -595,7 +667,11 @@ impl<'a> Plant<'a> {
     /// Ends the run: tells every follower and the leader it is over, writes the outputs
     /// (summary with `completed`, the plant's dropped samples and the wall time) and returns
     /// the summary, or [`RunError::Interrupted`] after a shutdown.
-    pub fn finish(self) -> Result<Summary, RunError> {
+    pub fn finish(mut self) -> Result<Summary, RunError> {
+        if self.completed && self.hung_unconfirmed() {
+            // The last word on a peer declared hung: dead or still hung at the end.
+            self.detect_dead()?;
+        }
         let end_tick = self.core.tick;
         let t = self.core.t();
         for i in 0..self.followers.len() {
@@ -683,6 +759,10 @@ fn log_fault(scenario: &Scenario, f: &Fault) {
             "follower {who} reconnected (a path to the leader again): following the formation"
         ),
         (_, Detected::Resumed) => tracing::info!(tick, "{who} resumed"),
+        (_, Detected::FoundDead) => tracing::warn!(
+            tick,
+            "{who}, declared hung, is found dead (its process is gone): one loss, told dead"
+        ),
     }
 }
 
@@ -727,7 +807,7 @@ pub fn run_plant(
                 Barrier::Shutdown => break 'ticks,
             }
         }
-        plant.rejoin_window();
+        plant.rejoin_window()?;
         plant.integrate()?;
         if tick.is_multiple_of(100) {
             progress(tick);

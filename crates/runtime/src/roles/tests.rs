@@ -10,10 +10,13 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ptswarm_msgs::Role;
+use ptswarm_msgs::{ClockMsg, CmdMsg, Role, StateMsg, TelemetryMsg};
 use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_transport::inproc::{self, InProcess};
-use ptswarm_transport::{Follower, FollowerTransport, Leader, Plant, WaitStrategy};
+use ptswarm_transport::{
+    DropCounters, Follower, FollowerTransport, Leader, Plant, PlantTransport, RecvError,
+    TransportError, WaitStrategy,
+};
 
 use super::{run_follower, run_leader, run_plant, system_clock, PeerOptions, PlantOptions};
 use crate::faults::{parse_fault, FaultInjector, FaultKind, FaultSpec, FaultTarget};
@@ -165,6 +168,63 @@ impl Outcome {
     }
 }
 
+/// The plant's endpoint with a liveness that lags: deaths the backend reports before tick
+/// `until` are held back and reported at the first poll from tick `until` on. This is the
+/// race of a loaded host: a SIGKILLed follower's node still looks alive when the plant's tick
+/// timeout expires (the kernel has not finished tearing the process down, or the node list
+/// was read just before), and it is seen dead only later.
+struct LaggingLiveness {
+    inner: Plant<InProcess>,
+    until: u64,
+    tick: u64,
+    held: Vec<Role>,
+}
+
+impl PlantTransport for LaggingLiveness {
+    fn publish_clock(&mut self, msg: &ClockMsg) -> Result<(), TransportError> {
+        self.inner.publish_clock(msg)
+    }
+    fn publish_state(&mut self, vehicle: usize, msg: &StateMsg) -> Result<(), TransportError> {
+        self.tick = msg.tick;
+        self.inner.publish_state(vehicle, msg)
+    }
+    fn collect_cmds(
+        &mut self,
+        tick: u64,
+        pending: &mut [bool],
+        out: &mut [CmdMsg],
+        deadline: Instant,
+    ) -> Result<(), RecvError> {
+        self.tick = tick;
+        self.inner.collect_cmds(tick, pending, out, deadline)
+    }
+    fn publish_telemetry(&mut self, msg: &TelemetryMsg) -> Result<(), TransportError> {
+        self.inner.publish_telemetry(msg)
+    }
+    fn publish_telemetry_with(
+        &mut self,
+        fill: &mut dyn FnMut(&mut TelemetryMsg),
+    ) -> Result<(), TransportError> {
+        self.inner.publish_telemetry_with(fill)
+    }
+    fn dead_peers(&mut self) -> Vec<Role> {
+        self.held.extend(self.inner.dead_peers());
+        if self.tick < self.until {
+            return Vec::new();
+        }
+        let mut out = std::mem::take(&mut self.held);
+        out.sort();
+        out.dedup();
+        out
+    }
+    fn drops(&self) -> DropCounters {
+        self.inner.drops()
+    }
+    fn set_shutdown_flag(&mut self, flag: Arc<AtomicBool>) {
+        self.inner.set_shutdown_flag(flag)
+    }
+}
+
 /// Runs `s` with one thread per role, the plant on the calling thread, and `faults` injected
 /// in-process.
 fn run_swarm(
@@ -173,10 +233,26 @@ fn run_swarm(
     faults: &[&str],
     restart: Option<(u64, usize)>,
 ) -> Outcome {
+    run_swarm_lagging(s, run, faults, restart, 0)
+}
+
+/// [`run_swarm`] with the plant's liveness lagging until tick `lag_until` ([`LaggingLiveness`]).
+fn run_swarm_lagging(
+    s: &Scenario,
+    run: &TestRun,
+    faults: &[&str],
+    restart: Option<(u64, usize)>,
+    lag_until: u64,
+) -> Outcome {
     let t0 = Instant::now();
     let n = s.followers.len();
     let faults: Vec<FaultSpec> = faults.iter().map(|f| parse_fault(f, s).unwrap()).collect();
-    let mut tp = Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap();
+    let mut tp = LaggingLiveness {
+        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
+        until: lag_until,
+        tick: 0,
+        held: Vec::new(),
+    };
     let leader = spawn_leader(s, &run.id);
     let followers: Vec<_> = (0..n)
         .map(|i| spawn_follower(s, &run.id, i, false))
@@ -272,6 +348,77 @@ fn killed_follower_is_dead_and_its_out_neighbour_cut_off_works() {
     for i in [0, 2, 3] {
         assert_eq!(out.followers[i].as_ref().ok(), Some(&600), "F{}", i + 1);
     }
+}
+
+/// The kill races the tick timeout: F2 is killed at tick 300, but the plant's liveness poll
+/// sees it dead only from tick 301 on, after the tick timeout declared it hung. It is one
+/// fault: one loss entry, told `dead` (first seen hung, found dead later), never a `hung`
+/// that stays in the story. (Before the fix: `F2 hung` and nothing else.)
+#[test]
+fn kill_seen_only_after_the_tick_timeout_is_one_dead_loss_works() {
+    let s = paper(0.8);
+    let run = TestRun::new("kill-race");
+    let out = run_swarm_lagging(&s, &run, &["kill:F2@300"], None, 301);
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    assert_eq!(
+        out.story(),
+        [
+            ("F2".into(), "dead".into()),
+            ("F4".into(), "cut-off".into())
+        ],
+        "{:?}",
+        out.faults
+    );
+    let dead = out.find("F2", "dead").unwrap();
+    // When the loss was detected (and the failsafe began): the tick timeout at tick 300.
+    assert_eq!(dead["tick"], 300, "{dead}");
+    let after = ms(dead).unwrap();
+    assert!(after >= TICK_TIMEOUT.as_secs_f64() * 1e3, "{dead}");
+    // When it was found dead: the next liveness check, at most REJOIN_EVERY ticks later.
+    assert_eq!(dead["first_seen_as"], "hung", "{dead}");
+    let found = dead["found_dead_tick"].as_u64().unwrap();
+    assert!((301..=400).contains(&found), "{dead}");
+    // The trace tells it as it happened: hung at 300, found dead later.
+    let trace = ptswarm_trace::read_all(run.dir.join("trace.bin")).unwrap();
+    let kinds: Vec<(u64, &str)> = trace
+        .faults
+        .iter()
+        .filter(|f| f.target == "F2")
+        .map(|f| (f.tick, f.kind.as_str()))
+        .collect();
+    assert_eq!(
+        kinds,
+        [(300, "hung"), (found, "found-dead")],
+        "{:?}",
+        trace.faults
+    );
+    assert!(out.followers[1].is_err());
+}
+
+/// A follower killed, seen dead only late, and restarted: one loss told `dead`, then its
+/// return; the restart before the lagging poll is found out at the rejoin itself.
+#[test]
+fn kill_seen_late_then_restart_is_dead_then_rejoined_works() {
+    let s = paper(1.0);
+    let run = TestRun::new("kill-race-rejoin");
+    let out = run_swarm_lagging(&s, &run, &["kill:F2@200"], Some((250, 1)), 201);
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    let story = out.story();
+    let f2: Vec<&str> = story
+        .iter()
+        .filter(|(t, _)| t == "F2")
+        .map(|(_, k)| k.as_str())
+        .collect();
+    assert_eq!(f2, ["dead", "rejoined"], "{:?}", out.faults);
+    let dead = out.find("F2", "dead").unwrap();
+    assert_eq!(dead["tick"], 200, "{dead}");
+    assert_eq!(dead["first_seen_as"], "hung", "{dead}");
+    let back = out.find("F2", "rejoined").unwrap();
+    assert!(
+        dead["found_dead_tick"].as_u64() <= back["tick"].as_u64(),
+        "{dead} {back}"
+    );
+    assert!(out.restarted[0].is_ok(), "{:?}", out.restarted[0]);
 }
 
 #[test]
@@ -508,4 +655,58 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
     }
     let sim = crate::sim::run_sim(&s, &run.dir.join("sim"), |_| {}).unwrap();
     assert_eq!(summary.trace_digest, sim.trace_digest);
+}
+
+/// The smallest distance between two vehicles at or after tick `from` in the run's trace, with
+/// its tick and pair.
+fn min_separation_from(dir: &std::path::Path, from: u64) -> (f64, u64, usize, usize) {
+    let trace = ptswarm_trace::read_all(dir.join("trace.bin")).unwrap();
+    let mut best = (f64::INFINITY, 0, 0, 0);
+    for rec in trace.ticks.iter().filter(|r| r.tick >= from) {
+        let v = &rec.vehicles;
+        for a in 0..v.len() {
+            for b in a + 1..v.len() {
+                let d = (0..3)
+                    .map(|k| (v[a].p[k] - v[b].p[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d < best.0 {
+                    best = (d, rec.tick, a, b);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The paper's kill + rejoin: F2 killed at 3 s (its vehicle lands under the failsafe, F4 is cut
+/// off and holds), restarted with `--rejoin` at 3.5 s. The restarted F2 and the reconnected F4
+/// re-enter the formation clear of the others' altitudes: no pair comes within 0.5 m after the
+/// rejoin, and F2 ends in its slot.
+#[test]
+fn killed_and_restarted_follower_reenters_without_close_approach_works() {
+    let s = paper(14.0);
+    let run = TestRun::new("reentry");
+    let out = run_swarm(&s, &run, &["kill:F2@3000"], Some((3500, 1)));
+    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+    let back = out
+        .find("F2", "rejoined")
+        .unwrap_or_else(|| panic!("{:?}", out.faults));
+    let tick = back["tick"].as_u64().unwrap();
+    let (min, at, a, b) = min_separation_from(&run.dir, tick);
+    eprintln!(
+        "min separation after the rejoin at tick {tick}: {min:.3} m at tick {at} (F{} F{})",
+        a + 1,
+        b + 1
+    );
+    assert!(
+        min > 0.5,
+        "{min} m at tick {at} between F{} and F{}",
+        a + 1,
+        b + 1
+    );
+    let summary = out.plant.as_ref().unwrap();
+    let f2 = summary.followers.iter().find(|f| f.name == "F2").unwrap();
+    let err = f2.final_position_error_m.unwrap_or(f64::INFINITY);
+    assert!(err < 0.2, "F2 ends {err} m from its slot");
 }
