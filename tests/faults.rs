@@ -331,9 +331,11 @@ fn ctrl_c_at_a_random_tick_stops_cleanly_works() {
     assert_clean(&run_id);
 }
 
-/// Proves a restarted follower rejoins: in a swarm started role by role (as
-/// `scripts/spawn_swarm.sh` does), F2 is SIGKILLed, then `ptswarm follower --rejoin` attaches a
-/// new F2; the plant takes it back, and it converges to its formation slot again.
+/// Proves a restarted follower rejoins safely: in a swarm started role by role (as
+/// `scripts/spawn_swarm.sh` does), F2 is SIGKILLed at about 3 s (its vehicle lands, F4 is cut
+/// off and holds), then `ptswarm follower --rejoin` attaches a new F2; the plant takes it back,
+/// F2 and the reconnected F4 re-enter the formation clear of the others' altitudes (no pair
+/// within 0.5 m after the rejoin), and F2 converges to its formation slot again.
 #[test]
 fn restarted_follower_rejoins_and_converges_works() {
     let _guard = serial();
@@ -405,6 +407,35 @@ fn restarted_follower_rejoins_and_converges_works() {
         .sum::<f64>()
         .sqrt();
     assert!(err < 0.2, "rejoined F2 ends {err} m from its slot");
+    // Safe re-entry: no pair within 0.5 m from the rejoin on.
+    let back_tick = back["tick"].as_u64().unwrap();
+    let mut closest = (f64::INFINITY, 0, 0, 0);
+    for rec in trace.ticks.iter().filter(|r| r.tick >= back_tick) {
+        let v = &rec.vehicles;
+        for a in 0..v.len() {
+            for b in a + 1..v.len() {
+                let d = (0..3)
+                    .map(|k| (v[a].p[k] - v[b].p[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d < closest.0 {
+                    closest = (d, rec.tick, a + 1, b + 1);
+                }
+            }
+        }
+    }
+    eprintln!(
+        "min separation after the rejoin (tick {back_tick}): {:.3} m at tick {} (F{}-F{})",
+        closest.0, closest.1, closest.2, closest.3
+    );
+    assert!(
+        closest.0 > 0.5,
+        "{:.3} m at tick {} between F{} and F{} after the rejoin",
+        closest.0,
+        closest.1,
+        closest.2,
+        closest.3
+    );
     // The summary covers the whole run: F2's final error is the one at the end, its loss an
     // interval that ends with the rejoin, and it is not lost for good.
     let f2 = &s["followers"]["F2"];
