@@ -55,6 +55,24 @@ macro_rules! conformance_suite {
             );
         }
         #[test]
+        fn lock_step_1000_ticks_timed_works() {
+            __c::lock_step::<$backend>(
+                "timed".parse().expect("timed"),
+                1000,
+                __c::Topology::pair(),
+            );
+        }
+        #[test]
+        fn lock_step_200_ticks_timed_with_a_period_works() {
+            // A period the (unpaced) lock-step does not keep: the learned phases are wrong,
+            // the waits must still complete.
+            __c::lock_step::<$backend>(
+                "timed:100@1000".parse().expect("timed"),
+                200,
+                __c::Topology::pair(),
+            );
+        }
+        #[test]
         fn lock_step_64_followers_works() {
             __c::lock_step::<$backend>(
                 $crate::WaitStrategy::Block,
@@ -808,6 +826,10 @@ pub fn waits_return_on_shutdown_flag<B: Backend>() {
         WaitStrategy::Yield,
         WaitStrategy::Block,
         WaitStrategy::default(),
+        WaitStrategy::Timed {
+            lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+            period: Some(std::time::Duration::from_millis(1)),
+        },
     ] {
         let mut sut = Leader::<B>::new(&run.id, &[], 1, wait).expect("leader");
         let flag = Arc::new(AtomicBool::new(false));
@@ -932,6 +954,10 @@ pub fn ping_pong_round_trips<B: Backend>() {
         WaitStrategy::Yield,
         WaitStrategy::Block,
         WaitStrategy::default(),
+        WaitStrategy::Timed {
+            lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+            period: Some(std::time::Duration::from_millis(1)),
+        },
     ] {
         let id = run.id.clone();
         let server =

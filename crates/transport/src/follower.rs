@@ -20,6 +20,7 @@ use ptswarm_msgs::{CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
 use crate::backend::{Backend, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness};
+use crate::wait::Input;
 use crate::{DropCounters, FollowerTransport, WaitStrategy};
 
 /// Future-tick shares kept per in-neighbour slot; the oldest is dropped (and counted) beyond.
@@ -169,7 +170,7 @@ impl<B: Backend> FollowerTransport for Follower<B> {
             ..
         } = ep;
         let mut best = None;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::State, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
                 cmd.refresh();
@@ -219,7 +220,7 @@ impl<B: Backend> FollowerTransport for Follower<B> {
             node,
             ..
         } = ep;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::Shares, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
                 cmd.refresh();

@@ -14,6 +14,7 @@ use ptswarm_msgs::{ClockMsg, Role, ServiceNames, ShareMsg};
 use crate::backend::{Backend, Channel};
 use crate::error::{RecvError, TransportError};
 use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness};
+use crate::wait::Input;
 use crate::{DropCounters, LeaderTransport, WaitStrategy};
 
 /// The leader process's endpoint over backend `B` (node `ptswarm/<run-id>/leader`).
@@ -80,7 +81,7 @@ impl<B: Backend> LeaderTransport for Leader<B> {
             ..
         } = ep;
         let mut best = None;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::Clock, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
             }

@@ -68,8 +68,12 @@
 //! in lock-step (every hop is a poll away) but keeps every waiting process on a core, which
 //! burns both cores of a small host when the run is paced; `spin` is the floor of a
 //! two-process ping-pong and unusable once a run has more processes than cores; `block` pays
-//! a kernel wake-up on every hop. Figures: `ptswarm bench` (its report says when and where it
-//! ran); this crate quotes none.
+//! a kernel wake-up on every hop. `timed` is for paced runs (the CLI gives it the run's
+//! period): every process sleeps between ticks without waiting for a sender's wake-up and
+//! polls from just before its input is due, so the chain of kernel wake-ups of a paced round
+//! (state, share, command) becomes a chain of polls; in lock-step it behaves as a `hybrid`
+//! with a [`TIMED_POLL_WINDOW`] yield phase. Figures: `ptswarm bench` (its report says when
+//! and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners
 //!
@@ -107,7 +111,8 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, REFRESH_PERIOD,
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, PHASE_WINDOW,
+    REFRESH_PERIOD, TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.
@@ -251,6 +256,14 @@ mod tests {
             WaitStrategy::Hybrid {
                 spin: Duration::from_micros(20),
             },
+            WaitStrategy::Timed {
+                lead: Duration::from_micros(80),
+                period: None,
+            },
+            WaitStrategy::Timed {
+                lead: Duration::from_micros(80),
+                period: Some(Duration::from_millis(1)),
+            },
         ] {
             assert_eq!(sut.to_string().parse::<WaitStrategy>(), Ok(sut));
         }
@@ -258,6 +271,21 @@ mod tests {
             "hybrid".parse::<WaitStrategy>(),
             Ok(WaitStrategy::default())
         );
+        assert_eq!(
+            "timed"
+                .parse::<WaitStrategy>()
+                .map(|w| w.with_period(Some(Duration::from_millis(2)))),
+            Ok(WaitStrategy::Timed {
+                lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+                period: Some(Duration::from_millis(2)),
+            })
+        );
+        assert_eq!(
+            WaitStrategy::Block.with_period(Some(Duration::from_millis(1))),
+            WaitStrategy::Block
+        );
+        assert!("timed:x".parse::<WaitStrategy>().is_err());
+        assert!("timed:50@0".parse::<WaitStrategy>().is_err());
         assert!("fast".parse::<WaitStrategy>().is_err());
         assert!("hybrid:x".parse::<WaitStrategy>().is_err());
     }

@@ -16,6 +16,7 @@ use ptswarm_msgs::{stamp, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, Teleme
 use crate::backend::{Backend, BackendNode, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PeerWatch};
+use crate::wait::Input;
 use crate::{DropCounters, PlantTransport, WaitStrategy};
 
 /// The plant process's endpoint over backend `B` (node `ptswarm/<run-id>/plant`).
@@ -135,7 +136,7 @@ impl<B: Backend> PlantTransport for Plant<B> {
             drops,
             ..
         } = ep;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::Cmds, deadline, |chores| {
             if chores.refresh {
                 for state in states.iter_mut() {
                     state.refresh();

@@ -5,6 +5,16 @@
 //! [`BLOCK_SLICE`] so that the shutdown flag and liveness are checked even when nobody sends;
 //! every [`REFRESH_PERIOD`] the caller re-delivers history to late subscribers, every
 //! [`LIVENESS_PERIOD`] it checks the peers it depends on.
+//!
+//! [`WaitStrategy::Timed`] is time-triggered: in a paced run (the strategy carries the period)
+//! each kind of input ([`Input`]: a follower's state and shares, the leader's clock, the
+//! plant's commands) arrives at about the same phase of every period. The waiter learns that
+//! phase from the arrivals it sees (the earliest arrival phase of the last windows of
+//! [`PHASE_WINDOW`] arrivals), sleeps (a plain timed sleep, no wake-up by a sender) until
+//! `lead` before the next arrival is due, and then polls with yields for
+//! [`TIMED_POLL_WINDOW`] before falling back to blocking. An input that was late last time
+//! (the run fell behind) is not slept for: the waiter polls and blocks as `hybrid` until the
+//! run is on time again.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -36,11 +46,39 @@ pub enum WaitStrategy {
         /// How long to poll before blocking.
         spin: Duration,
     },
+    /// Time-triggered (paced runs): sleep until `lead` before the input is due, poll with
+    /// yields for [`TIMED_POLL_WINDOW`], then block. Without a period (lock-step) or before the
+    /// phase of an input is learned: poll with yields for [`TIMED_POLL_WINDOW`], then block.
+    Timed {
+        /// How long before an input is due the sleep ends.
+        lead: Duration,
+        /// The tick period of the run; `None` = lock-step (see [`WaitStrategy::with_period`]).
+        period: Option<Duration>,
+    },
 }
+
+/// How long [`WaitStrategy::Timed`] polls (from when the input is due, or from the start of
+/// the wait if later) before it blocks; at most a quarter of the period.
+pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
+
+/// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
+/// arrivals (the earliest phase of the current and the previous window).
+pub const PHASE_WINDOW: u32 = 64;
 
 impl WaitStrategy {
     /// The default yield phase of [`WaitStrategy::Hybrid`] when parsed from `"hybrid"`.
     pub const DEFAULT_HYBRID_SPIN: Duration = Duration::from_micros(50);
+    /// The default `lead` of [`WaitStrategy::Timed`] when parsed from `"timed"`.
+    pub const DEFAULT_TIMED_LEAD: Duration = Duration::from_micros(100);
+
+    /// The strategy for a run of tick period `period` (`None`: lock-step): sets the period of
+    /// [`WaitStrategy::Timed`], returns every other strategy unchanged.
+    pub fn with_period(self, period: Option<Duration>) -> Self {
+        match self {
+            WaitStrategy::Timed { lead, .. } => WaitStrategy::Timed { lead, period },
+            other => other,
+        }
+    }
 }
 
 impl Default for WaitStrategy {
@@ -53,13 +91,21 @@ impl Default for WaitStrategy {
 }
 
 impl core::fmt::Display for WaitStrategy {
-    /// `spin`, `yield`, `block` or `hybrid:<µs>` (the form [`str::parse`] accepts).
+    /// `spin`, `yield`, `block`, `hybrid:<µs>`, `timed:<lead µs>` or
+    /// `timed:<lead µs>@<period µs>` (the forms [`str::parse`] accepts).
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             WaitStrategy::Spin => f.write_str("spin"),
             WaitStrategy::Yield => f.write_str("yield"),
             WaitStrategy::Block => f.write_str("block"),
             WaitStrategy::Hybrid { spin } => write!(f, "hybrid:{}", spin.as_micros()),
+            WaitStrategy::Timed { lead, period } => {
+                write!(f, "timed:{}", lead.as_micros())?;
+                match period {
+                    Some(p) => write!(f, "@{}", p.as_micros()),
+                    None => Ok(()),
+                }
+            }
         }
     }
 }
@@ -67,27 +113,44 @@ impl core::fmt::Display for WaitStrategy {
 /// A text that is not a [`WaitStrategy`]; carries the text.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "unknown wait strategy {0:?}: expected spin, yield, block, hybrid or hybrid:<microseconds>"
+    "unknown wait strategy {0:?}: expected spin, yield, block, hybrid, hybrid:<microseconds>, timed or timed:<microseconds>"
 )]
 pub struct ParseWaitStrategyError(pub String);
 
 impl core::str::FromStr for WaitStrategy {
     type Err = ParseWaitStrategyError;
 
-    /// Parses `spin`, `yield`, `block`, `hybrid` (50 µs) or `hybrid:<µs>`.
+    /// Parses `spin`, `yield`, `block`, `hybrid` (50 µs), `hybrid:<µs>`, `timed` (lead
+    /// 100 µs), `timed:<lead µs>` or `timed:<lead µs>@<period µs>` (the period is normally set
+    /// from the run's rate, [`WaitStrategy::with_period`]).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let us = |t: &str| t.parse::<u64>().ok().map(Duration::from_micros);
+        let err = || ParseWaitStrategyError(s.to_owned());
         match s {
             "spin" => Ok(WaitStrategy::Spin),
             "yield" => Ok(WaitStrategy::Yield),
             "block" => Ok(WaitStrategy::Block),
             "hybrid" => Ok(WaitStrategy::default()),
-            _ => s
-                .strip_prefix("hybrid:")
-                .and_then(|us| us.parse::<u64>().ok())
-                .map(|us| WaitStrategy::Hybrid {
-                    spin: Duration::from_micros(us),
-                })
-                .ok_or_else(|| ParseWaitStrategyError(s.to_owned())),
+            "timed" => Ok(WaitStrategy::Timed {
+                lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+                period: None,
+            }),
+            _ => {
+                if let Some(rest) = s.strip_prefix("hybrid:") {
+                    return us(rest)
+                        .map(|spin| WaitStrategy::Hybrid { spin })
+                        .ok_or_else(err);
+                }
+                let rest = s.strip_prefix("timed:").ok_or_else(err)?;
+                let (lead, period) = match rest.split_once('@') {
+                    Some((l, p)) => (
+                        us(l).ok_or_else(err)?,
+                        Some(us(p).filter(|p| !p.is_zero()).ok_or_else(err)?),
+                    ),
+                    None => (us(rest).ok_or_else(err)?, None),
+                };
+                Ok(WaitStrategy::Timed { lead, period })
+            }
         }
     }
 }
@@ -101,12 +164,101 @@ pub(crate) struct Chores {
     pub(crate) liveness: bool,
 }
 
+/// The inputs an endpoint waits for, each with its own arrival phase in a paced run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Input {
+    /// A follower's state.
+    State = 0,
+    /// A follower's in-neighbour shares.
+    Shares = 1,
+    /// The plant's commands.
+    Cmds = 2,
+    /// The leader's clock.
+    Clock = 3,
+}
+
+/// The learned arrival phase of one input of a paced run, relative to `origin`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Phase {
+    /// The reference instant (re-anchored to the earliest arrival of each full window).
+    origin: Option<Instant>,
+    /// Earliest signed phase (ns, in `(-P/2, P/2]` from `origin`) of the current window.
+    cur_min: Option<i64>,
+    /// Earliest phase of the previous window (0 once re-anchored).
+    prev_min: Option<i64>,
+    /// Arrivals in the current window.
+    count: u32,
+    /// The last arrival.
+    last: Option<Instant>,
+}
+
+/// Signed ns from `b` to `a`.
+fn signed_ns(a: Instant, b: Instant) -> i128 {
+    if a >= b {
+        (a - b).as_nanos() as i128
+    } else {
+        -((b - a).as_nanos() as i128)
+    }
+}
+
+/// `at` shifted by `ns` (either sign); `None` when not representable.
+fn shift(at: Instant, ns: i128) -> Option<Instant> {
+    let d = Duration::from_nanos(ns.unsigned_abs().min(u64::MAX as u128) as u64);
+    if ns >= 0 {
+        at.checked_add(d)
+    } else {
+        at.checked_sub(d)
+    }
+}
+
+impl Phase {
+    fn observe(&mut self, at: Instant, period_ns: i128) {
+        self.last = Some(at);
+        let origin = *self.origin.get_or_insert(at);
+        let mut ph = signed_ns(at, origin).rem_euclid(period_ns);
+        if ph > period_ns / 2 {
+            ph -= period_ns;
+        }
+        let ph = ph as i64;
+        self.cur_min = Some(self.cur_min.map_or(ph, |m| m.min(ph)));
+        self.count += 1;
+        if self.count >= PHASE_WINDOW {
+            // Re-anchor on this window's earliest arrival: phases stay far from +-P/2.
+            let m = self.cur_min.unwrap_or(0);
+            self.origin = shift(origin, m as i128).or(self.origin);
+            self.prev_min = Some(0);
+            self.cur_min = None;
+            self.count = 0;
+        }
+    }
+
+    /// The instant of some due arrival (every due one is `base + k P`), once learned.
+    fn base(&self) -> Option<Instant> {
+        let m = match (self.prev_min, self.cur_min) {
+            (Some(a), Some(b)) => a.min(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => return None,
+        };
+        shift(self.origin?, m as i128)
+    }
+}
+
+/// What a timed wait does: sleep until `wake` (if any), poll with yields until `poll_until`,
+/// then block.
+#[derive(Debug, Clone, Copy)]
+struct Plan {
+    wake: Option<Instant>,
+    poll_until: Instant,
+}
+
 /// A wait strategy, the process's listener and the shutdown flag.
 pub(crate) struct Waiter<L> {
     strategy: WaitStrategy,
     listener: L,
     backend: &'static str,
     shutdown: Option<Arc<AtomicBool>>,
+    /// [`WaitStrategy::Timed`]: the arrival phase of each [`Input`].
+    phases: [Phase; 4],
 }
 
 impl<L: Listen> Waiter<L> {
@@ -116,6 +268,7 @@ impl<L: Listen> Waiter<L> {
             listener,
             backend,
             shutdown: None,
+            phases: [Phase::default(); 4],
         }
     }
 
@@ -131,8 +284,73 @@ impl<L: Listen> Waiter<L> {
 
     /// Calls `poll` until it returns `Ok(true)`, the deadline passes (`Timeout`) or the shutdown
     /// flag is raised (`Shutdown`). `poll` is always called at least once, first without chores.
+    /// An input without a phase of its own (the ping-pong): [`Waiter::wait_for`] learns none.
     pub(crate) fn wait(
         &mut self,
+        deadline: Instant,
+        poll: impl FnMut(Chores) -> Result<bool, RecvError>,
+    ) -> Result<(), RecvError> {
+        self.wait_inner(None, deadline, poll)
+    }
+
+    /// [`Waiter::wait`] for `input`: with [`WaitStrategy::Timed`] in a paced run, learns when
+    /// `input` arrives and sleeps until just before it is due.
+    pub(crate) fn wait_for(
+        &mut self,
+        input: Input,
+        deadline: Instant,
+        poll: impl FnMut(Chores) -> Result<bool, RecvError>,
+    ) -> Result<(), RecvError> {
+        self.wait_inner(Some(input), deadline, poll)
+    }
+
+    /// The plan of a timed wait for `input` starting at `now`.
+    fn plan(
+        &self,
+        input: Option<Input>,
+        lead: Duration,
+        period: Option<Duration>,
+        now: Instant,
+    ) -> Plan {
+        let window = period.map_or(TIMED_POLL_WINDOW, |p| TIMED_POLL_WINDOW.min(p / 4));
+        let unplanned = Plan {
+            wake: None,
+            poll_until: now + window,
+        };
+        let (Some(input), Some(p)) = (input, period.filter(|p| !p.is_zero())) else {
+            return unplanned;
+        };
+        let ph = &self.phases[input as usize];
+        let (Some(base), Some(last)) = (ph.base(), ph.last) else {
+            return unplanned;
+        };
+        let p_ns = p.as_nanos() as i128;
+        // The latest due arrival at or before now, then: was it seen (the last arrival is
+        // within half a period before it or after it)?
+        let k = signed_ns(now, base).div_euclid(p_ns);
+        let Some(last_due) = shift(base, k * p_ns) else {
+            return unplanned;
+        };
+        let seen = signed_ns(last, last_due) > -(p_ns / 2);
+        if !seen {
+            // Overdue: poll, then block (woken by the sender).
+            return unplanned;
+        }
+        // On time last tick (it came within the poll window)? Then sleep for the next one.
+        let on_time = signed_ns(last, last_due) <= window.as_nanos() as i128;
+        let due = last_due + p;
+        let wake = due
+            .checked_sub(lead)
+            .filter(|w| on_time && *w > now + lead / 2);
+        Plan {
+            wake,
+            poll_until: due.max(now) + window,
+        }
+    }
+
+    fn wait_inner(
+        &mut self,
+        input: Option<Input>,
         deadline: Instant,
         mut poll: impl FnMut(Chores) -> Result<bool, RecvError>,
     ) -> Result<(), RecvError> {
@@ -140,8 +358,20 @@ impl<L: Listen> Waiter<L> {
         let mut next_refresh = start + REFRESH_PERIOD;
         let mut next_liveness = start + LIVENESS_PERIOD;
         let mut chores = Chores::default();
+        let mut plan = None;
         loop {
             if poll(chores)? {
+                if let (
+                    Some(input),
+                    WaitStrategy::Timed {
+                        period: Some(p), ..
+                    },
+                ) = (input, self.strategy)
+                {
+                    if !p.is_zero() {
+                        self.phases[input as usize].observe(Instant::now(), p.as_nanos() as i128);
+                    }
+                }
                 return Ok(());
             }
             if self.shutdown_requested() {
@@ -172,6 +402,18 @@ impl<L: Listen> Waiter<L> {
                         self.block(deadline - now)?;
                     }
                 }
+                WaitStrategy::Timed { lead, period } => {
+                    let Plan { wake, poll_until } =
+                        *plan.get_or_insert_with(|| self.plan(input, lead, period, start));
+                    match wake {
+                        // A plain sleep (no sender wakes it), in slices, never past the deadline.
+                        Some(w) if now < w => {
+                            std::thread::sleep((w.min(deadline) - now).min(BLOCK_SLICE))
+                        }
+                        _ if now < poll_until => std::thread::yield_now(),
+                        _ => self.block(deadline - now)?,
+                    }
+                }
             }
         }
     }
@@ -184,5 +426,122 @@ impl<L: Listen> Waiter<L> {
                 operation: Operation::Block,
                 source,
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct NoListener;
+
+    impl Listen for NoListener {
+        fn block(&mut self, timeout: Duration) -> Result<(), crate::error::BackendError> {
+            std::thread::sleep(timeout);
+            Ok(())
+        }
+    }
+
+    const P: Duration = Duration::from_millis(1);
+    const LEAD: Duration = Duration::from_micros(100);
+
+    fn timed() -> Waiter<NoListener> {
+        let strategy = WaitStrategy::Timed {
+            lead: LEAD,
+            period: Some(P),
+        };
+        Waiter::new(strategy, NoListener, "test")
+    }
+
+    /// Arrivals of ticks `0..n` at `t0 + k P + 30 µs + jitter(k)` (jitter 0..20 µs).
+    fn learn(sut: &mut Waiter<NoListener>, t0: Instant, n: u32) {
+        for k in 0..n {
+            let jitter = Duration::from_micros(u64::from(k * 7 % 20));
+            let at = t0 + P * k + Duration::from_micros(30) + jitter;
+            sut.phases[Input::State as usize].observe(at, P.as_nanos() as i128);
+        }
+    }
+
+    #[test]
+    fn timed_plan_sleeps_until_lead_before_the_next_due_arrival_works() {
+        let mut sut = timed();
+        let t0 = Instant::now();
+        // Arrivals jitter by 0-20 µs: the earliest arrival phase (30 µs) is the one learned.
+        learn(&mut sut, t0, 3 * PHASE_WINDOW);
+        let n = 3 * PHASE_WINDOW;
+        // Called 200 µs into the period of the last arrival: the next one is due at +1030 µs.
+        let now = t0 + P * (n - 1) + Duration::from_micros(200);
+        let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
+        let due = t0 + P * n + Duration::from_micros(30);
+        assert_eq!(plan.wake, Some(due - LEAD));
+        assert_eq!(plan.poll_until, due + TIMED_POLL_WINDOW);
+    }
+
+    #[test]
+    fn timed_plan_polls_for_an_overdue_or_imminent_input_works() {
+        let mut sut = timed();
+        let t0 = Instant::now();
+        learn(&mut sut, t0, PHASE_WINDOW + 5);
+        let n = PHASE_WINDOW + 5;
+        // The next arrival is due 20 µs from now: too close to sleep for.
+        let now = t0 + P * n + Duration::from_micros(10);
+        let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
+        assert_eq!(plan.wake, None);
+        assert_eq!(
+            plan.poll_until,
+            t0 + P * n + Duration::from_micros(30) + TIMED_POLL_WINDOW
+        );
+        // Tick n's input is overdue (not seen 400 µs after it was due): poll from now.
+        let now = t0 + P * n + Duration::from_micros(430);
+        let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
+        assert_eq!(plan.wake, None);
+        assert_eq!(plan.poll_until, now + TIMED_POLL_WINDOW);
+    }
+
+    #[test]
+    fn timed_plan_does_not_sleep_after_a_late_arrival_works() {
+        let mut sut = timed();
+        let t0 = Instant::now();
+        learn(&mut sut, t0, PHASE_WINDOW);
+        let n = PHASE_WINDOW;
+        // Tick n arrived 400 µs late: the run is behind, wait for a wake-up instead.
+        let late = t0 + P * n + Duration::from_micros(430);
+        sut.phases[Input::State as usize].observe(late, P.as_nanos() as i128);
+        let now = late + Duration::from_micros(50);
+        let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
+        assert_eq!(plan.wake, None);
+    }
+
+    #[test]
+    fn timed_without_period_or_phase_polls_then_blocks_works() {
+        let sut = timed();
+        let now = Instant::now();
+        for (input, period) in [
+            (Some(Input::Cmds), Some(P)),
+            (Some(Input::Cmds), None),
+            (None, Some(P)),
+        ] {
+            let plan = sut.plan(input, LEAD, period, now);
+            assert_eq!(plan.wake, None);
+            assert_eq!(plan.poll_until, now + TIMED_POLL_WINDOW.min(P));
+        }
+    }
+
+    #[test]
+    fn timed_wait_returns_when_the_input_arrives_works() {
+        let mut sut = timed();
+        let t0 = Instant::now();
+        let ready = t0 + Duration::from_millis(3);
+        sut.wait_for(Input::Clock, t0 + Duration::from_secs(1), |_| {
+            Ok(Instant::now() >= ready)
+        })
+        .unwrap();
+        assert!(sut.phases[Input::Clock as usize].last.is_some());
+        let err = sut.wait_for(
+            Input::Clock,
+            Instant::now() + Duration::from_millis(2),
+            |_| Ok(false),
+        );
+        assert!(matches!(err, Err(RecvError::Timeout)));
     }
 }
