@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Benchmark part: (d) paced 1 kHz tick-start jitter, next to cyclictest at the same 1 ms interval when
-# cyclictest (Debian package rt-tests) is installed.
+# Benchmark part: (d) paced 1 kHz runs: tick-start jitter, round, deadline misses and CPU per tick of
+# the paper scenario with the defaults of a paced run, then back to back every lever (each other wait
+# strategy, /dev/cpu_dma_latency not held), a tree of 64 followers paced for 10 s (jitter.paced_64),
+# next to cyclictest at the same 1 ms interval (Debian package rt-tests: installed if missing).
 # A thin wrapper around `ptswarm bench --only jitter`.
 #
 #   scripts/bench_jitter.sh [out-dir] [extra ptswarm bench arguments, e.g. --quick]
@@ -15,6 +17,7 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 out=${1:-runs/bench-jitter}
 shift || true
 bin=${PTSWARM_BIN:-$here/target/release/ptswarm}
+"$here/scripts/ensure_cyclictest.sh"
 if [ ! -x "$bin" ]; then
   (cd "$here" && cargo build --release --quiet --bin ptswarm)
 fi

@@ -125,7 +125,7 @@ fn launch_every_wait_strategy_gives_the_same_trace_works() {
     let _guard = serial();
     let topo = topology("paper.toml");
     let reference = sim_digest(&topo, Some("1"));
-    for wait in ["yield", "block", "hybrid"] {
+    for wait in ["yield", "block", "hybrid", "timed"] {
         let dir = RunDir::new("launch-wait");
         let run_id = unique_run_id(wait);
         launch(&topo, &dir, &run_id, &["--duration", "1", "--wait", wait]);
@@ -134,6 +134,43 @@ fn launch_every_wait_strategy_gives_the_same_trace_works() {
             reference,
             "wait {wait}"
         );
+        assert_clean(&run_id);
+    }
+}
+
+/// Proves a paced run is bit-identical to `sim` with the time-triggered wait and with the
+/// lock-step default, and that the plant reports the CPU of every process and whether it held
+/// `/dev/cpu_dma_latency` (`--no-dma-latency`: off).
+#[test]
+fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let reference = sim_digest(&topo, Some("1"));
+    for (wait, extra) in [("timed", None), ("hybrid", Some("--no-dma-latency"))] {
+        let dir = RunDir::new("launch-paced");
+        let run_id = unique_run_id(&format!("paced-{wait}"));
+        let mut args = vec!["--duration", "1", "--rate", "1000", "--wait", wait];
+        args.extend(extra);
+        launch(&topo, &dir, &run_id, &args);
+        let s = summary(&dir.0);
+        assert_eq!(
+            s["trace_digest"].as_str().unwrap(),
+            reference,
+            "wait {wait}"
+        );
+        let cpu = &s["cpu"];
+        assert!(cpu["per_tick_us"].as_f64().unwrap() > 0.0, "{cpu}");
+        assert_eq!(
+            cpu["processes"], 7,
+            "plant, launcher, leader, 4 followers: {cpu}"
+        );
+        assert_eq!(cpu["ticks"], 999);
+        let dma = s["dma_latency"].as_str().unwrap();
+        if extra.is_some() {
+            assert_eq!(dma, "off");
+        } else {
+            assert!(dma == "held" || dma.starts_with("not permitted"), "{dma}");
+        }
         assert_clean(&run_id);
     }
 }

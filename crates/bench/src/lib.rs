@@ -11,13 +11,17 @@
 //!   (`wall_time_s`);
 //! * (c) **scaling**: generated tree topologies with N = 4 … 64 followers, round p50/p99 and the
 //!   per-follower cost round p50 / N;
-//! * (d) **jitter**: the paper scenario paced at 1 kHz (tick-start lateness from
-//!   `latency.json`), and `cyclictest` at the same 1 ms interval when it is installed.
+//! * (d) **jitter**: the paper scenario paced at 1 kHz (tick-start lateness, round, deadline
+//!   misses from `latency.json`, CPU per tick from `summary.json`) with the defaults of a paced
+//!   run, then back to back the levers (every other wait strategy; no `/dev/cpu_dma_latency`),
+//!   a tree of 64 followers paced for 10 s (`jitter.paced_64`), and `cyclictest` at the same
+//!   1 ms interval when it is installed (the report says so loudly when it is not);
+//! * the controller step of one follower, timed in this process.
 //!
 //! and writes `bench.json`, `bench.md` (markdown tables and the targets) and PNG plots
 //! (`round_cdf_iceoryx2.png`, `round_cdf_uds.png`: per-stage CDFs of the lock-step round;
-//! `scaling.png`) into [`BenchOptions::out`]. The targets of issue 4 are computed as ratios
-//! of figures measured in the same run and printed as met / not met; nothing is asserted.
+//! `scaling.png`) into [`BenchOptions::out`]. The goals of issue 12 are computed from figures
+//! measured in the same run and printed as met / not met (`targets`); nothing is asserted.
 //!
 //! ```no_run
 //! use ptswarm_bench::{run_bench, BenchOptions};
@@ -33,6 +37,7 @@
 //! | [`runs`] | child processes: ping-pong, `ptswarm launch`, topology generation, cyclictest |
 //! | [`report`] | the report types, the targets, `bench.md` |
 //! | [`plots`] | the PNG plots (plotters, the trace crate's font) |
+//! | [`step`] | the controller step, timed in-process |
 #![warn(missing_docs)]
 
 use std::path::{Path, PathBuf};
@@ -40,11 +45,15 @@ use std::path::{Path, PathBuf};
 pub mod plots;
 pub mod report;
 pub mod runs;
+pub mod step;
 
-pub use report::{BenchReport, JitterFigures, LockstepRun, PingPongFigures, ScalingPoint, Target};
+pub use report::{
+    BenchReport, JitterFigures, LockstepRun, PacedFigures, PingPongFigures, ScalingPoint, Target,
+};
 
-/// The wait strategies measured, in table order (`hybrid` = the default, 50 µs of yielding).
-pub const WAITS: [&str; 4] = ["spin", "yield", "block", "hybrid"];
+/// The wait strategies measured, in table order (`hybrid` = the lock-step default, 50 µs of
+/// yielding; `timed` without a period, as in lock-step, yields for 200 µs before blocking).
+pub const WAITS: [&str; 5] = ["spin", "yield", "block", "hybrid", "timed"];
 
 /// The transports measured, in table order: every process backend of `ptswarm-transports`.
 pub fn transports() -> impl Iterator<Item = &'static str> {
@@ -53,8 +62,18 @@ pub fn transports() -> impl Iterator<Item = &'static str> {
         .map(|k| k.as_str())
 }
 
-/// The wait strategy of the scaling and jitter parts and of the headline targets.
+/// The wait strategy of the scaling part and of the lock-step targets (the lock-step default).
 pub const DEFAULT_WAIT: &str = "hybrid";
+
+/// The wait strategy of the headline paced runs (the default of a paced `ptswarm launch`).
+pub const PACED_WAIT: &str = "timed";
+
+/// The wait strategies of the paced lever runs, besides [`PACED_WAIT`].
+pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];
+
+/// The wait strategies of every transport at the largest N of the scaling part (`spin` is left
+/// out: N + 2 spinning processes on a few cores barely advance).
+pub const SCALING_WAITS: [&str; 4] = ["yield", "block", "hybrid", "timed"];
 
 /// Which parts of the benchmark to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,8 +82,10 @@ pub struct Parts {
     pub latency: bool,
     /// (c) scaling with N.
     pub scaling: bool,
-    /// (d) paced 1 kHz jitter and cyclictest.
+    /// (d) paced 1 kHz jitter and cyclictest (with `jitter.paced_64`).
     pub jitter: bool,
+    /// Only `jitter.paced_64` and its cyclictest (the jitter part runs it too).
+    pub paced64: bool,
 }
 
 impl Parts {
@@ -73,15 +94,20 @@ impl Parts {
         latency: true,
         scaling: true,
         jitter: true,
+        paced64: true,
     };
 
-    /// Only the part named `latency`, `scaling` or `jitter`.
+    /// No part.
+    pub const NONE: Parts = Parts {
+        latency: false,
+        scaling: false,
+        jitter: false,
+        paced64: false,
+    };
+
+    /// Only the part named `latency`, `scaling`, `jitter` or `paced64`.
     pub fn only(name: &str) -> Option<Parts> {
-        let none = Parts {
-            latency: false,
-            scaling: false,
-            jitter: false,
-        };
+        let none = Parts::NONE;
         match name {
             "latency" => Some(Parts {
                 latency: true,
@@ -93,6 +119,11 @@ impl Parts {
             }),
             "jitter" => Some(Parts {
                 jitter: true,
+                paced64: true,
+                ..none
+            }),
+            "paced64" => Some(Parts {
+                paced64: true,
                 ..none
             }),
             _ => None,
@@ -118,6 +149,12 @@ pub struct Sizes {
     pub jitter_s: f64,
     /// Paced rate, Hz (cyclictest runs at the same interval).
     pub jitter_rate_hz: f64,
+    /// Followers of `jitter.paced_64` (a generated tree).
+    pub paced_64_n: usize,
+    /// Simulated seconds of `jitter.paced_64`.
+    pub paced_64_s: f64,
+    /// Controller steps per timed batch (15 batches).
+    pub step_iterations: usize,
 }
 
 impl Sizes {
@@ -132,6 +169,9 @@ impl Sizes {
             scaling_s: 3.0,
             jitter_s: 5.0,
             jitter_rate_hz: 1000.0,
+            paced_64_n: 64,
+            paced_64_s: 10.0,
+            step_iterations: 100_000,
         }
     }
 
@@ -145,6 +185,9 @@ impl Sizes {
             scaling_s: 1.0,
             jitter_s: 1.0,
             jitter_rate_hz: 1000.0,
+            paced_64_n: 16,
+            paced_64_s: 1.0,
+            step_iterations: 2_000,
         }
     }
 }
@@ -172,6 +215,10 @@ pub struct BenchOptions {
     /// process of the paced swarm and `-p N` for cyclictest (both fall back to SCHED_OTHER with a
     /// warning where not permitted). `None`: both SCHED_OTHER.
     pub jitter_rt_priority: Option<i32>,
+    /// Hold `/dev/cpu_dma_latency` at 0 in the headline paced runs (`jitter.paced`,
+    /// `jitter.paced_64`) and in their cyclictest, as a paced `ptswarm launch` does by default;
+    /// `false` = `--no-dma-latency` (and cyclictest `--laptop`). The lever rows measure both.
+    pub dma_latency: bool,
 }
 
 impl BenchOptions {
@@ -191,6 +238,7 @@ impl BenchOptions {
             progress: true,
             cyclictest: None,
             jitter_rt_priority: None,
+            dma_latency: true,
         }
     }
 
@@ -346,9 +394,11 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     let s = &opts.sizes;
     let p = opts.parts;
-    let steps = (p.latency as usize) * (2 * WAITS.len() * 2)
-        + (p.scaling as usize) * (2 * s.scaling_n.len())
-        + (p.jitter as usize) * 2;
+    let variants = PACED_WAITS.iter().filter(|w| **w != PACED_WAIT).count() + 1;
+    let steps = (p.latency as usize) * (2 * WAITS.len() * 2 + 1)
+        + (p.scaling as usize) * (2 * s.scaling_n.len() + 2 * SCALING_WAITS.len())
+        + (p.jitter as usize) * (2 + variants + 1)
+        + ((p.jitter || p.paced64) as usize) * 3;
     let progress = Progress::new(steps as u64, opts.progress);
     let ctx = runs::Ctx::new(opts, &progress)?;
     let mut report = BenchReport::new(opts);
@@ -376,15 +426,22 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                     &format!("paper-{transport}-{wait}"),
                 )?;
                 progress.note(&format!(
-                    "lock-step {transport} {wait}: round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s",
-                    run.round.p50_us, run.round.p99_us, run.ticks_per_s
+                    "lock-step {transport} {wait}: round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
+                    run.round.p50_us,
+                    run.round.p99_us,
+                    run.ticks_per_s,
+                    run.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.1}"))
                 ));
                 report.lockstep.push(run);
                 progress.done();
             }
         }
+        progress.step("controller step");
+        report.controller_step_us = Some(step::controller_step_us(s.step_iterations));
+        progress.done();
     }
     if p.scaling {
+        let mut largest = None;
         for &n in &s.scaling_n {
             progress.step(&format!("scaling N={n}: topology"));
             let topo = ctx.generate_tree(n)?;
@@ -398,20 +455,114 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 &format!("scaling-{n}"),
             )?;
             report.scaling.push(ScalingPoint::from_run(n, &run));
+            largest = Some((n, topo, run));
             progress.done();
         }
+        if let Some((n, topo, default_run)) = largest {
+            for transport in transports() {
+                for wait in SCALING_WAITS {
+                    progress.step(&format!("scaling N={n}: {transport} {wait}"));
+                    let run = if transport == "iceoryx2" && wait == DEFAULT_WAIT {
+                        default_run.clone()
+                    } else {
+                        ctx.lockstep(
+                            &topo,
+                            transport,
+                            wait,
+                            s.scaling_s,
+                            &format!("scaling-{n}-{transport}-{wait}"),
+                        )?
+                    };
+                    progress.note(&format!(
+                        "lock-step N={n} {transport} {wait}: round p50 {:.1} us, {:.0} ticks/s",
+                        run.round.p50_us, run.ticks_per_s
+                    ));
+                    report.scaling_waits.push(run);
+                    progress.done();
+                }
+            }
+        }
     }
+    let rate = s.jitter_rate_hz;
+    let dma = opts.dma_latency;
+    let note_paced = |p: &PacedFigures| {
+        progress.note(&format!(
+            "{}: N={} wait {} dma {}: round p50 {:.1} us, p99 {:.1} us, misses {} ({:.2} %), start late p99 {:.1} us, CPU {} us/tick",
+            p.name,
+            p.n_followers,
+            p.wait,
+            p.dma_latency,
+            p.round.p50_us,
+            p.round.p99_us,
+            p.deadline_misses,
+            p.miss_pct,
+            p.start_late.p99_us,
+            p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
+        ))
+    };
     if p.jitter {
         progress.step("paced 1 kHz jitter");
-        report.jitter.paced = Some(ctx.paced(&opts.topology, s.jitter_s, s.jitter_rate_hz)?);
+        let paced = ctx.paced(
+            "paced-1khz",
+            &opts.topology,
+            s.jitter_s,
+            rate,
+            PACED_WAIT,
+            dma,
+        )?;
+        note_paced(&paced);
+        report.jitter.paced = Some(paced);
         progress.done();
         progress.step("cyclictest");
-        report.jitter.cyclictest = ctx.cyclictest(s.jitter_s, s.jitter_rate_hz)?;
+        report.jitter.cyclictest = ctx.cyclictest("cyclictest", s.jitter_s, rate, dma)?;
         if report.jitter.cyclictest.is_none() {
             progress.note(
-                "cyclictest not installed (Debian package rt-tests): its comparison is skipped",
+                "cyclictest NOT INSTALLED (Debian package rt-tests; scripts/bench_jitter.sh installs it): the lateness comparison is skipped",
             );
         }
+        progress.done();
+        // The levers, back to back: every other wait strategy, then no dma latency.
+        for wait in PACED_WAITS.iter().filter(|w| **w != PACED_WAIT) {
+            progress.step(&format!("paced 1 kHz, wait {wait}"));
+            let name = format!("paced-1khz-{wait}");
+            let v = ctx.paced(&name, &opts.topology, s.jitter_s, rate, wait, dma)?;
+            note_paced(&v);
+            report.jitter.variants.push(v);
+            progress.done();
+        }
+        progress.step("paced 1 kHz, the other dma latency setting");
+        let name = if dma {
+            "paced-1khz-no-dma-latency"
+        } else {
+            "paced-1khz-dma-latency"
+        };
+        let v = ctx.paced(name, &opts.topology, s.jitter_s, rate, PACED_WAIT, !dma)?;
+        note_paced(&v);
+        report.jitter.variants.push(v);
+        progress.done();
+        progress.step("cyclictest, the other dma latency setting");
+        let c = ctx.cyclictest("cyclictest-other-dma", s.jitter_s, rate, !dma)?;
+        if dma {
+            report.jitter.cyclictest_no_dma = c;
+        } else {
+            report.jitter.cyclictest_no_dma = report.jitter.cyclictest.take();
+            report.jitter.cyclictest = c;
+        }
+        progress.done();
+    }
+    if p.jitter || p.paced64 {
+        let n = s.paced_64_n;
+        progress.step(&format!("paced N={n}: topology"));
+        let topo = ctx.generate_tree(n)?;
+        progress.done();
+        progress.step(&format!("paced N={n}, {} s", s.paced_64_s));
+        let name = format!("paced-1khz-tree-{n}");
+        let p64 = ctx.paced(&name, &topo, s.paced_64_s, rate, PACED_WAIT, dma)?;
+        note_paced(&p64);
+        report.jitter.paced_64 = Some(p64);
+        progress.done();
+        progress.step(&format!("cyclictest, {} s", s.paced_64_s));
+        report.jitter.cyclictest_64 = ctx.cyclictest("cyclictest-64", s.paced_64_s, rate, dma)?;
         progress.done();
     }
     progress.finish();

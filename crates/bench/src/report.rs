@@ -103,6 +103,11 @@ pub struct LockstepRun {
     /// CDF points `[µs, fraction]` per stage (for the plots; not in bench.json).
     #[serde(skip)]
     pub cdf: BTreeMap<String, Vec<[f64; 2]>>,
+    /// CPU time of every process of the run per tick, from the end of tick 0 (`summary.json`
+    /// `cpu.per_tick_us`); `None` when the plant did not report it.
+    pub cpu_per_tick_us: Option<f64>,
+    /// CPU time over wall time of the same interval: cores kept busy.
+    pub cpu_cores: Option<f64>,
     /// The run directory.
     pub dir: PathBuf,
 }
@@ -122,6 +127,8 @@ pub struct ScalingPoint {
     pub ticks_per_s: f64,
     /// Ticks integrated.
     pub ticks: u64,
+    /// CPU time of every process per tick.
+    pub cpu_per_tick_us: Option<f64>,
 }
 
 impl ScalingPoint {
@@ -134,13 +141,28 @@ impl ScalingPoint {
             per_follower_us: run.round.p50_us / n.max(1) as f64,
             ticks_per_s: run.ticks_per_s,
             ticks: run.ticks,
+            cpu_per_tick_us: run.cpu_per_tick_us,
         }
     }
 }
 
-/// (d) The paced run.
+/// (d) A paced run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PacedFigures {
+    /// Name of the run (its directory under `runs/`).
+    pub name: String,
+    /// Wait strategy of every process.
+    pub wait: String,
+    /// Followers.
+    pub n_followers: usize,
+    /// `/dev/cpu_dma_latency` as the plant reported it: `held`, `off` or `not permitted: ..`.
+    pub dma_latency: String,
+    /// CPU time of every process per tick (from the end of tick 0).
+    pub cpu_per_tick_us: Option<f64>,
+    /// CPU time over wall time: cores kept busy.
+    pub cpu_cores: Option<f64>,
+    /// Deadline misses in % of the paced ticks.
+    pub miss_pct: f64,
     /// Rate, Hz.
     pub rate_hz: f64,
     /// Simulated seconds.
@@ -184,6 +206,8 @@ pub struct CyclictestFigures {
     pub max_us: f64,
     /// Samples beyond the histogram.
     pub overflows: u64,
+    /// Wake-ups later than 1 ms (the buckets above 1000 µs and the overflows).
+    pub over_1ms: u64,
     /// Scheduling policy asked for (`SCHED_OTHER` or `SCHED_FIFO <prio>`).
     pub sched: String,
 }
@@ -191,30 +215,44 @@ pub struct CyclictestFigures {
 /// (d) Paced jitter next to cyclictest.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct JitterFigures {
-    /// The paced lock-step run.
+    /// The paced paper scenario with the defaults of a paced run ([`crate::PACED_WAIT`],
+    /// `/dev/cpu_dma_latency` held at 0).
     pub paced: Option<PacedFigures>,
-    /// cyclictest at the same interval; `None` when it is not installed.
+    /// cyclictest at the same interval (holding `/dev/cpu_dma_latency` at 0, its default);
+    /// `None` when it is not installed.
     pub cyclictest: Option<CyclictestFigures>,
+    /// The levers, back to back with `paced`: the paper scenario paced with every other wait
+    /// strategy, and with the default one without `/dev/cpu_dma_latency`.
+    pub variants: Vec<PacedFigures>,
+    /// cyclictest without `/dev/cpu_dma_latency` (`--laptop`), next to the variant without it.
+    pub cyclictest_no_dma: Option<CyclictestFigures>,
+    /// A generated tree of [`crate::Sizes::paced_64_n`] followers paced at the same rate
+    /// (`jitter.paced_64`).
+    pub paced_64: Option<PacedFigures>,
+    /// cyclictest for as long as `paced_64` (its wake-ups later than 1 ms are the stretch goal).
+    pub cyclictest_64: Option<CyclictestFigures>,
     /// `"cyclictest not installed"` when it is not.
     pub note: Option<String>,
 }
 
-/// One target of issue 4: a ratio of two figures of this run against a threshold.
+/// One goal of issue 12: a figure (or ratio) of this run against a threshold.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Target {
     /// Short name.
     pub name: String,
-    /// What is divided by what.
+    /// What is measured (or divided by what).
     pub definition: String,
-    /// The ratio measured; `None` when a figure is missing (part not run, tool not installed).
-    pub ratio: Option<f64>,
+    /// The figure measured; `None` when a figure is missing (part not run, tool not installed).
+    pub value: Option<f64>,
+    /// Unit of `value` and `threshold` (`us`, `%`, `x`, `ticks/s`, ...).
+    pub unit: String,
     /// `<=` or `>=`.
     pub comparison: String,
     /// The threshold.
     pub threshold: f64,
-    /// Whether the ratio meets the threshold; `None` when it could not be computed.
+    /// Whether the figure meets the threshold; `None` when it could not be computed.
     pub met: Option<bool>,
-    /// Why a ratio is missing, or what it is made of.
+    /// Why a figure is missing, or what it is made of.
     pub note: String,
 }
 
@@ -222,23 +260,23 @@ impl Target {
     fn new(
         name: &str,
         definition: &str,
-        ratio: Option<f64>,
+        value: Option<f64>,
+        unit: &str,
         comparison: &str,
         threshold: f64,
         note: String,
     ) -> Self {
-        let ratio = ratio.filter(|r| r.is_finite());
-        let met = ratio.map(|r| {
-            if comparison == "<=" {
-                r <= threshold
-            } else {
-                r >= threshold
-            }
+        let value = value.filter(|r| r.is_finite());
+        let met = value.map(|r| match comparison {
+            "<=" => r <= threshold,
+            "<" => r < threshold,
+            _ => r >= threshold,
         });
         Self {
             name: name.into(),
             definition: definition.into(),
-            ratio,
+            value,
+            unit: unit.into(),
             comparison: comparison.into(),
             threshold,
             met,
@@ -275,6 +313,11 @@ pub struct Host {
     pub loadavg_end: String,
 }
 
+/// `x` with `digits` decimals, or `-`.
+fn opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
 /// `/proc/loadavg`, trimmed.
 fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg")
@@ -292,6 +335,13 @@ pub struct BenchReport {
     pub lockstep: Vec<LockstepRun>,
     /// (c) scaling with N (iceoryx2, default wait).
     pub scaling: Vec<ScalingPoint>,
+    /// (c) the largest N of the scaling part over every transport and wait strategy of
+    /// [`crate::SCALING_WAITS`] (iceoryx2 vs UDS at N = 64).
+    pub scaling_waits: Vec<LockstepRun>,
+    /// One follower's controller step, µs: the criterion bench's loop
+    /// (`cargo bench -p ptswarm-control --bench follower`) timed in this process, median of
+    /// batches.
+    pub controller_step_us: Option<f64>,
     /// (d) paced jitter and cyclictest.
     pub jitter: JitterFigures,
     /// The targets, as ratios of the figures above.
@@ -340,6 +390,8 @@ impl BenchReport {
             pingpong: Vec::new(),
             lockstep: Vec::new(),
             scaling: Vec::new(),
+            scaling_waits: Vec::new(),
+            controller_step_us: None,
             jitter: JitterFigures::default(),
             targets: Vec::new(),
             markdown: String::new(),
@@ -361,39 +413,126 @@ impl BenchReport {
             .find(|r| r.transport == transport && r.wait == wait)
     }
 
-    /// Computes the five targets of issue 4 from the figures measured.
+    /// The fastest run (round p50) of `transport` among `runs`.
+    fn best<'r>(runs: &'r [LockstepRun], transport: &str) -> Option<&'r LockstepRun> {
+        runs.iter()
+            .filter(|r| r.transport == transport)
+            .min_by(|a, b| a.round.p50_us.total_cmp(&b.round.p50_us))
+    }
+
+    /// Computes the goals of issue 12 from the figures measured.
     pub fn compute_targets(&mut self) {
         let w = DEFAULT_WAIT;
         let not_run = |what: &str| format!("{what} not run");
         let mut t = Vec::new();
-        // 1. Round p50 <= 3x the raw iceoryx2 round trip (same wait strategy).
-        let (ice, ping) = (self.run("iceoryx2", w), self.ping("iceoryx2", w));
+        let paced = self.jitter.paced.as_ref();
+        let cyc = self.jitter.cyclictest.as_ref();
+        let paced_note = |p: Option<&PacedFigures>, what: &str| {
+            match p {
+            Some(p) => format!(
+                "N={}, wait {}, dma latency {}, {} ticks: round p50 {:.1} / p99 {:.1} us, {} misses",
+                p.n_followers,
+                p.wait,
+                p.dma_latency,
+                p.ticks,
+                p.round.p50_us,
+                p.round.p99_us,
+                p.deadline_misses
+            ),
+            None => not_run(what),
+        }
+        };
+        // 1. Paced 1 kHz, paper scenario.
         t.push(Target::new(
-            "round vs raw hop",
-            &format!("iceoryx2 paper round p50 / raw iceoryx2 ping-pong RTT p50 ({w})"),
-            ice.zip(ping).map(|(r, p)| r.round.p50_us / p.rtt.p50_us),
+            "paced N=4 round p99",
+            "paced paper scenario: round p99",
+            paced.map(|p| p.round.p99_us),
+            "us",
             "<=",
-            3.0,
-            match ice.zip(ping) {
-                Some((r, p)) => format!("{:.1} us / {:.1} us", r.round.p50_us, p.rtt.p50_us),
-                None => not_run("latency part"),
-            },
+            100.0,
+            paced_note(paced, "jitter part"),
         ));
-        // 2. iceoryx2 round >= 3x faster than the UDS round.
-        let uds = self.run("uds", w);
         t.push(Target::new(
-            "iceoryx2 vs UDS",
-            &format!("UDS paper round p50 / iceoryx2 paper round p50 ({w})"),
-            uds.zip(ice).map(|(u, i)| u.round.p50_us / i.round.p50_us),
-            ">=",
-            3.0,
-            match uds.zip(ice) {
-                Some((u, i)) => format!("{:.1} us / {:.1} us", u.round.p50_us, i.round.p50_us),
-                None => not_run("latency part"),
+            "paced lateness vs cyclictest",
+            "paced paper scenario tick-start lateness p99 / cyclictest p99 (same run, same policy)",
+            paced
+                .zip(cyc)
+                .map(|(p, c)| p.start_late.p99_us / c.p99_us.max(1.0)),
+            "x",
+            "<=",
+            2.0,
+            match (paced, cyc) {
+                (Some(p), Some(c)) => format!(
+                    "{:.1} us / {:.1} us ({})",
+                    p.start_late.p99_us, c.p99_us, c.sched
+                ),
+                (Some(_), None) => "cyclictest not installed (Debian package rt-tests)".into(),
+                _ => not_run("jitter part"),
             },
         ));
-        // 3. Per-follower cost at the largest N <= 1.5x that at the smallest.
+        t.push(Target::new(
+            "paced N=4 misses",
+            "paced paper scenario: deadline misses / ticks",
+            paced.map(|p| p.miss_pct),
+            "%",
+            "<=",
+            0.1,
+            paced_note(paced, "jitter part"),
+        ));
+        // 2. Paced with 64 followers.
+        let p64 = self.jitter.paced_64.as_ref();
+        t.push(Target::new(
+            "paced N=64 misses",
+            "paced tree of 64 followers: deadline misses / ticks",
+            p64.map(|p| p.miss_pct),
+            "%",
+            "<=",
+            0.1,
+            paced_note(p64, "jitter part (paced_64)"),
+        ));
+        t.push(Target::new(
+            "paced N=64 round p99",
+            "paced tree of 64 followers: round p99 / period",
+            p64.map(|p| p.round.p99_us / (1e6 / p.rate_hz)),
+            "x",
+            "<",
+            1.0,
+            paced_note(p64, "jitter part (paced_64)"),
+        ));
+        let c64 = self.jitter.cyclictest_64.as_ref();
+        t.push(Target::new(
+            "paced N=64 misses vs cyclictest (stretch)",
+            "paced 64 deadline misses - cyclictest wake-ups later than 1 ms (same duration)",
+            p64.zip(c64)
+                .map(|(p, c)| p.deadline_misses as f64 - c.over_1ms as f64),
+            "ticks",
+            "<=",
+            0.0,
+            match (p64, c64) {
+                (Some(p), Some(c)) => {
+                    format!(
+                        "{} misses, cyclictest {} late > 1 ms",
+                        p.deadline_misses, c.over_1ms
+                    )
+                }
+                (Some(_), None) => "cyclictest not installed (Debian package rt-tests)".into(),
+                _ => not_run("jitter part (paced_64)"),
+            },
+        ));
+        // 3. Lock-step.
         let (first, last) = (self.scaling.first(), self.scaling.last());
+        t.push(Target::new(
+            "lock-step N=64 ticks/s",
+            &format!("lock-step tree of the largest N, iceoryx2 {w}: ticks per wall second"),
+            last.map(|p| p.ticks_per_s),
+            "ticks/s",
+            ">=",
+            1000.0,
+            match last {
+                Some(p) => format!("N={}, {} ticks", p.n, p.ticks),
+                None => not_run("scaling part"),
+            },
+        ));
         let pair = first.zip(last).filter(|(a, b)| a.n < b.n);
         t.push(Target::new(
             "per-follower cost",
@@ -402,8 +541,9 @@ impl BenchReport {
                 None => "(round p50 / N) at N=64 / at N=4".into(),
             },
             pair.map(|(a, b)| b.per_follower_us / a.per_follower_us),
+            "x",
             "<=",
-            1.5,
+            2.0,
             match pair {
                 Some((a, b)) => {
                     format!("{:.2} us / {:.2} us", b.per_follower_us, a.per_follower_us)
@@ -411,35 +551,71 @@ impl BenchReport {
                 None => not_run("scaling part"),
             },
         ));
-        // 4. Paced 1 kHz jitter p99 <= cyclictest p99.
-        let paced = self.jitter.paced.as_ref();
-        let cyc = self.jitter.cyclictest.as_ref();
+        let (ice, ping) = (self.run("iceoryx2", w), self.ping("iceoryx2", "yield"));
         t.push(Target::new(
-            "paced jitter vs cyclictest",
-            "paced 1 kHz tick-start lateness p99 / cyclictest p99 (1 ms interval)",
-            paced
-                .zip(cyc)
-                .map(|(p, c)| p.start_late.p99_us / c.p99_us.max(1.0)),
+            "round vs raw yield hop",
+            &format!("iceoryx2 paper round p50 ({w}) / raw iceoryx2 yield ping-pong RTT p50"),
+            ice.zip(ping).map(|(r, p)| r.round.p50_us / p.rtt.p50_us),
+            "x",
             "<=",
-            1.0,
-            match (paced, cyc) {
-                (Some(p), Some(c)) => format!("{:.1} us / {:.1} us", p.start_late.p99_us, c.p99_us),
-                (Some(_), None) => "cyclictest not installed".into(),
-                _ => not_run("jitter part"),
+            6.0,
+            match ice.zip(ping) {
+                Some((r, p)) => format!("{:.1} us / {:.1} us", r.round.p50_us, p.rtt.p50_us),
+                None => not_run("latency part"),
             },
         ));
-        // 5. Paper lock-step >= 20x real time (iceoryx2, default wait).
+        // 4. iceoryx2 vs UDS, each with its best wait strategy.
+        for (label, runs, n) in [
+            ("N=4", &self.lockstep, "paper scenario"),
+            ("N=64", &self.scaling_waits, "largest scaling N"),
+        ] {
+            let (u, i) = (Self::best(runs, "uds"), Self::best(runs, "iceoryx2"));
+            t.push(Target::new(
+                &format!("iceoryx2 vs UDS {label}"),
+                &format!("best UDS round p50 / best iceoryx2 round p50 ({n}, lock-step)"),
+                u.zip(i).map(|(u, i)| u.round.p50_us / i.round.p50_us),
+                "x",
+                ">=",
+                2.0,
+                match u.zip(i) {
+                    Some((u, i)) => format!(
+                        "UDS {} {:.1} us / iceoryx2 {} {:.1} us (N={})",
+                        u.wait, u.round.p50_us, i.wait, i.round.p50_us, i.n_followers
+                    ),
+                    None => not_run(if label == "N=4" {
+                        "latency part"
+                    } else {
+                        "scaling part"
+                    }),
+                },
+            ));
+        }
+        // 5. CPU per tick of a paced run: not both cores.
         t.push(Target::new(
-            "faster than real time",
-            &format!("simulated s / wall s, paper lock-step, iceoryx2 {w}"),
-            ice.map(|r| r.real_time_factor),
-            ">=",
-            20.0,
-            match ice {
-                Some(r) => format!(
-                    "{} ticks in {:.2} s wall ({:.0} ticks/s)",
-                    r.ticks, r.wall_time_s, r.ticks_per_s
+            "paced N=4 CPU",
+            "paced paper scenario: CPU time of every process / wall time (cores busy)",
+            paced.and_then(|p| p.cpu_cores),
+            "cores",
+            "<=",
+            1.0,
+            match paced {
+                Some(p) => format!(
+                    "{} us CPU per tick",
+                    p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
                 ),
+                None => not_run("jitter part"),
+            },
+        ));
+        // 6. The controller step.
+        t.push(Target::new(
+            "controller step",
+            "one follower's controller step (criterion loop, timed in-process)",
+            self.controller_step_us,
+            "us",
+            "<=",
+            1.0,
+            match self.controller_step_us {
+                Some(_) => "median of batches; `cargo bench -p ptswarm-control --bench follower` for criterion's figure".into(),
                 None => not_run("latency part"),
             },
         ));
@@ -477,7 +653,7 @@ impl BenchReport {
         if !self.lockstep.is_empty() {
             let _ = writeln!(m, "## (b) Lock-step round of the paper scenario\n");
             let _ = writeln!(m, "Round = state published → barrier complete (one sample per tick). `/ RTT` = round p50 over the raw ping-pong p50 of the same transport and wait.\n");
-            let _ = writeln!(m, "| transport | wait | sim s | round p50 | round p99 | state hop p50 | share wait p50 | cmd hop p50 | ticks/s | × real time | / RTT |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "| transport | wait | sim s | round p50 | round p99 | state hop p50 | share wait p50 | cmd hop p50 | ticks/s | × real time | / RTT | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
             for transport in transports() {
                 for wait in WAITS {
                     let Some(r) = self.run(transport, wait) else {
@@ -493,8 +669,9 @@ impl BenchReport {
                     });
                     let _ = writeln!(
                         m,
-                        "| {transport} | {wait} | {} | {:.1} | {:.1} | {} | {} | {} | {:.0} | {:.1} | {rtt} |",
-                        r.duration_s, r.round.p50_us, r.round.p99_us, st("state_hop"), st("share_wait"), st("cmd_hop"), r.ticks_per_s, r.real_time_factor
+                        "| {transport} | {wait} | {} | {:.1} | {:.1} | {} | {} | {} | {:.0} | {:.1} | {rtt} | {} | {} |",
+                        r.duration_s, r.round.p50_us, r.round.p99_us, st("state_hop"), st("share_wait"), st("cmd_hop"), r.ticks_per_s, r.real_time_factor,
+                        opt(r.cpu_per_tick_us, 1), opt(r.cpu_cores, 2)
                     );
                 }
             }
@@ -514,15 +691,67 @@ impl BenchReport {
                 m,
                 "## (c) Scaling (generated trees, iceoryx2, {DEFAULT_WAIT})\n"
             );
-            let _ = writeln!(m, "| N | round p50 | round p99 | per follower (p50 / N) | ticks/s |\n|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "| N | round p50 | round p99 | per follower (p50 / N) | ticks/s | CPU µs/tick |\n|---:|---:|---:|---:|---:|---:|");
             for s in &self.scaling {
                 let _ = writeln!(
                     m,
-                    "| {} | {:.1} | {:.1} | {:.2} | {:.0} |",
-                    s.n, s.round_p50_us, s.round_p99_us, s.per_follower_us, s.ticks_per_s
+                    "| {} | {:.1} | {:.1} | {:.2} | {:.0} | {} |",
+                    s.n,
+                    s.round_p50_us,
+                    s.round_p99_us,
+                    s.per_follower_us,
+                    s.ticks_per_s,
+                    opt(s.cpu_per_tick_us, 0)
                 );
             }
             let _ = writeln!(m);
+        }
+        if !self.scaling_waits.is_empty() {
+            let n = self.scaling_waits[0].n_followers;
+            let _ = writeln!(
+                m,
+                "### N = {n}: every transport and wait strategy (lock-step)\n"
+            );
+            let _ = writeln!(m, "| transport | wait | round p50 | round p99 | ticks/s | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|");
+            for r in &self.scaling_waits {
+                let _ = writeln!(
+                    m,
+                    "| {} | {} | {:.1} | {:.1} | {:.0} | {} | {} |",
+                    r.transport,
+                    r.wait,
+                    r.round.p50_us,
+                    r.round.p99_us,
+                    r.ticks_per_s,
+                    opt(r.cpu_per_tick_us, 0),
+                    opt(r.cpu_cores, 2)
+                );
+            }
+            let _ = writeln!(m);
+        }
+        let paced_rows: Vec<&PacedFigures> = self
+            .jitter
+            .paced
+            .iter()
+            .chain(&self.jitter.variants)
+            .chain(&self.jitter.paced_64)
+            .collect();
+        if !paced_rows.is_empty() {
+            let _ = writeln!(m, "## (d) Paced runs: the levers, back to back\n");
+            let _ = writeln!(m, "Round = state published → barrier complete; a miss = a round that ended after the next tick was due. CPU = every process of the swarm, from the end of tick 0.\n");
+            let _ = writeln!(m, "| run | N | wait | dma latency | ticks | round p50 | round p99 | start late p50 | start late p99 | misses | miss % | CPU µs/tick | cores |\n|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+            for p in paced_rows {
+                let _ = writeln!(
+                    m,
+                    "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
+                    p.name, p.n_followers, p.wait, p.dma_latency, p.ticks, p.round.p50_us, p.round.p99_us,
+                    p.start_late.p50_us, p.start_late.p99_us, p.deadline_misses, p.miss_pct,
+                    opt(p.cpu_per_tick_us, 0), opt(p.cpu_cores, 2)
+                );
+            }
+            let _ = writeln!(m);
+        }
+        if let Some(us) = self.controller_step_us {
+            let _ = writeln!(m, "## Controller step\n\nOne follower's controller step (the criterion bench's loop, timed in this process, median of batches): {us:.3} µs.\n");
         }
         if self.jitter.paced.is_some()
             || self.jitter.cyclictest.is_some()
@@ -540,17 +769,26 @@ impl BenchReport {
                 );
             }
             match &self.jitter.cyclictest {
-                Some(c) => {
-                    let _ = writeln!(
-                        m,
-                        "| cyclictest, wake-up latency ({}) | {:.0} | - | {:.0} | {:.0} | {} | `{}` |",
-                        c.sched, c.p50_us, c.p99_us, c.max_us, c.samples, c.command
-                    );
+                Some(_) => {
+                    for c in [
+                        &self.jitter.cyclictest,
+                        &self.jitter.cyclictest_no_dma,
+                        &self.jitter.cyclictest_64,
+                    ]
+                    .into_iter()
+                    .flatten()
+                    {
+                        let _ = writeln!(
+                            m,
+                            "| cyclictest, wake-up latency ({}) | {:.0} | - | {:.0} | {:.0} | {} | {} later than 1 ms; `{}` |",
+                            c.sched, c.p50_us, c.p99_us, c.max_us, c.samples, c.over_1ms, c.command
+                        );
+                    }
                 }
                 None => {
                     let _ = writeln!(
                         m,
-                        "| cyclictest | - | - | - | - | - | cyclictest not installed |"
+                        "| cyclictest | - | - | - | - | - | **cyclictest not installed** (Debian package rt-tests; `scripts/bench_jitter.sh` installs it): no comparison |"
                     );
                 }
             }
@@ -559,17 +797,20 @@ impl BenchReport {
         let _ = writeln!(m, "## Targets (measured in this run, not asserted)\n");
         let _ = writeln!(
             m,
-            "| target | ratio | threshold | verdict | figures |\n|---|---:|---|---|---|"
+            "| goal | figure | target | verdict | made of |\n|---|---:|---|---|---|"
         );
         for t in &self.targets {
-            let ratio = t.ratio.map_or("-".to_string(), |r| format!("{r:.2}"));
+            let value = t
+                .value
+                .map_or("-".to_string(), |r| format!("{r:.2} {}", t.unit));
             let _ = writeln!(
                 m,
-                "| {}: {} | {ratio} | {} {} | **{}** | {} |",
+                "| {}: {} | {value} | {} {} {} | **{}** | {} |",
                 t.name,
                 t.definition,
                 t.comparison,
                 t.threshold,
+                t.unit,
                 t.verdict(),
                 t.note
             );
@@ -582,12 +823,12 @@ impl BenchReport {
         self.targets
             .iter()
             .map(|t| {
-                let ratio = t.ratio.map_or("n/a".to_string(), |r| format!("{r:.2}"));
+                let value = t.value.map_or("n/a".to_string(), |r| format!("{r:.2}"));
+                let target = format!("{} {} {}", t.comparison, t.threshold, t.unit);
                 format!(
-                    "{:<28} {ratio:>8} (target {} {}) {:<8} {}",
+                    "{:<42} {value:>10} {:<8} target {target:<14} {:<8} {}",
                     t.name,
-                    t.comparison,
-                    t.threshold,
+                    t.unit,
                     t.verdict(),
                     t.note
                 )

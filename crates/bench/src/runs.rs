@@ -265,29 +265,27 @@ impl<'a> Ctx<'a> {
         Ok(file)
     }
 
-    /// (d) The paper scenario paced at `rate_hz`: tick-start lateness and deadline misses.
+    /// (d) A scenario paced at `rate_hz` with `wait`, `/dev/cpu_dma_latency` held at 0 when
+    /// `dma_latency`: tick-start lateness, deadline misses, CPU per tick.
     pub(crate) fn paced(
         &self,
+        name: &str,
         topology: &Path,
         secs: f64,
         rate_hz: f64,
+        wait: &str,
+        dma_latency: bool,
     ) -> Result<PacedFigures, BenchError> {
-        let name = "paced-1khz";
         let dir = self.out.join("runs").join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
         let rate = format!("{rate_hz}");
-        let mut args = launch_args(
-            topology,
-            &dir,
-            &run_id,
-            crate::DEFAULT_WAIT,
-            &rate,
-            secs,
-            "iceoryx2",
-        );
+        let mut args = launch_args(topology, &dir, &run_id, wait, &rate, secs, "iceoryx2");
         if let Some(p) = self.rt_priority {
             args.extend(["--rt-priority".into(), p.to_string()]);
+        }
+        if !dma_latency {
+            args.push("--no-dma-latency".into());
         }
         let (child, log) = self.spawn(name, &self.exe, &args)?;
         self.finish(
@@ -298,25 +296,43 @@ impl<'a> Ctx<'a> {
         )?;
         let path = dir.join("latency.json");
         let j = read_json(&path)?;
+        let sum = read_json(&dir.join("summary.json"))?;
+        let ticks = at(&j, &["pacing", "ticks"]).as_u64().unwrap_or(0);
+        let deadline_misses = at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0);
         Ok(PacedFigures {
+            name: name.to_string(),
+            wait: wait.to_string(),
+            n_followers: j["follower_order"].as_array().map_or(0, |a| a.len()),
+            dma_latency: sum["dma_latency"].as_str().unwrap_or("unknown").to_string(),
+            cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
+            cpu_cores: sum["cpu"]["cores"].as_f64(),
+            miss_pct: if ticks > 0 {
+                100.0 * deadline_misses as f64 / ticks as f64
+            } else {
+                0.0
+            },
             rate_hz,
             duration_s: secs,
-            ticks: at(&j, &["pacing", "ticks"]).as_u64().unwrap_or(0),
+            ticks,
             start_late: stats(&j, &["pacing", "start_late"], &path)?,
             early_starts: at(&j, &["pacing", "early_starts"]).as_u64().unwrap_or(0),
             round: stats(&j, &["pacing", "round"], &path)?,
-            deadline_misses: at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0),
+            deadline_misses,
             sched: sched_name(self.rt_priority),
             dir,
         })
     }
 
     /// (d) cyclictest at the same interval for the same number of loops, one thread under the
-    /// same scheduling policy as the paced swarm; `None` when it is not installed.
+    /// same scheduling policy as the paced swarm, holding `/dev/cpu_dma_latency` at 0 as the
+    /// swarm does (its default) or not (`--laptop`) when `dma_latency` is false; `None` when
+    /// it is not installed. `name` names its log.
     pub(crate) fn cyclictest(
         &self,
+        name: &str,
         secs: f64,
         rate_hz: f64,
+        dma_latency: bool,
     ) -> Result<Option<CyclictestFigures>, BenchError> {
         let Some(exe) = self.cyclictest.clone() else {
             return Ok(None);
@@ -324,7 +340,7 @@ impl<'a> Ctx<'a> {
         let interval_us = (1e6 / rate_hz).round() as u64;
         let loops = (secs * rate_hz).round().max(1.0) as u64;
         let prio = self.rt_priority.unwrap_or(0).to_string();
-        let args: Vec<String> = [
+        let mut args: Vec<String> = [
             "-q",
             "-p",
             &prio,
@@ -339,9 +355,12 @@ impl<'a> Ctx<'a> {
         ]
         .map(String::from)
         .to_vec();
-        let (child, log) = self.spawn("cyclictest", &exe, &args)?;
+        if !dma_latency {
+            args.push("--laptop".into());
+        }
+        let (child, log) = self.spawn(name, &exe, &args)?;
         self.finish(
-            "cyclictest",
+            name,
             child,
             log.clone(),
             Duration::from_secs_f64(60.0 + secs * 3.0),
@@ -446,6 +465,8 @@ pub fn read_lockstep(
     }
     let round = stats(&lat, &["overall", "round"], &lpath)?;
     Ok(LockstepRun {
+        cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
+        cpu_cores: sum["cpu"]["cores"].as_f64(),
         name: name.to_string(),
         transport: transport.to_string(),
         wait: wait.to_string(),
@@ -504,6 +525,12 @@ pub fn parse_cyclictest(
         }
     }
     let total: u64 = hist.iter().map(|(_, c)| c).sum::<u64>() + overflows;
+    let over_1ms = hist
+        .iter()
+        .filter(|(b, _)| *b > 1000)
+        .map(|(_, c)| c)
+        .sum::<u64>()
+        + overflows;
     if total == 0 {
         return None;
     }
@@ -530,6 +557,7 @@ pub fn parse_cyclictest(
         p99_us: quantile(0.99),
         max_us,
         overflows,
+        over_1ms,
         sched: "SCHED_OTHER".into(),
     })
 }
@@ -551,6 +579,7 @@ mod tests {
         assert_eq!(sut.max_us, 99.0);
         assert_eq!(sut.p50_us, 54.0);
         assert_eq!(sut.p99_us, 99.0);
+        assert_eq!(sut.over_1ms, 0);
         assert!(parse_cyclictest("nothing", "x".into(), 1000, 1).is_none());
     }
 }

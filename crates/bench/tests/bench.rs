@@ -87,14 +87,14 @@ fn bench_quick_writes_every_section_works() {
     let json: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let pingpong = json["pingpong"].as_array().expect("pingpong section");
-    assert_eq!(pingpong.len(), 8, "2 transports x 4 waits");
+    assert_eq!(pingpong.len(), 10, "2 transports x 5 waits");
     for i in 0..pingpong.len() {
         for k in ["p50_us", "p99_us", "max_us", "mean_us"] {
             assert!(finite(&json, &format!("/pingpong/{i}/rtt/{k}")) > 0.0);
         }
     }
     let lockstep = json["lockstep"].as_array().expect("lockstep section");
-    assert_eq!(lockstep.len(), 8, "2 transports x 4 waits");
+    assert_eq!(lockstep.len(), 10, "2 transports x 5 waits");
     for i in 0..lockstep.len() {
         for k in [
             "round/p50_us",
@@ -131,14 +131,39 @@ fn bench_quick_writes_every_section_works() {
             finite(&json, &format!("/jitter/cyclictest/{k}"));
         }
     }
+    for i in 0..lockstep.len() {
+        assert!(finite(&json, &format!("/lockstep/{i}/cpu_per_tick_us")) > 0.0);
+    }
+    let waits = json["scaling_waits"]
+        .as_array()
+        .expect("scaling_waits section");
+    assert_eq!(waits.len(), 8, "2 transports x 4 waits at the largest N");
+    assert!(waits.iter().all(|r| r["n_followers"] == 16));
+    let variants = json["jitter"]["variants"]
+        .as_array()
+        .expect("paced variants");
+    assert_eq!(
+        variants.len(),
+        4,
+        "3 other waits + the other dma latency setting"
+    );
+    for key in ["paced", "paced_64"] {
+        let p = &json["jitter"][key];
+        assert!(p["ticks"].as_u64().unwrap() > 0, "{key}");
+        finite(&json, &format!("/jitter/{key}/round/p99_us"));
+        finite(&json, &format!("/jitter/{key}/miss_pct"));
+        assert!(finite(&json, &format!("/jitter/{key}/cpu_per_tick_us")) > 0.0);
+    }
+    assert_eq!(json["jitter"]["paced_64"]["n_followers"], 16);
+    assert!(finite(&json, "/controller_step_us") > 0.0);
     let targets = json["targets"].as_array().expect("targets section");
-    assert_eq!(targets.len(), 5);
+    assert_eq!(targets.len(), 13);
     for (i, t) in targets.iter().enumerate() {
-        let cyclictest_missing = json["jitter"]["cyclictest"].is_null() && i == 3;
-        if cyclictest_missing {
+        let needs_cyclictest = t["name"].as_str().is_some_and(|n| n.contains("cyclictest"));
+        if needs_cyclictest && json["jitter"]["cyclictest"].is_null() {
             assert!(t["met"].is_null());
         } else {
-            finite(&json, &format!("/targets/{i}/ratio"));
+            finite(&json, &format!("/targets/{i}/value"));
             assert!(t["met"].is_boolean(), "target {i}: {t}");
         }
     }

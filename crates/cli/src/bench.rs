@@ -17,8 +17,10 @@ pub struct BenchArgs {
     /// A small version: few iterations, N up to 16, 1 s runs.
     #[arg(long)]
     pub quick: bool,
-    /// Run only these parts (repeatable): latency (ping-pong + lock-step), scaling, jitter.
-    #[arg(long, value_parser = ["latency", "scaling", "jitter"])]
+    /// Run only these parts (repeatable): latency (ping-pong + lock-step + controller step),
+    /// scaling, jitter (paced runs and their levers, with paced64), paced64 (only the paced
+    /// tree of 64 followers and its cyclictest).
+    #[arg(long, value_parser = ["latency", "scaling", "jitter", "paced64"])]
     pub only: Vec<String>,
     /// The paper scenario (lock-step and jitter parts).
     #[arg(long, default_value = "topologies/paper.toml")]
@@ -27,6 +29,14 @@ pub struct BenchArgs {
     /// `--rt-priority N`, cyclictest with `-p N`); default: both SCHED_OTHER.
     #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: Option<i32>,
+    /// Do not hold `/dev/cpu_dma_latency` at 0 in the headline paced runs (and run cyclictest
+    /// with `--laptop`); the lever rows measure the other setting anyway.
+    #[arg(long)]
+    pub no_dma_latency: bool,
+    /// Simulated seconds of the paced tree of 64 followers (`jitter.paced_64`; default 10, 1
+    /// with --quick). `scripts/bench_paced_64.sh` runs 60.
+    #[arg(long)]
+    pub paced_64_s: Option<f64>,
 }
 
 /// `ptswarm bench`.
@@ -47,17 +57,22 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
         opts = opts.quick();
     }
     opts.jitter_rt_priority = args.rt_priority;
+    opts.dma_latency = !args.no_dma_latency;
+    if let Some(secs) = args.paced_64_s {
+        anyhow::ensure!(
+            secs.is_finite() && secs > 0.0,
+            "--paced-64-s {secs}: expected a positive number of seconds"
+        );
+        opts.sizes.paced_64_s = secs;
+    }
     if !args.only.is_empty() {
-        let mut parts = Parts {
-            latency: false,
-            scaling: false,
-            jitter: false,
-        };
+        let mut parts = Parts::NONE;
         for name in &args.only {
             let p = Parts::only(name).with_context(|| format!("unknown part {name:?}"))?;
             parts.latency |= p.latency;
             parts.scaling |= p.scaling;
             parts.jitter |= p.jitter;
+            parts.paced64 |= p.paced64;
         }
         opts.parts = parts;
     }
@@ -65,7 +80,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
         run_bench(&opts).with_context(|| format!("bench into {} failed", args.out.display()))?;
     print!("{}", report.markdown);
     println!();
-    println!("targets (ratios measured in this run, not asserted):");
+    println!("targets (goals of issue 12, figures measured in this run, not asserted):");
     for line in report.target_lines() {
         println!("  {line}");
     }

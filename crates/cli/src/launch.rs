@@ -129,6 +129,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if let Some(d) = args.duration {
         common.extend(["--duration".into(), d.to_string()]);
     }
+    // Every role knows the rate: the plant paces at it, a `timed` wait sleeps by it.
+    common.extend(["--rate".into(), args.rate.clone()]);
     // Every role uses the same tick timeout (the followers drop silent neighbours after half).
     let rate = crate::roles::parse_rate(&args.rate)
         .unwrap_or(None)
@@ -138,6 +140,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         run_id: run_id.clone(),
         wait: None,
         duration: None,
+        rate: args.rate.clone(),
         tick_timeout_ms: args.tick_timeout_ms,
         rt: Default::default(),
         drops_dir: None,
@@ -220,12 +223,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let mut plant_args = [
         vec!["plant".to_string()],
         common.clone(),
-        vec![
-            "--out".into(),
-            args.out.display().to_string(),
-            "--rate".into(),
-            args.rate.clone(),
-        ],
+        vec!["--out".into(), args.out.display().to_string()],
     ]
     .concat();
     for f in &fault_pids {

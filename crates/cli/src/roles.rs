@@ -29,6 +29,11 @@ pub struct PeerArgs {
     /// Override the scenario's duration (s).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time;
+    /// default: the scenario's `[run] rate_hz`). The plant paces at it; the leader and the
+    /// followers give it to a `timed` wait.
+    #[arg(long, default_value = "max")]
+    pub rate: String,
     /// A follower silent this long (ms) is declared hung by the plant; followers drop a
     /// silent in-neighbour after half of it (default: the scenario's `[run] tick_timeout_ms`).
     #[arg(long)]
@@ -71,9 +76,6 @@ pub struct PlantArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
-    #[arg(long, default_value = "max")]
-    pub rate: String,
     /// JSON object merged into summary.json (used by the launcher).
     #[arg(long, hide = true)]
     pub extra_json: Option<String>,
@@ -124,8 +126,23 @@ pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
     Ok(s)
 }
 
-/// The wait strategy of `--wait`, or the scenario's.
-pub fn wait_strategy(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCode> {
+/// The rate of `--rate`, or the scenario's `[run] rate_hz`; `None` = lock-step.
+pub fn run_rate(peer: &PeerArgs, s: &Scenario) -> Result<Option<f64>, ExitCode> {
+    Ok(parse_rate(&peer.rate)?.or(s.run.rate_hz))
+}
+
+/// The wait strategy of `--wait`, or the scenario's, for a run at `rate_hz` (`None` =
+/// lock-step): a `timed` wait is given the run's period.
+pub fn wait_strategy(
+    peer: &PeerArgs,
+    s: &Scenario,
+    rate_hz: Option<f64>,
+) -> Result<WaitStrategy, ExitCode> {
+    let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
+    Ok(configured_wait(peer, s)?.with_period(period))
+}
+
+fn configured_wait(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCode> {
     match &peer.wait {
         Some(w) => w.parse().map_err(|e| {
             eprintln!("error: --wait {w}: {e}");
@@ -183,12 +200,12 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     {
         return c;
     }
-    let wait = match wait_strategy(&args.peer, &s) {
-        Ok(w) => w,
+    let rate_hz = match run_rate(&args.peer, &s) {
+        Ok(r) => r,
         Err(c) => return c,
     };
-    let rate_hz = match parse_rate(&args.rate) {
-        Ok(r) => r.or(s.run.rate_hz),
+    let wait = match wait_strategy(&args.peer, &s, rate_hz) {
+        Ok(w) => w,
         Err(c) => return c,
     };
     let extra = match args
@@ -240,6 +257,15 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     if let Err(c) = args.peer.rt.apply("ptswarm plant") {
         return c;
     }
+    // Paced: fine sleeps, and the CPUs kept out of deep idle states while the run lasts.
+    if rate_hz.is_some() {
+        crate::rt::fine_timer_slack();
+    }
+    let dma = crate::rt::DmaLatency::hold(
+        rate_hz.is_some() && !args.peer.rt.no_dma_latency,
+        "ptswarm plant",
+    );
+    let pids = crate::cpu::run_pids(&extra);
     tp.set_shutdown_flag(shutdown.clone());
     let opts = PlantOptions {
         run_id: args.peer.run_id.clone(),
@@ -258,10 +284,26 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     } else {
         indicatif::ProgressBar::hidden()
     };
+    // CPU of every process of the run from the end of tick 0 (start-up done) to the end.
+    let mut cpu_start = None;
     let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut injector, &mut |k| {
+        if k == 0 {
+            cpu_start = Some(crate::cpu::CpuSample::take(&pids));
+        }
         pb.set_position(k)
     });
+    let cpu_end = crate::cpu::CpuSample::take(&pids);
     pb.finish_and_clear();
+    let mut entries = vec![("dma_latency", serde_json::Value::from(dma.describe()))];
+    if let (Some(start), Ok(_)) = (&cpu_start, &result) {
+        entries.push(("cpu", start.report(&cpu_end, s.ticks().saturating_sub(1))));
+    }
+    if args.out.join("summary.json").exists() {
+        if let Err(e) = crate::cpu::add_to_summary(&args.out, &entries) {
+            tracing::warn!("cpu figures not added to summary.json: {e}");
+        }
+    }
+    drop(dma);
     match result {
         Ok(summary) => {
             crate::print_summary(&summary);
@@ -289,10 +331,17 @@ pub fn leader(args: PeerArgs) -> ExitCode {
     {
         return c;
     }
-    let wait = match wait_strategy(&args, &s) {
+    let rate_hz = match run_rate(&args, &s) {
+        Ok(r) => r,
+        Err(c) => return c,
+    };
+    let wait = match wait_strategy(&args, &s, rate_hz) {
         Ok(w) => w,
         Err(c) => return c,
     };
+    if rate_hz.is_some() {
+        crate::rt::fine_timer_slack();
+    }
     let shutdown = shutdown_flag();
     let outs = s.leader_out_neighbours();
     let made = ptswarm_transports::leader(
@@ -318,7 +367,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         shutdown,
         idle_timeout: IDLE_TIMEOUT,
         rejoin: false,
-        neighbour_timeout: tick_timeout(&args, &s, s.run.rate_hz) / 2,
+        neighbour_timeout: tick_timeout(&args, &s, rate_hz) / 2,
         clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_leader(&s, &opts, tp.as_mut());
@@ -335,10 +384,17 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
-    let wait = match wait_strategy(&args.peer, &s) {
+    let rate_hz = match run_rate(&args.peer, &s) {
+        Ok(r) => r,
+        Err(c) => return c,
+    };
+    let wait = match wait_strategy(&args.peer, &s, rate_hz) {
         Ok(w) => w,
         Err(c) => return c,
     };
+    if rate_hz.is_some() {
+        crate::rt::fine_timer_slack();
+    }
     let Some(index) = s.follower_index(&args.id) else {
         let names: Vec<&str> = s.followers.iter().map(|f| f.name.as_str()).collect();
         eprintln!(
@@ -389,7 +445,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         shutdown,
         idle_timeout: IDLE_TIMEOUT,
         rejoin: args.rejoin,
-        neighbour_timeout: tick_timeout(&args.peer, &s, s.run.rate_hz) / 2,
+        neighbour_timeout: tick_timeout(&args.peer, &s, rate_hz) / 2,
         clock: ptswarm_runtime::roles::system_clock(),
     };
     let result = run_follower(&s, index, &opts, tp.as_mut());

@@ -1,6 +1,13 @@
 //! Options every role process and the launcher share beyond the scenario: which transport
 //! carries the lock-step (`--transport`), and the real-time knobs (`--rt-priority`, `--cpu`,
-//! `--mlock`), each applied with a clear warning and a graceful fallback when not permitted.
+//! `--mlock`, `--no-dma-latency`), each applied with a clear warning and a graceful fallback
+//! when not permitted.
+//!
+//! A paced run also holds `/dev/cpu_dma_latency` at 0 in the plant (the kernel's PM QoS
+//! request keeps the CPUs out of deep idle states, so a sleeping process wakes in
+//! microseconds; what cyclictest does by default) unless `--no-dma-latency`, and every role
+//! of a paced run asks for a 1 µs timer slack ([`fine_timer_slack`]) so that its sleeps end
+//! when asked.
 
 use clap::Args;
 
@@ -8,7 +15,7 @@ use clap::Args;
 /// `ptswarm-transports`).
 pub use ptswarm_transports::TransportKind;
 
-/// `--transport`, `--rt-priority`, `--cpu`, `--mlock`.
+/// `--transport`, `--rt-priority`, `--cpu`, `--mlock`, `--no-dma-latency`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RtArgs {
     /// Transport of the lock-step: iceoryx2 (shared memory) or uds (Unix datagram sockets).
@@ -27,6 +34,10 @@ pub struct RtArgs {
     /// failure (RLIMIT_MEMLOCK) a warning is printed and the run continues unlocked.
     #[arg(long)]
     pub mlock: bool,
+    /// Do not hold `/dev/cpu_dma_latency` at 0 while a paced run lasts (held by default when
+    /// permitted: root or write access to the device; else a warning).
+    #[arg(long)]
+    pub no_dma_latency: bool,
 }
 
 impl RtArgs {
@@ -44,6 +55,9 @@ impl RtArgs {
         }
         if self.mlock {
             a.push("--mlock".into());
+        }
+        if self.no_dma_latency {
+            a.push("--no-dma-latency".into());
         }
         a
     }
@@ -76,6 +90,67 @@ impl RtArgs {
             }
         }
         Ok(())
+    }
+}
+
+/// Whether `/dev/cpu_dma_latency` is held at 0, as reported in `summary.json`
+/// (`dma_latency`).
+#[derive(Debug)]
+pub enum DmaLatency {
+    /// Held at 0 while this value lives (the open file is the kernel's QoS request).
+    Held(std::fs::File),
+    /// Not asked for: lock-step, or `--no-dma-latency`.
+    Off,
+    /// Asked for but refused (the error).
+    NotPermitted(String),
+}
+
+impl DmaLatency {
+    /// The device of the CPU-wide PM QoS latency request.
+    pub const DEVICE: &'static str = "/dev/cpu_dma_latency";
+
+    /// Holds `/dev/cpu_dma_latency` at 0 µs (writes a 4-byte 0 and keeps the file open: the
+    /// kernel drops the request on close) when `wanted`; warns on stderr (prefixed with `who`)
+    /// when not permitted.
+    pub fn hold(wanted: bool, who: &str) -> Self {
+        if !wanted {
+            return DmaLatency::Off;
+        }
+        use std::io::Write;
+        let opened = std::fs::OpenOptions::new()
+            .write(true)
+            .open(Self::DEVICE)
+            .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|()| f));
+        match opened {
+            Ok(f) => DmaLatency::Held(f),
+            Err(e) => {
+                eprintln!(
+                    "{who}: warning: {} not held at 0 ({e}; needs root or write access to it); \
+                     wake-ups from idle CPUs may cost tens of µs more (--no-dma-latency silences this)",
+                    Self::DEVICE
+                );
+                DmaLatency::NotPermitted(e.to_string())
+            }
+        }
+    }
+
+    /// `held`, `off` or `not permitted: <error>` (the `summary.json` spelling).
+    pub fn describe(&self) -> String {
+        match self {
+            DmaLatency::Held(_) => "held".into(),
+            DmaLatency::Off => "off".into(),
+            DmaLatency::NotPermitted(e) => format!("not permitted: {e}"),
+        }
+    }
+}
+
+/// Asks for a 1 µs timer slack for the calling thread (default 50 µs): a paced role's sleeps
+/// (the plant's until the tick, a `timed` wait's until its input is due) then end when asked.
+/// Silently kept at the default where refused.
+pub fn fine_timer_slack() {
+    // SAFETY: prctl(2) PR_SET_TIMERSLACK takes an integer argument; no memory is passed.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong);
     }
 }
 
@@ -171,6 +246,7 @@ mod tests {
             rt_priority: Some(10),
             cpu: Some("0-1".into()),
             mlock: true,
+            no_dma_latency: true,
         };
         assert_eq!(
             sut.forward(),
@@ -181,8 +257,21 @@ mod tests {
                 "10",
                 "--cpu",
                 "0-1",
-                "--mlock"
+                "--mlock",
+                "--no-dma-latency"
             ]
         );
+    }
+}
+
+#[cfg(test)]
+mod dma_tests {
+    use super::*;
+
+    #[test]
+    fn dma_latency_off_when_not_wanted_works() {
+        assert_eq!(DmaLatency::hold(false, "test").describe(), "off");
+        let sut = DmaLatency::NotPermitted("Permission denied".into());
+        assert_eq!(sut.describe(), "not permitted: Permission denied");
     }
 }

@@ -1,0 +1,131 @@
+//! CPU time of the processes of a run, from `/proc/<pid>/task/<tid>/schedstat` (nanoseconds on
+//! a CPU, every thread), and the `cpu` object the plant adds to `summary.json`.
+
+use std::path::Path;
+use std::time::Instant;
+
+/// Nanoseconds every thread of process `pid` has run; `None` when it is gone (or `/proc` is
+/// not readable).
+pub fn process_cpu_ns(pid: u32) -> Option<u64> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    let mut total = 0u64;
+    for t in tasks.flatten() {
+        let Ok(text) = std::fs::read_to_string(t.path().join("schedstat")) else {
+            continue;
+        };
+        total += text
+            .split_whitespace()
+            .next()
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(0);
+    }
+    Some(total)
+}
+
+/// The PIDs of a run: this process and every `"pid"` of the `processes` object of the
+/// plant's `--extra-json` (the launcher's children).
+pub fn run_pids(extra: &serde_json::Value) -> Vec<u32> {
+    let mut pids = vec![std::process::id()];
+    if let Some(procs) = extra.get("processes").and_then(|p| p.as_object()) {
+        for p in procs.values() {
+            if let Some(pid) = p.get("pid").and_then(|p| p.as_u64()) {
+                let pid = pid as u32;
+                if !pids.contains(&pid) {
+                    pids.push(pid);
+                }
+            }
+        }
+    }
+    pids
+}
+
+/// CPU time of a set of processes at one instant.
+#[derive(Debug, Clone)]
+pub struct CpuSample {
+    at: Instant,
+    per_pid: Vec<(u32, Option<u64>)>,
+}
+
+impl CpuSample {
+    /// Samples `pids` now.
+    pub fn take(pids: &[u32]) -> Self {
+        Self {
+            at: Instant::now(),
+            per_pid: pids.iter().map(|&p| (p, process_cpu_ns(p))).collect(),
+        }
+    }
+
+    /// The `cpu` object of `summary.json` for the `ticks` run between `self` and `end`: CPU
+    /// time of the processes alive at both samples, per tick and in cores.
+    pub fn report(&self, end: &CpuSample, ticks: u64) -> serde_json::Value {
+        let mut total = 0u64;
+        let mut counted = 0usize;
+        for (pid, before) in &self.per_pid {
+            let after = end.per_pid.iter().find(|(p, _)| p == pid).and_then(|x| x.1);
+            if let (Some(b), Some(a)) = (before, after) {
+                total += a.saturating_sub(*b);
+                counted += 1;
+            }
+        }
+        let wall = end.at.saturating_duration_since(self.at).as_secs_f64();
+        let per_tick_us = if ticks > 0 {
+            total as f64 / 1e3 / ticks as f64
+        } else {
+            0.0
+        };
+        serde_json::json!({
+            "per_tick_us": per_tick_us,
+            "total_s": total as f64 / 1e9,
+            "wall_s": wall,
+            "cores": if wall > 0.0 { total as f64 / 1e9 / wall } else { 0.0 },
+            "ticks": ticks,
+            "processes": counted,
+            "source": "/proc/<pid>/task/*/schedstat of the plant, the launcher and its children, end of tick 0 to end of run",
+        })
+    }
+}
+
+/// Adds `entries` (key, value) to the top-level object of `dir/summary.json`.
+pub fn add_to_summary(dir: &Path, entries: &[(&str, serde_json::Value)]) -> Result<(), String> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let Some(m) = v.as_object_mut() else {
+        return Err(format!("{}: not a JSON object", path.display()));
+    };
+    for (k, val) in entries {
+        m.insert((*k).to_string(), val.clone());
+    }
+    let text = serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?;
+    std::fs::write(&path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn own_cpu_time_grows_works() {
+        let me = std::process::id();
+        let a = CpuSample::take(&[me, u32::MAX]);
+        let mut x = 0u64;
+        let t = Instant::now();
+        while t.elapsed().as_millis() < 20 {
+            x = x.wrapping_add(std::hint::black_box(1));
+        }
+        let b = CpuSample::take(&[me, u32::MAX]);
+        let r = a.report(&b, 10);
+        assert!(r["total_s"].as_f64().unwrap() > 0.005, "{r}");
+        assert_eq!(r["processes"], 1, "the absent PID is not counted");
+        assert!(x > 0);
+    }
+
+    #[test]
+    fn run_pids_reads_the_launchers_processes_works() {
+        let extra = serde_json::json!({"processes": {"leader": {"pid": 7}, "F1": {"pid": 9}}});
+        let pids = run_pids(&extra);
+        assert_eq!(pids.len(), 3);
+        assert!(pids.contains(&7) && pids.contains(&9));
+    }
+}
