@@ -65,8 +65,9 @@ pub fn transports() -> impl Iterator<Item = &'static str> {
 /// The wait strategy of the scaling part and of the lock-step targets (the lock-step default).
 pub const DEFAULT_WAIT: &str = "hybrid";
 
-/// The wait strategy of the headline paced runs (the default of a paced `ptswarm launch`).
-pub const PACED_WAIT: &str = "timed";
+/// The wait strategy of the headline paced runs (the default of a paced `ptswarm launch`;
+/// `timed` is one of the lever rows, not yet shown to win on the 2-vCPU development VM).
+pub const PACED_WAIT: &str = "hybrid";
 
 /// The wait strategies of the paced lever runs, besides [`PACED_WAIT`].
 pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];

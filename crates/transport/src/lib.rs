@@ -111,8 +111,8 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, PHASE_WINDOW,
-    REFRESH_PERIOD, TIMED_POLL_WINDOW,
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, ON_TIME_STREAK,
+    PHASE_WINDOW, REFRESH_PERIOD, TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.

@@ -12,9 +12,9 @@
 //! phase from the arrivals it sees (the earliest arrival phase of the last windows of
 //! [`PHASE_WINDOW`] arrivals), sleeps (a plain timed sleep, no wake-up by a sender) until
 //! `lead` before the next arrival is due, and then polls with yields for
-//! [`TIMED_POLL_WINDOW`] before falling back to blocking. An input that was late last time
-//! (the run fell behind) is not slept for: the waiter polls and blocks as `hybrid` until the
-//! run is on time again.
+//! [`TIMED_POLL_WINDOW`] before falling back to blocking. Until [`ON_TIME_STREAK`] arrivals in
+//! a row came on time (at start-up, or after the run fell behind and sends back to back), the
+//! waiter does not sleep for an input: it polls and blocks as `hybrid`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -64,6 +64,10 @@ pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
 /// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
 /// arrivals (the earliest phase of the current and the previous window).
 pub const PHASE_WINDOW: u32 = 64;
+
+/// [`WaitStrategy::Timed`] sleeps for an input only after this many arrivals in a row came
+/// within [`TIMED_POLL_WINDOW`] after they were due.
+pub const ON_TIME_STREAK: u32 = 8;
 
 impl WaitStrategy {
     /// The default yield phase of [`WaitStrategy::Hybrid`] when parsed from `"hybrid"`.
@@ -190,6 +194,8 @@ struct Phase {
     count: u32,
     /// The last arrival.
     last: Option<Instant>,
+    /// Arrivals in a row that came within the poll window after they were due.
+    on_time: u32,
 }
 
 /// Signed ns from `b` to `a`.
@@ -212,7 +218,20 @@ fn shift(at: Instant, ns: i128) -> Option<Instant> {
 }
 
 impl Phase {
-    fn observe(&mut self, at: Instant, period_ns: i128) {
+    fn observe(&mut self, at: Instant, period_ns: i128, window_ns: i128) {
+        // On time relative to what was learned so far (before this arrival moves it)?
+        let on_time = self.base().is_some_and(|base| {
+            let mut late = signed_ns(at, base).rem_euclid(period_ns);
+            if late > period_ns / 2 {
+                late -= period_ns; // early: fine
+            }
+            late <= window_ns
+        });
+        self.on_time = if on_time {
+            self.on_time.saturating_add(1)
+        } else {
+            0
+        };
         self.last = Some(at);
         let origin = *self.origin.get_or_insert(at);
         let mut ph = signed_ns(at, origin).rem_euclid(period_ns);
@@ -336,8 +355,10 @@ impl<L: Listen> Waiter<L> {
             // Overdue: poll, then block (woken by the sender).
             return unplanned;
         }
-        // On time last tick (it came within the poll window)? Then sleep for the next one.
-        let on_time = signed_ns(last, last_due) <= window.as_nanos() as i128;
+        // Sleep for the next one only while the run keeps time: the last [`ON_TIME_STREAK`]
+        // arrivals came within the poll window after they were due (a run that fell behind
+        // sends back to back, and sleeping would only deepen the hole).
+        let on_time = ph.on_time >= ON_TIME_STREAK;
         let due = last_due + p;
         let wake = due
             .checked_sub(lead)
@@ -369,7 +390,12 @@ impl<L: Listen> Waiter<L> {
                 ) = (input, self.strategy)
                 {
                     if !p.is_zero() {
-                        self.phases[input as usize].observe(Instant::now(), p.as_nanos() as i128);
+                        let window = TIMED_POLL_WINDOW.min(p / 4).as_nanos() as i128;
+                        self.phases[input as usize].observe(
+                            Instant::now(),
+                            p.as_nanos() as i128,
+                            window,
+                        );
                     }
                 }
                 return Ok(());
@@ -458,9 +484,11 @@ mod tests {
         for k in 0..n {
             let jitter = Duration::from_micros(u64::from(k * 7 % 20));
             let at = t0 + P * k + Duration::from_micros(30) + jitter;
-            sut.phases[Input::State as usize].observe(at, P.as_nanos() as i128);
+            sut.phases[Input::State as usize].observe(at, P.as_nanos() as i128, WINDOW_NS);
         }
     }
+
+    const WINDOW_NS: i128 = TIMED_POLL_WINDOW.as_nanos() as i128;
 
     #[test]
     fn timed_plan_sleeps_until_lead_before_the_next_due_arrival_works() {
@@ -506,10 +534,20 @@ mod tests {
         let n = PHASE_WINDOW;
         // Tick n arrived 400 µs late: the run is behind, wait for a wake-up instead.
         let late = t0 + P * n + Duration::from_micros(430);
-        sut.phases[Input::State as usize].observe(late, P.as_nanos() as i128);
+        sut.phases[Input::State as usize].observe(late, P.as_nanos() as i128, WINDOW_NS);
         let now = late + Duration::from_micros(50);
         let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
         assert_eq!(plan.wake, None);
+        // Back on time, it sleeps again only after ON_TIME_STREAK arrivals in a row.
+        let phase = &mut sut.phases[Input::State as usize];
+        for k in 1..=ON_TIME_STREAK {
+            assert_eq!(phase.on_time, k - 1);
+            let at = t0 + P * (n + k) + Duration::from_micros(35);
+            phase.observe(at, P.as_nanos() as i128, WINDOW_NS);
+        }
+        let now = t0 + P * (n + ON_TIME_STREAK) + Duration::from_micros(200);
+        let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
+        assert!(plan.wake.is_some());
     }
 
     #[test]
