@@ -29,6 +29,7 @@ use ptswarm_msgs::{state_flags, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
 use crate::backend::{Backend, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness, Trust};
+use crate::wait::Input;
 use crate::{DropCounters, FollowerTransport, WaitStrategy};
 
 /// Future-tick shares kept per in-neighbour slot; the oldest is dropped (and counted) beyond.
@@ -189,7 +190,7 @@ impl<B: Backend> FollowerTransport for Follower<B> {
                 && (first || m.flags & (state_flags::END | state_flags::REJOIN_ALLOWED) != 0)
         };
         let mut best = None;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::State, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
                 cmd.refresh();
@@ -248,7 +249,7 @@ impl<B: Backend> FollowerTransport for Follower<B> {
             node,
             ..
         } = ep;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::Shares, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
                 cmd.refresh();

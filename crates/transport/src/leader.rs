@@ -21,6 +21,7 @@ use ptswarm_msgs::{ClockMsg, Role, ServiceNames, ShareMsg};
 use crate::backend::{Backend, Channel};
 use crate::error::{RecvError, TransportError};
 use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness, Trust};
+use crate::wait::Input;
 use crate::{DropCounters, LeaderTransport, WaitStrategy};
 
 /// The leader process's endpoint over backend `B` (node `ptswarm/<run-id>/leader`).
@@ -109,7 +110,7 @@ impl<B: Backend> LeaderTransport for Leader<B> {
             again
         };
         let mut best = None;
-        waiter.wait(deadline, |chores| {
+        waiter.wait_for(Input::Clock, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
             }
