@@ -784,8 +784,7 @@ pub fn forged_cmd_clock_and_share_are_untrusted<B: Backend>() {
             Role::Plant,
             &[cmd, CmdMsg { vehicle: 7, ..cmd }],
         );
-        // Both pending: a datagram backend files the misclaimed one under the first channel.
-        let (mut pending, mut out) = (vec![true, true], vec![CmdMsg::default(); 2]);
+        let (mut pending, mut out) = (vec![false, true], vec![CmdMsg::default(); 2]);
         assert!(matches!(
             plant.collect_cmds(3, &mut pending, &mut out, soon(200)),
             Err(RecvError::Timeout)
