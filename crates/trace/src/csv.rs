@@ -223,6 +223,37 @@ pub fn write_csv(trace: &Trace, path: impl AsRef<Path>) -> Result<u64, TraceErro
     Ok(rows)
 }
 
+/// Converts the trace file `bin` to the CSV file `csv`, streaming: one tick in memory at a
+/// time, whatever the length of the run. Returns the rows written.
+pub fn trace_file_to_csv(bin: impl AsRef<Path>, csv: impl AsRef<Path>) -> Result<u64, TraceError> {
+    let reader = crate::TraceReader::open(bin)?;
+    let followers = reader.header().followers.clone();
+    let path = csv.as_ref();
+    let file = File::create(path).map_err(TraceError::io("create", path))?;
+    let mut out = BufWriter::with_capacity(1 << 20, file);
+    let mut failed = None;
+    let ticks = reader
+        .map_while(|frame| match frame {
+            Ok(crate::record::Frame::Tick(t)) => Some(Some(t)),
+            Ok(_) => Some(None),
+            Err(e) => {
+                failed = Some(e);
+                None
+            }
+        })
+        .flatten();
+    let rows = write_csv_to(&followers, ticks, &mut out).map_err(|source| TraceError::Csv {
+        path: path.to_path_buf(),
+        line: 0,
+        source,
+    })?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    out.flush().map_err(TraceError::io("write", path))?;
+    Ok(rows)
+}
+
 /// Writes the CSV of any sequence of ticks (for instance straight from a
 /// [`crate::TraceReader`]) to `out`; `followers` names the vehicles by index (a vehicle without
 /// a name is called `V<index>`). Returns the rows written.
@@ -351,7 +382,7 @@ fn push_row(row: RowIn, out: &mut CsvTrace) -> Result<(), CsvLayoutError> {
 mod tests {
     use super::*;
     use crate::reader::TraceEnd;
-    use crate::testutil::{sample_header, sample_tick, TempDir};
+    use crate::testutil::{sample_header, sample_tick, temp_dir};
 
     fn sample_trace() -> Trace {
         let mut ticks: Vec<TickRecord> = (0..20).map(|k| sample_tick(k, 3)).collect();
@@ -375,7 +406,7 @@ mod tests {
 
     #[test]
     fn csv_round_trip_is_bit_exact_works() {
-        let dir = TempDir::new("csv");
+        let dir = temp_dir("csv");
         let path = dir.path().join("trace.csv");
         let trace = sample_trace();
         assert_eq!(write_csv(&trace, &path).unwrap(), 60);
@@ -403,7 +434,7 @@ mod tests {
 
     #[test]
     fn csv_layout_is_one_header_row_with_units_works() {
-        let dir = TempDir::new("csv-layout");
+        let dir = temp_dir("csv-layout");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(2);
@@ -447,7 +478,7 @@ mod tests {
 
     #[test]
     fn csv_reports_bad_rows_with_line_numbers_works() {
-        let dir = TempDir::new("csv-bad");
+        let dir = temp_dir("csv-bad");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(1);
@@ -463,7 +494,7 @@ mod tests {
 
     #[test]
     fn csv_quotes_awkward_names_works() {
-        let dir = TempDir::new("csv-quote");
+        let dir = temp_dir("csv-quote");
         let path = dir.path().join("trace.csv");
         let mut trace = sample_trace();
         trace.ticks.truncate(2);
