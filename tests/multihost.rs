@@ -48,13 +48,15 @@ impl TestHosts {
         repo().join("scripts/lib/testhosts.sh")
     }
 
-    fn up(hosts: &[&str]) -> Self {
+    /// Brings up test hosts `hosts`, or says why it cannot (not root, no network
+    /// namespaces) and returns `None`: the caller skips.
+    fn up(hosts: &[&str]) -> Option<Self> {
         static N: AtomicU32 = AtomicU32::new(0);
-        assert!(
-            // SAFETY: geteuid(2) has no preconditions.
-            unsafe { libc::geteuid() } == 0,
-            "test hosts need root (network and mount namespaces)"
-        );
+        // SAFETY: geteuid(2) has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            println!("SKIPPED: test hosts need root (network and mount namespaces)");
+            return None;
+        }
         let name = format!(
             "m{:x}{}",
             std::process::id() & 0xfff,
@@ -67,8 +69,21 @@ impl TestHosts {
             .args(hosts)
             .output()
             .unwrap();
+        if out.status.code() == Some(3) {
+            println!("SKIPPED: {}", text(&out).trim());
+            return None;
+        }
         assert!(out.status.success(), "testhosts up: {}", text(&out));
-        sut
+        Some(sut)
+    }
+
+    /// Cuts (`false`) or restores (`true`) `host`'s link to the others.
+    fn link(&self, host: &str, up: bool) {
+        let out = Command::new(Self::script())
+            .args(["link", &self.name, host, if up { "up" } else { "down" }])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "testhosts link: {}", text(&out));
     }
 
     /// `ptswarm` on `host`.
@@ -156,7 +171,9 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     let topo = topology("paper-two-hosts.toml");
     let run_id = unique_run_id("2h");
     let (dir_a, dir_b) = (RunDir::new("mh-a"), RunDir::new("mh-b"));
-    let hosts = TestHosts::up(&["a", "b"]);
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
     let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0);
     let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0);
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
@@ -278,7 +295,9 @@ fn remote_follower_kill_and_stop_are_detected_works() {
     let topo = topology("paper-two-hosts.toml");
     let run_id = unique_run_id("2hkill");
     let (dir_a, dir_b) = (RunDir::new("mh-ka"), RunDir::new("mh-kb"));
-    let hosts = TestHosts::up(&["a", "b"]);
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
     let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
     let (f3, f4) = (pid_of(&b, "F3"), pid_of(&b, "F4"));
     std::thread::sleep(std::time::Duration::from_secs(4));
@@ -311,6 +330,59 @@ fn remote_follower_kill_and_stop_are_detected_works() {
     );
 }
 
+/// Proves a network partition (host b's link down for 1.5 s, then up again) is detected by
+/// the plant through the expired Zenoh lease (F3 and F4 lost as dead, their failsafe
+/// applied), that the partitioned followers wait for the plant meanwhile instead of exiting,
+/// and that they rejoin when the link returns: both launchers exit 0 and the run completes.
+#[test]
+fn partition_is_detected_and_followers_rejoin_works() {
+    let _guard = serial();
+    let topo = topology("paper-two-hosts.toml");
+    let run_id = unique_run_id("2hpart");
+    let (dir_a, dir_b) = (RunDir::new("mh-pa"), RunDir::new("mh-pb"));
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
+    pid_of(&b, "F3");
+    pid_of(&a, "plant");
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    hosts.link("b", false);
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    hosts.link("b", true);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    assert!(b.status.success(), "host b: {}", text(&b));
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true, "{s}");
+    let faults = s["faults"].as_array().cloned().unwrap_or_default();
+    for f in ["F3", "F4"] {
+        let lost = faults
+            .iter()
+            .find(|x| x["target"] == f && x["kind"] == "dead")
+            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
+        assert!(
+            faults
+                .iter()
+                .any(|x| x["target"] == f && x["kind"] == "rejoined"),
+            "{f} did not rejoin: {faults:?}"
+        );
+        println!(
+            "partitioned {f} detected after {} ms, rejoined",
+            lost["detected_after_ms"]
+        );
+    }
+    for f in ["F1", "F2"] {
+        assert!(
+            !faults.iter().any(|x| x["target"] == f),
+            "{f} (host a) was not partitioned: {faults:?}"
+        );
+    }
+    drop(hosts);
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
 /// Proves that when the plant's host is lost (every process on it SIGKILLed), the followers
 /// on the other host notice through Zenoh liveliness, exit non-zero with a message that names
 /// the plant, and their launcher exits non-zero.
@@ -320,7 +392,9 @@ fn plant_host_lost_remote_roles_exit_nonzero_works() {
     let topo = topology("paper-two-hosts.toml");
     let run_id = unique_run_id("2hlost");
     let (dir_a, dir_b) = (RunDir::new("mh-la"), RunDir::new("mh-lb"));
-    let hosts = TestHosts::up(&["a", "b"]);
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
     let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "30");
     pid_of(&b, "F3");
     pid_of(&a, "plant");

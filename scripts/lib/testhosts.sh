@@ -10,6 +10,10 @@
 #   testhosts.sh link NAME HOST up|down cuts or restores the host's link (a partition)
 #   testhosts.sh down NAME              removes everything of NAME (idempotent)
 #
+# `up` exits 3 (reason on stderr) when test hosts cannot be made here at all: not root, no
+# network namespaces (a container without CAP_SYS_ADMIN), tools missing and not installable
+# (scripts/ensure_testhosts.sh installs them).
+#
 # NAME must be short (interface names are at most 15 bytes: NAME-HOST-v must fit). Every
 # piece carries NAME, so concurrent test runs with distinct names do not collide, and `down`
 # finds every piece even after a failed `up`.
@@ -18,6 +22,8 @@ set -euo pipefail
 MNT_ROOT=/run/ptswarm-testhosts
 
 die() { echo "testhosts: $*" >&2; exit 2; }
+cannot() { echo "testhosts: cannot make test hosts here: $*" >&2; exit 3; }
+here=$(cd "$(dirname "$0")/../.." && pwd)
 
 ns() { echo "$1-$2"; }
 mnt() { echo "$MNT_ROOT/$1-$2.mnt"; }
@@ -26,6 +32,11 @@ up() {
   local name=$1; shift
   [ $# -ge 1 ] || die "up NAME HOST..."
   [ ${#name} -le 8 ] || die "NAME must be at most 8 characters"
+  [ "$(id -u)" -eq 0 ] || cannot "not root (network and mount namespaces need it)"
+  "$here/scripts/ensure_testhosts.sh" || cannot "tools missing (see above)"
+  # Can this machine make network namespaces at all?
+  ip netns add "$name-probe" 2>/dev/null || cannot "ip netns add refused (no CAP_SYS_ADMIN?)"
+  ip netns del "$name-probe"
   mkdir -p "$MNT_ROOT"
   # A persistent mount namespace is bound to a file on a private mount.
   if ! mountpoint -q "$MNT_ROOT"; then

@@ -16,10 +16,16 @@
 //! subscribers signal, so a remote sample wakes it exactly as a local one does and every wait
 //! strategy works unchanged. The Zenoh session is opened only by a process that opens a
 //! remote port: with no remote role (the default), this is iceoryx2 and nothing else.
+//!
+//! A remote plant whose token vanished is either dead or cut off by the network, and Zenoh
+//! cannot tell which (both end in an expired lease). The other roles keep it alive for
+//! [`REMOTE_PLANT_GRACE`] after its token went, so that a partition shorter than that heals
+//! (the plant takes the partitioned followers back as rejoining); after it, they report the
+//! plant lost and exit, as they do for a local plant that died.
 
 use std::collections::BTreeSet;
-use std::sync::Arc;
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
@@ -37,6 +43,10 @@ use ptswarm_transport_zenoh::{
 /// Environment variable: the roles of the run that run on other hosts, comma-separated role
 /// paths (`plant`, `leader`, `uav/3`).
 pub const REMOTE_ENV: &str = "PTSWARM_REMOTE_ROLES";
+
+/// How long a remote plant counts as alive after its liveliness token vanished (a network
+/// partition may heal within it).
+pub const REMOTE_PLANT_GRACE: Duration = Duration::from_secs(5);
 
 /// The per-edge backend (iceoryx2 inside a host, Zenoh between hosts).
 #[derive(Debug, Clone, Copy, Default)]
@@ -75,6 +85,7 @@ impl Backend for Routed {
             remote,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
+            plant_seen: Mutex::new(None),
         })
     }
 
@@ -97,6 +108,8 @@ pub struct RoutedNode {
     remote: BTreeSet<Role>,
     zenoh: Option<ZenohNode>,
     wake: Arc<Wake>,
+    /// When a remote plant's token was last seen.
+    plant_seen: Mutex<Option<Instant>>,
 }
 
 impl RoutedNode {
@@ -189,7 +202,19 @@ impl BackendNode for RoutedNode {
         if !self.is_remote(role) {
             self.local.liveness(role)
         } else if let Some(z) = &self.zenoh {
-            z.liveness(role)
+            let seen = z.liveness(role);
+            if role != Role::Plant {
+                return seen;
+            }
+            let mut last = self.plant_seen.lock().unwrap_or_else(|e| e.into_inner());
+            if seen == Liveness::Alive {
+                *last = Some(Instant::now());
+                Liveness::Alive
+            } else if last.is_some_and(|t| t.elapsed() < REMOTE_PLANT_GRACE) {
+                Liveness::Alive
+            } else {
+                seen
+            }
         } else {
             Liveness::Absent
         }
