@@ -25,7 +25,7 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::os::fd::{AsFd, OwnedFd};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
@@ -346,6 +346,8 @@ fn declare_token(session: &zenoh::Session, key: &str) -> Result<Token, BackendEr
 struct Tokens {
     prefix: String,
     remote: Mutex<BTreeSet<String>>,
+    /// Remote tokens that vanished, and when (removed when they come back).
+    gone: Mutex<BTreeMap<String, Instant>>,
 }
 
 impl Tokens {
@@ -490,6 +492,7 @@ impl ZenohNode {
         let tokens = Arc::new(Tokens {
             prefix: prefix.clone(),
             remote: Mutex::new(BTreeSet::new()),
+            gone: Mutex::new(BTreeMap::new()),
         });
         let watched = format!("{prefix}**");
         let seen = tokens.clone();
@@ -506,12 +509,15 @@ impl ZenohNode {
                     return;
                 }
                 let mut remote = lock(&seen.remote);
+                let mut gone = lock(&seen.gone);
                 match sample.kind() {
                     SampleKind::Put => {
+                        gone.remove(&key);
                         remote.insert(key);
                     }
                     SampleKind::Delete => {
                         remote.remove(&key);
+                        gone.insert(key, Instant::now());
                     }
                 }
             })
@@ -556,6 +562,21 @@ impl ZenohNode {
                 Some((host.to_owned(), role, key == self.alive_key))
             })
             .collect()
+    }
+
+    /// When the last token of `role` that another process declared vanished, if `role` has
+    /// had a token and has none now (a dead process and a cut link look the same).
+    pub fn absent_since(&self, role: Role) -> Option<Instant> {
+        if self.liveness(role) == Liveness::Alive {
+            return None;
+        }
+        let suffix = format!("/{role}");
+        let start = format!("{}alive/", self.tokens.prefix);
+        lock(&self.tokens.gone)
+            .iter()
+            .filter(|(k, _)| k.starts_with(&start) && k.ends_with(&suffix))
+            .map(|(_, t)| *t)
+            .max()
     }
 
     fn subs_prefix(&self, channel: Channel) -> String {

@@ -24,8 +24,8 @@
 //! plant lost and exit, as they do for a local plant that died.
 
 use std::collections::BTreeSet;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
@@ -85,7 +85,6 @@ impl Backend for Routed {
             remote,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
-            plant_seen: Mutex::new(None),
         })
     }
 
@@ -108,8 +107,6 @@ pub struct RoutedNode {
     remote: BTreeSet<Role>,
     zenoh: Option<ZenohNode>,
     wake: Arc<Wake>,
-    /// When a remote plant's token was last seen.
-    plant_seen: Mutex<Option<Instant>>,
 }
 
 impl RoutedNode {
@@ -203,14 +200,11 @@ impl BackendNode for RoutedNode {
             self.local.liveness(role)
         } else if let Some(z) = &self.zenoh {
             let seen = z.liveness(role);
-            if role != Role::Plant {
-                return seen;
-            }
-            let mut last = self.plant_seen.lock().unwrap_or_else(|e| e.into_inner());
-            if seen == Liveness::Alive {
-                *last = Some(Instant::now());
-                Liveness::Alive
-            } else if last.is_some_and(|t| t.elapsed() < REMOTE_PLANT_GRACE) {
+            let cut_lately = || {
+                z.absent_since(role)
+                    .is_some_and(|t| t.elapsed() < REMOTE_PLANT_GRACE)
+            };
+            if role == Role::Plant && seen != Liveness::Alive && cut_lately() {
                 Liveness::Alive
             } else {
                 seen
