@@ -448,3 +448,30 @@ fn launch_host_refusals_exit_2_works() {
     }
     assert!(!dir.join("summary.json").exists());
 }
+
+/// Proves a scenario without `[[host]]` tables opens no Zenoh session at all: the launch of
+/// the paper scenario logs none of the lines every Zenoh session logs when it opens ("Using
+/// ZID", "Zenoh can be reached at").
+#[test]
+fn single_host_run_opens_no_zenoh_session_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("mh-nozenoh");
+    let run_id = unique_run_id("nozenoh");
+    let out = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .args(["--run-id", &run_id, "--no-report", "--duration", "0.5"])
+        .env("RUST_LOG", "info")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "launch failed: {}", text(&out));
+    let said = text(&out);
+    for zenoh_line in ["Using ZID", "Zenoh can be reached at"] {
+        assert!(!said.contains(zenoh_line), "a Zenoh session was opened: {said}");
+    }
+    let left = leftovers(&run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
