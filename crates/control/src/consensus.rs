@@ -2,7 +2,7 @@
 //! comparison law of model doc section 5.
 
 use crate::follower::Share;
-use crate::laws::{sat_c1, sgn, sig, sigma};
+use crate::laws::{sat_c1, sgn, sig, sigma_with_lambda};
 use crate::params::{FixedTimeGains, PositionGains, Readings};
 
 /// Local consensus errors of Eqs. 16-17 for one follower.
@@ -50,18 +50,24 @@ pub struct BoundedOutput {
 pub struct BoundedConsensus {
     g: PositionGains,
     readings: Readings,
+    /// `g.lambda()`, computed once.
+    lambda: f64,
 }
 
 impl BoundedConsensus {
     /// The law with gains `g`; `readings` selects P1, P2, P3.
     pub fn new(g: PositionGains, readings: Readings) -> Self {
-        Self { g, readings }
+        Self {
+            g,
+            readings,
+            lambda: g.lambda(),
+        }
     }
 
     /// One evaluation for the consensus errors `ce` and the follower's own `x2`.
     pub fn control(&self, ce: &ConsensusErrors, own_x2: &[f64; 3]) -> BoundedOutput {
         let g = &self.g;
-        let lambda = g.lambda();
+        let lambda = self.lambda;
         let mut out = BoundedOutput::default();
         if ce.d <= 0.0 {
             return out;
@@ -82,7 +88,9 @@ impl BoundedConsensus {
             } else {
                 sgn(e)
             };
-            out.u[a] = -(g.umax - g.alpha) * sigma(e, g.z, g.gam) / lambda - g.alpha * smooth;
+            // sigma's lambda = z^gam is the same expression as `lambda`.
+            out.u[a] = -(g.umax - g.alpha) * sigma_with_lambda(e, g.z, g.gam, lambda) / lambda
+                - g.alpha * smooth;
             out.r[a] = r;
             out.e[a] = e;
         }

@@ -2,7 +2,7 @@
 
 use ptswarm_model::rk4::rk4_step;
 
-use crate::laws::fal;
+use crate::laws::Fal;
 use crate::params::EsoGains;
 
 /// Per-axis ESO on the measured X2:
@@ -11,6 +11,8 @@ use crate::params::EsoGains;
 #[derive(Debug, Clone, Copy)]
 pub struct HanEso {
     g: EsoGains,
+    /// `fal(., mu1, delta1)` with its constant computed once.
+    fal: Fal,
     z1: [f64; 3],
     z2: [f64; 3],
 }
@@ -20,6 +22,7 @@ impl HanEso {
     pub fn new(g: EsoGains, x2: [f64; 3]) -> Self {
         Self {
             g,
+            fal: Fal::new(g.mu1, g.delta1),
             z1: x2,
             z2: [0.0; 3],
         }
@@ -39,13 +42,11 @@ impl HanEso {
     /// acceleration `a_act` held over the step.
     pub fn step(&mut self, dt: f64, x2: [f64; 3], a_act: [f64; 3]) {
         let g = self.g;
+        let fal = self.fal;
         for a in 0..3 {
             let next = rk4_step(0.0, dt, &[self.z1[a], self.z2[a]], |_, z| {
                 let eo = z[0] - x2[a];
-                [
-                    z[1] + a_act[a] - g.g1 * eo,
-                    -g.g2 * fal(eo, g.mu1, g.delta1),
-                ]
+                [z[1] + a_act[a] - g.g1 * eo, -g.g2 * fal.eval(eo)]
             });
             self.z1[a] = next[0];
             self.z2[a] = next[1];

@@ -25,6 +25,38 @@ pub fn fal(x: f64, a: f64, d: f64) -> f64 {
     }
 }
 
+/// [`fal`] with its constant `d^(1-a)` computed once, in [`Fal::new`]: each
+/// [`eval`](Fal::eval) runs the same floating-point operations as `fal(x, a, d)` minus that
+/// `powf`, so it returns the same bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fal {
+    a: f64,
+    d: f64,
+    /// `d.powf(1.0 - a)`, the divisor of the linear zone.
+    d_pow: f64,
+}
+
+impl Fal {
+    /// `fal(., a, d)`.
+    pub fn new(a: f64, d: f64) -> Self {
+        Self {
+            a,
+            d,
+            d_pow: d.powf(1.0 - a),
+        }
+    }
+
+    /// `fal(x, a, d)`.
+    #[inline]
+    pub fn eval(&self, x: f64) -> f64 {
+        if x.abs() > self.d {
+            sig(x, self.a)
+        } else {
+            x / self.d_pow
+        }
+    }
+}
+
 /// Smooth saturation satC1(y; m) of Eq. 19: identity below 2m/3, a quadratic blend up to
 /// 4m/3, constant `m sgn(y)` beyond. Continuous with a continuous derivative.
 pub fn sat_c1(y: f64, m: f64) -> f64 {
@@ -54,6 +86,17 @@ pub fn sat_c1_derivative(y: f64, m: f64) -> f64 {
 pub fn sigma(e: f64, z: f64, gam: f64) -> f64 {
     if e.abs() >= z {
         z.powf(gam) * sgn(e)
+    } else {
+        sig(e, gam)
+    }
+}
+
+/// [`sigma`] with its constant `lambda = z^gam` given (computed once by the caller as
+/// `z.powf(gam)`): the same operations as `sigma(e, z, gam)` minus that `powf`, the same bits.
+#[inline]
+pub fn sigma_with_lambda(e: f64, z: f64, gam: f64, lambda: f64) -> f64 {
+    if e.abs() >= z {
+        lambda * sgn(e)
     } else {
         sig(e, gam)
     }
@@ -97,6 +140,17 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn fal_and_sigma_with_constants_hoisted_are_bit_identical(x in -1.0f64..1.0, a in 0.1f64..2.0, d in 0.01f64..0.5, z in 0.1f64..3.0) {
+            for x in [x, 0.0, -0.0, d, -d, 1e-310] {
+                prop_assert_eq!(Fal::new(a, d).eval(x).to_bits(), fal(x, a, d).to_bits());
+                prop_assert_eq!(
+                    sigma_with_lambda(x, z, a, z.powf(a)).to_bits(),
+                    sigma(x, z, a).to_bits()
+                );
+            }
+        }
+
         #[test]
         fn sat_c1_is_bounded_monotone_and_matches_its_derivative(y in -20.0f64..20.0, m in 0.1f64..10.0) {
             let s = sat_c1(y, m);

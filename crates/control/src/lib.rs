@@ -38,6 +38,8 @@
 pub mod attitude;
 pub mod consensus;
 pub mod eso;
+#[doc(hidden)]
+pub mod fixture;
 pub mod follower;
 pub mod formation;
 pub mod laws;

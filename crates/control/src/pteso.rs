@@ -14,12 +14,20 @@ pub struct PrescribedTimeScaling {
     b: f64,
     p: f64,
     phi_max: f64,
+    /// `(p / (b - a)).min(phi_max)`, the value outside the window, computed once.
+    outside: f64,
 }
 
 impl PrescribedTimeScaling {
     /// Scaling over `[a, b)` with numerator `p` and clamp `phi_max`.
     pub fn new(a: f64, b: f64, p: f64, phi_max: f64) -> Self {
-        Self { a, b, p, phi_max }
+        Self {
+            a,
+            b,
+            p,
+            phi_max,
+            outside: (p / (b - a)).min(phi_max),
+        }
     }
 
     /// `(phi, phi')` at time `t`.
@@ -32,7 +40,7 @@ impl PrescribedTimeScaling {
                 (phi, phi * phi / self.p)
             }
         } else {
-            ((self.p / (self.b - self.a)).min(self.phi_max), 0.0)
+            (self.outside, 0.0)
         }
     }
 }
@@ -51,6 +59,10 @@ pub struct Pteso {
     g: PtesoGains,
     tf: f64,
     inertia: [f64; 3],
+    /// `g.gam.cbrt()` and `g.gam.powf(2.0 / 3.0)`, computed once.
+    gam_pow: [f64; 2],
+    /// The linear gains `l = (3w, 3w^2, w^3)`, computed once.
+    l: [f64; 3],
     /// Per axis `[y1, y2, dhat_a]`.
     x: [[f64; 3]; 3],
 }
@@ -68,7 +80,15 @@ impl Pteso {
         for a in 0..3 {
             x[a] = [theta[a], omega[a], 0.0];
         }
-        Self { g, tf, inertia, x }
+        let w = g.w;
+        Self {
+            g,
+            tf,
+            inertia,
+            gam_pow: [g.gam.cbrt(), g.gam.powf(2.0 / 3.0)],
+            l: [3.0 * w, 3.0 * w * w, w * w * w],
+            x,
+        }
     }
 
     /// The disturbance estimate dhat_a (rad/s^2).
@@ -86,43 +106,57 @@ impl Pteso {
 
     /// Xi and T of Lemma 2 at time `t`.
     pub fn schedule(&self, t: f64) -> (f64, f64) {
-        if t < self.tf {
-            let c = (std::f64::consts::FRAC_PI_2 * t / self.tf).cos();
-            let xi = if c.abs() < 1e-12 {
-                self.g.xi_max
-            } else {
-                (1.0 / (c * c)).min(self.g.xi_max)
-            };
-            (xi, 1.0)
-        } else {
-            (1.0, 0.0)
-        }
+        schedule(self.tf, self.g.xi_max, t)
     }
 
     /// Integrates from `t` to `t + dt` (RK4) with the measured angle `y`, the coupling `f_phi`
     /// and the torque `tau` held over the step.
     pub fn step(&mut self, t: f64, dt: f64, y: [f64; 3], f_phi: [f64; 3], tau: [f64; 3]) {
         let g = self.g;
-        let w = g.w;
-        let l = [3.0 * w, 3.0 * w * w, w * w * w];
+        let l = self.l;
+        let [gam_cbrt, gam_23] = self.gam_pow;
+        // RK4 evaluates the schedule at t, t + dt/2 (twice) and t + dt on every axis: once each
+        // here (the same expressions as `rk4_step`'s), looked up by value below.
+        let tf = self.tf;
+        let h2 = 0.5 * dt;
+        let times = [t, t + h2, t + dt];
+        let sched = times.map(|s| self.schedule(s));
+        let sched_at = |s: f64| match times.iter().position(|&ts| ts == s) {
+            Some(i) => sched[i],
+            None => schedule(tf, g.xi_max, s),
+        };
         for a in 0..3 {
             let b = tau[a] / self.inertia[a];
             self.x[a] = rk4_step(t, dt, &self.x[a], |s, x| {
-                let (xi, tt) = self.schedule(s);
+                let (xi, tt) = sched_at(s);
                 let e1 = y[a] - x[0];
                 let z = g.zeta * xi;
                 [
-                    x[1] + tt * z * l[0] * e1
-                        + (1.0 - tt) * g.k1 * g.gam.cbrt() * sig(e1, 2.0 / 3.0),
+                    x[1] + tt * z * l[0] * e1 + (1.0 - tt) * g.k1 * gam_cbrt * sig(e1, 2.0 / 3.0),
                     f_phi[a]
                         + b
                         + x[2]
                         + tt * z * z * l[1] * e1
-                        + (1.0 - tt) * g.k2 * g.gam.powf(2.0 / 3.0) * sig(e1, 1.0 / 3.0),
+                        + (1.0 - tt) * g.k2 * gam_23 * sig(e1, 1.0 / 3.0),
                     tt * z * z * z * l[2] * e1 + (1.0 - tt) * g.k3 * g.gam * sgn(e1),
                 ]
             });
         }
+    }
+}
+
+/// Xi and T of Lemma 2 at time `t` for prescribed time `tf` and clamp `xi_max`.
+fn schedule(tf: f64, xi_max: f64, t: f64) -> (f64, f64) {
+    if t < tf {
+        let c = (std::f64::consts::FRAC_PI_2 * t / tf).cos();
+        let xi = if c.abs() < 1e-12 {
+            xi_max
+        } else {
+            (1.0 / (c * c)).min(xi_max)
+        };
+        (xi, 1.0)
+    } else {
+        (1.0, 0.0)
     }
 }
 
