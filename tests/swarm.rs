@@ -250,3 +250,32 @@ fn launch_tree_of_64_runs_to_completion_works() {
     );
     assert_clean(&run_id);
 }
+
+/// Proves `--pin` (one CPU per process) and `--wait auto` run the paper scenario to the same
+/// numbers as `sim`, and that `--pin` with `--cpu` is refused (exit code 2).
+#[test]
+fn launch_pinned_and_auto_wait_give_the_same_trace_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let reference = sim_digest(&topo, Some("1"));
+    let variants: [&[&str]; 2] = [&["--pin", "--wait", "hybrid"], &["--wait", "auto"]];
+    for (i, args) in variants.into_iter().enumerate() {
+        let dir = RunDir::new("launch-lever");
+        let run_id = unique_run_id(&format!("lever{i}"));
+        let mut all = vec!["--duration", "1"];
+        all.extend_from_slice(args);
+        launch(&topo, &dir, &run_id, &all);
+        assert_eq!(
+            summary(&dir.0)["trace_digest"].as_str().unwrap(),
+            reference,
+            "{args:?}"
+        );
+        assert_clean(&run_id);
+    }
+    let out = ptswarm()
+        .args(["launch", topo.to_str().unwrap(), "--pin", "--cpu", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--pin"));
+}

@@ -16,7 +16,11 @@
 //!   run, then back to back the levers (every other wait strategy; no `/dev/cpu_dma_latency`),
 //!   a tree of 64 followers paced for 10 s (`jitter.paced_64`), and `cyclictest` at the same
 //!   1 ms interval when it is installed (the report says so loudly when it is not);
-//! * the controller step of one follower, timed in this process.
+//! * the controller step of one follower, timed in this process;
+//! * (e) **levers** of issue 12, back to back: the wake-up hop alone over iceoryx2's ipc event
+//!   and iceoryx2-cal's semaphore event (`blocking_wait`, with and without
+//!   `/dev/cpu_dma_latency` held at 0); CPU affinity (`launch --pin`) in lock-step at N = 64
+//!   and paced at N = 4; the adaptive wait (`--wait auto`) at N = 4 and 64.
 //!
 //! and writes `bench.json`, `bench.md` (markdown tables and the targets) and PNG plots
 //! (`round_cdf_iceoryx2.png`, `round_cdf_uds.png`: per-stage CDFs of the lock-step round;
@@ -38,17 +42,20 @@
 //! | [`report`] | the report types, the targets, `bench.md` |
 //! | [`plots`] | the PNG plots (plotters, the trace crate's font) |
 //! | [`step`] | the controller step, timed in-process |
+//! | [`event`] | the event-only ping-pong (ipc event vs semaphore event) |
 #![warn(missing_docs)]
 
 use std::path::{Path, PathBuf};
 
+pub mod event;
 pub mod plots;
 pub mod report;
 pub mod runs;
 pub mod step;
 
 pub use report::{
-    BenchReport, JitterFigures, LockstepRun, PacedFigures, PingPongFigures, ScalingPoint, Target,
+    BenchReport, EventPingPongFigures, JitterFigures, LeverFigures, LeverRow, LockstepRun,
+    PacedFigures, PingPongFigures, ScalingPoint, Target,
 };
 
 /// The wait strategies measured, in table order (`hybrid` = the lock-step default, 50 µs of
@@ -72,6 +79,19 @@ pub const PACED_WAIT: &str = "hybrid";
 /// The wait strategies of the paced lever runs, besides [`PACED_WAIT`].
 pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];
 
+/// The event-only ping-pong rows of the levers part: every event kind, without and with
+/// `/dev/cpu_dma_latency` held at 0.
+pub const EVENT_ROWS: usize = 4;
+
+/// The lock-step lever variants at each N (`--wait`, `--pin`), back to back: the default, the
+/// default pinned, the adaptive wait.
+pub const LEVER_LOCKSTEP: [(&str, bool); 3] =
+    [(DEFAULT_WAIT, false), (DEFAULT_WAIT, true), ("auto", false)];
+
+/// The paced lever variants of the paper scenario (`--wait`, `--pin`), back to back.
+pub const LEVER_PACED: [(&str, bool); 3] =
+    [(PACED_WAIT, false), (PACED_WAIT, true), ("auto", false)];
+
 /// The wait strategies of every transport at the largest N of the scaling part (`spin` is left
 /// out: N + 2 spinning processes on a few cores barely advance).
 pub const SCALING_WAITS: [&str; 4] = ["yield", "block", "hybrid", "timed"];
@@ -87,6 +107,8 @@ pub struct Parts {
     pub jitter: bool,
     /// Only `jitter.paced_64` and its cyclictest (the jitter part runs it too).
     pub paced64: bool,
+    /// (e) the levers: event ping-pong, CPU affinity, adaptive wait.
+    pub levers: bool,
 }
 
 impl Parts {
@@ -96,6 +118,7 @@ impl Parts {
         scaling: true,
         jitter: true,
         paced64: true,
+        levers: true,
     };
 
     /// No part.
@@ -104,9 +127,10 @@ impl Parts {
         scaling: false,
         jitter: false,
         paced64: false,
+        levers: false,
     };
 
-    /// Only the part named `latency`, `scaling`, `jitter` or `paced64`.
+    /// Only the part named `latency`, `scaling`, `jitter`, `paced64` or `levers`.
     pub fn only(name: &str) -> Option<Parts> {
         let none = Parts::NONE;
         match name {
@@ -125,6 +149,10 @@ impl Parts {
             }),
             "paced64" => Some(Parts {
                 paced64: true,
+                ..none
+            }),
+            "levers" => Some(Parts {
+                levers: true,
                 ..none
             }),
             _ => None,
@@ -156,6 +184,10 @@ pub struct Sizes {
     pub paced_64_s: f64,
     /// Controller steps per timed batch (15 batches).
     pub step_iterations: usize,
+    /// Followers of the large lock-step lever runs (a generated tree).
+    pub lever_n: usize,
+    /// Simulated seconds of each lock-step lever run.
+    pub lever_s: f64,
 }
 
 impl Sizes {
@@ -173,6 +205,8 @@ impl Sizes {
             paced_64_n: 64,
             paced_64_s: 10.0,
             step_iterations: 100_000,
+            lever_n: 64,
+            lever_s: 3.0,
         }
     }
 
@@ -189,6 +223,8 @@ impl Sizes {
             paced_64_n: 16,
             paced_64_s: 1.0,
             step_iterations: 2_000,
+            lever_n: 16,
+            lever_s: 1.0,
         }
     }
 }
@@ -399,7 +435,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let steps = (p.latency as usize) * (2 * WAITS.len() * 2 + 1)
         + (p.scaling as usize) * (2 * s.scaling_n.len() + 2 * SCALING_WAITS.len())
         + (p.jitter as usize) * (2 + variants + 1)
-        + ((p.jitter || p.paced64) as usize) * 3;
+        + ((p.jitter || p.paced64) as usize) * 3
+        + (p.levers as usize) * (EVENT_ROWS + 1 + 2 * LEVER_LOCKSTEP.len() + LEVER_PACED.len());
     let progress = Progress::new(steps as u64, opts.progress);
     let ctx = runs::Ctx::new(opts, &progress)?;
     let mut report = BenchReport::new(opts);
@@ -566,8 +603,107 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         report.jitter.cyclictest_64 = ctx.cyclictest("cyclictest-64", s.paced_64_s, rate, dma)?;
         progress.done();
     }
+    if p.levers {
+        levers(opts, &ctx, &progress, &mut report)?;
+    }
     progress.finish();
     report.compute_targets();
     report.write(&opts.out)?;
     Ok(report)
+}
+
+/// (e) The levers of issue 12, back to back.
+fn levers(
+    opts: &BenchOptions,
+    ctx: &runs::Ctx<'_>,
+    progress: &Progress,
+    report: &mut BenchReport,
+) -> Result<(), BenchError> {
+    let s = &opts.sizes;
+    let lv = &mut report.levers;
+    for dma in [false, true] {
+        for kind in event::EventKind::ALL {
+            progress.step(&format!("event ping-pong {} dma {dma}", kind.as_str()));
+            let f = ctx.event_ping_pong(kind, dma)?;
+            progress.note(&format!(
+                "event ping-pong {} (blocking_wait), dma latency {}: RTT p50 {:.1} us, p99 {:.1} us",
+                f.kind, f.dma_latency, f.rtt.p50_us, f.rtt.p99_us
+            ));
+            lv.event_pingpong.push(f);
+            progress.done();
+        }
+    }
+    progress.step(&format!("levers: tree of {}", s.lever_n));
+    let tree = ctx.generate_tree(s.lever_n)?;
+    progress.done();
+    for (label, topo) in [("paper", opts.topology.clone()), ("tree", tree)] {
+        for (wait, pin) in LEVER_LOCKSTEP {
+            let name = format!(
+                "lever-lockstep-{label}-{wait}{}",
+                if pin { "-pin" } else { "" }
+            );
+            progress.step(&name);
+            let extra: &[&str] = if pin { &["--pin"] } else { &[] };
+            let run = ctx.lockstep_with(&topo, "iceoryx2", wait, s.lever_s, &name, extra)?;
+            progress.note(&format!(
+                "{name}: N={} round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
+                run.n_followers,
+                run.round.p50_us,
+                run.round.p99_us,
+                run.ticks_per_s,
+                run.cpu_per_tick_us
+                    .map_or("-".into(), |c| format!("{c:.1}"))
+            ));
+            let lever = if pin {
+                "cpu affinity"
+            } else if wait == "auto" {
+                "adaptive wait"
+            } else {
+                "baseline"
+            };
+            lv.lockstep.push(LeverRow {
+                lever: lever.into(),
+                setting: format!("--wait {wait}{}", if pin { " --pin" } else { "" }),
+                figures: run,
+            });
+            progress.done();
+        }
+    }
+    for (wait, pin) in LEVER_PACED {
+        let name = format!("lever-paced-{wait}{}", if pin { "-pin" } else { "" });
+        progress.step(&name);
+        let extra: &[&str] = if pin { &["--pin"] } else { &[] };
+        let p = ctx.paced_with(
+            &name,
+            &opts.topology,
+            s.jitter_s,
+            s.jitter_rate_hz,
+            wait,
+            opts.dma_latency,
+            extra,
+        )?;
+        progress.note(&format!(
+            "{name}: round p50 {:.1} us, p99 {:.1} us, misses {} ({:.2} %), start late p99 {:.1} us, CPU {} us/tick",
+            p.round.p50_us,
+            p.round.p99_us,
+            p.deadline_misses,
+            p.miss_pct,
+            p.start_late.p99_us,
+            p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
+        ));
+        let lever = if pin {
+            "cpu affinity"
+        } else if wait == "auto" {
+            "adaptive wait"
+        } else {
+            "baseline"
+        };
+        lv.paced.push(LeverRow {
+            lever: lever.into(),
+            setting: format!("--wait {wait}{}", if pin { " --pin" } else { "" }),
+            figures: p,
+        });
+        progress.done();
+    }
+    Ok(())
 }

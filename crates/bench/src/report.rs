@@ -75,6 +75,43 @@ impl PingPongFigures {
     }
 }
 
+/// (e) One event-only two-process ping-pong (the wake-up hop alone, both sides
+/// `blocking_wait`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventPingPongFigures {
+    /// `ipc-event` (iceoryx2 `ipc::Service` event) or `sem-event` (iceoryx2-cal
+    /// `SemaphoreShmCountingBitSet`).
+    pub kind: String,
+    /// `/dev/cpu_dma_latency`: `off`, `held at 0` or `not permitted (...)`.
+    pub dma_latency: String,
+    /// Round-trip times.
+    pub rtt: Stats,
+    /// Fastest round trip.
+    pub min_us: f64,
+}
+
+/// (e) One run of a lever: which lever, its setting, the figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LeverRow<T> {
+    /// `baseline`, `cpu affinity` or `adaptive wait`.
+    pub lever: String,
+    /// The `ptswarm launch` options of the run.
+    pub setting: String,
+    /// What it measured.
+    pub figures: T,
+}
+
+/// (e) The levers of issue 12, measured back to back.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct LeverFigures {
+    /// The wake-up hop alone: ipc event vs semaphore event, without and with the dma latency.
+    pub event_pingpong: Vec<EventPingPongFigures>,
+    /// Lock-step, paper scenario and a large tree: default, pinned (`--pin`), `--wait auto`.
+    pub lockstep: Vec<LeverRow<LockstepRun>>,
+    /// Paced 1 kHz, paper scenario: default, pinned, `--wait auto`.
+    pub paced: Vec<LeverRow<PacedFigures>>,
+}
+
 /// (b), (c) One lock-step `ptswarm launch` run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LockstepRun {
@@ -344,6 +381,8 @@ pub struct BenchReport {
     pub controller_step_us: Option<f64>,
     /// (d) paced jitter and cyclictest.
     pub jitter: JitterFigures,
+    /// (e) the levers, back to back.
+    pub levers: LeverFigures,
     /// The targets, as ratios of the figures above.
     pub targets: Vec<Target>,
     /// `bench.md` (not in bench.json).
@@ -393,6 +432,7 @@ impl BenchReport {
             scaling_waits: Vec::new(),
             controller_step_us: None,
             jitter: JitterFigures::default(),
+            levers: LeverFigures::default(),
             targets: Vec::new(),
             markdown: String::new(),
             files: Vec::new(),
@@ -791,6 +831,63 @@ impl BenchReport {
                         "| cyclictest | - | - | - | - | - | **cyclictest not installed** (Debian package rt-tests; `scripts/bench_jitter.sh` installs it): no comparison |"
                     );
                 }
+            }
+            let _ = writeln!(m);
+        }
+        let lv = &self.levers;
+        if !lv.event_pingpong.is_empty() || !lv.lockstep.is_empty() || !lv.paced.is_empty() {
+            let _ = writeln!(m, "## (e) Levers, back to back\n");
+        }
+        if !lv.event_pingpong.is_empty() {
+            let _ = writeln!(m, "Event-only ping-pong (no payload, both sides `blocking_wait`): iceoryx2 `ipc::Service` event vs iceoryx2-cal `SemaphoreShmCountingBitSet`.\n");
+            let _ = writeln!(m, "| event | dma latency | p50 | p90 | p99 | max | samples |\n|---|---|---:|---:|---:|---:|---:|");
+            for e in &lv.event_pingpong {
+                let r = &e.rtt;
+                let _ = writeln!(
+                    m,
+                    "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {} |",
+                    e.kind, e.dma_latency, r.p50_us, r.p90_us, r.p99_us, r.max_us, r.count
+                );
+            }
+            let _ = writeln!(m);
+        }
+        if !lv.lockstep.is_empty() {
+            let _ = writeln!(m, "| lock-step lever | setting | N | round p50 | round p99 | ticks/s | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|---:|");
+            for l in &lv.lockstep {
+                let r = &l.figures;
+                let _ = writeln!(
+                    m,
+                    "| {} | `{}` | {} | {:.1} | {:.1} | {:.0} | {} | {} |",
+                    l.lever,
+                    l.setting,
+                    r.n_followers,
+                    r.round.p50_us,
+                    r.round.p99_us,
+                    r.ticks_per_s,
+                    opt(r.cpu_per_tick_us, 1),
+                    opt(r.cpu_cores, 2)
+                );
+            }
+            let _ = writeln!(m);
+        }
+        if !lv.paced.is_empty() {
+            let _ = writeln!(m, "| paced lever | setting | N | round p50 | round p99 | start late p99 | misses | miss % | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+            for l in &lv.paced {
+                let p = &l.figures;
+                let _ = writeln!(
+                    m,
+                    "| {} | `{}` | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
+                    l.lever,
+                    l.setting,
+                    p.n_followers,
+                    p.round.p50_us,
+                    p.round.p99_us,
+                    p.start_late.p99_us,
+                    p.deadline_misses,
+                    p.miss_pct,
+                    opt(p.cpu_per_tick_us, 0),
+                    opt(p.cpu_cores, 2)
+                );
             }
             let _ = writeln!(m);
         }

@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 use ptswarm_transport::WaitStrategy;
 use serde_json::Value;
 
-use crate::report::{CyclictestFigures, LockstepRun, PacedFigures, PingPongFigures, Stats};
+use crate::report::{
+    CyclictestFigures, EventPingPongFigures, LockstepRun, PacedFigures, PingPongFigures, Stats,
+};
 use crate::{io_err, BenchError, BenchOptions, Progress};
 
 /// What the benchmark's children share: the binary, the output directory and the run-id counter.
@@ -220,6 +222,53 @@ impl<'a> Ctx<'a> {
         Ok(PingPongFigures::from_rtts(transport, wait, &rtts))
     }
 
+    /// (e) One event-only ping-pong over `kind` (both sides `blocking_wait`), with
+    /// `/dev/cpu_dma_latency` held at 0 by this process while it lasts when `dma_latency`.
+    pub(crate) fn event_ping_pong(
+        &self,
+        kind: crate::event::EventKind,
+        dma_latency: bool,
+    ) -> Result<EventPingPongFigures, BenchError> {
+        let what = format!("event-pingpong-{}-dma-{dma_latency}", kind.as_str());
+        let run_id = self.run_id(&format!("ev{}", kind.as_str()));
+        let held = dma_latency.then(hold_dma_latency);
+        let dma = match &held {
+            None => "off".to_string(),
+            Some(Ok(_)) => "held at 0".to_string(),
+            Some(Err(e)) => format!("not permitted ({e})"),
+        };
+        let args: Vec<String> = [
+            "event-ping-pong-server",
+            "--run-id",
+            &run_id,
+            "--kind",
+            kind.as_str(),
+        ]
+        .map(String::from)
+        .to_vec();
+        let (mut child, log) = self.spawn(&what, &self.exe, &args)?;
+        let rtts = match crate::event::event_ping_pong_client(kind, &run_id, self.ping_iterations) {
+            Ok(r) => r,
+            Err(reason) => {
+                stop(&mut child);
+                return Err(BenchError::PingPong {
+                    transport: kind.as_str().into(),
+                    wait: "blocking_wait".into(),
+                    reason,
+                });
+            }
+        };
+        self.finish(&what, child, log, Duration::from_secs(10))?;
+        drop(held);
+        let p = PingPongFigures::from_rtts(kind.as_str(), "blocking_wait", &rtts);
+        Ok(EventPingPongFigures {
+            kind: kind.as_str().into(),
+            dma_latency: dma,
+            rtt: p.rtt,
+            min_us: p.min_us,
+        })
+    }
+
     /// (b), (c) One `ptswarm launch` in lock-step; its round and stage figures.
     pub(crate) fn lockstep(
         &self,
@@ -229,10 +278,24 @@ impl<'a> Ctx<'a> {
         secs: f64,
         name: &str,
     ) -> Result<LockstepRun, BenchError> {
+        self.lockstep_with(topology, transport, wait, secs, name, &[])
+    }
+
+    /// [`Ctx::lockstep`] with `extra` arguments to `ptswarm launch` (e.g. `--pin`).
+    pub(crate) fn lockstep_with(
+        &self,
+        topology: &Path,
+        transport: &str,
+        wait: &str,
+        secs: f64,
+        name: &str,
+        extra: &[&str],
+    ) -> Result<LockstepRun, BenchError> {
         let dir = self.out.join("runs").join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
-        let args = launch_args(topology, &dir, &run_id, wait, "max", secs, transport);
+        let mut args = launch_args(topology, &dir, &run_id, wait, "max", secs, transport);
+        args.extend(extra.iter().map(|a| a.to_string()));
         let (child, log) = self.spawn(name, &self.exe, &args)?;
         // Spinning swarms on few cores run far slower than real time: be generous.
         self.finish(
@@ -276,11 +339,27 @@ impl<'a> Ctx<'a> {
         wait: &str,
         dma_latency: bool,
     ) -> Result<PacedFigures, BenchError> {
+        self.paced_with(name, topology, secs, rate_hz, wait, dma_latency, &[])
+    }
+
+    /// [`Ctx::paced`] with `extra` arguments to `ptswarm launch` (e.g. `--pin`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn paced_with(
+        &self,
+        name: &str,
+        topology: &Path,
+        secs: f64,
+        rate_hz: f64,
+        wait: &str,
+        dma_latency: bool,
+        extra: &[&str],
+    ) -> Result<PacedFigures, BenchError> {
         let dir = self.out.join("runs").join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
         let rate = format!("{rate_hz}");
         let mut args = launch_args(topology, &dir, &run_id, wait, &rate, secs, "iceoryx2");
+        args.extend(extra.iter().map(|a| a.to_string()));
         if let Some(p) = self.rt_priority {
             args.extend(["--rt-priority".into(), p.to_string()]);
         }
@@ -377,6 +456,17 @@ impl<'a> Ctx<'a> {
                 reason: "no histogram in cyclictest's output".into(),
             })
     }
+}
+
+/// Holds `/dev/cpu_dma_latency` at 0 µs while the returned file is open (the kernel drops
+/// the request on close).
+fn hold_dma_latency() -> std::io::Result<std::fs::File> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
+    Ok(f)
 }
 
 fn sched_name(rt_priority: Option<i32>) -> String {

@@ -156,6 +156,24 @@ fn bench_quick_writes_every_section_works() {
     }
     assert_eq!(json["jitter"]["paced_64"]["n_followers"], 16);
     assert!(finite(&json, "/controller_step_us") > 0.0);
+    let lv = &json["levers"];
+    let events = lv["event_pingpong"]
+        .as_array()
+        .expect("levers.event_pingpong");
+    assert_eq!(events.len(), 4, "2 event kinds x 2 dma latency settings");
+    for i in 0..events.len() {
+        assert!(finite(&json, &format!("/levers/event_pingpong/{i}/rtt/p50_us")) > 0.0);
+    }
+    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["ipc-event", "sem-event", "ipc-event", "sem-event"]);
+    let ls = lv["lockstep"].as_array().expect("levers.lockstep");
+    assert_eq!(ls.len(), 6, "3 settings x (paper, tree)");
+    for (i, r) in ls.iter().enumerate() {
+        assert!(finite(&json, &format!("/levers/lockstep/{i}/figures/ticks_per_s")) > 0.0);
+        assert!(r["setting"].as_str().unwrap().starts_with("--wait"));
+    }
+    assert_eq!(ls[3]["figures"]["n_followers"], 16);
+    assert_eq!(lv["paced"].as_array().expect("levers.paced").len(), 3);
     let targets = json["targets"].as_array().expect("targets section");
     assert_eq!(targets.len(), 13);
     for (i, t) in targets.iter().enumerate() {

@@ -19,8 +19,13 @@ pub struct BenchArgs {
     pub quick: bool,
     /// Run only these parts (repeatable): latency (ping-pong + lock-step + controller step),
     /// scaling, jitter (paced runs and their levers, with paced64), paced64 (only the paced
-    /// tree of 64 followers and its cyclictest).
-    #[arg(long, value_parser = ["latency", "scaling", "jitter", "paced64"])]
+    /// tree of 64 followers and its cyclictest), levers (back to back: the event-only
+    /// ping-pong of iceoryx2's ipc event vs iceoryx2-cal's semaphore event with
+    /// `blocking_wait`, without and with `/dev/cpu_dma_latency` held at 0; CPU affinity,
+    /// `launch --pin`, and the adaptive `--wait auto`, each next to the default, in lock-step
+    /// on the paper scenario and a tree of 64 followers and paced at 1 kHz on the paper
+    /// scenario; bench.json `levers`).
+    #[arg(long, value_parser = ["latency", "scaling", "jitter", "paced64", "levers"])]
     pub only: Vec<String>,
     /// The paper scenario (lock-step and jitter parts).
     #[arg(long, default_value = "topologies/paper.toml")]
@@ -73,6 +78,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
             parts.scaling |= p.scaling;
             parts.jitter |= p.jitter;
             parts.paced64 |= p.paced64;
+            parts.levers |= p.levers;
         }
         opts.parts = parts;
     }

@@ -22,9 +22,16 @@ pub struct LaunchArgs {
     /// Run id (default: generated, unique per launch).
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Wait strategy of every process: spin, yield, block or hybrid[:µs].
+    /// Wait strategy of every process: spin, yield, block, hybrid[:µs], timed[:µs] or auto
+    /// (chosen from the number of processes, of CPUs and the pacing: yield with at most one
+    /// process per CPU in lock-step, hybrid up to 4 per CPU or when paced, block beyond).
     #[arg(long)]
     pub wait: Option<String>,
+    /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
+    /// first, the leader to the second, follower i to the (3 + i)-th (modulo their number).
+    /// Not with `--cpu` (which pins every process to the same list).
+    #[arg(long)]
+    pub pin: bool,
     /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
     #[arg(long, default_value = "max")]
     pub rate: String,
@@ -46,6 +53,26 @@ pub struct LaunchArgs {
     /// Transport and real-time options, forwarded to every child process.
     #[command(flatten)]
     pub rt: crate::rt::RtArgs,
+}
+
+/// The CPUs this process may run on (sched_getaffinity), in increasing order; `[0]` when
+/// unknown.
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is a valid empty set.
+    let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+    // SAFETY: sched_getaffinity(2) on the calling process with the set's own size.
+    let ok =
+        unsafe { libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+            == 0;
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: CPU_ISSET reads bit `c` < CPU_SETSIZE of a valid set.
+        .filter(|&c| ok && unsafe { libc::CPU_ISSET(c, &set) })
+        .collect();
+    if cpus.is_empty() {
+        vec![0]
+    } else {
+        cpus
+    }
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -123,8 +150,29 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let shutdown = shutdown_flag();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
+    let cpus = allowed_cpus();
     if let Some(w) = &args.wait {
-        common.extend(["--wait".into(), w.clone()]);
+        let w = if w == "auto" {
+            let rate = crate::roles::parse_rate(&args.rate)
+                .unwrap_or(None)
+                .or(scenario.run.rate_hz);
+            let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
+            let processes = scenario.followers.len() + 2;
+            let chosen = ptswarm_transport::WaitStrategy::adaptive(processes, cpus.len(), period);
+            println!(
+                "launch: --wait auto: {chosen} ({processes} processes on {} CPUs, {})",
+                cpus.len(),
+                if period.is_some() {
+                    "paced"
+                } else {
+                    "lock-step"
+                }
+            );
+            chosen.to_string()
+        } else {
+            w.clone()
+        };
+        common.extend(["--wait".into(), w]);
     }
     if let Some(d) = args.duration {
         common.extend(["--duration".into(), d.to_string()]);
@@ -154,6 +202,18 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         );
         return ExitCode::from(2);
     }
+    if args.pin && args.rt.cpu.is_some() {
+        eprintln!("error: --pin and --cpu: choose one (--pin gives every process its own CPU)");
+        return ExitCode::from(2);
+    }
+    // --pin: the k-th process (plant, leader, followers in order) on CPU k modulo the CPUs.
+    let pin = |k: usize| -> Vec<String> {
+        if args.pin && !cpus.is_empty() {
+            vec!["--cpu".into(), cpus[k % cpus.len()].to_string()]
+        } else {
+            Vec::new()
+        }
+    };
     if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
@@ -176,10 +236,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             vec!["leader".to_string()],
             common.clone(),
             drops_dir.clone(),
+            pin(1),
         ]
         .concat(),
     )];
-    for f in &scenario.followers {
+    for (i, f) in scenario.followers.iter().enumerate() {
         specs.push((
             f.name.clone(),
             [
@@ -187,6 +248,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 common.clone(),
                 drops_dir.clone(),
                 vec!["--id".into(), f.name.clone()],
+                pin(2 + i),
             ]
             .concat(),
         ));
@@ -224,6 +286,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         vec!["plant".to_string()],
         common.clone(),
         vec!["--out".into(), args.out.display().to_string()],
+        pin(0),
     ]
     .concat();
     for f in &fault_pids {

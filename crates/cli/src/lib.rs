@@ -118,6 +118,16 @@ enum Command {
         #[arg(long, value_enum, default_value_t = rt::TransportKind::Iceoryx2)]
         transport: rt::TransportKind,
     },
+    /// Event-only ping-pong server: ipc-event or sem-event (used by `bench`).
+    #[command(hide = true)]
+    EventPingPongServer {
+        /// Run id.
+        #[arg(long)]
+        run_id: String,
+        /// Event implementation: ipc-event or sem-event.
+        #[arg(long)]
+        kind: String,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -458,5 +468,27 @@ pub fn main() -> ExitCode {
             wait,
             transport,
         } => roles::ping_pong_server(&run_id, &wait, transport),
+        Command::EventPingPongServer { run_id, kind } => event_ping_pong_server(&run_id, &kind),
+    }
+}
+
+/// `ptswarm event-ping-pong-server`.
+fn event_ping_pong_server(run_id: &str, kind: &str) -> ExitCode {
+    let kind: ptswarm_bench::event::EventKind = match kind.parse() {
+        Ok(k) => k,
+        Err(e) => {
+            eprintln!("error: --kind: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match ptswarm_bench::event::event_ping_pong_server(kind, run_id) {
+        Ok(n) => {
+            println!("event ping-pong server: {n} pings echoed");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: event ping-pong server: {e}");
+            ExitCode::FAILURE
+        }
     }
 }

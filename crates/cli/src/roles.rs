@@ -23,7 +23,8 @@ pub struct PeerArgs {
     /// Run id: the namespace `ptswarm/<run-id>/` of every service of the run.
     #[arg(long)]
     pub run_id: String,
-    /// Wait strategy: spin, yield, block or hybrid[:µs] (default: the scenario's `[run] wait`).
+    /// Wait strategy: spin, yield, block, hybrid[:µs], timed[:µs] or auto (default: the
+    /// scenario's `[run] wait`).
     #[arg(long)]
     pub wait: Option<String>,
     /// Override the scenario's duration (s).
@@ -139,6 +140,17 @@ pub fn wait_strategy(
     rate_hz: Option<f64>,
 ) -> Result<WaitStrategy, ExitCode> {
     let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
+    if peer.wait.as_deref() == Some("auto") {
+        // `launch` resolves `auto` for all its children; a role started alone does the same
+        // from the online CPUs (not its own affinity, which `--cpu` may narrow).
+        // SAFETY: sysconf(3) has no preconditions.
+        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+        return Ok(WaitStrategy::adaptive(
+            s.followers.len() + 2,
+            online,
+            period,
+        ));
+    }
     Ok(configured_wait(peer, s)?.with_period(period))
 }
 

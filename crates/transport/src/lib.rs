@@ -72,7 +72,8 @@
 //! period): every process sleeps between ticks without waiting for a sender's wake-up and
 //! polls from just before its input is due, so the chain of kernel wake-ups of a paced round
 //! (state, share, command) becomes a chain of polls; in lock-step it behaves as a `hybrid`
-//! with a [`TIMED_POLL_WINDOW`] yield phase. Figures: `ptswarm bench` (its report says when
+//! with a [`TIMED_POLL_WINDOW`] yield phase. [`WaitStrategy::adaptive`] (the CLI's
+//! `--wait auto`) picks one from the number of processes, of cores and the pacing. Figures: `ptswarm bench` (its report says when
 //! and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners
@@ -111,8 +112,8 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, ON_TIME_STREAK,
-    PHASE_WINDOW, REFRESH_PERIOD, TIMED_POLL_WINDOW,
+    ParseWaitStrategyError, WaitStrategy, AUTO_HYBRID_PROCESSES_PER_CORE, BLOCK_SLICE,
+    LIVENESS_PERIOD, ON_TIME_STREAK, PHASE_WINDOW, REFRESH_PERIOD, TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.

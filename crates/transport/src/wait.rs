@@ -61,6 +61,10 @@ pub enum WaitStrategy {
 /// the wait if later) before it blocks; at most a quarter of the period.
 pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
 
+/// [`WaitStrategy::adaptive`] in lock-step: up to this many processes per core it yields
+/// before blocking ([`WaitStrategy::Hybrid`]), beyond it blocks at once.
+pub const AUTO_HYBRID_PROCESSES_PER_CORE: usize = 4;
+
 /// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
 /// arrivals (the earliest phase of the current and the previous window).
 pub const PHASE_WINDOW: u32 = 64;
@@ -74,6 +78,31 @@ impl WaitStrategy {
     pub const DEFAULT_HYBRID_SPIN: Duration = Duration::from_micros(50);
     /// The default `lead` of [`WaitStrategy::Timed`] when parsed from `"timed"`.
     pub const DEFAULT_TIMED_LEAD: Duration = Duration::from_micros(100);
+
+    /// The wait strategy that adapts to the run (`--wait auto`): `processes` processes (plant,
+    /// leader and followers) on `cores` CPUs, paced (`period` given) or lock-step.
+    ///
+    /// * Lock-step, at most one process per core: [`WaitStrategy::Yield`] (nobody needs the
+    ///   core a poller holds, and a wake-up costs tens of µs on a VM).
+    /// * Lock-step, up to [`AUTO_HYBRID_PROCESSES_PER_CORE`] processes per core: the default
+    ///   [`WaitStrategy::Hybrid`] (yield briefly, then block).
+    /// * Lock-step, more: [`WaitStrategy::Block`] (a poller only takes the core from the process
+    ///   it waits for).
+    /// * Paced: [`WaitStrategy::Hybrid`] at every size (a poller would burn the idle part of
+    ///   every period).
+    pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
+        let cores = cores.max(1);
+        if period.is_some() {
+            return WaitStrategy::default();
+        }
+        if processes <= cores {
+            WaitStrategy::Yield
+        } else if processes <= AUTO_HYBRID_PROCESSES_PER_CORE * cores {
+            WaitStrategy::default()
+        } else {
+            WaitStrategy::Block
+        }
+    }
 
     /// The strategy for a run of tick period `period` (`None`: lock-step): sets the period of
     /// [`WaitStrategy::Timed`], returns every other strategy unchanged.
@@ -548,6 +577,18 @@ mod tests {
         let now = t0 + P * (n + ON_TIME_STREAK) + Duration::from_micros(200);
         let plan = sut.plan(Some(Input::State), LEAD, Some(P), now);
         assert!(plan.wake.is_some());
+    }
+
+    #[test]
+    fn adaptive_wait_follows_processes_per_core_works() {
+        let hybrid = WaitStrategy::default();
+        assert_eq!(WaitStrategy::adaptive(2, 2, None), WaitStrategy::Yield);
+        assert_eq!(WaitStrategy::adaptive(6, 2, None), hybrid);
+        assert_eq!(WaitStrategy::adaptive(8, 2, None), hybrid);
+        assert_eq!(WaitStrategy::adaptive(66, 2, None), WaitStrategy::Block);
+        assert_eq!(WaitStrategy::adaptive(66, 0, None), WaitStrategy::Block);
+        assert_eq!(WaitStrategy::adaptive(2, 8, Some(P)), hybrid);
+        assert_eq!(WaitStrategy::adaptive(66, 2, Some(P)), hybrid);
     }
 
     #[test]
