@@ -470,7 +470,10 @@ fn single_host_run_opens_no_zenoh_session_works() {
     assert!(out.status.success(), "launch failed: {}", text(&out));
     let said = text(&out);
     for zenoh_line in ["Using ZID", "Zenoh can be reached at"] {
-        assert!(!said.contains(zenoh_line), "a Zenoh session was opened: {said}");
+        assert!(
+            !said.contains(zenoh_line),
+            "a Zenoh session was opened: {said}"
+        );
     }
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");
