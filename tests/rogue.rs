@@ -9,13 +9,14 @@ use std::time::{Duration, Instant};
 use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
 
 /// Every category the rogue sends, as named in `summary.json`.
-const CATEGORIES: [&str; 6] = [
+const CATEGORIES: [&str; 7] = [
     "foreign_run",
     "stale_tick",
     "future_tick",
     "non_finite",
     "bad_layout",
     "wrong_sender",
+    "untrusted_publisher",
 ];
 
 /// Starts the rogue on run `run_id` of `n` followers and waits until its ports exist.
@@ -83,13 +84,18 @@ fn count(counters: &serde_json::Value, category: &str) -> u64 {
         .unwrap_or_else(|| panic!("no {category} in {counters}"))
 }
 
-/// Proves a foreign process publishing on every state, command and share service of a running
-/// swarm (another run's tag, stale and future ticks, NaN, an unknown layout, the wrong sender,
-/// with wake-ups) cannot corrupt it: the paper swarm (6 processes, paced at 1 kHz for 5 s so
-/// the rogue sends about a thousand rounds; a 5 s tick timeout so that load never declares a
-/// follower hung) completes with the trace digest of `ptswarm sim`, no fault recorded,
-/// and `summary.json` reports drops in every category, both by the plant (commands) and by the
-/// followers (states and shares), with no process unreported; nothing of the run remains.
+/// Proves a foreign process publishing on every state, command, share and clock service of a
+/// running swarm (another run's tag, stale and future ticks, NaN, an unknown layout, the wrong
+/// sender, and forgeries valid in every field, with wake-ups) cannot corrupt it, nor can the
+/// tester's case of issue 15 (once, a finite, correctly tagged state for F2 200 ticks ahead,
+/// and one of the current tick): the paper swarm (6 processes, paced at 1 kHz for 5 s so the
+/// rogue sends about a thousand rounds; a 5 s tick timeout so that load never declares a
+/// follower hung) completes with the trace digest of `ptswarm sim`, no fault recorded, and
+/// `summary.json` reports drops in every category, both by the plant (commands) and by the
+/// followers (states and shares), forgeries as `untrusted_publisher` by the plant, the leader
+/// (clock) and F2, with no process unreported; nothing of the run remains. Before publisher
+/// identity and the tick window, the forgeries were taken as the newest state, share, command
+/// and clock, and the run derailed.
 #[test]
 fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
     let _guard = serial();
@@ -124,6 +130,7 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(rogue_out.contains("rounds"), "{rogue_out}");
+    assert!(rogue_out.contains("one-shot at tick"), "{rogue_out}");
 
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
@@ -150,6 +157,15 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
         assert!(followers > 0, "followers: no {c} drop: {drops}");
         let sum: u64 = by.values().map(|v| count(v, c)).sum();
         assert_eq!(count(&drops["total"], c), sum, "{c}: total is not the sum");
+    }
+    for (p, c) in [
+        ("plant", "untrusted_publisher"),
+        ("leader", "untrusted_publisher"),
+        ("leader", "future_tick"),
+        ("F2", "untrusted_publisher"),
+        ("F2", "future_tick"),
+    ] {
+        assert!(count(&by[p], c) > 0, "{p}: no {c} drop: {drops}");
     }
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");

@@ -1,7 +1,8 @@
 //! Dropped samples of every process of a run, reported in `summary.json` as `dropped_samples`.
 //!
 //! Every receiver counts the samples it drops ([`DropCounters`]: another run's, stale or future
-//! ticks, non-finite values, an unknown layout, the wrong sender). The plant writes its own
+//! ticks, non-finite values, an unknown layout, the wrong claimed sender, a forged sample from
+//! an untrusted publisher). The plant writes its own
 //! counts into `summary.json` when the run ends. The leader and each follower outlive that
 //! moment (they exit on the plant's END message), so each writes its cumulative counts to
 //! `<dir>/drops-<process>.json` as it exits ([`write_process_drops`]), whatever ends it, and
@@ -12,14 +13,24 @@
 //! ```json
 //! "dropped_samples": {
 //!   "total":      { "foreign_run": 12, "stale_tick": 40, "future_tick": 3, "non_finite": 9,
-//!                   "bad_layout": 9, "wrong_sender": 9 },
+//!                   "bad_layout": 9, "wrong_sender": 9, "untrusted_publisher": 2 },
 //!   "by_process": { "plant": { ... }, "leader": { ... }, "F1": { ... }, ... },
 //!   "unreported": []
 //! }
 //! ```
 //!
-//! `total` is the sum over `by_process`; every counter object has the six keys of
-//! [`CATEGORIES`].
+//! `total` is the sum over `by_process`; every counter object has the seven keys of
+//! [`CATEGORIES`]:
+//!
+//! | key | the sample |
+//! |---|---|
+//! | `foreign_run` | carries another run's `run_tag` |
+//! | `stale_tick` | is older than the tick being collected, or was superseded |
+//! | `future_tick` | is beyond the receiver's tick window (a state or clock more than a tick ahead without a re-synchronisation, a share more than a tick ahead, a command of a later tick, anything past the run's last tick) |
+//! | `non_finite` | has a NaN or infinite field |
+//! | `bad_layout` | has an unknown `layout_version`, or is no payload of the channel |
+//! | `wrong_sender` | claims (its `vehicle` / `sender` field) another origin than the channel's writer |
+//! | `untrusted_publisher` | is valid in every field, tick included, but the link proves it does not come from the channel's writer: a forged sample (see `ptswarm_transport::check`) |
 
 use std::path::{Path, PathBuf};
 
@@ -29,13 +40,14 @@ use serde_json::{json, Map, Value};
 use crate::RunError;
 
 /// The keys of a counter object, in [`DropCounters`] field order.
-pub const CATEGORIES: [&str; 6] = [
+pub const CATEGORIES: [&str; 7] = [
     "foreign_run",
     "stale_tick",
     "future_tick",
     "non_finite",
     "bad_layout",
     "wrong_sender",
+    "untrusted_publisher",
 ];
 
 /// The counter object of `d`.
@@ -47,6 +59,7 @@ pub fn counters_json(d: &DropCounters) -> Value {
         "non_finite": d.non_finite,
         "bad_layout": d.bad_layout,
         "wrong_sender": d.wrong_sender,
+        "untrusted_publisher": d.untrusted_publisher,
     })
 }
 
@@ -60,6 +73,7 @@ pub fn counters_from_json(v: &Value) -> DropCounters {
         non_finite: get("non_finite"),
         bad_layout: get("bad_layout"),
         wrong_sender: get("wrong_sender"),
+        untrusted_publisher: get("untrusted_publisher"),
     }
 }
 
@@ -70,6 +84,7 @@ fn add(a: &mut DropCounters, b: &DropCounters) {
     a.non_finite += b.non_finite;
     a.bad_layout += b.bad_layout;
     a.wrong_sender += b.wrong_sender;
+    a.untrusted_publisher += b.untrusted_publisher;
 }
 
 /// The `dropped_samples` object: `total`, `by_process` (in the order given) and `unreported`.
@@ -165,6 +180,7 @@ mod tests {
             non_finite: 4 * k,
             bad_layout: 5 * k,
             wrong_sender: 6 * k,
+            untrusted_publisher: 7 * k,
         }
     }
 
@@ -176,6 +192,7 @@ mod tests {
         );
         assert_eq!(sut["total"], counters_json(&counts(11)));
         assert_eq!(sut["by_process"]["F1"]["wrong_sender"], 60);
+        assert_eq!(sut["by_process"]["F1"]["untrusted_publisher"], 70);
         assert_eq!(sut["unreported"], json!(["F2"]));
         for c in CATEGORIES {
             assert!(sut["total"][c].is_u64(), "{c}");

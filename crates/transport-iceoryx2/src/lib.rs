@@ -10,7 +10,7 @@
 //! | publisher / subscriber of a [`Channel`] | publish-subscribe service [`Channel::service_name`] with payload [`Wire<M>`] and the capacities of [`SwarmServiceSettings::for_swarm`] |
 //! | send | loan a sample, write the payload in place, send (one copy into shared memory; [`Publish::send_with`] writes it in place) |
 //! | refresh | re-connect the publisher when the subscriber set changed, so history reaches late subscribers |
-//! | sender proof | the sample's unique publisher id ([`Sender::Publisher`]) |
+//! | sender proof | the role of the node that owns the sample's publisher ([`Sender::Role`], [`Sender::Outsider`]): see [publisher identity](#publisher-identity) |
 //! | notifier / listener | event service `ptswarm/<run-id>/<role>/wake` |
 //! | liveness | `Node::list`: alive, dead (the kernel released the node's file lock, survives SIGKILL), absent |
 //! | remove dead | `DeadNodeView::blocking_remove_stale_resources` |
@@ -18,11 +18,34 @@
 //! Every process that creates a node or opens a service also cleans up dead nodes of the host
 //! (iceoryx2's default), so a dead peer may vanish before its watcher looks: the core reports
 //! peers it saw alive earlier that are now absent as lost too.
+//!
+//! # Publisher identity
+//!
+//! Every iceoryx2 sample carries its publisher's unique id. A subscriber resolves an id it has
+//! not seen to a role once, and caches the answer: the service's dynamic config names the node
+//! that created the publisher (`PublisherDetails::node_id`), [`Node::list`] that node's name,
+//! and [`ServiceNames::role_of_node`] the role of the name (`ptswarm/<run-id>/<role>`). The
+//! last publisher seen is compared first, so a sample of the usual writer costs one `u128`
+//! compare; the core then trusts the sample only if that role writes the channel.
+//!
+//! A name is no proof by itself: any process may create a node called `ptswarm/<run>/plant`.
+//! The rule, per subscriber: a role is **held** by the first live node of that name whose
+//! publisher it trusted. A publisher resolves to the role only if its node is alive, has the
+//! role's name, and either holds the role already or no other live node has the name (and
+//! then it holds it from now on). So an impostor started after the real process is never
+//! trusted while the real one lives; if two live nodes share a role's name before either was
+//! trusted, neither is (the run stalls rather than follow a forgery) until one is gone. A
+//! restarted process is trusted once its predecessor's node is dead. An id that did not
+//! resolve (a vanished publisher, an ambiguous name) is asked again after
+//! [`RESOLVE_RETRY`]; one that resolved is kept for the subscriber's life.
+//!
+//! This defends against stray and impostor publishers of cooperating users' processes, not
+//! against a process that writes iceoryx2's shared memory (its management segments) directly.
 #![warn(missing_docs)]
 
 use core::fmt::Debug;
 use std::collections::BTreeSet;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{DeadNodeView, Node, NodeBuilder, NodeState, NodeView};
@@ -51,6 +74,14 @@ pub use settings::{
 
 /// How long a cleanup waits for another process that is cleaning up the same dead node.
 const CLEANUP_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// How long a subscriber keeps a publisher id it could not resolve to a role (its node was
+/// not found alive, or another live node has the same role name) before it asks again.
+pub const RESOLVE_RETRY: Duration = Duration::from_millis(200);
+
+/// Publisher ids a subscriber remembers; the oldest is forgotten beyond (and resolved again
+/// if it reappears).
+const KNOWN_PUBLISHERS: usize = 16;
 
 /// A payload of [`ptswarm_msgs`] as iceoryx2 sees it: `#[repr(transparent)]` over `M` (same
 /// size, alignment and bytes), announcing [`Message::TYPE_NAME`] (`ptswarm::v1::<Type>`) as
@@ -209,6 +240,7 @@ fn remove_stale(view: DeadNodeView<ipc::Service>) -> bool {
 impl Backend for Iceoryx2 {
     type Node = Iceoryx2Node;
     const NAME: &'static str = "iceoryx2";
+    const PROVES_SENDER: bool = true;
 
     fn open_node(
         names: &ServiceNames,
@@ -339,8 +371,9 @@ impl BackendNode for Iceoryx2Node {
             .map_err(Iceoryx2Error::port(&name))?;
         Ok(Iceoryx2Subscriber {
             name,
-            _factory: factory,
+            factory,
             subscriber,
+            ids: PublisherIds::new(self.names.clone()),
         })
     }
 
@@ -496,20 +529,150 @@ impl<M: Message> Publish<M> for Iceoryx2Publisher<M> {
 /// A subscriber.
 pub struct Iceoryx2Subscriber<M: Message> {
     name: String,
-    _factory: PubSubFactory<ipc::Service, Wire<M>, ()>,
+    factory: PubSubFactory<ipc::Service, Wire<M>, ()>,
     subscriber: Subscriber<ipc::Service, Wire<M>, ()>,
+    ids: PublisherIds,
 }
 
 impl<M: Message> Subscribe<M> for Iceoryx2Subscriber<M> {
-    /// The next sample, copied out of shared memory (the sample is released at once).
+    /// The next sample, copied out of shared memory (the sample is released at once), with
+    /// the role of its publisher's node ([publisher identity](crate#publisher-identity)).
     fn next(&mut self) -> Result<Option<Incoming<M>>, BackendError> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(Incoming::Sample(
-                sample.payload().0,
-                Sender::Publisher(sample.origin().value()),
-            ))),
+            Ok(Some(sample)) => {
+                let msg = sample.payload().0;
+                let id = sample.origin().value();
+                drop(sample);
+                let factory = &self.factory;
+                let sender = self.ids.sender(id, |id| node_of_publisher(factory, id));
+                Ok(Some(Incoming::Sample(msg, sender)))
+            }
             Ok(None) => Ok(None),
             Err(e) => Err(Iceoryx2Error::io("receive", &self.name)(e)),
+        }
+    }
+}
+
+/// The node id of publisher `id` of a service, if it is registered there.
+fn node_of_publisher<M: Message>(
+    factory: &PubSubFactory<ipc::Service, Wire<M>, ()>,
+    id: u128,
+) -> Option<u128> {
+    let mut node = None;
+    factory.dynamic_config().list_publishers(|details| {
+        if details.publisher_id.value() == id {
+            node = Some(details.node_id.value());
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    node
+}
+
+/// One resolved publisher id: what it proves, and until when (`None`: for good).
+#[derive(Debug, Clone, Copy)]
+struct Resolved {
+    id: u128,
+    sender: Sender,
+    retry_at: Option<Instant>,
+}
+
+/// A subscriber's publisher ids resolved to roles, and the node that holds each role
+/// ([publisher identity](crate#publisher-identity)).
+struct PublisherIds {
+    names: ServiceNames,
+    /// The last publisher seen (the hot path).
+    last: Option<Resolved>,
+    /// Every publisher resolved, oldest first, at most [`KNOWN_PUBLISHERS`].
+    known: Vec<Resolved>,
+    /// The node (id) whose publisher was trusted for each role.
+    holders: Vec<(Role, u128)>,
+}
+
+impl PublisherIds {
+    fn new(names: ServiceNames) -> Self {
+        Self {
+            names,
+            last: None,
+            known: Vec::new(),
+            holders: Vec::new(),
+        }
+    }
+
+    /// What publisher `id` proves; `node_of` finds the node that owns it (only asked for an
+    /// id not known, or due for a retry).
+    fn sender(&mut self, id: u128, node_of: impl FnOnce(u128) -> Option<u128>) -> Sender {
+        let fresh = |r: &Resolved| r.retry_at.is_none_or(|t| Instant::now() < t);
+        if let Some(last) = self.last.filter(|r| r.id == id) {
+            if fresh(&last) {
+                return last.sender;
+            }
+        }
+        let known = self.known.iter().position(|r| r.id == id);
+        let resolved = match known.map(|k| self.known[k]).filter(fresh) {
+            Some(r) => r,
+            None => {
+                if let Some(k) = known {
+                    self.known.remove(k);
+                }
+                let nodes = list_nodes().unwrap_or_default();
+                let r = self.resolve(id, node_of(id), &nodes);
+                if self.known.len() == KNOWN_PUBLISHERS {
+                    self.known.remove(0);
+                }
+                self.known.push(r);
+                r
+            }
+        };
+        self.last = Some(resolved);
+        resolved.sender
+    }
+
+    /// Resolves publisher `id`, owned by node `node` (if registered), against the host's
+    /// `nodes`, by the holder rule.
+    fn resolve(&mut self, id: u128, node: Option<u128>, nodes: &[Listed]) -> Resolved {
+        let retry = Resolved {
+            id,
+            sender: Sender::Outsider,
+            retry_at: Some(Instant::now() + RESOLVE_RETRY),
+        };
+        let Some(me) = node.and_then(|n| nodes.iter().find(|l| l.id == n && l.alive)) else {
+            return retry;
+        };
+        let Some(role) = me.name.as_deref().and_then(|n| self.names.role_of_node(n)) else {
+            // A tool's node, or one of another run: no role of this run, for good.
+            return Resolved {
+                id,
+                sender: Sender::Outsider,
+                retry_at: None,
+            };
+        };
+        let trusted = Resolved {
+            id,
+            sender: Sender::Role(role),
+            retry_at: None,
+        };
+        let namesakes_alive = |except: u128| {
+            nodes
+                .iter()
+                .any(|l| l.alive && l.id != except && l.name == me.name)
+        };
+        match self.holders.iter().position(|(r, _)| *r == role) {
+            Some(h) if self.holders[h].1 == me.id => trusted,
+            // Held by another node that still lives: an impostor (or a second instance).
+            Some(h) if nodes.iter().any(|l| l.alive && l.id == self.holders[h].1) => retry,
+            holder => {
+                if namesakes_alive(me.id) {
+                    // Two live nodes with the role's name, neither trusted yet: trust neither.
+                    return retry;
+                }
+                match holder {
+                    Some(h) => self.holders[h].1 = me.id,
+                    None => self.holders.push((role, me.id)),
+                }
+                trusted
+            }
         }
     }
 }
@@ -546,5 +709,110 @@ impl Listen for Iceoryx2Listener {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(Iceoryx2Error::io("wait", &self.name)(e)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(id: u128, name: &str, alive: bool) -> Listed {
+        Listed {
+            id,
+            name: Some(name.to_owned()),
+            alive,
+            dead: None,
+        }
+    }
+
+    fn ids() -> (PublisherIds, ServiceNames) {
+        let names = ServiceNames::new("r1").unwrap();
+        (PublisherIds::new(names.clone()), names)
+    }
+
+    #[test]
+    fn publisher_of_a_role_node_is_that_role_works() {
+        let (mut sut, names) = ids();
+        let plant = names.node_name(Role::Plant);
+        let nodes = [node(1, &plant, true), node(2, "ptswarm/r1/rogue", true)];
+        let got = sut.resolve(10, Some(1), &nodes);
+        assert_eq!(got.sender, Sender::Role(Role::Plant));
+        assert!(got.retry_at.is_none());
+        // A tool's node: no role, for good.
+        let got = sut.resolve(11, Some(2), &nodes);
+        assert_eq!((got.sender, got.retry_at), (Sender::Outsider, None));
+        // Not registered, or its node not alive: not trusted, asked again later.
+        assert!(sut.resolve(12, None, &nodes).retry_at.is_some());
+        let dead = [node(3, &plant, false)];
+        assert_eq!(sut.resolve(13, Some(3), &dead).sender, Sender::Outsider);
+    }
+
+    #[test]
+    fn impostor_with_a_role_name_is_not_trusted_works() {
+        let (mut sut, names) = ids();
+        let plant = names.node_name(Role::Plant);
+        let real = node(1, &plant, true);
+        assert_eq!(
+            sut.resolve(10, Some(1), &[node(1, &plant, true)]).sender,
+            Sender::Role(Role::Plant)
+        );
+        // A second live node named like the plant, after the plant was trusted.
+        let both = [real, node(2, &plant, true)];
+        let got = sut.resolve(20, Some(2), &both);
+        assert_eq!(got.sender, Sender::Outsider);
+        assert!(got.retry_at.is_some());
+        // Another publisher of the holder's node is trusted.
+        assert_eq!(
+            sut.resolve(11, Some(1), &both).sender,
+            Sender::Role(Role::Plant)
+        );
+        // The holder died: its successor (a restart) is trusted.
+        let restarted = [node(1, &plant, false), node(2, &plant, true)];
+        assert_eq!(
+            sut.resolve(20, Some(2), &restarted).sender,
+            Sender::Role(Role::Plant)
+        );
+    }
+
+    #[test]
+    fn two_live_namesakes_before_any_trust_are_both_untrusted_works() {
+        let (mut sut, names) = ids();
+        let f2 = names.node_name(Role::Follower(1));
+        let both = [node(1, &f2, true), node(2, &f2, true)];
+        assert_eq!(sut.resolve(10, Some(1), &both).sender, Sender::Outsider);
+        assert_eq!(sut.resolve(20, Some(2), &both).sender, Sender::Outsider);
+        // Once one is gone, the other is trusted when asked again.
+        let one = [node(1, &f2, true)];
+        assert_eq!(
+            sut.resolve(10, Some(1), &one).sender,
+            Sender::Role(Role::Follower(1))
+        );
+    }
+
+    #[test]
+    fn sender_caches_and_retries_works() {
+        let (mut sut, _) = ids();
+        let mut asked = 0;
+        // Unregistered id: resolved once, then served from the cache until the retry is due.
+        for _ in 0..3 {
+            let got = sut.sender(7, |_| {
+                asked += 1;
+                None
+            });
+            assert_eq!(got, Sender::Outsider);
+        }
+        assert_eq!(asked, 1);
+        sut.last.as_mut().unwrap().retry_at = Some(Instant::now());
+        sut.known[0].retry_at = Some(Instant::now());
+        let _ = sut.sender(7, |_| {
+            asked += 1;
+            None
+        });
+        assert_eq!(asked, 2);
+        // The cache is bounded.
+        for id in 100..100 + 2 * KNOWN_PUBLISHERS as u128 {
+            let _ = sut.sender(id, |_| None);
+        }
+        assert_eq!(sut.known.len(), KNOWN_PUBLISHERS);
     }
 }

@@ -9,7 +9,7 @@
 //! | publisher | `sendto(2)` of the payload's bytes to each reader's socket; a send to a missing socket is dropped, one to a full queue blocks at most [`SEND_BLOCK_BUDGET`] and then marks the reader congested |
 //! | refresh | re-sends the last sample to a reader whose socket appeared since a dropped send (late subscribers get history) |
 //! | subscriber | drains the one socket into per-channel queues: the payload type is told by the datagram's length (every payload size is distinct), the channel by the sender's bound path |
-//! | sender proof | the sender's bound path, as the kernel reports it ([`Sender::Role`], or [`Sender::Outsider`] for a path that is no role of the run) |
+//! | sender proof | the sender's bound path, as the kernel reports it ([`Sender::Role`], or [`Sender::Outsider`] for a path that is no role of the run); a role's path is bound only by the process holding the role's lock, so no second live process can send from it |
 //! | notifier / listener | a send is the wake-up: the notifier does nothing, the listener `poll(2)`s the socket |
 //! | liveness | the lock file: held = alive, free = dead (the kernel drops a lock when its process dies, even by SIGKILL), missing = absent |
 //! | cleanup | the endpoint removes its files when dropped, the last one the run directory; [`paths::cleanup_stale_runs`] removes what killed processes left |
@@ -172,7 +172,7 @@ impl Shared {
         };
         // Several channels of one type (the plant's commands, a follower's shares): the one
         // the sender writes, else the one the sample claims (the core then drops it as
-        // wrong_sender when the proof disagrees).
+        // untrusted_publisher, as the proof names no writer of it).
         let claimed = (self.queues[first].origin_of)(bytes);
         let pick = candidates
             .iter()

@@ -175,7 +175,8 @@ fn leader_loop(run_id: String, wait: WaitStrategy) {
     }
 }
 
-/// Sends samples that every receiver must drop: another run's, from the wrong socket, with an
+/// Sends samples that every receiver must drop: another run's, from the wrong socket (a tick-0
+/// command: untrusted during tick 0, stale after), claiming a vehicle no channel has, with an
 /// unknown layout, and a datagram of no payload's size.
 fn rogue_loop(run_id: String, stop: Arc<AtomicBool>) -> u64 {
     let dir = run_dir(&run_id);
@@ -192,6 +193,8 @@ fn rogue_loop(run_id: String, stop: Arc<AtomicBool>) -> u64 {
     };
     let foreign = bytes_of(&cmd(0, run_tag("another-run")));
     let impostor = bytes_of(&cmd(0, tag));
+    // Claims a vehicle no channel has: filed under a command channel, wrong_sender.
+    let misclaimed = bytes_of(&cmd(7, tag));
     let bad_layout = bytes_of(&CmdMsg {
         layout_version: 99,
         ..cmd(0, tag)
@@ -214,6 +217,7 @@ fn rogue_loop(run_id: String, stop: Arc<AtomicBool>) -> u64 {
         for (to, what) in [
             (&plant, &foreign),
             (&plant, &impostor),
+            (&plant, &misclaimed),
             (&plant, &bad_layout),
             (&plant, &vec![0u8; 13]),
             (&f2, &fake_share),

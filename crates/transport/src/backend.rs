@@ -10,9 +10,17 @@
 //! * **A publisher is told its readers.** Pub/sub backends ignore them; a point-to-point
 //!   backend (a datagram socket) needs the destinations.
 //! * **A subscriber returns what the link proves about the sender** ([`Sender`]), or a sample
-//!   the backend could not even decode ([`Incoming::Rejected`]). The core drops a sample whose
-//!   proof names a role other than the channel's writer; an opaque proof (an iceoryx2
-//!   publisher id) is carried but not checked yet.
+//!   the backend could not even decode ([`Incoming::Rejected`]). The proof is a role of the
+//!   run ([`Sender::Role`]) or "no role of this run" ([`Sender::Outsider`]); the core trusts a
+//!   sample only when the proof names the channel's writer ([`crate::trust`]) and drops the
+//!   others, valid in every other field, as `untrusted_publisher` (after the content and tick
+//!   checks, [`crate::check`]). The protocol (what is trusted where) stays in the core; a
+//!   backend only says what its link proves: a socket's bound path (Unix sockets), the hub's
+//!   bookkeeping (in-process), or, over iceoryx2, the node that owns the sample's publisher:
+//!   the backend resolves the publisher id of the sample header through the service's
+//!   dynamic config and the node list once per unseen id and caches it, so the per-sample
+//!   cost is one `u128` compare against the last publisher seen. How a backend resolves, and
+//!   what it does about a second live node with a role's name, is the backend's to document.
 //! * **Wake-ups are separate from data** ([`Notify`], [`Listen`]): iceoryx2 needs an event
 //!   next to each sample; where a send is the wake-up (a socket), the notifier is a no-op and
 //!   the listener blocks on the data itself.
@@ -106,16 +114,16 @@ pub enum Liveness {
 /// What the link proves about who sent a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sender {
-    /// The kernel or the process's own bookkeeping names the sending role (a socket's bound
-    /// path, the in-process hub). The core drops the sample unless it is the channel's writer.
+    /// The link names the sending role: a socket's bound path, the in-process hub, the
+    /// iceoryx2 node that owns the sample's publisher (and holds the role). Trusted only on a
+    /// channel that role writes.
     Role(Role),
-    /// An opaque publisher identity (iceoryx2's unique publisher id); not checked yet.
-    Publisher(u128),
     /// The link proves the sender holds no role of this run (an unbound socket, a path
-    /// outside the run's directory, a tool): always dropped as `wrong_sender` on a channel
-    /// with a writer.
+    /// outside the run's directory, a tool's node, an unknown publisher, an impostor node
+    /// with a role's name): dropped as `untrusted_publisher` on a channel with a writer.
     Outsider,
-    /// The link proves nothing.
+    /// The link proves nothing (no backend of this workspace): the sample gets the content
+    /// and tick checks only.
     Unknown,
 }
 
@@ -136,8 +144,9 @@ pub trait Backend: 'static {
     type Node: BackendNode;
     /// The name in error messages and `--transport` (`iceoryx2`, `uds`, `in-process`).
     const NAME: &'static str;
-    /// True when [`Sender::Role`] proofs come from the link itself (a socket's bound path, the
-    /// in-process hub), so that an impostor is dropped as `wrong_sender`.
+    /// True when the backend reports [`Sender::Role`] / [`Sender::Outsider`] proofs (a socket's
+    /// bound path, the in-process hub, the iceoryx2 publisher's node), so that a forged
+    /// sample is dropped as `untrusted_publisher`; false when it reports [`Sender::Unknown`].
     const PROVES_SENDER: bool = false;
     /// Creates the node of `role` in the run `names` of a swarm of `n_followers` (capacities
     /// may depend on it; every process of a run passes the same number).

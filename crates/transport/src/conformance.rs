@@ -97,6 +97,22 @@ macro_rules! conformance_suite {
             __c::impersonation::<$backend>();
         }
         #[test]
+        fn forged_cmd_clock_and_share_are_untrusted_works() {
+            __c::forged_cmd_clock_and_share_are_untrusted::<$backend>();
+        }
+        #[test]
+        fn recv_state_keeps_to_its_tick_window_works() {
+            __c::recv_state_keeps_to_its_tick_window::<$backend>();
+        }
+        #[test]
+        fn collect_shares_holds_only_the_next_tick_works() {
+            __c::collect_shares_holds_only_the_next_tick::<$backend>();
+        }
+        #[test]
+        fn recv_clock_keeps_to_its_tick_window_works() {
+            __c::recv_clock_keeps_to_its_tick_window::<$backend>();
+        }
+        #[test]
         fn late_subscriber_gets_last_state_works() {
             __c::late_subscriber_gets_last_state::<$backend>();
         }
@@ -704,8 +720,9 @@ pub fn collect_cmds_drops_bad_samples<B: Backend>() {
     run.assert_no_resources_left();
 }
 
-/// A valid-looking state sent by a node that is not the plant: dropped as `wrong_sender` by a
-/// backend whose link proves the sender ([`Backend::PROVES_SENDER`]), taken otherwise.
+/// A state valid in every field (tick included) sent by nodes that are not the plant — a tool
+/// and the leader — is dropped as `untrusted_publisher` by a backend whose link proves the
+/// sender ([`Backend::PROVES_SENDER`]), taken otherwise; the plant's own is taken.
 pub fn impersonation<B: Backend>() {
     let run = TestRun::<B>::new("impostor");
     let tag = run.tag();
@@ -713,19 +730,255 @@ pub fn impersonation<B: Backend>() {
         let mut sut =
             Follower::<B>::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).expect("follower");
         let mut rogue = run.raw(Role::Tool("rogue"), 1);
+        let mut leader = run.raw(Role::Leader, 1);
         let state = StateMsg {
             run_tag: tag,
             tick: 1,
             ..Default::default()
         };
         rogue.send(Channel::State(0), Role::Follower(0), &[state]);
+        leader.send(Channel::State(0), Role::Follower(0), &[state]);
         let got = sut.recv_state(0, soon(200));
         if B::PROVES_SENDER {
             assert!(matches!(got, Err(RecvError::Timeout)), "{got:?}");
-            assert_eq!(sut.drops().wrong_sender, 1);
+            assert_eq!(
+                sut.drops(),
+                DropCounters {
+                    untrusted_publisher: 2,
+                    ..Default::default()
+                }
+            );
+            let mut plant = run.raw(Role::Plant, 1);
+            plant.send(Channel::State(0), Role::Follower(0), &[state]);
+            assert_eq!(sut.recv_state(0, soon(1000)).expect("the plant's"), state);
         } else {
             assert_eq!(got.expect("taken"), state);
         }
+    }
+    run.assert_no_resources_left();
+}
+
+/// A command, a clock and a share valid in every field from a tool's node are dropped as
+/// `untrusted_publisher` by the plant, the leader and a follower (where the link proves the
+/// sender); a sample with a wrong claimed origin from it stays `wrong_sender`.
+pub fn forged_cmd_clock_and_share_are_untrusted<B: Backend>() {
+    let run = TestRun::<B>::new("forged");
+    let tag = run.tag();
+    if !B::PROVES_SENDER {
+        return;
+    }
+    {
+        let mut plant = Plant::<B>::new(&run.id, 2, WaitStrategy::Block).expect("plant");
+        let mut leader = Leader::<B>::new(&run.id, &[0], 2, WaitStrategy::Block).expect("leader");
+        let mut follower =
+            Follower::<B>::new(&run.id, 0, &[None], &[], 2, WaitStrategy::Block).expect("follower");
+        let mut rogue = run.raw(Role::Tool("rogue"), 2);
+        let cmd = CmdMsg {
+            vehicle: 1,
+            run_tag: tag,
+            tick: 3,
+            ..Default::default()
+        };
+        rogue.send(
+            Channel::Cmd(1),
+            Role::Plant,
+            &[cmd, CmdMsg { vehicle: 7, ..cmd }],
+        );
+        let (mut pending, mut out) = (vec![false, true], vec![CmdMsg::default(); 2]);
+        assert!(matches!(
+            plant.collect_cmds(3, &mut pending, &mut out, soon(200)),
+            Err(RecvError::Timeout)
+        ));
+        assert_eq!(
+            plant.drops(),
+            DropCounters {
+                untrusted_publisher: 1,
+                wrong_sender: 1,
+                ..Default::default()
+            }
+        );
+        let clock = ClockMsg {
+            run_tag: tag,
+            tick: 0,
+            ..Default::default()
+        };
+        rogue.send(Channel::Clock, Role::Leader, &[clock]);
+        assert!(matches!(
+            leader.recv_clock(0, soon(200)),
+            Err(RecvError::Timeout)
+        ));
+        assert_eq!(
+            leader.drops(),
+            DropCounters {
+                untrusted_publisher: 1,
+                ..Default::default()
+            }
+        );
+        let share = ShareMsg {
+            sender: LEADER_INDEX,
+            run_tag: tag,
+            tick: 0,
+            ..Default::default()
+        };
+        // Of the tick collected and of the next (which would be held).
+        rogue.send(
+            Channel::Share(None),
+            Role::Follower(0),
+            &[share, ShareMsg { tick: 1, ..share }],
+        );
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        assert!(matches!(
+            follower.collect_shares(0, &mut pending, &mut out, soon(200)),
+            Err(RecvError::Timeout)
+        ));
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        assert!(matches!(
+            follower.collect_shares(1, &mut pending, &mut out, soon(50)),
+            Err(RecvError::Timeout)
+        ));
+        assert_eq!(
+            follower.drops(),
+            DropCounters {
+                untrusted_publisher: 2,
+                ..Default::default()
+            }
+        );
+    }
+    run.assert_no_resources_left();
+}
+
+/// A follower takes its first state whatever its tick (start-up, a rejoin); then only the
+/// state of the tick it answered or the next: two ahead is `future_tick`, unless the plant
+/// says this follower was declared lost (`REJOIN_ALLOWED`) or ends the run (END).
+pub fn recv_state_keeps_to_its_tick_window<B: Backend>() {
+    let run = TestRun::<B>::new("window");
+    let tag = run.tag();
+    {
+        let mut sut =
+            Follower::<B>::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).expect("follower");
+        sut.set_last_tick(1000);
+        let mut plant = run.raw(Role::Plant, 1);
+        let state = |tick: u64| StateMsg {
+            run_tag: tag,
+            tick,
+            ..Default::default()
+        };
+        plant.send(Channel::State(0), Role::Follower(0), &[state(200)]);
+        assert_eq!(sut.recv_state(0, soon(1000)).expect("first").tick, 200);
+        // Answered 200: 202 is beyond the window, 201 is taken.
+        plant.send(Channel::State(0), Role::Follower(0), &[state(202)]);
+        assert!(matches!(
+            sut.recv_state(200, soon(100)),
+            Err(RecvError::Timeout)
+        ));
+        assert_eq!(sut.drops().future_tick, 1);
+        plant.send(
+            Channel::State(0),
+            Role::Follower(0),
+            &[state(202), state(201)],
+        );
+        assert_eq!(sut.recv_state(200, soon(1000)).expect("k+1").tick, 201);
+        assert_eq!(sut.drops().future_tick, 2);
+        // A re-offer of the tick answered is in the window too.
+        plant.send(Channel::State(0), Role::Follower(0), &[state(201)]);
+        assert_eq!(sut.recv_state(201, soon(1000)).expect("k").tick, 201);
+        // Declared lost, the plant went on: re-synchronise.
+        let lost = StateMsg {
+            flags: ptswarm_msgs::state_flags::REJOIN_ALLOWED,
+            ..state(500)
+        };
+        plant.send(Channel::State(0), Role::Follower(0), &[lost]);
+        assert_eq!(sut.recv_state(201, soon(1000)).expect("lost"), lost);
+        let end = StateMsg {
+            flags: ptswarm_msgs::state_flags::END,
+            ..state(1000)
+        };
+        plant.send(Channel::State(0), Role::Follower(0), &[end]);
+        assert_eq!(sut.recv_state(500, soon(1000)).expect("end"), end);
+        assert_eq!(sut.drops().total(), 2);
+    }
+    run.assert_no_resources_left();
+}
+
+/// `collect_shares` holds a share of the next tick only: two ahead is `future_tick`.
+pub fn collect_shares_holds_only_the_next_tick<B: Backend>() {
+    let run = TestRun::<B>::new("hold");
+    let tag = run.tag();
+    {
+        let mut sut =
+            Follower::<B>::new(&run.id, 0, &[None], &[], 1, WaitStrategy::Block).expect("follower");
+        let mut leader = run.raw(Role::Leader, 1);
+        let share = |tick: u64| ShareMsg {
+            sender: LEADER_INDEX,
+            run_tag: tag,
+            tick,
+            ..Default::default()
+        };
+        leader.send(
+            Channel::Share(None),
+            Role::Follower(0),
+            &[share(12), share(11), share(10)],
+        );
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        sut.collect_shares(10, &mut pending, &mut out, soon(1000))
+            .expect("share 10");
+        assert_eq!(out[0], share(10));
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        sut.collect_shares(11, &mut pending, &mut out, soon(1000))
+            .expect("held share 11");
+        assert_eq!(out[0], share(11));
+        let (mut pending, mut out) = (vec![true], vec![ShareMsg::default()]);
+        assert!(matches!(
+            sut.collect_shares(12, &mut pending, &mut out, soon(50)),
+            Err(RecvError::Timeout)
+        ));
+        assert_eq!(
+            sut.drops(),
+            DropCounters {
+                future_tick: 1,
+                ..Default::default()
+            }
+        );
+    }
+    run.assert_no_resources_left();
+}
+
+/// The leader takes its first clock whatever its tick, then `k` or `k + 1`; a clock further
+/// ahead is dropped as `future_tick` the first time, and taken when the plant's clock is seen
+/// ahead again at a later tick (the plant went on while the leader was silent); END always.
+pub fn recv_clock_keeps_to_its_tick_window<B: Backend>() {
+    let run = TestRun::<B>::new("clock-window");
+    let tag = run.tag();
+    {
+        let mut sut = Leader::<B>::new(&run.id, &[], 1, WaitStrategy::Block).expect("leader");
+        let mut plant = run.raw(Role::Plant, 1);
+        let clock = |tick: u64| ClockMsg {
+            run_tag: tag,
+            tick,
+            ..Default::default()
+        };
+        plant.send(Channel::Clock, Role::Leader, &[clock(3)]);
+        assert_eq!(sut.recv_clock(0, soon(1000)).expect("first").tick, 3);
+        plant.send(Channel::Clock, Role::Leader, &[clock(9)]);
+        assert!(matches!(
+            sut.recv_clock(3, soon(100)),
+            Err(RecvError::Timeout)
+        ));
+        plant.send(Channel::Clock, Role::Leader, &[clock(4)]);
+        assert_eq!(sut.recv_clock(3, soon(1000)).expect("k+1").tick, 4);
+        assert_eq!(sut.drops().future_tick, 1);
+        // Taking an in-window clock forgot the one ahead: 10 is a first sighting again.
+        plant.send(Channel::Clock, Role::Leader, &[clock(10)]);
+        assert!(matches!(
+            sut.recv_clock(4, soon(100)),
+            Err(RecvError::Timeout)
+        ));
+        plant.send(Channel::Clock, Role::Leader, &[clock(11)]);
+        assert_eq!(sut.recv_clock(4, soon(1000)).expect("ahead again").tick, 11);
+        plant.send(Channel::Clock, Role::Leader, &[clock(u64::MAX)]);
+        assert_eq!(sut.recv_clock(11, soon(1000)).expect("end").tick, u64::MAX);
+        assert_eq!(sut.drops().future_tick, 2);
+        assert_eq!(sut.drops().total(), 2);
     }
     run.assert_no_resources_left();
 }

@@ -7,19 +7,28 @@
 //! | [`Channel::Share`]`(Some(i))` | publisher, read (and woken) by each out-neighbour |
 //! | [`Channel::Cmd`]`(i)` | publisher, read (and woken) by the plant |
 //!
-//! Shares of a later tick than the one being collected (a neighbour ahead by a tick) are held
-//! per slot, at most [`HELD_PER_SLOT`]; the oldest is dropped (and counted) beyond.
+//! Tick window (see [`check`](crate::check) for the order of the checks): `recv_state(k, ..)`
+//! takes the state of tick `k` (a re-offer of the tick answered) or `k + 1`, and beyond that
+//! only a re-synchronisation from the plant: this endpoint's first state (start-up, a
+//! `--rejoin`), the END state, or a state flagged `REJOIN_ALLOWED` (this follower was declared
+//! lost and the plant went on without it). Anything else ahead is `future_tick`, so a forged
+//! state far ahead is dropped even before its publisher is looked at; within the window, it is
+//! the publisher's identity that protects.
+//!
+//! Shares of the next tick (a neighbour ahead by one tick) are held per slot, at most
+//! [`HELD_PER_SLOT`] (re-offers repeat them); the oldest is dropped (and counted) beyond. A
+//! share further ahead is `future_tick`.
 
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
-use ptswarm_msgs::{CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
+use ptswarm_msgs::{state_flags, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
 
 use crate::backend::{Backend, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
-use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness};
+use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness, Trust};
 use crate::wait::Input;
 use crate::{DropCounters, FollowerTransport, WaitStrategy};
 
@@ -42,6 +51,8 @@ pub struct Follower<B: Backend> {
     plant: PlantLiveness,
     /// States and shares of a later tick are dropped as future ([`FollowerTransport::set_last_tick`]).
     last_tick: u64,
+    /// No state taken yet: the first one may be of any tick (start-up, a rejoin).
+    first_state: bool,
     // Dropped last: every port above belongs to its node.
     ep: Endpoint<B>,
 }
@@ -120,6 +131,7 @@ impl<B: Backend> Follower<B> {
             cmd,
             plant,
             last_tick: u64::MAX,
+            first_state: true,
             ep,
         })
     }
@@ -159,6 +171,7 @@ impl<B: Backend> FollowerTransport for Follower<B> {
             cmd,
             plant,
             last_tick,
+            first_state,
             ep,
             ..
         } = self;
@@ -169,19 +182,35 @@ impl<B: Backend> FollowerTransport for Follower<B> {
             node,
             ..
         } = ep;
+        let last_tick = *last_tick;
+        let first = *first_state;
+        let window_end = tick_at_least.saturating_add(1).min(last_tick);
+        let resync = |m: &StateMsg, _: Trust| {
+            m.tick <= last_tick
+                && (first || m.flags & (state_flags::END | state_flags::REJOIN_ALLOWED) != 0)
+        };
         let mut best = None;
         waiter.wait_for(Input::State, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
                 cmd.refresh();
             }
-            state.take_newest(*run_tag, tick_at_least, *last_tick, &mut best, drops)?;
+            state.take_newest(
+                *run_tag,
+                tick_at_least,
+                window_end,
+                resync,
+                &mut best,
+                drops,
+            )?;
             if best.is_none() && chores.liveness {
                 plant.check(node)?;
             }
             Ok(best.is_some())
         })?;
-        best.ok_or(RecvError::Timeout)
+        let got = best.ok_or(RecvError::Timeout)?;
+        *first_state = false;
+        Ok(got)
     }
 
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError> {
@@ -240,15 +269,18 @@ impl<B: Backend> FollowerTransport for Follower<B> {
                         continue;
                     }
                 }
-                while let Some(msg) = slot.inbox.next_valid(*run_tag, drops)? {
-                    if msg.tick == tick {
+                let next = tick.saturating_add(1);
+                while let Some((msg, trust)) = slot.inbox.next_checked(*run_tag, drops)? {
+                    if msg.tick < tick {
+                        drops.count(DropReason::StaleTick);
+                    } else if msg.tick > next || msg.tick > *last_tick {
+                        drops.count(DropReason::FutureTick);
+                    } else if trust == Trust::Untrusted {
+                        drops.count(DropReason::UntrustedPublisher);
+                    } else if msg.tick == tick {
                         out[j] = msg;
                         pending[j] = false;
                         break;
-                    } else if msg.tick < tick {
-                        drops.count(DropReason::StaleTick);
-                    } else if msg.tick > *last_tick {
-                        drops.count(DropReason::FutureTick);
                     } else {
                         if slot.held.len() == HELD_PER_SLOT {
                             slot.held.pop_front();

@@ -4,6 +4,13 @@
 //! |---|---|
 //! | [`Channel::Clock`] | subscriber |
 //! | [`Channel::Share`]`(None)` | publisher, read (and woken) by each out-neighbour |
+//!
+//! Tick window (see [`check`](crate::check)): `recv_clock(k, ..)` takes the clock of tick `k`
+//! (a re-offer) or `k + 1`, from the plant's publisher only. The plant does not wait for the
+//! leader, so after a hang (SIGSTOP) it is further ahead: a clock beyond the window is taken as
+//! this endpoint's first clock, as the END clock (`u64::MAX`), or when the plant's clock is
+//! seen ahead of the window a second time, at a later tick (the first such clock is dropped as
+//! `future_tick`): one stray sample never moves the leader, a plant that went on does.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -13,7 +20,7 @@ use ptswarm_msgs::{ClockMsg, Role, ServiceNames, ShareMsg};
 
 use crate::backend::{Backend, Channel};
 use crate::error::{RecvError, TransportError};
-use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness};
+use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness, Trust};
 use crate::wait::Input;
 use crate::{DropCounters, LeaderTransport, WaitStrategy};
 
@@ -22,6 +29,11 @@ pub struct Leader<B: Backend> {
     clock: Inbox<B, ClockMsg>,
     share: Outbox<B, ShareMsg>,
     plant: PlantLiveness,
+    /// No clock taken yet: the first may be of any tick.
+    first_clock: bool,
+    /// The latest tick of a trusted clock seen beyond the window (dropped as future): a later
+    /// one beyond the window re-synchronises.
+    ahead: Option<u64>,
     // Dropped last: every port above belongs to its node.
     ep: Endpoint<B>,
 }
@@ -50,6 +62,8 @@ impl<B: Backend> Leader<B> {
             clock,
             share,
             plant,
+            first_clock: true,
+            ahead: None,
             ep,
         })
     }
@@ -71,6 +85,8 @@ impl<B: Backend> LeaderTransport for Leader<B> {
             clock,
             share,
             plant,
+            first_clock,
+            ahead,
             ep,
         } = self;
         let Endpoint {
@@ -80,19 +96,41 @@ impl<B: Backend> LeaderTransport for Leader<B> {
             node,
             ..
         } = ep;
+        let first = *first_clock;
+        let window_end = tick_at_least.saturating_add(1);
+        let mut resync = |m: &ClockMsg, trust: Trust| {
+            if first || m.tick == u64::MAX {
+                return true;
+            }
+            if trust == Trust::Untrusted {
+                return false;
+            }
+            let again = ahead.is_some_and(|a| m.tick > a);
+            *ahead = Some(ahead.map_or(m.tick, |a| a.max(m.tick)));
+            again
+        };
         let mut best = None;
         waiter.wait_for(Input::Clock, deadline, |chores| {
             if chores.refresh {
                 share.refresh();
             }
-            // The END clock has tick u64::MAX: no upper bound.
-            clock.take_newest(*run_tag, tick_at_least, u64::MAX, &mut best, drops)?;
+            clock.take_newest(
+                *run_tag,
+                tick_at_least,
+                window_end,
+                &mut resync,
+                &mut best,
+                drops,
+            )?;
             if best.is_none() && chores.liveness {
                 plant.check(node)?;
             }
             Ok(best.is_some())
         })?;
-        best.ok_or(RecvError::Timeout)
+        let got = best.ok_or(RecvError::Timeout)?;
+        *first_clock = false;
+        *ahead = None;
+        Ok(got)
     }
 
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError> {

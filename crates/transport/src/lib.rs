@@ -104,7 +104,7 @@ mod wait;
 
 pub use crate::backend::{Backend, BackendNode, Channel, Liveness, Sender};
 pub use crate::error::{ArgumentError, BackendError, Operation, RecvError, TransportError};
-pub use crate::protocol::{check, DropReason};
+pub use crate::protocol::{check, trust, DropReason, Trust};
 pub use follower::{Follower, HELD_PER_SLOT};
 pub use leader::Leader;
 pub use plant::Plant;
@@ -122,16 +122,20 @@ pub struct DropCounters {
     pub foreign_run: u64,
     /// Tick older than the one being collected (or superseded by a newer sample).
     pub stale_tick: u64,
-    /// Tick newer than any tick the receiver can use (commands from the future, overflowing
-    /// hold queues, states and shares beyond the run's last tick, see
-    /// [`FollowerTransport::set_last_tick`]).
+    /// Tick beyond the receiver's window (a command of a later tick, a state or clock more
+    /// than one tick ahead and no re-synchronisation, a share ahead by more than one tick,
+    /// overflowing hold queues, states and shares beyond the run's last tick: see
+    /// [`check`] and [`FollowerTransport::set_last_tick`]).
     pub future_tick: u64,
     /// A non-finite `f64` field.
     pub non_finite: u64,
     /// An unknown `layout_version` (or bytes that are no payload of the channel).
     pub bad_layout: u64,
-    /// `vehicle` / `sender` (or the link's proof of the sender) does not match the channel.
+    /// The payload's `vehicle` / `sender` field does not match the channel.
     pub wrong_sender: u64,
+    /// Valid in every field, but the link proves it does not come from the channel's writer
+    /// (another role's publisher or none of the run's: a forged sample).
+    pub untrusted_publisher: u64,
 }
 
 impl DropCounters {
@@ -143,6 +147,7 @@ impl DropCounters {
             + self.non_finite
             + self.bad_layout
             + self.wrong_sender
+            + self.untrusted_publisher
     }
 }
 
@@ -157,7 +162,8 @@ pub trait PlantTransport {
     ///
     /// Returns `Ok(())` when all arrived and `Err(Timeout)` at the deadline (partial results
     /// stay in `out`/`pending`). Drops and counts samples of another run, older or newer ticks,
-    /// the wrong vehicle, a bad layout or non-finite values. Sets
+    /// the wrong vehicle, a bad layout, non-finite values, or not from follower *i*'s
+    /// publisher (`untrusted_publisher`). Sets
     /// `out[i].stamps[stamp::CMD_RECEIVED]` to [`now_ns`] when command *i* is taken.
     fn collect_cmds(
         &mut self,
@@ -193,13 +199,18 @@ pub trait PlantTransport {
 
 /// A follower's side of the lock-step.
 pub trait FollowerTransport {
-    /// Waits for the newest state of this vehicle with `tick >= tick_at_least`.
+    /// Waits for the newest state of this vehicle of tick `tick_at_least` or `tick_at_least +
+    /// 1`, from the plant's publisher. A later tick is taken only to re-synchronise: as this
+    /// endpoint's first state (start-up, `--rejoin`: any tick), the END state, or a state
+    /// flagged `REJOIN_ALLOWED` (this follower was declared lost and the plant went on);
+    /// otherwise it is dropped as `future_tick` (see [`check`]).
     fn recv_state(&mut self, tick_at_least: u64, deadline: Instant) -> Result<StateMsg, RecvError>;
     /// Publishes this follower's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;
     /// Waits for `share[tick]` from each in-neighbour slot with `pending[j] == true` (slot order
-    /// = the in-neighbour list given at construction, the leader being a slot too). Samples of
-    /// a future tick are kept for a later call, stale ones dropped and counted.
+    /// = the in-neighbour list given at construction, the leader being a slot too), from that
+    /// in-neighbour's publisher. Samples of `tick + 1` are kept for the next call; stale ones,
+    /// later ones and other publishers' are dropped and counted.
     fn collect_shares(
         &mut self,
         tick: u64,
@@ -212,9 +223,9 @@ pub trait FollowerTransport {
     /// True while the plant's process is alive (may list every node of the host).
     fn plant_alive(&mut self) -> bool;
     /// The last tick of the run (that of the plant's END state, `duration / dt`): a state or
-    /// share of a later tick can only come from a foreign publisher, and would otherwise be
-    /// taken as the newest state or held for a tick that never comes. Such samples are dropped
-    /// and counted as `future_tick`. Unbounded until called.
+    /// share of a later tick can only come from a foreign publisher; it is dropped and counted
+    /// as `future_tick` even where a re-synchronisation would take a state ahead of the window
+    /// (a first state, a `REJOIN_ALLOWED` one). Unbounded until called.
     fn set_last_tick(&mut self, last_tick: u64);
     /// Samples dropped so far.
     fn drops(&self) -> DropCounters;
@@ -224,7 +235,11 @@ pub trait FollowerTransport {
 
 /// The leader's side of the lock-step.
 pub trait LeaderTransport {
-    /// Waits for the newest clock sample with `tick >= tick_at_least`.
+    /// Waits for the newest clock sample of tick `tick_at_least` or `tick_at_least + 1`, from
+    /// the plant's publisher. A later tick is taken only as this endpoint's first clock, as
+    /// the END clock (`u64::MAX`), or when the plant's clock is seen beyond the window a
+    /// second time at a later tick (the plant went on while this leader was silent); the first
+    /// such sample is dropped as `future_tick`.
     fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError>;
     /// Publishes the leader's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;
@@ -299,9 +314,24 @@ mod tests {
             non_finite: 4,
             bad_layout: 5,
             wrong_sender: 6,
+            untrusted_publisher: 7,
         };
-        assert_eq!(sut.total(), 21);
+        assert_eq!(sut.total(), 28);
         assert_eq!(DropCounters::default().total(), 0);
+        let mut counted = DropCounters::default();
+        for reason in [
+            DropReason::ForeignRun,
+            DropReason::StaleTick,
+            DropReason::FutureTick,
+            DropReason::NonFinite,
+            DropReason::BadLayout,
+            DropReason::WrongSender,
+            DropReason::UntrustedPublisher,
+        ] {
+            counted.count(reason);
+        }
+        assert_eq!(counted.total(), 7);
+        assert_eq!(counted.untrusted_publisher, 1);
     }
 
     #[test]
@@ -321,26 +351,46 @@ mod tests {
             sender: LEADER_INDEX,
             ..ShareMsg::default()
         };
-        let leader = Sender::Role(Role::Leader);
-        assert_eq!(check(&ok, leader, 7, ch), Ok(()));
-        assert_eq!(check(&ok, Sender::Unknown, 7, ch), Ok(()));
-        assert_eq!(check(&ok, leader, 8, ch), Err(DropReason::ForeignRun));
-        let rogue = Sender::Role(Role::Tool("rogue"));
-        assert_eq!(check(&ok, rogue, 7, ch), Err(DropReason::WrongSender));
+        assert_eq!(check(&ok, 7, ch), Ok(()));
+        assert_eq!(check(&ok, 8, ch), Err(DropReason::ForeignRun));
         let claims_other = ShareMsg { sender: 3, ..ok };
-        assert_eq!(
-            check(&claims_other, leader, 7, ch),
-            Err(DropReason::WrongSender)
-        );
+        assert_eq!(check(&claims_other, 7, ch), Err(DropReason::WrongSender));
         let bad = ShareMsg {
             layout_version: 99,
-            ..ok
+            ..claims_other
         };
-        assert_eq!(check(&bad, rogue, 8, ch), Err(DropReason::BadLayout));
+        assert_eq!(check(&bad, 8, ch), Err(DropReason::BadLayout));
         let nan = ShareMsg {
             x1: [f64::NAN, 0.0, 0.0],
             ..ok
         };
-        assert_eq!(check(&nan, leader, 7, ch), Err(DropReason::NonFinite));
+        assert_eq!(check(&nan, 7, ch), Err(DropReason::NonFinite));
+        let nan_other = ShareMsg { sender: 3, ..nan };
+        assert_eq!(check(&nan_other, 7, ch), Err(DropReason::WrongSender));
+    }
+
+    #[test]
+    fn trust_names_the_writer_only_works() {
+        let ch = Channel::Share(None);
+        assert_eq!(trust(Sender::Role(Role::Leader), ch), Trust::Writer);
+        assert_eq!(trust(Sender::Unknown, ch), Trust::Unproven);
+        assert_eq!(trust(Sender::Outsider, ch), Trust::Untrusted);
+        assert_eq!(trust(Sender::Role(Role::Plant), ch), Trust::Untrusted);
+        assert_eq!(
+            trust(Sender::Role(Role::Tool("rogue")), ch),
+            Trust::Untrusted
+        );
+        assert_eq!(
+            trust(Sender::Role(Role::Plant), Channel::State(2)),
+            Trust::Writer
+        );
+        assert_eq!(
+            trust(Sender::Role(Role::Follower(1)), Channel::Cmd(2)),
+            Trust::Untrusted
+        );
+        assert_eq!(
+            trust(Sender::Role(Role::Follower(2)), Channel::Cmd(2)),
+            Trust::Writer
+        );
     }
 }

@@ -6,6 +6,10 @@
 //! | [`Channel::Cmd`]`(i)` (each *i*) | subscriber |
 //! | [`Channel::Clock`] | publisher, read (and woken) by the leader |
 //! | [`Channel::Telemetry`] | publisher, read by [`TELEMETRY_READER`](crate::TELEMETRY_READER), not woken |
+//!
+//! A command is taken only for the tick being collected (older: `stale_tick`, newer:
+//! `future_tick`) and only from follower *i*'s publisher on [`Channel::Cmd`]`(i)`
+//! (`untrusted_publisher` otherwise; see [`check`](crate::check) for the order of the checks).
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -15,7 +19,7 @@ use ptswarm_msgs::{stamp, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, Teleme
 
 use crate::backend::{Backend, BackendNode, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
-use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PeerWatch};
+use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PeerWatch, Trust};
 use crate::wait::Input;
 use crate::{DropCounters, PlantTransport, WaitStrategy};
 
@@ -148,17 +152,19 @@ impl<B: Backend> PlantTransport for Plant<B> {
                 if !pending[i] {
                     continue;
                 }
-                while let Some(msg) = inbox.next_valid(*run_tag, drops)? {
-                    if msg.tick == tick {
+                while let Some((msg, trust)) = inbox.next_checked(*run_tag, drops)? {
+                    if msg.tick < tick {
+                        drops.count(DropReason::StaleTick);
+                    } else if msg.tick > tick {
+                        drops.count(DropReason::FutureTick);
+                    } else if trust == Trust::Untrusted {
+                        drops.count(DropReason::UntrustedPublisher);
+                    } else {
                         out[i] = msg;
                         // The follower → plant hop ends here (latency.json `cmd_hop`).
                         out[i].stamps[stamp::CMD_RECEIVED] = crate::now_ns();
                         pending[i] = false;
                         break;
-                    } else if msg.tick < tick {
-                        drops.count(DropReason::StaleTick);
-                    } else {
-                        drops.count(DropReason::FutureTick);
                     }
                 }
             }

@@ -20,14 +20,18 @@ pub enum DropReason {
     ForeignRun,
     /// Older than the tick being collected, or superseded.
     StaleTick,
-    /// Newer than any tick the receiver can use.
+    /// Newer than the receiver expects (beyond its tick window, see [`check`]).
     FutureTick,
     /// A non-finite `f64` field.
     NonFinite,
     /// An unknown `layout_version`, or bytes that are no payload of the channel.
     BadLayout,
-    /// The claimed vehicle / sender, or the link's proof, is not the channel's writer.
+    /// The claimed vehicle / sender (the payload's own `vehicle` / `sender` field) is not the
+    /// channel's writer.
     WrongSender,
+    /// Valid in every field, tick included, but the link proves that it does not come from
+    /// the channel's writer (another role, or no role of the run: [`Trust::Untrusted`]).
+    UntrustedPublisher,
 }
 
 impl DropCounters {
@@ -40,19 +44,57 @@ impl DropCounters {
             DropReason::NonFinite => &mut self.non_finite,
             DropReason::BadLayout => &mut self.bad_layout,
             DropReason::WrongSender => &mut self.wrong_sender,
+            DropReason::UntrustedPublisher => &mut self.untrusted_publisher,
         };
         *counter += 1;
     }
 }
 
-/// Checks layout version, run tag, claimed origin and the link's proof, and finiteness, in
-/// that order.
-pub fn check<M: Message>(
-    msg: &M,
-    sender: Sender,
-    run_tag: u64,
-    channel: Channel,
-) -> Result<(), DropReason> {
+/// What the link's proof ([`Sender`]) says about a sample, against its channel's writer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trust {
+    /// The link proves the channel's writer sent it.
+    Writer,
+    /// The link proves nothing ([`Sender::Unknown`]): the sample gets the content and tick
+    /// checks only.
+    Unproven,
+    /// The link proves another role, or no role of the run, sent it: dropped as
+    /// [`DropReason::UntrustedPublisher`] once it passed every other check.
+    Untrusted,
+}
+
+/// What `sender` proves for a sample of `channel`.
+pub fn trust(sender: Sender, channel: Channel) -> Trust {
+    match sender {
+        Sender::Role(r) if r == channel.writer() => Trust::Writer,
+        Sender::Unknown => Trust::Unproven,
+        Sender::Role(_) | Sender::Outsider => Trust::Untrusted,
+    }
+}
+
+/// Checks a sample's content: layout version, run tag, claimed origin and finiteness, in that
+/// order.
+///
+/// The order of all checks a receiver makes, each drop counted under the first that fails:
+///
+/// 1. content ([`check`]): [`BadLayout`](DropReason::BadLayout),
+///    [`ForeignRun`](DropReason::ForeignRun), [`WrongSender`](DropReason::WrongSender) (the
+///    payload's own `vehicle` / `sender` field), [`NonFinite`](DropReason::NonFinite);
+/// 2. the tick window: [`StaleTick`](DropReason::StaleTick) below it,
+///    [`FutureTick`](DropReason::FutureTick) beyond it. A follower expects the state of tick
+///    `k` (`tick_at_least`, a re-offer of the tick it answered) or `k + 1`, the shares of the
+///    tick it collects (held: `k + 1` only), the plant the commands of its tick, the leader
+///    the clock of `k` or `k + 1`. Beyond the window only a re-synchronisation passes: a
+///    follower's first state, the plant's END, a state that tells a follower it was declared
+///    lost (`REJOIN_ALLOWED`: the plant went on without it), the leader's first clock, and a
+///    clock ahead of the window for the second time (the plant went on while the leader was
+///    silent);
+/// 3. publisher identity ([`trust`]): [`UntrustedPublisher`](DropReason::UntrustedPublisher)
+///    when the link proves another role or no role of the run sent it.
+///
+/// So a sample is counted as untrusted exactly when it is valid in every field, and garbage
+/// keeps its own reason whoever sent it.
+pub fn check<M: Message>(msg: &M, run_tag: u64, channel: Channel) -> Result<(), DropReason> {
     let origin = match channel {
         Channel::State(i) | Channel::Cmd(i) | Channel::Share(Some(i)) => Some(index_u32(i)),
         Channel::Share(None) => Some(ptswarm_msgs::LEADER_INDEX),
@@ -62,10 +104,7 @@ pub fn check<M: Message>(
         Err(DropReason::BadLayout)
     } else if msg.run_tag() != run_tag {
         Err(DropReason::ForeignRun)
-    } else if (origin.is_some() && msg.origin() != origin)
-        || matches!(sender, Sender::Role(r) if r != channel.writer())
-        || sender == Sender::Outsider
-    {
+    } else if origin.is_some() && msg.origin() != origin {
         Err(DropReason::WrongSender)
     } else if !msg.finite() {
         Err(DropReason::NonFinite)
@@ -238,12 +277,13 @@ pub(crate) struct Inbox<B: Backend, M: Message> {
 }
 
 impl<B: Backend, M: Message> Inbox<B, M> {
-    /// The next sample that passes [`check`]; failures are counted in `drops`.
-    pub(crate) fn next_valid(
+    /// The next sample whose content passes [`check`], with what the link proves of its
+    /// sender; failures are counted in `drops`. The caller checks the tick, then the trust.
+    pub(crate) fn next_checked(
         &mut self,
         run_tag: u64,
         drops: &mut DropCounters,
-    ) -> Result<Option<M>, RecvError> {
+    ) -> Result<Option<(M, Trust)>, RecvError> {
         loop {
             match self
                 .subscriber
@@ -252,32 +292,53 @@ impl<B: Backend, M: Message> Inbox<B, M> {
             {
                 None => return Ok(None),
                 Some(Incoming::Rejected(reason)) => drops.count(reason),
-                Some(Incoming::Sample(msg, sender)) => {
-                    match check(&msg, sender, run_tag, self.channel) {
-                        Ok(()) => return Ok(Some(msg)),
-                        Err(reason) => drops.count(reason),
-                    }
-                }
+                Some(Incoming::Sample(msg, sender)) => match check(&msg, run_tag, self.channel) {
+                    Ok(()) => return Ok(Some((msg, trust(sender, self.channel)))),
+                    Err(reason) => drops.count(reason),
+                },
             }
         }
     }
 
-    /// Drains the inbox, keeping in `best` the newest valid sample with `tick_at_least <= tick
-    /// <= tick_at_most`; older and superseded samples count as stale, later ones as future.
+    /// The next sample that passes [`check`] and is not [`Trust::Untrusted`], for channels
+    /// without a tick window (telemetry, benchmarks); failures are counted in `drops`.
+    pub(crate) fn next_valid(
+        &mut self,
+        run_tag: u64,
+        drops: &mut DropCounters,
+    ) -> Result<Option<M>, RecvError> {
+        while let Some((msg, trust)) = self.next_checked(run_tag, drops)? {
+            if trust == Trust::Untrusted {
+                drops.count(DropReason::UntrustedPublisher);
+            } else {
+                return Ok(Some(msg));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Drains the inbox, keeping in `best` the newest valid, trusted sample of the window
+    /// `tick_at_least ..= tick_at_most`, or beyond it when `resync` (asked of every sample
+    /// beyond, the untrusted too: it must not let those move its own state) admits it. Below
+    /// the window and superseded samples count as stale, beyond as future, then untrusted
+    /// publishers as such.
     pub(crate) fn take_newest(
         &mut self,
         run_tag: u64,
         tick_at_least: u64,
         tick_at_most: u64,
+        mut resync: impl FnMut(&M, Trust) -> bool,
         best: &mut Option<M>,
         drops: &mut DropCounters,
     ) -> Result<(), RecvError> {
-        while let Some(msg) = self.next_valid(run_tag, drops)? {
+        while let Some((msg, trust)) = self.next_checked(run_tag, drops)? {
             let tick = msg.tick().unwrap_or(0);
             if tick < tick_at_least {
                 drops.count(DropReason::StaleTick);
-            } else if tick > tick_at_most {
+            } else if tick > tick_at_most && !resync(&msg, trust) {
                 drops.count(DropReason::FutureTick);
+            } else if trust == Trust::Untrusted {
+                drops.count(DropReason::UntrustedPublisher);
             } else {
                 match best {
                     Some(b) if b.tick().unwrap_or(0) > tick => drops.count(DropReason::StaleTick),
