@@ -12,7 +12,7 @@
 //! | refresh | re-connect the publisher when the subscriber set changed, so history reaches late subscribers |
 //! | sender proof | the role of the node that owns the sample's publisher ([`Sender::Role`], [`Sender::Outsider`]): see [publisher identity](#publisher-identity) |
 //! | notifier / listener | event service `ptswarm/<run-id>/<role>/wake` |
-//! | liveness | `Node::list`: alive, dead (the kernel released the node's file lock, survives SIGKILL), absent |
+//! | liveness | `Node::list`: alive, dead (the kernel released the node's file lock, survives SIGKILL), absent; one listing per process shared by every question, repeated no sooner than 20 times its own duration (see [node table](#node-table)) |
 //! | remove dead | `DeadNodeView::blocking_remove_stale_resources` |
 //!
 //! Every process that creates a node or opens a service also cleans up dead nodes of the host
@@ -23,9 +23,12 @@
 //!
 //! Every iceoryx2 sample carries its publisher's unique id. A subscriber resolves an id it has
 //! not seen to a role once, and caches the answer: the service's dynamic config names the node
-//! that created the publisher (`PublisherDetails::node_id`), [`Node::list`] that node's name,
-//! and [`ServiceNames::role_of_node`] the role of the name (`ptswarm/<run-id>/<role>`). The
-//! last publisher seen is compared first, so a sample of the usual writer costs one `u128`
+//! that created the publisher (`PublisherDetails::node_id`), the [node table](#node-table)
+//! that node's name, and [`ServiceNames::role_of_node`] the role of the name
+//! (`ptswarm/<run-id>/<role>`). A publisher no longer in the dynamic config (a re-connect
+//! replaced it after it sent the sample) is owned by the one live node of its process: the
+//! id of an `ipc::Service` port carries the process id, as a node id does. The last
+//! publisher seen is compared first, so a sample of the usual writer costs one `u128`
 //! compare; the core then trusts the sample only if that role writes the channel.
 //!
 //! A name is no proof by itself: any process may create a node called `ptswarm/<run>/plant`.
@@ -41,10 +44,22 @@
 //!
 //! This defends against stray and impostor publishers of cooperating users' processes, not
 //! against a process that writes iceoryx2's shared memory (its management segments) directly.
+//!
+//! # Node table
+//!
+//! [`Node::list`] opens and locks every node's files; with 66 processes listing at once on 2
+//! cores a listing took 1-2 s, and a 64-follower swarm whose every process listed on every
+//! liveness question (and every subscriber on every new publisher) spent its start-up
+//! listing. So each process keeps one table of the host's nodes: a publisher whose node is
+//! not in it lists again (at most every 100 ms), and liveness questions
+//! ([`BackendNode::peers`], [`BackendNode::liveness`]) list again only when the table is
+//! older than 20 times the duration of the listing that made it (a few ms on a quiet host,
+//! longer when listing is slow, instead of a collapse). Clean-ups list afresh.
 #![warn(missing_docs)]
 
 use core::fmt::Debug;
 use std::collections::BTreeSet;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
@@ -77,7 +92,7 @@ const CLEANUP_TIMEOUT: Duration = Duration::from_millis(200);
 
 /// How long a subscriber keeps a publisher id it could not resolve to a role (its node was
 /// not found alive, or another live node has the same role name) before it asks again.
-pub const RESOLVE_RETRY: Duration = Duration::from_millis(200);
+pub const RESOLVE_RETRY: Duration = Duration::from_millis(100);
 
 /// Publisher ids a subscriber remembers; the oldest is forgotten beyond (and resolved again
 /// if it reappears).
@@ -200,12 +215,96 @@ pub struct Iceoryx2;
 /// A node of the host as [`Node::list`] reported it.
 struct Listed {
     id: u128,
+    /// The process that created the node (from its unique id).
+    pid: Option<u32>,
     name: Option<String>,
     alive: bool,
     dead: Option<DeadNodeView<ipc::Service>>,
 }
 
+/// The host's nodes as this process last listed them, shared by every subscriber of the
+/// process: resolving a publisher reads this table and lists the nodes again only when the
+/// publisher's node is not in it (a node created since) and the table is older than
+/// [`RELIST_AFTER`]. Listing is slow with many nodes (every node's files are opened and
+/// locked: 2 s per list measured with 66 processes listing at once on 2 cores), so each
+/// subscriber listing on its own stalled a 64-follower start.
+static NODE_TABLE: Mutex<NodeTable> = Mutex::new(NodeTable {
+    nodes: Vec::new(),
+    listed_at: None,
+    took: Duration::ZERO,
+});
+
+/// A liveness question is answered from [`NODE_TABLE`] while the table is younger than this
+/// many times the duration of the listing that made it: a listing costs every node's files,
+/// and with many processes listing on few cores it slows down until the processes do little
+/// else (measured: 66 processes on 2 cores, 1-2 s per listing). Spacing listings by their own
+/// cost keeps liveness at most a few percent of a process's time; when listing is cheap
+/// (about 1 ms for 66 nodes on a quiet machine) an answer is at most a few ms old.
+const LIVENESS_COST_FACTOR: u32 = 20;
+
+/// How old [`NODE_TABLE`] must be before a miss lists the nodes again.
+const RELIST_AFTER: Duration = Duration::from_millis(100);
+
+/// The host's nodes at one listing ([`NODE_TABLE`]).
+struct NodeTable {
+    nodes: Vec<Listed>,
+    listed_at: Option<Instant>,
+    /// How long that listing took.
+    took: Duration,
+}
+
+impl NodeTable {
+    /// Replaces the table with a listing that started at `started`.
+    fn store(&mut self, nodes: &[Listed], started: Instant) {
+        self.nodes = nodes.iter().map(Listed::without_view).collect();
+        let now = Instant::now();
+        self.listed_at = Some(now);
+        self.took = now - started;
+    }
+
+    /// True when a liveness question should list again ([`LIVENESS_COST_FACTOR`]).
+    fn due_for_liveness(&self) -> bool {
+        self.listed_at
+            .is_none_or(|t| t.elapsed() >= self.took * LIVENESS_COST_FACTOR)
+    }
+
+    /// True when a miss may list again.
+    fn stale(&self) -> bool {
+        self.listed_at.is_none_or(|t| t.elapsed() >= RELIST_AFTER)
+    }
+}
+
+/// The node table of this process, listing the nodes first if `refresh` says so.
+fn node_table(refresh: impl FnOnce(&NodeTable) -> bool) -> MutexGuard<'static, NodeTable> {
+    let mut table = NODE_TABLE.lock().unwrap_or_else(PoisonError::into_inner);
+    if refresh(&table) {
+        let started = Instant::now();
+        if let Ok(nodes) = list_nodes_uncached() {
+            table.store(&nodes, started);
+        }
+    }
+    table
+}
+
+/// Lists the host's nodes, and keeps the listing in [`NODE_TABLE`] (for clean-ups: the
+/// views of dead nodes come from this listing).
 fn list_nodes() -> Result<Vec<Listed>, Iceoryx2Error> {
+    let started = Instant::now();
+    let nodes = list_nodes_uncached()?;
+    NODE_TABLE
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .store(&nodes, started);
+    Ok(nodes)
+}
+
+/// The host's nodes for a liveness question (no clean-up views): [`NODE_TABLE`], listed
+/// again first if it is due ([`LIVENESS_COST_FACTOR`]).
+fn nodes_for_liveness() -> MutexGuard<'static, NodeTable> {
+    node_table(NodeTable::due_for_liveness)
+}
+
+fn list_nodes_uncached() -> Result<Vec<Listed>, Iceoryx2Error> {
     let mut nodes = Vec::new();
     Node::<ipc::Service>::list(Config::global_config(), |state| {
         let name_of = |details: &Option<iceoryx2::node::NodeDetails>| {
@@ -214,12 +313,14 @@ fn list_nodes() -> Result<Vec<Listed>, Iceoryx2Error> {
         match state {
             NodeState::Alive(view) => nodes.push(Listed {
                 id: view.id().value(),
+                pid: node_pid(view.id()),
                 name: name_of(view.details()),
                 alive: true,
                 dead: None,
             }),
             NodeState::Dead(view) => nodes.push(Listed {
                 id: view.id().value(),
+                pid: node_pid(view.id()),
                 name: name_of(view.details()),
                 alive: false,
                 dead: Some(view),
@@ -230,6 +331,34 @@ fn list_nodes() -> Result<Vec<Listed>, Iceoryx2Error> {
     })
     .map_err(|e| Iceoryx2Error::List(Box::new(e)))?;
     Ok(nodes)
+}
+
+/// The process that created node `id`.
+fn node_pid(id: &iceoryx2::identifiers::UniqueNodeId) -> Option<u32> {
+    id.pid::<ipc::Service>()
+        .ok()
+        .and_then(|p| u32::try_from(p.value()).ok())
+}
+
+/// The process that created publisher `id`: an `ipc::Service` port id is a
+/// [`UniqueSystemId`](iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId),
+/// which carries it.
+fn publisher_pid(id: u128) -> Option<u32> {
+    let id = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId::from(id);
+    u32::try_from(id.pid().value()).ok()
+}
+
+impl Listed {
+    /// This entry without the view to clean it up (for [`NODE_TABLE`]).
+    fn without_view(&self) -> Listed {
+        Listed {
+            id: self.id,
+            pid: self.pid,
+            name: self.name.clone(),
+            alive: self.alive,
+            dead: None,
+        }
+    }
 }
 
 fn remove_stale(view: DeadNodeView<ipc::Service>) -> bool {
@@ -407,8 +536,16 @@ impl BackendNode for Iceoryx2Node {
 
     fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {
         let own = self.node.id().value();
-        Ok(list_nodes()?
-            .into_iter()
+        let table = nodes_for_liveness();
+        if table.listed_at.is_none() {
+            // Never listed: say why (or, listed now, answer from it).
+            drop(table);
+            list_nodes()?;
+            return self.peers();
+        }
+        Ok(table
+            .nodes
+            .iter()
             .filter(|n| n.id != own)
             .filter_map(|n| {
                 let role = self.names.role_of_node(n.name.as_deref()?)?;
@@ -424,10 +561,9 @@ impl BackendNode for Iceoryx2Node {
 
     fn liveness(&self, role: Role) -> Liveness {
         let name = self.names.node_name(role);
-        let Ok(nodes) = list_nodes() else {
-            return Liveness::Absent;
-        };
-        let mine = nodes
+        let table = nodes_for_liveness();
+        let mine = table
+            .nodes
             .iter()
             .filter(|n| n.name.as_deref() == Some(name.as_str()));
         let mut dead = false;
@@ -570,6 +706,22 @@ fn node_of_publisher<M: Message>(
     node
 }
 
+/// The live node that owns publisher `id`: `node` if the service still lists the publisher,
+/// else the one live node of the publisher's process (none if it has none, or several).
+fn owner(id: u128, node: Option<u128>, nodes: &[Listed]) -> Option<&Listed> {
+    match node {
+        Some(n) => nodes.iter().find(|l| l.id == n && l.alive),
+        None => {
+            let pid = publisher_pid(id)?;
+            let mut of_process = nodes.iter().filter(|l| l.alive && l.pid == Some(pid));
+            match (of_process.next(), of_process.next()) {
+                (Some(only), None) => Some(only),
+                _ => None,
+            }
+        }
+    }
+}
+
 /// One resolved publisher id: what it proves, and until when (`None`: for good).
 #[derive(Debug, Clone, Copy)]
 struct Resolved {
@@ -616,8 +768,20 @@ impl PublisherIds {
                 if let Some(k) = known {
                     self.known.remove(k);
                 }
-                let nodes = list_nodes().unwrap_or_default();
-                let r = self.resolve(id, node_of(id), &nodes);
+                let node = node_of(id);
+                let mut listed_now = false;
+                let table = node_table(|t| {
+                    listed_now = t.stale() && owner(id, node, &t.nodes).is_none();
+                    listed_now
+                });
+                let mut r = self.resolve(id, node, &table.nodes);
+                drop(table);
+                if !listed_now && r.retry_at.is_some() {
+                    // Resolved from an older listing and refused (the holder may have died
+                    // since): decide again on a fresh one, if the table may be refreshed.
+                    let table = node_table(NodeTable::stale);
+                    r = self.resolve(id, node, &table.nodes);
+                }
                 if self.known.len() == KNOWN_PUBLISHERS {
                     self.known.remove(0);
                 }
@@ -629,15 +793,17 @@ impl PublisherIds {
         resolved.sender
     }
 
-    /// Resolves publisher `id`, owned by node `node` (if registered), against the host's
-    /// `nodes`, by the holder rule.
+    /// Resolves publisher `id`, owned by node `node` (if still registered), against the
+    /// host's `nodes`, by the holder rule. A publisher no longer registered (replaced by a
+    /// re-connect since it sent the sample, or gone) is owned by the one live node of its
+    /// process, if there is exactly one.
     fn resolve(&mut self, id: u128, node: Option<u128>, nodes: &[Listed]) -> Resolved {
         let retry = Resolved {
             id,
             sender: Sender::Outsider,
             retry_at: Some(Instant::now() + RESOLVE_RETRY),
         };
-        let Some(me) = node.and_then(|n| nodes.iter().find(|l| l.id == n && l.alive)) else {
+        let Some(me) = owner(id, node, nodes) else {
             return retry;
         };
         let Some(role) = me.name.as_deref().and_then(|n| self.names.role_of_node(n)) else {
@@ -715,10 +881,13 @@ impl Listen for Iceoryx2Listener {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use iceoryx2::prelude::ServiceName;
 
+    /// A node of process `1000 + id`.
     fn node(id: u128, name: &str, alive: bool) -> Listed {
         Listed {
             id,
+            pid: Some(1000 + id as u32),
             name: Some(name.to_owned()),
             alive,
             dead: None,
@@ -787,6 +956,59 @@ mod tests {
             sut.resolve(10, Some(1), &one).sender,
             Sender::Role(Role::Follower(1))
         );
+    }
+
+    /// A publisher id as `ipc::Service` makes them (seconds, nanoseconds, pid, counter).
+    fn publisher_of(pid: u32, counter: u32) -> u128 {
+        (u128::from(counter) << 96) | (u128::from(pid) << 64) | 0x0000_0007_0000_0001
+    }
+
+    #[test]
+    fn publisher_ids_carry_their_process_works() {
+        // The layout assumption checked against the library: a real publisher's id names
+        // the process of its node.
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("ptswarm/unit-pid/tool").unwrap())
+            .create::<ipc::Service>()
+            .unwrap();
+        let service = node
+            .service_builder(&ServiceName::new("ptswarm/unit-pid/probe").unwrap())
+            .publish_subscribe::<u64>()
+            .open_or_create()
+            .unwrap();
+        let publisher = service.publisher_builder().create().unwrap();
+        let pid = publisher_pid(publisher.id().value());
+        assert!(pid.is_some());
+        assert_eq!(pid, node_pid(node.id()));
+        assert_eq!(publisher_pid(publisher_of(4242, 3)), Some(4242));
+    }
+
+    #[test]
+    fn unregistered_publisher_is_owned_by_its_process_node_works() {
+        let (mut sut, names) = ids();
+        let f2 = names.node_name(Role::Follower(1));
+        let nodes = [
+            node(1, &f2, true),
+            node(2, &names.node_name(Role::Plant), true),
+        ];
+        // A publisher replaced by a re-connect since it sent: no longer in the service's
+        // list, but its process has one live node, F2's.
+        let got = sut.resolve(publisher_of(1001, 9), None, &nodes);
+        assert_eq!(got.sender, Sender::Role(Role::Follower(1)));
+        // A process with no live node, or with two: not resolved, asked again later.
+        let got = sut.resolve(publisher_of(1003, 9), None, &nodes);
+        assert_eq!(got.sender, Sender::Outsider);
+        assert!(got.retry_at.is_some());
+        let mut two = [node(1, &f2, true), node(2, "ptswarm/r1/tool", true)];
+        two[1].pid = two[0].pid;
+        let got = sut.resolve(publisher_of(1001, 10), None, &two);
+        assert!(got.retry_at.is_some());
+        // A dead process's node does not own anything.
+        let dead = [node(1, &f2, false)];
+        assert!(sut
+            .resolve(publisher_of(1001, 11), None, &dead)
+            .retry_at
+            .is_some());
     }
 
     #[test]
