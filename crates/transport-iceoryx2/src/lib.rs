@@ -51,7 +51,8 @@
 //! cores a listing took 1-2 s, and a 64-follower swarm whose every process listed on every
 //! liveness question (and every subscriber on every new publisher) spent its start-up
 //! listing. So each process keeps one table of the host's nodes: a publisher whose node is
-//! not in it lists again (at most every 100 ms), and liveness questions
+//! not in it lists again (an id that stays unresolved is asked again only after
+//! [`RESOLVE_RETRY`]), and liveness questions
 //! ([`BackendNode::peers`], [`BackendNode::liveness`]) list again only when the table is
 //! older than 20 times the duration of the listing that made it (a few ms on a quiet host,
 //! longer when listing is slow, instead of a collapse). Clean-ups list afresh.
@@ -224,8 +225,8 @@ struct Listed {
 
 /// The host's nodes as this process last listed them, shared by every subscriber of the
 /// process: resolving a publisher reads this table and lists the nodes again only when the
-/// publisher's node is not in it (a node created since) and the table is older than
-/// [`RELIST_AFTER`]. Listing is slow with many nodes (every node's files are opened and
+/// publisher's node is not in it (a node created since), or when the table refused it (the
+/// role's holder may have died since) and is older than [`RELIST_AFTER`]. Listing is slow with many nodes (every node's files are opened and
 /// locked: 2 s per list measured with 66 processes listing at once on 2 cores), so each
 /// subscriber listing on its own stalled a 64-follower start.
 static NODE_TABLE: Mutex<NodeTable> = Mutex::new(NodeTable {
@@ -242,7 +243,7 @@ static NODE_TABLE: Mutex<NodeTable> = Mutex::new(NodeTable {
 /// (about 1 ms for 66 nodes on a quiet machine) an answer is at most a few ms old.
 const LIVENESS_COST_FACTOR: u32 = 20;
 
-/// How old [`NODE_TABLE`] must be before a miss lists the nodes again.
+/// How old [`NODE_TABLE`] must be before a refused publisher lists the nodes again.
 const RELIST_AFTER: Duration = Duration::from_millis(100);
 
 /// The host's nodes at one listing ([`NODE_TABLE`]).
@@ -770,8 +771,10 @@ impl PublisherIds {
                 }
                 let node = node_of(id);
                 let mut listed_now = false;
+                // A node not in the table was created since it was listed: list now. Each
+                // unresolved id is asked again only after RESOLVE_RETRY, which bounds this.
                 let table = node_table(|t| {
-                    listed_now = t.stale() && owner(id, node, &t.nodes).is_none();
+                    listed_now = owner(id, node, &t.nodes).is_none();
                     listed_now
                 });
                 let mut r = self.resolve(id, node, &table.nodes);

@@ -784,7 +784,9 @@ pub fn forged_cmd_clock_and_share_are_untrusted<B: Backend>() {
             Role::Plant,
             &[cmd, CmdMsg { vehicle: 7, ..cmd }],
         );
-        let (mut pending, mut out) = (vec![false, true], vec![CmdMsg::default(); 2]);
+        // Both commands pending, as in a run: a backend may file the sample that claims no
+        // vehicle of the swarm under any command channel (UDS: the first of that size).
+        let (mut pending, mut out) = (vec![true, true], vec![CmdMsg::default(); 2]);
         assert!(matches!(
             plant.collect_cmds(3, &mut pending, &mut out, soon(200)),
             Err(RecvError::Timeout)
