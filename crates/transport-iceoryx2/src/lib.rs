@@ -275,16 +275,18 @@ impl NodeTable {
     }
 }
 
-/// The node table of this process, listing the nodes first if `refresh` says so.
-fn node_table(refresh: impl FnOnce(&NodeTable) -> bool) -> MutexGuard<'static, NodeTable> {
+/// The node table of this process, listing the nodes first if `refresh` says so; true when
+/// it listed.
+fn node_table(refresh: impl FnOnce(&NodeTable) -> bool) -> (MutexGuard<'static, NodeTable>, bool) {
     let mut table = NODE_TABLE.lock().unwrap_or_else(PoisonError::into_inner);
-    if refresh(&table) {
+    let listed = refresh(&table);
+    if listed {
         let started = Instant::now();
         if let Ok(nodes) = list_nodes_uncached() {
             table.store(&nodes, started);
         }
     }
-    table
+    (table, listed)
 }
 
 /// Lists the host's nodes, and keeps the listing in [`NODE_TABLE`] (for clean-ups: the
@@ -302,7 +304,7 @@ fn list_nodes() -> Result<Vec<Listed>, Iceoryx2Error> {
 /// The host's nodes for a liveness question (no clean-up views): [`NODE_TABLE`], listed
 /// again first if it is due ([`LIVENESS_COST_FACTOR`]).
 fn nodes_for_liveness() -> MutexGuard<'static, NodeTable> {
-    node_table(NodeTable::due_for_liveness)
+    node_table(NodeTable::due_for_liveness).0
 }
 
 fn list_nodes_uncached() -> Result<Vec<Listed>, Iceoryx2Error> {
@@ -770,20 +772,18 @@ impl PublisherIds {
                     self.known.remove(k);
                 }
                 let node = node_of(id);
-                let mut listed_now = false;
                 // A node not in the table was created since it was listed: list now. Each
                 // unresolved id is asked again only after RESOLVE_RETRY, which bounds this.
-                let table = node_table(|t| {
-                    listed_now = owner(id, node, &t.nodes).is_none();
-                    listed_now
-                });
+                let (table, listed) = node_table(|t| owner(id, node, &t.nodes).is_none());
                 let mut r = self.resolve(id, node, &table.nodes);
                 drop(table);
-                if !listed_now && r.retry_at.is_some() {
+                if !listed && r.retry_at.is_some() {
                     // Resolved from an older listing and refused (the holder may have died
-                    // since): decide again on a fresh one, if the table may be refreshed.
-                    let table = node_table(NodeTable::stale);
-                    r = self.resolve(id, node, &table.nodes);
+                    // since): decide again if the table may be listed afresh.
+                    let (table, relisted) = node_table(NodeTable::stale);
+                    if relisted {
+                        r = self.resolve(id, node, &table.nodes);
+                    }
                 }
                 if self.known.len() == KNOWN_PUBLISHERS {
                     self.known.remove(0);
