@@ -25,6 +25,13 @@
 //!     "longest_stage": {"<stage>": n},   the longest chain stage of that follower
 //!     "by_follower": {"<name>": {"<stage>": n}}
 //!   },
+//!   "clocks": null | {               runs whose followers are not all on the plant's host
+//!     "plant_host": "a", "window_ticks": 1000,
+//!     "hosts": {"<host>": {"followers": ["F3", ...], "offset_us": x, "uncertainty_us": x,
+//!                          "samples": n, "windows": [{"first_tick": 0, "ticks": 1000,
+//!                          "samples": n, "offset_us": x, "uncertainty_us": x}, ...]}},
+//!     "cross_host": {"<name>": {"host": "b", "stages": ["state_hop", "cmd_hop"]}}
+//!   },
 //!   "pacing": null | {
 //!     "ticks": n, "period_us": last period given,
 //!     "start_late": STATS (actual - scheduled, ticks that started on time or late),
@@ -41,6 +48,18 @@
 //! sample per tick, the latest BarrierDone minus the earliest StatePublished. A duration is
 //! recorded only when both of its stamps are non-zero (sim runs have none). A deadline is
 //! missed when `actual + round > scheduled + period`.
+//!
+//! # Hops between hosts
+//!
+//! A follower on another host than the plant stamps on its own host's clock, so its
+//! `state_hop` and `cmd_hop` span two clocks ([`LatencyStage::CROSSES_CLOCKS`]). Given the
+//! hosts ([`LatencyBuilder::with_hosts`]), the builder estimates each host's offset to the
+//! plant's clock from the rounds themselves ([`crate::clock`], NTP-style, per window of
+//! [`CLOCK_WINDOW_TICKS`] ticks), moves that follower's stamps onto the plant's clock with its
+//! window's estimate, and then measures every stage as for a local follower: the cross-host
+//! hops are correct within the window's uncertainty (half its best round trip), and `clocks`
+//! says which hops crossed hosts and every estimate. A corrected hop that comes out negative
+//! (a hop shorter than the uncertainty) is counted in `inverted`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -48,9 +67,14 @@ use std::path::Path;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-use ptswarm_trace::record::{Stage, TickRecord, VehicleRecord};
+use ptswarm_trace::record::{Stage, TickRecord, STAGE_COUNT};
 
+use crate::clock::{HostClock, OffsetEstimator, OffsetSample};
 use crate::EvalError;
+
+/// Ticks per clock-offset window ([`LatencyBuilder::with_hosts`]): each window's cross-host hops
+/// are corrected with the best sample of that window, so the estimate follows drift.
+pub const CLOCK_WINDOW_TICKS: usize = 1000;
 
 /// A measured span between two [`Stage`] stamps (its [`LatencyStage::name`] in latency.json).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -97,6 +121,10 @@ impl LatencyStage {
         Self::CmdHop,
     ];
 
+    /// The stages that span the plant's and a follower's clocks (the other stages are measured
+    /// on one clock).
+    pub const CROSSES_CLOCKS: [Self; 2] = [Self::StateHop, Self::CmdHop];
+
     /// Name in latency.json.
     pub fn name(self) -> &'static str {
         match self {
@@ -131,10 +159,10 @@ impl LatencyStage {
         format!("{to:?} - {from:?}")
     }
 
-    /// The duration (ns) in `v`'s stamps: None if a stamp is 0, `Err(())` if inverted.
-    fn duration(self, v: &VehicleRecord) -> Option<Result<u64, ()>> {
+    /// The duration (ns) in one vehicle's stamps: None if a stamp is 0, `Err(())` if inverted.
+    fn duration(self, stamps: &Stamps) -> Option<Result<u64, ()>> {
         let (from, to) = self.span();
-        let (a, b) = (v.stamps[from as usize], v.stamps[to as usize]);
+        let (a, b) = (stamps[from as usize], stamps[to as usize]);
         if a == 0 || b == 0 {
             None
         } else {
@@ -142,6 +170,13 @@ impl LatencyStage {
         }
     }
 }
+
+/// One vehicle's stage stamps (ns, indices [`Stage`]).
+type Stamps = [u64; STAGE_COUNT];
+
+/// The stamps a follower takes on its own clock (StateReceived ..= CmdPublished).
+const FOLLOWER_STAMPS: std::ops::RangeInclusive<usize> =
+    Stage::StateReceived as usize..=Stage::CmdPublished as usize;
 
 /// A histogram of nanoseconds with an exact sum, min and max.
 #[derive(Debug, Clone)]
@@ -288,8 +323,35 @@ pub struct LatencyReport {
     pub inverted: BTreeMap<LatencyStage, u64>,
     /// Whose command reached the plant last, and why.
     pub critical_path: CriticalPath,
+    /// Clock offsets and cross-host hops; `None` (null) when every follower ran on the plant's
+    /// host (or the hosts were not given).
+    #[serde(default)]
+    pub clocks: Option<ClockReport>,
     /// Tick-start pacing of a paced run; `None` (null) for a lock-step run.
     pub pacing: Option<PacingReport>,
+}
+
+/// Clock offsets of the hosts and which hops crossed hosts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClockReport {
+    /// The plant's host: every offset is a host's clock minus this one's.
+    pub plant_host: String,
+    /// Ticks per estimation window.
+    pub window_ticks: u64,
+    /// Per remote host.
+    pub hosts: BTreeMap<String, HostClock>,
+    /// Per follower on a remote host: which of its hops crossed hosts (measured with the
+    /// estimated offset, within its window's uncertainty).
+    pub cross_host: BTreeMap<String, CrossHostHops>,
+}
+
+/// The hops of one follower that crossed hosts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CrossHostHops {
+    /// The follower's host.
+    pub host: String,
+    /// The stages between the plant's clock and the follower's.
+    pub stages: Vec<LatencyStage>,
 }
 
 /// The critical path of the lock-step rounds.
@@ -372,6 +434,21 @@ pub struct LatencyBuilder {
     last_cmd: Vec<u64>,
     longest: Vec<[u64; LatencyStage::CHAIN.len()]>,
     pacing: Option<Pacing>,
+    hosts: Option<Hosts>,
+}
+
+/// The hosts of a run whose followers are not all on the plant's host, and the ticks of the
+/// current clock window (measured once the window's offsets are known).
+#[derive(Debug, Clone)]
+struct Hosts {
+    plant: String,
+    /// Remote host names, indexed as in `estimator`.
+    names: Vec<String>,
+    /// Per vehicle: its remote host's index, `None` on the plant's host.
+    remote: Vec<Option<usize>>,
+    estimator: OffsetEstimator,
+    pending: Vec<Vec<Stamps>>,
+    window_start: u64,
 }
 
 fn hists() -> Vec<Hist> {
@@ -393,7 +470,46 @@ impl LatencyBuilder {
             last_cmd: vec![0; n],
             longest: vec![[0; LatencyStage::CHAIN.len()]; n],
             pacing: None,
+            hosts: None,
         }
+    }
+
+    /// Says where the processes ran: the plant on `plant_host`, follower *i* (vehicle-index
+    /// order) on `follower_hosts[i]`. Followers on another host get their stamps moved onto
+    /// the plant's clock with the estimated offset of their host (see the module docs); when
+    /// every follower is on the plant's host nothing changes and `clocks` stays null.
+    pub fn with_hosts(mut self, plant_host: &str, follower_hosts: &[String]) -> Self {
+        let mut names: Vec<String> = Vec::new();
+        let remote: Vec<Option<usize>> = follower_hosts
+            .iter()
+            .map(|h| {
+                (h != plant_host).then(|| {
+                    names.iter().position(|n| n == h).unwrap_or_else(|| {
+                        names.push(h.clone());
+                        names.len() - 1
+                    })
+                })
+            })
+            .collect();
+        if names.is_empty() {
+            self.hosts = None;
+            return self;
+        }
+        let mut estimator = OffsetEstimator::new(names.len());
+        for (i, r) in remote.iter().enumerate() {
+            if let (Some(h), Some(name)) = (r, self.followers.get(i)) {
+                estimator.add_follower(*h, name);
+            }
+        }
+        self.hosts = Some(Hosts {
+            plant: plant_host.to_owned(),
+            names,
+            remote,
+            estimator,
+            pending: Vec::with_capacity(CLOCK_WINDOW_TICKS),
+            window_start: 0,
+        });
+        self
     }
 
     fn grow(&mut self, n: usize) {
@@ -412,9 +528,69 @@ impl LatencyBuilder {
     pub fn observe(&mut self, tick: &TickRecord) {
         self.ticks += 1;
         self.grow(tick.vehicles.len());
+        let stamps: Vec<Stamps> = tick.vehicles.iter().map(|v| v.stamps).collect();
+        let Some(hosts) = self.hosts.as_mut() else {
+            self.measure(&stamps);
+            return;
+        };
+        for (v, r) in stamps.iter().zip(&hosts.remote) {
+            let sample = r.and_then(|_| {
+                let at = |s: Stage| v[s as usize];
+                OffsetSample::from_stamps(
+                    at(Stage::StatePublished),
+                    at(Stage::StateReceived),
+                    at(Stage::CmdPublished),
+                    at(Stage::CmdReceived),
+                )
+            });
+            if let (Some(h), Some(sample)) = (r, sample) {
+                hosts.estimator.add(*h, sample);
+            }
+        }
+        hosts.pending.push(stamps);
+        if hosts.pending.len() >= CLOCK_WINDOW_TICKS {
+            self.close_window();
+        }
+    }
+
+    /// Estimates the current window's offsets, moves its remote stamps onto the plant's clock
+    /// and measures its ticks.
+    fn close_window(&mut self) {
+        let Some(hosts) = self.hosts.as_mut() else {
+            return;
+        };
+        if hosts.pending.is_empty() {
+            return;
+        }
+        let mut pending = std::mem::take(&mut hosts.pending);
+        let first = hosts.window_start;
+        hosts.window_start += pending.len() as u64;
+        let offsets = hosts.estimator.close_window(first, pending.len() as u64);
+        let remote = hosts.remote.clone();
+        for tick in &mut pending {
+            for (v, r) in tick.iter_mut().zip(&remote) {
+                if let Some(offset) = r.and_then(|h| offsets[h]) {
+                    for k in FOLLOWER_STAMPS {
+                        if v[k] != 0 {
+                            let moved = i128::from(v[k]) - i128::from(offset);
+                            v[k] = u64::try_from(moved.max(1)).unwrap_or(u64::MAX);
+                        }
+                    }
+                }
+            }
+            self.measure(tick);
+        }
+        pending.clear();
+        if let Some(hosts) = self.hosts.as_mut() {
+            hosts.pending = pending;
+        }
+    }
+
+    /// Records the stages of one tick's stamps (all on the plant's clock, or all on one host).
+    fn measure(&mut self, stamps: &[Stamps]) {
         let mut any = false;
         let round = LatencyStage::ALL.len() - 1;
-        for (i, v) in tick.vehicles.iter().enumerate() {
+        for (i, v) in stamps.iter().enumerate() {
             for (k, stage) in LatencyStage::ALL.iter().enumerate() {
                 match stage.duration(v) {
                     None => {}
@@ -433,16 +609,14 @@ impl LatencyBuilder {
             self.ticks_with_stamps += 1;
         }
         // Overall round: latest barrier minus earliest state publication.
-        let first = tick
-            .vehicles
+        let first = stamps
             .iter()
-            .map(|v| v.stamps[Stage::StatePublished as usize])
+            .map(|v| v[Stage::StatePublished as usize])
             .filter(|&s| s != 0)
             .min();
-        let last = tick
-            .vehicles
+        let last = stamps
             .iter()
-            .map(|v| v.stamps[Stage::BarrierDone as usize])
+            .map(|v| v[Stage::BarrierDone as usize])
             .max()
             .filter(|&s| s != 0);
         if let (Some(a), Some(b)) = (first, last) {
@@ -451,12 +625,11 @@ impl LatencyBuilder {
             }
         }
         // Critical path: the follower whose command arrived last, and its longest stage.
-        let last_cmd = tick
-            .vehicles
+        let last_cmd = stamps
             .iter()
             .enumerate()
-            .filter(|(_, v)| v.stamps[Stage::CmdReceived as usize] != 0)
-            .max_by_key(|(_, v)| v.stamps[Stage::CmdReceived as usize]);
+            .filter(|(_, v)| v[Stage::CmdReceived as usize] != 0)
+            .max_by_key(|(_, v)| v[Stage::CmdReceived as usize]);
         if let Some((i, v)) = last_cmd {
             self.critical_ticks += 1;
             self.last_cmd[i] += 1;
@@ -511,6 +684,11 @@ impl LatencyBuilder {
 
     /// The content of latency.json (see the module docs for the layout).
     pub fn finish(&self) -> LatencyReport {
+        if self.hosts.as_ref().is_some_and(|h| !h.pending.is_empty()) {
+            let mut closed = self.clone();
+            closed.close_window();
+            return closed.finish();
+        }
         let n = self.per.len().min(self.followers.len());
         let names = &self.followers[..n];
         let chain_map = |counts: &[u64; LatencyStage::CHAIN.len()]| {
@@ -577,7 +755,35 @@ impl LatencyBuilder {
                     .map(|(name, c)| (name.clone(), chain_map(c)))
                     .collect(),
             },
+            clocks: self.hosts.as_ref().map(|h| self.clock_report(h)),
             pacing,
+        }
+    }
+
+    fn clock_report(&self, hosts: &Hosts) -> ClockReport {
+        ClockReport {
+            plant_host: hosts.plant.clone(),
+            window_ticks: CLOCK_WINDOW_TICKS as u64,
+            hosts: hosts
+                .names
+                .iter()
+                .cloned()
+                .zip(hosts.estimator.report())
+                .collect(),
+            cross_host: self
+                .followers
+                .iter()
+                .zip(&hosts.remote)
+                .filter_map(|(name, r)| {
+                    r.map(|h| {
+                        let hops = CrossHostHops {
+                            host: hosts.names[h].clone(),
+                            stages: LatencyStage::CROSSES_CLOCKS.to_vec(),
+                        };
+                        (name.clone(), hops)
+                    })
+                })
+                .collect(),
         }
     }
 }
@@ -585,7 +791,7 @@ impl LatencyBuilder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ptswarm_trace::record::STAGE_COUNT;
+    use ptswarm_trace::record::VehicleRecord;
 
     /// Stamps of a vehicle with the given stage durations (ns), starting at `t0`.
     fn stamped(t0: u64, d: [u64; STAGE_COUNT - 1]) -> VehicleRecord {
@@ -738,5 +944,111 @@ mod tests {
         for s in LatencyStage::ALL {
             assert!(json["overall"].get(s.name()).is_some(), "{}", s.name());
         }
+    }
+
+    /// `v` with its follower stamps moved by `offset_ns` (another host's clock).
+    fn on_clock(mut v: VehicleRecord, offset_ns: u64) -> VehicleRecord {
+        for k in FOLLOWER_STAMPS {
+            v.stamps[k] += offset_ns;
+        }
+        v
+    }
+
+    #[test]
+    fn latency_cross_host_hops_are_measured_with_the_estimated_offset_works() {
+        // F1 on the plant's host "a"; F2 on host "b", whose clock is 3 h + 250 us ahead. F2's
+        // state hop takes 40 us and its command hop 20 us, except on every 100th tick where both
+        // take 12 us (the best samples).
+        let ahead = 3 * 3_600_000_000_000 + 250_000;
+        let hosts = ["a".to_string(), "b".to_string()];
+        let mut sut = LatencyBuilder::new(names(2)).with_hosts("a", &hosts);
+        let ticks = 2 * CLOCK_WINDOW_TICKS as u64 + 300;
+        for k in 0..ticks {
+            let base = 1_000_000_000 + k * 1_000_000;
+            let (up, down) = if k % 100 == 0 {
+                (12_000, 12_000)
+            } else {
+                (40_000, 20_000)
+            };
+            let f1 = stamped(base, [5_000, 1_000, 2_000, 3_000, 4_000, 6_000, 1_000]);
+            let f2 = stamped(base, [up, 1_000, 2_000, 3_000, 4_000, down, 1_000]);
+            sut.observe(&TickRecord {
+                tick: k,
+                vehicles: vec![f1, on_clock(f2, ahead)],
+                ..Default::default()
+            });
+        }
+        let report = sut.finish();
+        let clocks = report.clocks.as_ref().expect("F2 is on another host");
+        assert_eq!(clocks.plant_host, "a");
+        assert_eq!(clocks.cross_host.len(), 1);
+        assert_eq!(clocks.cross_host["F2"].host, "b");
+        assert_eq!(clocks.cross_host["F2"].stages, LatencyStage::CROSSES_CLOCKS);
+        let b = &clocks.hosts["b"];
+        assert_eq!(b.followers, ["F2"]);
+        assert_eq!(b.samples, ticks);
+        assert_eq!(b.windows.len(), 3);
+        assert_eq!(b.windows[2].ticks, 300);
+        let (offset, uncertainty) = (b.offset_us.unwrap(), b.uncertainty_us.unwrap());
+        assert_eq!(uncertainty, 12.0);
+        assert!(
+            (offset - ahead as f64 / 1e3).abs() <= uncertainty,
+            "{offset}"
+        );
+        // The best samples are symmetric: the estimate is exact and so are the hops.
+        assert_eq!(offset, ahead as f64 / 1e3);
+        let f2 = &report.followers["F2"];
+        assert_eq!(f2[&LatencyStage::StateHop].p50, Some(40.0));
+        assert_eq!(f2[&LatencyStage::StateHop].min, Some(12.0));
+        assert_eq!(f2[&LatencyStage::CmdHop].p50, Some(20.0));
+        assert_eq!(f2[&LatencyStage::Outer].p50, Some(3.0));
+        assert_eq!(
+            report.followers["F1"][&LatencyStage::StateHop].p50,
+            Some(5.0)
+        );
+        assert_eq!(report.inverted[&LatencyStage::StateHop], 0);
+        assert_eq!(report.critical_path.ticks, ticks);
+        // Without the hosts, the same stamps give hops hours long (or inverted).
+        let mut raw = LatencyBuilder::new(names(2));
+        raw.observe(&TickRecord {
+            vehicles: vec![
+                stamped(1_000, [1; 7]),
+                on_clock(stamped(1_000, [1; 7]), ahead),
+            ],
+            ..Default::default()
+        });
+        let raw = raw.finish();
+        assert!(raw.clocks.is_none());
+        assert_eq!(raw.inverted[&LatencyStage::CmdHop], 1);
+    }
+
+    #[test]
+    fn latency_hosts_on_one_clock_estimate_an_offset_within_its_uncertainty_of_zero_works() {
+        let hosts = ["a".to_string(), "a".to_string(), "b".to_string()];
+        let mut sut = LatencyBuilder::new(names(3)).with_hosts("a", &hosts);
+        for k in 0..500u64 {
+            let base = 1_000_000 + k * 1_000_000;
+            let hop = 15_000 + (k * 7919) % 30_000;
+            let back = 10_000 + (k * 104_729) % 25_000;
+            let v = |up, down| stamped(base, [up, 800, 900, 700, 600, down, 500]);
+            sut.observe(&TickRecord {
+                tick: k,
+                vehicles: vec![v(2_000, 2_000), v(2_000, 3_000), v(hop, back)],
+                ..Default::default()
+            });
+        }
+        let report = sut.finish();
+        let clocks = report.clocks.unwrap();
+        assert_eq!(clocks.hosts.keys().collect::<Vec<_>>(), ["b"]);
+        let b = &clocks.hosts["b"];
+        assert!(
+            b.offset_us.unwrap().abs() <= b.uncertainty_us.unwrap(),
+            "{b:?}"
+        );
+        assert_eq!(clocks.cross_host.keys().collect::<Vec<_>>(), ["F3"]);
+        // All on the plant's host: no clocks section.
+        let local = vec!["a".to_string(); 3];
+        let sut = LatencyBuilder::new(names(3)).with_hosts("a", &local);
+        assert!(sut.finish().clocks.is_none());
     }
 }

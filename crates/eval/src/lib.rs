@@ -20,12 +20,14 @@
 //! |---|---|
 //! | [`summary`] | [`SummaryBuilder`] → [`RunSummary`] (`summary.json`): metrics per follower |
 //! | [`claims`] | the claims of model doc section 7, judged on a [`RunSummary`] ([`Claim`]) |
-//! | [`latency`] | [`LatencyBuilder`] → [`LatencyReport`] (`latency.json`): per-stage hdrhistograms, critical path, pacing |
+//! | [`latency`] | [`LatencyBuilder`] → [`LatencyReport`] (`latency.json`): per-stage hdrhistograms, critical path, pacing, cross-host clocks |
+//! | [`clock`] | [`clock::OffsetEstimator`]: each host's clock offset to the plant's, from the rounds' own stamps (NTP-style) |
 //! | [`error`] | [`EvalError`] |
 
 #![warn(missing_docs)]
 
 pub mod claims;
+pub mod clock;
 pub mod error;
 pub mod latency;
 pub mod summary;
