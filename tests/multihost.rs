@@ -195,6 +195,28 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
         assert_eq!(procs[role]["host"], host, "{role}: {procs}");
     }
     assert!(!dir_b.join("summary.json").exists());
+    // Time across hosts: F3 and F4's state and command hops crossed hosts and were measured
+    // with host b's estimated clock offset. The namespaces share one clock, so the estimate
+    // must lie within its uncertainty (half the best round trip) of zero.
+    let lat: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir_a.join("latency.json")).unwrap()).unwrap();
+    let clocks = &lat["clocks"];
+    assert_eq!(clocks["plant_host"], "a", "{clocks}");
+    let cross: Vec<&String> = clocks["cross_host"].as_object().unwrap().keys().collect();
+    assert_eq!(cross, ["F3", "F4"], "{clocks}");
+    assert_eq!(clocks["cross_host"]["F3"]["stages"], serde_json::json!(["state_hop", "cmd_hop"]));
+    let b_clock = &clocks["hosts"]["b"];
+    let offset = b_clock["offset_us"].as_f64().unwrap();
+    let uncertainty = b_clock["uncertainty_us"].as_f64().unwrap();
+    assert!(uncertainty > 0.0, "{b_clock}");
+    assert!(offset.abs() <= uncertainty, "offset {offset} us, uncertainty {uncertainty} us");
+    assert_eq!(b_clock["windows"].as_array().unwrap().len(), 30, "{b_clock}");
+    println!("host b clock offset: {offset:.1} us +/- {uncertainty:.1} us");
+    for w in b_clock["windows"].as_array().unwrap() {
+        let (o, u) = (w["offset_us"].as_f64().unwrap(), w["uncertainty_us"].as_f64().unwrap());
+        assert!(o.abs() <= u, "window {w}");
+    }
+    assert!(lat["followers"]["F3"]["state_hop"]["count"].as_u64().unwrap() > 29_000);
     let ns = hosts.namespaces();
     drop(hosts);
     assert!(!ns.is_empty());

@@ -77,7 +77,19 @@ impl RunOutputs {
                 ..Criteria::default()
             },
         };
-        let latency = (info.mode != "sim").then(|| LatencyBuilder::new(followers));
+        let latency = (info.mode != "sim").then(|| {
+            let latency = LatencyBuilder::new(followers);
+            match &scenario.hosts {
+                // Followers on another host stamp on its clock: latency.json estimates the
+                // offset and says which hops crossed hosts.
+                Some(h) => {
+                    let name = |i: usize| h.hosts[i].name.clone();
+                    let of_followers: Vec<String> = h.followers.iter().map(|&i| name(i)).collect();
+                    latency.with_hosts(&name(h.plant), &of_followers)
+                }
+                None => latency,
+            }
+        });
         let mcap = match scenario.run.mcap {
             true => Some(McapRecorder::create(
                 dir.join(MCAP_FILE),
