@@ -174,7 +174,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 .unwrap_or(None)
                 .or(scenario.run.rate_hz);
             let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
-            let processes = scenario.followers.len() + 2;
+            // The processes of this host only: the others run on other CPUs.
+            let processes = placement.local.len();
             let chosen = ptswarm_transport::WaitStrategy::adaptive(processes, cpus.len(), period);
             println!(
                 "launch: --wait auto: {chosen} ({processes} processes on {} CPUs, {})",
