@@ -10,15 +10,22 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use crate::support::{leftovers, ptswarm, repo, serial, summary, topology, unique_run_id, RunDir};
 
 fn sim_digest(topo: &Path) -> String {
+    sim_digest_for(topo, None)
+}
+
+/// The trace digest of `ptswarm sim`, for `duration` simulated seconds when given.
+fn sim_digest_for(topo: &Path, duration: Option<f64>) -> String {
     let dir = RunDir::new("mh-sim");
-    let out = ptswarm()
-        .arg("sim")
+    let mut sim = ptswarm();
+    sim.arg("sim")
         .arg(topo)
         .arg("--out")
         .arg(&dir.0)
-        .arg("--no-report")
-        .output()
-        .unwrap();
+        .arg("--no-report");
+    if let Some(d) = duration {
+        sim.args(["--duration", &d.to_string()]);
+    }
+    let out = sim.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -157,8 +164,25 @@ fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 30_000);
     assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo));
+    assert_processes_gone(&s);
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
+/// Every process `summary.json` lists has exited, and with it every Zenoh port it listened on.
+fn assert_processes_gone(s: &serde_json::Value) {
+    let procs = s["processes"].as_object().expect("summary lists processes");
+    // Processes of other hosts are listed by host only; this host's have their PIDs.
+    let pids: Vec<(&String, i32)> = procs
+        .iter()
+        .filter_map(|(role, p)| p["pid"].as_i64().map(|pid| (role, pid as i32)))
+        .collect();
+    assert!(pids.len() >= 3, "{procs:?}");
+    for (role, pid) in pids {
+        // SAFETY: signal 0 only asks whether the process exists.
+        let alive = unsafe { libc::kill(pid, 0) } == 0;
+        assert!(!alive, "{role} (pid {pid}) still runs");
+    }
 }
 
 /// Proves the paper scenario with F3 and F4 on a second host (own network and shared-memory
@@ -195,6 +219,7 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
         assert_eq!(procs[role]["host"], host, "{role}: {procs}");
     }
     assert!(!dir_b.join("summary.json").exists());
+    assert_processes_gone(&s);
     // Time across hosts: F3 and F4's state and command hops crossed hosts and were measured
     // with host b's estimated clock offset. The namespaces share one clock, so the estimate
     // must lie within its uncertainty (half the best round trip) of zero.
@@ -204,19 +229,37 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     assert_eq!(clocks["plant_host"], "a", "{clocks}");
     let cross: Vec<&String> = clocks["cross_host"].as_object().unwrap().keys().collect();
     assert_eq!(cross, ["F3", "F4"], "{clocks}");
-    assert_eq!(clocks["cross_host"]["F3"]["stages"], serde_json::json!(["state_hop", "cmd_hop"]));
+    assert_eq!(
+        clocks["cross_host"]["F3"]["stages"],
+        serde_json::json!(["state_hop", "cmd_hop"])
+    );
     let b_clock = &clocks["hosts"]["b"];
     let offset = b_clock["offset_us"].as_f64().unwrap();
     let uncertainty = b_clock["uncertainty_us"].as_f64().unwrap();
     assert!(uncertainty > 0.0, "{b_clock}");
-    assert!(offset.abs() <= uncertainty, "offset {offset} us, uncertainty {uncertainty} us");
-    assert_eq!(b_clock["windows"].as_array().unwrap().len(), 30, "{b_clock}");
+    assert!(
+        offset.abs() <= uncertainty,
+        "offset {offset} us, uncertainty {uncertainty} us"
+    );
+    assert_eq!(
+        b_clock["windows"].as_array().unwrap().len(),
+        30,
+        "{b_clock}"
+    );
     println!("host b clock offset: {offset:.1} us +/- {uncertainty:.1} us");
     for w in b_clock["windows"].as_array().unwrap() {
-        let (o, u) = (w["offset_us"].as_f64().unwrap(), w["uncertainty_us"].as_f64().unwrap());
+        let (o, u) = (
+            w["offset_us"].as_f64().unwrap(),
+            w["uncertainty_us"].as_f64().unwrap(),
+        );
         assert!(o.abs() <= u, "window {w}");
     }
-    assert!(lat["followers"]["F3"]["state_hop"]["count"].as_u64().unwrap() > 29_000);
+    assert!(
+        lat["followers"]["F3"]["state_hop"]["count"]
+            .as_u64()
+            .unwrap()
+            > 29_000
+    );
     let ns = hosts.namespaces();
     drop(hosts);
     assert!(!ns.is_empty());
@@ -499,4 +542,133 @@ fn single_host_run_opens_no_zenoh_session_works() {
     }
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
+/// A number of bench.json at `path` under `v`: present, finite, and positive.
+fn positive(v: &serde_json::Value, path: &str) -> f64 {
+    let x = v
+        .pointer(path)
+        .and_then(serde_json::Value::as_f64)
+        .unwrap_or_else(|| panic!("bench.json lacks a number at {path}: {v}"));
+    assert!(x.is_finite() && x > 0.0, "{path} = {x}");
+    x
+}
+
+/// Proves `ptswarm bench --only multihost --quick` measures, in one run, every row of issue 11
+/// point 7: the raw round trip between two test hosts over plain TCP and Zenoh, the paper
+/// scenario with 0, 2 and 4 followers on the second host, the tree split over two hosts, and
+/// the one-host iceoryx2 and all-Zenoh rows; each with plausible figures and the trace digest
+/// of `ptswarm sim`; the three issue-11 targets computed; nothing left behind (no namespace of
+/// the bench, no resource of any run). Speed is not asserted. Without root or network
+/// namespaces the bench skips the rows over two hosts and says why (printed here); the
+/// one-host rows are still checked.
+#[test]
+fn bench_multihost_quick_has_every_row_works() {
+    let _guard = serial();
+    let dir = RunDir::new("bench-mh");
+    let child = ptswarm()
+        .args(["bench", "--only", "multihost", "--quick", "--out"])
+        .arg(&dir.0)
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let namespace = format!("bh{:05x}-", child.id() & 0xfffff);
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "bench failed: {}", text(&out));
+    let said = text(&out);
+    assert!(said.contains("## (f) Several hosts (issue 11)"), "{said}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap();
+    let mh = &json["multihost"];
+    let skipped = mh["skipped"].as_str();
+    let mut want: Vec<(&str, &str, u64)> = vec![
+        ("paper", "one host, iceoryx2", 0),
+        ("paper", "one host, zenoh", 0),
+        ("tree", "one host, iceoryx2", 0),
+    ];
+    match skipped {
+        Some(why) => {
+            println!("SKIPPED (the rows over two test hosts): {why}");
+            assert!(said.contains("skipped"), "{said}");
+            assert_eq!(mh["rtt"].as_array().unwrap().len(), 0);
+        }
+        None => {
+            want.extend([
+                ("paper", "two hosts", 0),
+                ("paper", "two hosts", 2),
+                ("paper", "two hosts", 4),
+                ("tree", "two hosts", 8),
+            ]);
+            let rtt = mh["rtt"].as_array().unwrap();
+            let kinds: Vec<&str> = rtt
+                .iter()
+                .map(|p| p["transport"].as_str().unwrap())
+                .collect();
+            assert_eq!(kinds, ["tcp", "zenoh"]);
+            for i in 0..rtt.len() {
+                for k in ["p50_us", "p99_us", "max_us"] {
+                    positive(mh, &format!("/rtt/{i}/rtt/{k}"));
+                }
+                assert_eq!(mh["rtt"][i]["rtt"]["count"], 300, "quick: 300 round trips");
+            }
+        }
+    }
+    let runs = mh["runs"].as_array().unwrap();
+    let got: Vec<(&str, &str, u64)> = runs
+        .iter()
+        .map(|r| {
+            (
+                r["scenario"].as_str().unwrap(),
+                r["setup"].as_str().unwrap(),
+                r["remote_followers"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(got, want);
+    let paper = sim_digest_for(&topology("paper.toml"), Some(1.0));
+    let tree = sim_digest_for(&dir.join("topologies/tree-16.toml"), Some(0.5));
+    for (i, r) in runs.iter().enumerate() {
+        let f = &r["figures"];
+        for k in ["round/p50_us", "round/p99_us", "ticks_per_s", "wall_time_s"] {
+            positive(f, &format!("/{k}"));
+        }
+        assert!(f["ticks"].as_u64().unwrap() > 0, "run {i}: {f}");
+        let n = if r["scenario"] == "paper" { 4 } else { 16 };
+        assert_eq!(f["n_followers"], n, "run {i}");
+        let digest = if r["scenario"] == "paper" {
+            &paper
+        } else {
+            &tree
+        };
+        assert_eq!(f["trace_digest"].as_str(), Some(digest.as_str()), "run {i}");
+        assert_eq!(r["digest_matches"], true, "run {i}");
+        let run_id = f["run_id"].as_str().unwrap();
+        let left = leftovers(run_id);
+        assert!(left.is_empty(), "run {run_id} left {left:?}");
+    }
+    let targets = json["targets"].as_array().unwrap();
+    for name in [
+        "cross-host round (2 on host b)",
+        "cross-host round (4 on host b)",
+        "iceoryx2 vs all-Zenoh",
+    ] {
+        let t = targets
+            .iter()
+            .find(|t| t["name"] == name)
+            .unwrap_or_else(|| panic!("no target {name:?}"));
+        if skipped.is_some() && name.starts_with("cross-host") {
+            assert!(t["value"].is_null() && t["met"].is_null(), "{t}");
+            assert!(t["note"].as_str().unwrap().contains("skipped"), "{t}");
+        } else {
+            positive(t, "/value");
+            assert!(t["met"].is_boolean(), "{t}");
+        }
+    }
+    let list = Command::new("ip").args(["netns", "list"]).output();
+    if let Ok(list) = list {
+        let list = String::from_utf8_lossy(&list.stdout).to_string();
+        assert!(!list.contains(&namespace), "namespaces left: {list}");
+    }
 }

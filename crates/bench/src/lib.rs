@@ -20,12 +20,20 @@
 //! * (e) **levers** of issue 12, back to back: the wake-up hop alone over iceoryx2's ipc event
 //!   and iceoryx2-cal's semaphore event (`blocking_wait`, with and without
 //!   `/dev/cpu_dma_latency` held at 0); CPU affinity (`launch --pin`) in lock-step at N = 64
-//!   and paced at N = 4; the adaptive wait (`--wait auto`) at N = 4 and 64.
+//!   and paced at N = 4; the adaptive wait (`--wait auto`) at N = 4 and 64;
+//! * (f) **multihost** of issue 11 ([`multihost`]): the raw round trip between two test hosts
+//!   (network namespaces, `scripts/lib/testhosts.sh`) over plain TCP and over Zenoh, the
+//!   lock-step round of the paper scenario with 0, 2 and 4 followers on the second host, a
+//!   tree of 64 followers split over the two hosts, next to the one-host rows (the paper
+//!   scenario over iceoryx2 and with every edge over Zenoh, the tree over iceoryx2); the rows
+//!   over two hosts are skipped, with the reason in `bench.json`, where test hosts cannot be
+//!   made (not root, no namespaces).
 //!
 //! and writes `bench.json`, `bench.md` (markdown tables and the targets) and PNG plots
 //! (`round_cdf_iceoryx2.png`, `round_cdf_uds.png`: per-stage CDFs of the lock-step round;
 //! `scaling.png`) into [`BenchOptions::out`]. The goals of issue 12 are computed from figures
-//! measured in the same run and printed as met / not met (`targets`); nothing is asserted.
+//! measured in the same run and printed as met / not met (`targets`), and so are the two ratios
+//! of issue 11 (cross-host round, iceoryx2 vs all-Zenoh); nothing is asserted.
 //!
 //! ```no_run
 //! use ptswarm_bench::{run_bench, BenchOptions};
@@ -43,19 +51,25 @@
 //! | [`plots`] | the PNG plots (plotters, the trace crate's font) |
 //! | [`step`] | the controller step, timed in-process |
 //! | [`event`] | the event-only ping-pong (ipc event vs semaphore event) |
+//! | [`tcp`] | the raw round trip over plain TCP |
+//! | [`multihost`] | test hosts, scenarios placed on two hosts, the multihost part |
 #![warn(missing_docs)]
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 pub mod event;
+pub mod multihost;
 pub mod plots;
 pub mod report;
 pub mod runs;
 pub mod step;
+pub mod tcp;
 
 pub use report::{
     BenchReport, EventPingPongFigures, JitterFigures, LeverFigures, LeverRow, LockstepRun,
-    PacedFigures, PingPongFigures, ScalingPoint, Target,
+    MultihostFigures, MultihostRun, PacedFigures, PingPongFigures, ScalingPoint, Target,
 };
 
 /// The wait strategies measured, in table order (`hybrid` = the lock-step default, 50 µs of
@@ -109,6 +123,8 @@ pub struct Parts {
     pub paced64: bool,
     /// (e) the levers: event ping-pong, CPU affinity, adaptive wait.
     pub levers: bool,
+    /// (f) several hosts: raw round trips and lock-step rounds over two test hosts.
+    pub multihost: bool,
 }
 
 impl Parts {
@@ -119,6 +135,7 @@ impl Parts {
         jitter: true,
         paced64: true,
         levers: true,
+        multihost: true,
     };
 
     /// No part.
@@ -128,9 +145,11 @@ impl Parts {
         jitter: false,
         paced64: false,
         levers: false,
+        multihost: false,
     };
 
-    /// Only the part named `latency`, `scaling`, `jitter`, `paced64` or `levers`.
+    /// Only the part named `latency`, `scaling`, `jitter`, `paced64`, `levers` or
+    /// `multihost`.
     pub fn only(name: &str) -> Option<Parts> {
         let none = Parts::NONE;
         match name {
@@ -153,6 +172,10 @@ impl Parts {
             }),
             "levers" => Some(Parts {
                 levers: true,
+                ..none
+            }),
+            "multihost" => Some(Parts {
+                multihost: true,
                 ..none
             }),
             _ => None,
@@ -188,11 +211,17 @@ pub struct Sizes {
     pub lever_n: usize,
     /// Simulated seconds of each lock-step lever run.
     pub lever_s: f64,
+    /// Simulated seconds of each paper-scenario run of the multihost part.
+    pub multihost_s: f64,
+    /// Followers of the tree split over two hosts (a generated tree, half on the second).
+    pub multihost_64_n: usize,
+    /// Simulated seconds of the tree runs of the multihost part.
+    pub multihost_64_s: f64,
 }
 
 impl Sizes {
     /// The full benchmark: the whole paper scenario (30 s) per wait strategy, `spin` 2 s; N up
-    /// to 64 for 3 s each; 5 s paced.
+    /// to 64 for 3 s each; 5 s paced; the multihost paper rows 10 s, its tree of 64 2 s.
     pub fn full() -> Self {
         Self {
             ping_iterations: 20_000,
@@ -207,10 +236,14 @@ impl Sizes {
             step_iterations: 100_000,
             lever_n: 64,
             lever_s: 3.0,
+            multihost_s: 10.0,
+            multihost_64_n: 64,
+            multihost_64_s: 2.0,
         }
     }
 
-    /// A small version for tests: few iterations, N up to 16, 1 s runs.
+    /// A small version for tests: few iterations, N up to 16, 1 s runs (the multihost tree: 16
+    /// followers, 0.5 s).
     pub fn quick() -> Self {
         Self {
             ping_iterations: 300,
@@ -225,6 +258,9 @@ impl Sizes {
             step_iterations: 2_000,
             lever_n: 16,
             lever_s: 1.0,
+            multihost_s: 1.0,
+            multihost_64_n: 16,
+            multihost_64_s: 0.5,
         }
     }
 }
@@ -256,6 +292,12 @@ pub struct BenchOptions {
     /// `jitter.paced_64`) and in their cyclictest, as a paced `ptswarm launch` does by default;
     /// `false` = `--no-dma-latency` (and cyclictest `--laptop`). The lever rows measure both.
     pub dma_latency: bool,
+    /// `scripts/lib/testhosts.sh` of the multihost part; `None` looks in the current
+    /// directory, then above the binary, then above the scenario file.
+    pub testhosts: Option<PathBuf>,
+    /// Raised (by a Ctrl-C handler) to stop the benchmark: the running children are stopped
+    /// by PID, the test hosts removed, and [`run_bench`] returns [`BenchError::Stopped`].
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 impl BenchOptions {
@@ -276,6 +318,8 @@ impl BenchOptions {
             cyclictest: None,
             jitter_rt_priority: None,
             dma_latency: true,
+            testhosts: None,
+            stop: None,
         }
     }
 
@@ -335,6 +379,18 @@ pub enum BenchError {
         wait: String,
         /// The client's error.
         reason: String,
+    },
+    /// The test hosts of the multihost part could be made here but `testhosts.sh up` failed.
+    #[error("test hosts: {reason}")]
+    TestHosts {
+        /// The script's message.
+        reason: String,
+    },
+    /// The benchmark was stopped ([`BenchOptions::stop`]) while `what` ran.
+    #[error("stopped while {what} ran")]
+    Stopped {
+        /// The child that was running.
+        what: String,
     },
     /// A plot could not be drawn.
     #[error("plot {path}: {reason}")]
@@ -436,7 +492,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         + (p.scaling as usize) * (2 * s.scaling_n.len() + 2 * SCALING_WAITS.len())
         + (p.jitter as usize) * (2 + variants + 1)
         + ((p.jitter || p.paced64) as usize) * 3
-        + (p.levers as usize) * (EVENT_ROWS + 1 + 2 * LEVER_LOCKSTEP.len() + LEVER_PACED.len());
+        + (p.levers as usize) * (EVENT_ROWS + 1 + 2 * LEVER_LOCKSTEP.len() + LEVER_PACED.len())
+        + (p.multihost as usize) * multihost::STEPS;
     let progress = Progress::new(steps as u64, opts.progress);
     let ctx = runs::Ctx::new(opts, &progress)?;
     let mut report = BenchReport::new(opts);
@@ -605,6 +662,9 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     if p.levers {
         levers(opts, &ctx, &progress, &mut report)?;
+    }
+    if p.multihost {
+        multihost::run(opts, &ctx, &progress, &mut report)?;
     }
     progress.finish();
     report.compute_targets();

@@ -117,7 +117,9 @@ pub struct LeverFigures {
 pub struct LockstepRun {
     /// Name of the run (its directory under `runs/`).
     pub name: String,
-    /// `iceoryx2` or `uds`.
+    /// Its run id (`--run-id`).
+    pub run_id: String,
+    /// `iceoryx2`, `uds`, `zenoh` or `routed` (`launch --host` on each test host).
     pub transport: String,
     /// Wait strategy of every process.
     pub wait: String,
@@ -145,8 +147,79 @@ pub struct LockstepRun {
     pub cpu_per_tick_us: Option<f64>,
     /// CPU time over wall time of the same interval: cores kept busy.
     pub cpu_cores: Option<f64>,
+    /// `summary.json` `trace_digest` (the same for every transport and placement of a
+    /// scenario and duration); `None` when the run did not report it.
+    pub trace_digest: Option<String>,
     /// The run directory.
     pub dir: PathBuf,
+}
+
+/// (f) One lock-step run of the multihost part.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MultihostRun {
+    /// `paper` (the benchmark's scenario) or `tree` (the generated tree).
+    pub scenario: String,
+    /// `one host, iceoryx2`, `one host, zenoh` (`--transport zenoh`: every edge over Zenoh) or
+    /// `two hosts` (`launch --host` on each test host: iceoryx2 inside a host, Zenoh between).
+    pub setup: String,
+    /// Followers on the second test host (0 on one host).
+    pub remote_followers: usize,
+    /// Whether the trace digest equals that of the one-host iceoryx2 run of the same scenario
+    /// and duration (`true` for that run itself); `None` when a digest is missing.
+    pub digest_matches: Option<bool>,
+    /// What it measured (transport `routed` on two hosts).
+    pub figures: LockstepRun,
+}
+
+impl MultihostRun {
+    /// The row of `figures`, its digest compared with `reference`.
+    pub fn new(
+        scenario: &str,
+        setup: &str,
+        remote_followers: usize,
+        figures: LockstepRun,
+        reference: Option<&str>,
+    ) -> Self {
+        Self {
+            scenario: scenario.into(),
+            setup: setup.into(),
+            remote_followers,
+            digest_matches: figures
+                .trace_digest
+                .as_deref()
+                .zip(reference)
+                .map(|(d, r)| d == r),
+            figures,
+        }
+    }
+}
+
+/// (f) Several hosts (issue 11), measured in one run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MultihostFigures {
+    /// Why the rows over two test hosts were not measured (not root, no network namespaces:
+    /// the message of `scripts/lib/testhosts.sh up`); `None` when they were.
+    pub skipped: Option<String>,
+    /// Raw round trip between the two test hosts: `tcp` (std::net, `TCP_NODELAY`) and `zenoh`
+    /// (the Zenoh backend's session, publishers and wake-up).
+    pub rtt: Vec<PingPongFigures>,
+    /// The lock-step rounds: the paper scenario on one host (iceoryx2, all-Zenoh) and over two
+    /// hosts with 0, 2 and 4 followers on the second; the tree on one host and split.
+    pub runs: Vec<MultihostRun>,
+}
+
+impl MultihostFigures {
+    /// The paper-scenario run of `setup` with `remote` followers on the second host.
+    pub fn paper(&self, setup: &str, remote: usize) -> Option<&MultihostRun> {
+        self.runs
+            .iter()
+            .find(|r| r.scenario == "paper" && r.setup == setup && r.remote_followers == remote)
+    }
+
+    /// The raw round trip over `transport` between the test hosts.
+    pub fn rtt(&self, transport: &str) -> Option<&PingPongFigures> {
+        self.rtt.iter().find(|p| p.transport == transport)
+    }
 }
 
 /// (c) One point of the scaling curve.
@@ -272,7 +345,7 @@ pub struct JitterFigures {
     pub note: Option<String>,
 }
 
-/// One goal of issue 12: a figure (or ratio) of this run against a threshold.
+/// One goal of issue 12 or 11: a figure (or ratio) of this run against a threshold.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Target {
     /// Short name.
@@ -355,6 +428,23 @@ fn opt(x: Option<f64>, digits: usize) -> String {
     x.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
 
+/// A markdown table of raw round trips (transport, wait, order statistics).
+fn ping_table(m: &mut String, rows: &[PingPongFigures]) {
+    let _ = writeln!(
+        m,
+        "| transport | wait | p50 | p90 | p99 | max | samples |\n|---|---|---:|---:|---:|---:|---:|"
+    );
+    for p in rows {
+        let r = &p.rtt;
+        let _ = writeln!(
+            m,
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {} |",
+            p.transport, p.wait, r.p50_us, r.p90_us, r.p99_us, r.max_us, r.count
+        );
+    }
+    let _ = writeln!(m);
+}
+
 /// `/proc/loadavg`, trimmed.
 fn loadavg() -> String {
     std::fs::read_to_string("/proc/loadavg")
@@ -383,6 +473,8 @@ pub struct BenchReport {
     pub jitter: JitterFigures,
     /// (e) the levers, back to back.
     pub levers: LeverFigures,
+    /// (f) several hosts.
+    pub multihost: MultihostFigures,
     /// The targets, as ratios of the figures above.
     pub targets: Vec<Target>,
     /// `bench.md` (not in bench.json).
@@ -433,6 +525,7 @@ impl BenchReport {
             controller_step_us: None,
             jitter: JitterFigures::default(),
             levers: LeverFigures::default(),
+            multihost: MultihostFigures::default(),
             targets: Vec::new(),
             markdown: String::new(),
             files: Vec::new(),
@@ -460,7 +553,7 @@ impl BenchReport {
             .min_by(|a, b| a.round.p50_us.total_cmp(&b.round.p50_us))
     }
 
-    /// Computes the goals of issue 12 from the figures measured.
+    /// Computes the goals of issue 12, then those of issue 11, from the figures measured.
     pub fn compute_targets(&mut self) {
         let w = DEFAULT_WAIT;
         let not_run = |what: &str| format!("{what} not run");
@@ -659,7 +752,61 @@ impl BenchReport {
                 None => not_run("latency part"),
             },
         ));
+        self.multihost_targets(&mut t);
         self.targets = t;
+    }
+
+    /// The goals of issue 11: the cross-host round against the local round plus the raw Zenoh
+    /// round trip, and iceoryx2 against every edge over Zenoh on one host.
+    fn multihost_targets(&self, t: &mut Vec<Target>) {
+        let mh = &self.multihost;
+        let missing = |what: &str| match &mh.skipped {
+            Some(why) => format!("{what} skipped: {why}"),
+            None => format!("{what} not run (multihost part)"),
+        };
+        let ice = mh.paper("one host, iceoryx2", 0);
+        let zen = mh.paper("one host, zenoh", 0);
+        let rtt = mh.rtt("zenoh");
+        for remote in [2, 4] {
+            let cross = mh.paper("two hosts", remote);
+            let parts = cross.zip(ice).zip(rtt);
+            t.push(Target::new(
+                &format!("cross-host round ({remote} on host b)"),
+                &format!(
+                    "paper round p50 with {remote} followers on host b / (one-host iceoryx2 round p50 + raw Zenoh RTT p50 a <-> b)"
+                ),
+                parts.map(|((c, i), r)| {
+                    c.figures.round.p50_us / (i.figures.round.p50_us + r.rtt.p50_us)
+                }),
+                "x",
+                "<=",
+                1.5,
+                match parts {
+                    Some(((c, i), r)) => format!(
+                        "{:.1} us / ({:.1} us + {:.1} us)",
+                        c.figures.round.p50_us, i.figures.round.p50_us, r.rtt.p50_us
+                    ),
+                    None if ice.is_some() => missing("the rows over two test hosts"),
+                    None => missing("the multihost part"),
+                },
+            ));
+        }
+        t.push(Target::new(
+            "iceoryx2 vs all-Zenoh",
+            "one-host paper round p50 with every edge over Zenoh / over iceoryx2",
+            zen.zip(ice)
+                .map(|(z, i)| z.figures.round.p50_us / i.figures.round.p50_us),
+            "x",
+            ">=",
+            5.0,
+            match zen.zip(ice) {
+                Some((z, i)) => format!(
+                    "{:.1} us / {:.1} us",
+                    z.figures.round.p50_us, i.figures.round.p50_us
+                ),
+                None => "multihost part not run".into(),
+            },
+        ));
     }
 
     /// The markdown tables of `bench.md`.
@@ -679,16 +826,7 @@ impl BenchReport {
         );
         if !self.pingpong.is_empty() {
             let _ = writeln!(m, "## (a) Raw two-process ping-pong (round trip)\n");
-            let _ = writeln!(m, "| transport | wait | p50 | p90 | p99 | max | samples |\n|---|---|---:|---:|---:|---:|---:|");
-            for p in &self.pingpong {
-                let r = &p.rtt;
-                let _ = writeln!(
-                    m,
-                    "| {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {} |",
-                    p.transport, p.wait, r.p50_us, r.p90_us, r.p99_us, r.max_us, r.count
-                );
-            }
-            let _ = writeln!(m);
+            ping_table(&mut m, &self.pingpong);
         }
         if !self.lockstep.is_empty() {
             let _ = writeln!(m, "## (b) Lock-step round of the paper scenario\n");
@@ -891,6 +1029,7 @@ impl BenchReport {
             }
             let _ = writeln!(m);
         }
+        self.multihost_markdown(&mut m);
         let _ = writeln!(m, "## Targets (measured in this run, not asserted)\n");
         let _ = writeln!(
             m,
@@ -913,6 +1052,49 @@ impl BenchReport {
             );
         }
         m
+    }
+
+    /// The markdown of the multihost part (f).
+    fn multihost_markdown(&self, m: &mut String) {
+        let mh = &self.multihost;
+        if mh.runs.is_empty() && mh.skipped.is_none() {
+            return;
+        }
+        let _ = writeln!(m, "## (f) Several hosts (issue 11)\n");
+        let _ = writeln!(m, "Two test hosts on this machine (`scripts/lib/testhosts.sh`: network namespaces joined by a veth bridge, private `/dev/shm` and `/tmp/iceoryx2`: only TCP between them); host a runs the plant and the leader. Two hosts = one `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts. Wait `{DEFAULT_WAIT}`.\n");
+        if let Some(why) = &mh.skipped {
+            let _ = writeln!(m, "**The rows over two test hosts were skipped:** {why}\n");
+        }
+        if !mh.rtt.is_empty() {
+            let _ = writeln!(m, "Raw round trip between host a and host b:\n");
+            ping_table(m, &mh.rtt);
+        }
+        if !mh.runs.is_empty() {
+            let _ = writeln!(m, "| scenario | setup | N | on host b | sim s | round p50 | round p99 | ticks/s | × real time | CPU µs/tick | digest = one-host iceoryx2 |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+            for r in &mh.runs {
+                let f = &r.figures;
+                let _ = writeln!(
+                    m,
+                    "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.0} | {:.2} | {} | {} |",
+                    r.scenario,
+                    r.setup,
+                    f.n_followers,
+                    r.remote_followers,
+                    f.duration_s,
+                    f.round.p50_us,
+                    f.round.p99_us,
+                    f.ticks_per_s,
+                    f.real_time_factor,
+                    opt(f.cpu_per_tick_us, 0),
+                    match r.digest_matches {
+                        Some(true) => "yes",
+                        Some(false) => "**NO**",
+                        None => "-",
+                    }
+                );
+            }
+            let _ = writeln!(m);
+        }
     }
 
     /// The targets as printable lines.

@@ -1,24 +1,31 @@
 //! The child processes of a benchmark: the ping-pong server, `ptswarm launch`, `ptswarm topology
-//! generate` and `cyclictest`; and reading their figures back.
+//! generate` and `cyclictest`, and those of the multihost part on test hosts (a launcher per
+//! host, the ping-pong server and client); and reading their figures back.
 //!
 //! Every child gets its own run id (`b<pid>-<n>-<what>`), writes its stdout and stderr to
 //! `<out>/logs/<what>.log`, is asked by the kernel to stop if the benchmark dies
-//! (`PR_SET_PDEATHSIG`), and is stopped by PID (SIGTERM, then SIGKILL) if it overruns its time.
+//! (`PR_SET_PDEATHSIG`), and is stopped by PID (SIGTERM, then SIGKILL) if it overruns its time
+//! or when [`BenchOptions::stop`] is raised (Ctrl-C).
 
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use ptswarm_transport::WaitStrategy;
 use serde_json::Value;
 
+use crate::multihost::{host_address, TestHosts, HOSTS, RTT_PORT};
 use crate::report::{
     CyclictestFigures, EventPingPongFigures, LockstepRun, PacedFigures, PingPongFigures, Stats,
 };
 use crate::{io_err, BenchError, BenchOptions, Progress};
+
+/// One running child: what it is, the process, its log.
+type Running = (String, Child, PathBuf);
 
 /// What the benchmark's children share: the binary, the output directory and the run-id counter.
 pub(crate) struct Ctx<'a> {
@@ -28,6 +35,7 @@ pub(crate) struct Ctx<'a> {
     cyclictest: Option<PathBuf>,
     ping_iterations: usize,
     rt_priority: Option<i32>,
+    stop: Option<Arc<AtomicBool>>,
     seq: AtomicUsize,
     _progress: std::marker::PhantomData<&'a Progress>,
 }
@@ -99,6 +107,7 @@ impl<'a> Ctx<'a> {
                 .or_else(|| find_on_path("cyclictest")),
             ping_iterations: opts.sizes.ping_iterations,
             rt_priority: opts.jitter_rt_priority,
+            stop: opts.stop.clone(),
             seq: AtomicUsize::new(0),
             _progress: std::marker::PhantomData,
         })
@@ -117,11 +126,23 @@ impl<'a> Ctx<'a> {
         program: &Path,
         args: &[String],
     ) -> Result<(Child, PathBuf), BenchError> {
+        self.spawn_with(what, program, args, &[])
+    }
+
+    /// [`Ctx::spawn`] with `env` added to the child's environment.
+    fn spawn_with(
+        &self,
+        what: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(&str, String)],
+    ) -> Result<(Child, PathBuf), BenchError> {
         let log = self.logs.join(format!("{what}.log"));
         let file = std::fs::File::create(&log).map_err(io_err("cannot create", &log))?;
         let err = file.try_clone().map_err(io_err("cannot reopen", &log))?;
         let mut cmd = Command::new(program);
         cmd.args(args).stdin(Stdio::null()).stdout(file).stderr(err);
+        cmd.envs(env.iter().map(|(k, v)| (k, v)));
         // SAFETY: prctl is async-signal-safe; it only asks the kernel to SIGTERM the child when
         // the benchmark dies, so no child outlives it.
         unsafe {
@@ -141,34 +162,60 @@ impl<'a> Ctx<'a> {
     fn finish(
         &self,
         what: &str,
-        mut child: Child,
+        child: Child,
         log: PathBuf,
         timeout: Duration,
     ) -> Result<(), BenchError> {
+        self.finish_all(vec![(what.to_string(), child, log)], timeout)
+    }
+
+    /// Waits for every child up to `timeout`. When one fails, overruns, or the benchmark is
+    /// stopped, stops the others by PID and reports the first failure.
+    fn finish_all(&self, mut running: Vec<Running>, timeout: Duration) -> Result<(), BenchError> {
         let give_up = Instant::now() + timeout;
-        loop {
-            match child.try_wait() {
-                Ok(Some(status)) if status.success() => return Ok(()),
-                Ok(Some(status)) => {
-                    return Err(BenchError::Child {
-                        what: what.to_string(),
-                        status: status.to_string(),
-                        log,
-                    })
-                }
-                Ok(None) if Instant::now() < give_up => {
-                    std::thread::sleep(Duration::from_millis(20))
-                }
-                _ => {
-                    stop(&mut child);
-                    return Err(BenchError::Child {
-                        what: what.to_string(),
-                        status: format!("timed out after {timeout:?}"),
-                        log,
-                    });
+        let mut failure = None;
+        while failure.is_none() && !running.is_empty() {
+            let stopped = self.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+            let mut k = 0;
+            while k < running.len() {
+                let (what, child, log) = &mut running[k];
+                match child.try_wait() {
+                    Ok(Some(status)) if status.success() => {
+                        running.swap_remove(k);
+                        continue;
+                    }
+                    Ok(Some(status)) => {
+                        failure = Some(BenchError::Child {
+                            what: what.clone(),
+                            status: status.to_string(),
+                            log: log.clone(),
+                        });
+                        running.swap_remove(k);
+                        break;
+                    }
+                    Ok(None) if stopped => {
+                        failure = Some(BenchError::Stopped { what: what.clone() });
+                        break;
+                    }
+                    Ok(None) if Instant::now() < give_up => k += 1,
+                    _ => {
+                        failure = Some(BenchError::Child {
+                            what: what.clone(),
+                            status: format!("timed out after {timeout:?}"),
+                            log: log.clone(),
+                        });
+                        break;
+                    }
                 }
             }
+            if failure.is_none() && !running.is_empty() {
+                std::thread::sleep(Duration::from_millis(20));
+            }
         }
+        for (_, child, _) in &mut running {
+            stop(child);
+        }
+        failure.map_or(Ok(()), Err)
     }
 
     /// (a) One raw ping-pong: the server as a child, the client here.
@@ -294,7 +341,7 @@ impl<'a> Ctx<'a> {
         let dir = self.out.join("runs").join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
-        let mut args = launch_args(topology, &dir, &run_id, wait, "max", secs, transport);
+        let mut args = launch_args(topology, &dir, &run_id, wait, "max", secs, Some(transport));
         args.extend(extra.iter().map(|a| a.to_string()));
         let (child, log) = self.spawn(name, &self.exe, &args)?;
         // Spinning swarms on few cores run far slower than real time: be generous.
@@ -304,14 +351,140 @@ impl<'a> Ctx<'a> {
             log,
             Duration::from_secs_f64(120.0 + secs * 60.0),
         )?;
-        read_lockstep(&dir, name, transport, wait, secs)
+        read_lockstep(&dir, name, &run_id, transport, wait, secs)
+    }
+
+    /// (f) One lock-step run of a scenario with `[[host]]` tables over the test hosts `on`
+    /// (the plant's host first): one `ptswarm launch --host` per host with a shared run id,
+    /// the plant's host started last; its figures from the plant's host's directory
+    /// (`runs/<name>/<host>/`). Transport `routed`.
+    pub(crate) fn lockstep_hosts(
+        &self,
+        hosts: &TestHosts,
+        on: &[&str],
+        topology: &Path,
+        wait: &str,
+        secs: f64,
+        name: &str,
+    ) -> Result<LockstepRun, BenchError> {
+        let dir = self.out.join("runs").join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        let run_id = self.run_id(name);
+        let mut running: Vec<Running> = Vec::new();
+        for host in on.iter().rev() {
+            let host_dir = dir.join(host);
+            std::fs::create_dir_all(&host_dir).map_err(io_err("cannot create", &host_dir))?;
+            let mut args = launch_args(topology, &host_dir, &run_id, wait, "max", secs, None);
+            // Figures, not fault detection: a loaded machine must not make anyone look hung.
+            args.extend(["--host", host, "--tick-timeout-ms", "10000"].map(String::from));
+            let (program, args) = hosts.exec(host, &self.exe, &args);
+            let what = format!("{name}-{host}");
+            match self.spawn(&what, &program, &args) {
+                Ok((child, log)) => running.push((what, child, log)),
+                Err(e) => {
+                    for (_, child, _) in &mut running {
+                        stop(child);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        self.finish_all(running, Duration::from_secs_f64(120.0 + secs * 60.0))?;
+        read_lockstep(&dir.join(on[0]), name, &run_id, "routed", wait, secs)
+    }
+
+    /// (f) The raw round trip between test hosts `a` (client) and `b` (server) over `kind`:
+    /// `tcp` (plain TCP, [`crate::tcp`]) or `zenoh` (the Zenoh backend's ping-pong with
+    /// `wait`, each side's session listening on its host's address).
+    pub(crate) fn rtt_between(
+        &self,
+        hosts: &TestHosts,
+        kind: &str,
+        wait: &str,
+    ) -> Result<PingPongFigures, BenchError> {
+        let what = format!("rtt-{kind}");
+        let run_id = self.run_id(&what);
+        let (a, b) = (host_address(0), host_address(1));
+        let result = self.logs.join(format!("{what}.json"));
+        let _ = std::fs::remove_file(&result);
+        let common: Vec<String> = ["--run-id", &run_id, "--wait", wait]
+            .map(String::from)
+            .into();
+        let (mut server, mut client) = (common.clone(), common);
+        server.insert(0, "ping-pong-server".into());
+        client.insert(0, "ping-pong-client".into());
+        client.extend([
+            "--iterations".into(),
+            self.ping_iterations.to_string(),
+            "--out".into(),
+            result.display().to_string(),
+        ]);
+        let (mut server_env, mut client_env) = (Vec::new(), Vec::new());
+        match kind {
+            "tcp" => {
+                let at = format!("{b}:{}", RTT_PORT + 1);
+                for side in [&mut server, &mut client] {
+                    side.extend(["--tcp".to_string(), at.clone()]);
+                }
+            }
+            _ => {
+                for side in [&mut server, &mut client] {
+                    side.extend(["--transport".to_string(), kind.to_string()]);
+                }
+                let plan = |host: &str, own: &str, connect: Vec<String>| {
+                    ptswarm_transport_zenoh::Plan {
+                        host: host.into(),
+                        listen: vec![format!("tcp/{own}:{RTT_PORT}")],
+                        connect,
+                        lease_ms: ptswarm_transport_zenoh::DEFAULT_LEASE_MS,
+                    }
+                    .to_env()
+                };
+                server_env = plan(HOSTS[1], &b, Vec::new());
+                client_env = plan(HOSTS[0], &a, vec![format!("tcp/{b}:{RTT_PORT}")]);
+            }
+        }
+        let (program, server) = hosts.exec(HOSTS[1], &self.exe, &server);
+        let server_what = format!("{what}-server");
+        let (mut s, slog) = self.spawn_with(&server_what, &program, &server, &server_env)?;
+        let (program, client) = hosts.exec(HOSTS[0], &self.exe, &client);
+        let client_what = format!("{what}-client");
+        let (c, clog) = match self.spawn_with(&client_what, &program, &client, &client_env) {
+            Ok(c) => c,
+            Err(e) => {
+                stop(&mut s);
+                return Err(e);
+            }
+        };
+        self.finish_all(
+            vec![(client_what, c, clog), (server_what, s, slog)],
+            Duration::from_secs(60 + self.ping_iterations as u64 / 500),
+        )?;
+        let j = read_json(&result)?;
+        let rtts: Vec<u64> = j["rtts_ns"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_u64).collect())
+            .unwrap_or_default();
+        if rtts.is_empty() {
+            return Err(BenchError::Parse {
+                path: result,
+                reason: "no round trips (rtts_ns)".into(),
+            });
+        }
+        let wait = if kind == "tcp" { "blocking read" } else { wait };
+        Ok(PingPongFigures::from_rtts(kind, wait, &rtts))
+    }
+
+    /// The directory of the generated topologies (created).
+    pub(crate) fn topologies(&self) -> Result<PathBuf, BenchError> {
+        let dir = self.out.join("topologies");
+        std::fs::create_dir_all(&dir).map_err(io_err("cannot create", &dir))?;
+        Ok(dir)
     }
 
     /// (c) A generated tree topology with `n` followers.
     pub(crate) fn generate_tree(&self, n: usize) -> Result<PathBuf, BenchError> {
-        let dir = self.out.join("topologies");
-        std::fs::create_dir_all(&dir).map_err(io_err("cannot create", &dir))?;
-        let file = dir.join(format!("tree-{n}.toml"));
+        let file = self.topologies()?.join(format!("tree-{n}.toml"));
         let what = format!("topology-tree-{n}");
         let args: Vec<String> = vec![
             "topology".into(),
@@ -358,7 +531,7 @@ impl<'a> Ctx<'a> {
         let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
         let rate = format!("{rate_hz}");
-        let mut args = launch_args(topology, &dir, &run_id, wait, &rate, secs, "iceoryx2");
+        let mut args = launch_args(topology, &dir, &run_id, wait, &rate, secs, Some("iceoryx2"));
         args.extend(extra.iter().map(|a| a.to_string()));
         if let Some(p) = self.rt_priority {
             args.extend(["--rt-priority".into(), p.to_string()]);
@@ -498,9 +671,9 @@ fn launch_args(
     wait: &str,
     rate: &str,
     secs: f64,
-    transport: &str,
+    transport: Option<&str>,
 ) -> Vec<String> {
-    vec![
+    let mut args: Vec<String> = vec![
         "launch".into(),
         topology.display().to_string(),
         "--out".into(),
@@ -514,15 +687,18 @@ fn launch_args(
         "--duration".into(),
         format!("{secs}"),
         "--no-report".into(),
-        "--transport".into(),
-        transport.into(),
-    ]
+    ];
+    if let Some(t) = transport {
+        args.extend(["--transport".into(), t.into()]);
+    }
+    args
 }
 
-/// Reads the figures of a finished lock-step run directory.
+/// Reads the figures of a finished lock-step run directory (run `run_id`).
 pub fn read_lockstep(
     dir: &Path,
     name: &str,
+    run_id: &str,
     transport: &str,
     wait: &str,
     secs: f64,
@@ -555,9 +731,11 @@ pub fn read_lockstep(
     }
     let round = stats(&lat, &["overall", "round"], &lpath)?;
     Ok(LockstepRun {
+        trace_digest: sum["trace_digest"].as_str().map(str::to_owned),
         cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
         cpu_cores: sum["cpu"]["cores"].as_f64(),
         name: name.to_string(),
+        run_id: run_id.to_string(),
         transport: transport.to_string(),
         wait: wait.to_string(),
         n_followers: n,

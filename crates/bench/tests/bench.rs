@@ -1,6 +1,7 @@
 //! End-to-end test of `ptswarm bench --quick` through [`run_bench`]: real child processes of the
 //! release `ptswarm` binary (built first if missing). Proves that one invocation writes every
-//! file and that bench.json has every section with finite numbers; no timing is asserted.
+//! file and that bench.json has every section with finite numbers (the multihost rows over two
+//! test hosts only where they can be made: root, network namespaces); no timing is asserted.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -174,11 +175,32 @@ fn bench_quick_writes_every_section_works() {
     }
     assert_eq!(ls[3]["figures"]["n_followers"], 16);
     assert_eq!(lv["paced"].as_array().expect("levers.paced").len(), 3);
+    let mh = &json["multihost"];
+    let runs = mh["runs"].as_array().expect("multihost.runs");
+    let two_hosts = if mh["skipped"].is_null() { 4 } else { 0 };
+    assert_eq!(
+        runs.len(),
+        3 + two_hosts,
+        "3 one-host rows + 4 over two hosts: {mh}"
+    );
+    for i in 0..runs.len() {
+        assert!(finite(&json, &format!("/multihost/runs/{i}/figures/round/p50_us")) > 0.0);
+        assert_eq!(mh["runs"][i]["digest_matches"], true, "multihost run {i}");
+    }
+    assert_eq!(
+        mh["rtt"].as_array().expect("multihost.rtt").len(),
+        two_hosts / 2
+    );
     let targets = json["targets"].as_array().expect("targets section");
-    assert_eq!(targets.len(), 13);
+    assert_eq!(targets.len(), 16, "13 of issue 12, 3 of issue 11");
     for (i, t) in targets.iter().enumerate() {
         let needs_cyclictest = t["name"].as_str().is_some_and(|n| n.contains("cyclictest"));
-        if needs_cyclictest && json["jitter"]["cyclictest"].is_null() {
+        let needs_hosts = t["name"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("cross-host"));
+        if (needs_cyclictest && json["jitter"]["cyclictest"].is_null())
+            || (needs_hosts && two_hosts == 0)
+        {
             assert!(t["met"].is_null());
         } else {
             finite(&json, &format!("/targets/{i}/value"));

@@ -24,8 +24,12 @@ pub struct BenchArgs {
     /// `blocking_wait`, without and with `/dev/cpu_dma_latency` held at 0; CPU affinity,
     /// `launch --pin`, and the adaptive `--wait auto`, each next to the default, in lock-step
     /// on the paper scenario and a tree of 64 followers and paced at 1 kHz on the paper
-    /// scenario; bench.json `levers`).
-    #[arg(long, value_parser = ["latency", "scaling", "jitter", "paced64", "levers"])]
+    /// scenario; bench.json `levers`), multihost (issue 11: the raw round trip between two
+    /// test hosts over plain TCP and Zenoh, the lock-step round of the paper scenario with 0,
+    /// 2 and 4 followers on the second host, a tree of 64 followers split over both, next to
+    /// the paper scenario on one host over iceoryx2 and all-Zenoh; the test hosts are network
+    /// namespaces and need root, else those rows are skipped; bench.json `multihost`).
+    #[arg(long, value_parser = ["latency", "scaling", "jitter", "paced64", "levers", "multihost"])]
     pub only: Vec<String>,
     /// The paper scenario (lock-step and jitter parts).
     #[arg(long, default_value = "topologies/paper.toml")]
@@ -42,6 +46,10 @@ pub struct BenchArgs {
     /// with --quick). `scripts/bench_paced_64.sh` runs 60.
     #[arg(long)]
     pub paced_64_s: Option<f64>,
+    /// The test-host script of the multihost part (default: scripts/lib/testhosts.sh of the
+    /// repository, found from the current directory, the binary or the scenario).
+    #[arg(long, value_name = "PATH")]
+    pub testhosts: Option<PathBuf>,
 }
 
 /// `ptswarm bench`.
@@ -63,6 +71,9 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     opts.jitter_rt_priority = args.rt_priority;
     opts.dma_latency = !args.no_dma_latency;
+    opts.testhosts = args.testhosts.clone();
+    // Ctrl-C / SIGTERM: stop the children by PID and remove the test hosts, then fail.
+    opts.stop = Some(crate::shutdown_flag());
     if let Some(secs) = args.paced_64_s {
         anyhow::ensure!(
             secs.is_finite() && secs > 0.0,
@@ -79,6 +90,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
             parts.jitter |= p.jitter;
             parts.paced64 |= p.paced64;
             parts.levers |= p.levers;
+            parts.multihost |= p.multihost;
         }
         opts.parts = parts;
     }
@@ -86,7 +98,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
         run_bench(&opts).with_context(|| format!("bench into {} failed", args.out.display()))?;
     print!("{}", report.markdown);
     println!();
-    println!("targets (goals of issue 12, figures measured in this run, not asserted):");
+    println!("targets (goals of issues 12 and 11, figures measured in this run, not asserted):");
     for line in report.target_lines() {
         println!("  {line}");
     }

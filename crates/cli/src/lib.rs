@@ -105,20 +105,24 @@ enum Command {
     /// Remove the iceoryx2 resources (nodes, ports, segments) of processes that died.
     Clean,
     /// Benchmark: raw ping-pong floors, lock-step rounds over iceoryx2 and UDS, scaling,
-    /// paced jitter vs cyclictest; writes bench.json, bench.md and plots.
+    /// paced jitter vs cyclictest, several hosts; writes bench.json, bench.md and plots.
     Bench(bench::BenchArgs),
-    /// Raw ping-pong server, iceoryx2 or UDS (used by `bench`).
+    /// Raw ping-pong server over a transport, or plain TCP with --tcp (used by `bench`).
     #[command(hide = true)]
-    PingPongServer {
-        /// Run id.
+    PingPongServer(PingPongArgs),
+    /// Raw ping-pong client: writes `{"rtts_ns": [...]}` to --out (used by `bench` between
+    /// test hosts, where the client cannot run in the bench's own process).
+    #[command(hide = true)]
+    PingPongClient {
+        /// Both sides' options.
+        #[command(flatten)]
+        side: PingPongArgs,
+        /// Recorded round trips (after 10 % warm-up).
+        #[arg(long, default_value_t = 10_000)]
+        iterations: usize,
+        /// The JSON file of the round trips.
         #[arg(long)]
-        run_id: String,
-        /// Wait strategy.
-        #[arg(long, default_value = "spin")]
-        wait: String,
-        /// Transport.
-        #[arg(long, value_enum, default_value_t = rt::TransportKind::Iceoryx2)]
-        transport: rt::TransportKind,
+        out: PathBuf,
     },
     /// Event-only ping-pong server: ipc-event or sem-event (used by `bench`).
     #[command(hide = true)]
@@ -130,6 +134,24 @@ enum Command {
         #[arg(long)]
         kind: String,
     },
+}
+
+/// The options of both sides of the raw ping-pong.
+#[derive(Debug, Clone, clap::Args)]
+struct PingPongArgs {
+    /// Run id (the same on both sides).
+    #[arg(long)]
+    run_id: String,
+    /// Wait strategy.
+    #[arg(long, default_value = "spin")]
+    wait: String,
+    /// Transport (Zenoh: the session's endpoints from PTSWARM_ZENOH_LISTEN/CONNECT).
+    #[arg(long, value_enum, default_value_t = rt::TransportKind::Iceoryx2)]
+    transport: rt::TransportKind,
+    /// Plain TCP (std::net, TCP_NODELAY) instead of a transport: the server listens on this
+    /// `<ip>:<port>` and echoes one client, the client connects to it.
+    #[arg(long, value_name = "ADDR")]
+    tcp: Option<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -465,12 +487,72 @@ pub fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(args),
-        Command::PingPongServer {
+        Command::PingPongServer(PingPongArgs {
+            tcp: Some(addr), ..
+        }) => match ptswarm_bench::tcp::tcp_ping_pong_server(&addr) {
+            Ok(n) => {
+                println!("tcp ping-pong server: {n} pings echoed");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: tcp ping-pong server: {e}");
+                ExitCode::FAILURE
+            }
+        },
+        Command::PingPongServer(PingPongArgs {
             run_id,
             wait,
             transport,
-        } => roles::ping_pong_server(&run_id, &wait, transport),
+            tcp: None,
+        }) => roles::ping_pong_server(&run_id, &wait, transport),
+        Command::PingPongClient {
+            side,
+            iterations,
+            out,
+        } => ping_pong_client(&side, iterations, &out),
         Command::EventPingPongServer { run_id, kind } => event_ping_pong_server(&run_id, &kind),
+    }
+}
+
+/// Hidden `ping-pong-client`: `iterations` round trips to the server over `side.transport`
+/// (or plain TCP to `side.tcp`), written to `out` as `{"transport", "wait", "rtts_ns"}`.
+fn ping_pong_client(side: &PingPongArgs, iterations: usize, out: &std::path::Path) -> ExitCode {
+    let PingPongArgs {
+        run_id,
+        wait,
+        transport,
+        tcp,
+    } = side;
+    let (transport, tcp) = (*transport, tcp.as_deref());
+    let rtts = match tcp {
+        Some(addr) => ptswarm_bench::tcp::tcp_ping_pong_client(addr, iterations),
+        None => match wait.parse() {
+            Ok(w) => ptswarm_transports::ping_pong_client(transport, run_id, w, iterations)
+                .map_err(|e| e.to_string()),
+            Err(e) => {
+                eprintln!("error: --wait {wait}: {e}");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    let rtts = match rtts {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: ping-pong client: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let doc = serde_json::json!({
+        "transport": if tcp.is_some() { "tcp" } else { transport.as_str() },
+        "wait": wait,
+        "rtts_ns": rtts,
+    });
+    match std::fs::write(out, doc.to_string()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: cannot write {}: {e}", out.display());
+            ExitCode::from(2)
+        }
     }
 }
 

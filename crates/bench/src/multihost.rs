@@ -1,0 +1,339 @@
+//! (f) Several hosts (issue 11): two test hosts on this machine (`scripts/lib/testhosts.sh`:
+//! a network namespace each, joined by a veth bridge, with private `/dev/shm` and
+//! `/tmp/iceoryx2`, so the only way between them is TCP), and on them
+//!
+//! * the raw round trip between the hosts over plain TCP ([`crate::tcp`]) and over Zenoh (the
+//!   Zenoh backend's own session and publishers: `ptswarm ping-pong-server --transport zenoh`
+//!   on host `b`, the client on host `a`);
+//! * the lock-step round of the paper scenario with 0, 2 and 4 followers on host `b` (one
+//!   `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts);
+//! * a tree of [`crate::Sizes::multihost_64_n`] followers split over the two hosts (half on
+//!   `b`), with its ticks/s;
+//!
+//! next to the rows that need no test hosts, measured in the same run: the paper scenario on
+//! one host over iceoryx2 and with every edge over Zenoh (`--transport zenoh`), and the tree
+//! on one host over iceoryx2. Every run's trace digest is compared with the one-host iceoryx2
+//! run of the same scenario. When test hosts cannot be made here (not root, no network
+//! namespaces: `testhosts.sh up` exits 3) the rows over two hosts are skipped and the reason
+//! is recorded (`multihost.skipped` in bench.json); the one-host rows still run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::report::{MultihostRun, PingPongFigures};
+use crate::runs::Ctx;
+use crate::{BenchError, BenchOptions, BenchReport, Progress, DEFAULT_WAIT};
+
+/// The two test hosts, in `testhosts.sh up` order: `a` runs the plant and the leader.
+pub const HOSTS: [&str; 2] = ["a", "b"];
+
+/// Followers on host `b` in the paper rows (the last ones in file order: F3, F4 with 2).
+pub const REMOTE_PAPER: [usize; 3] = [0, 2, 4];
+
+/// The first TCP port of each host's roles in the generated scenarios (each role of a host
+/// takes the next one).
+pub const SCENARIO_PORT: u16 = 7447;
+
+/// The port of the raw round trips (Zenoh; plain TCP uses the next one).
+pub const RTT_PORT: u16 = 7600;
+
+/// The address `testhosts.sh up` gives the `i`-th host (from 0): `10.77.0.<i + 1>`.
+pub fn host_address(i: usize) -> String {
+    format!("10.77.0.{}", i + 1)
+}
+
+/// Test hosts `<name>-<host>` brought up by `scripts/lib/testhosts.sh`; removed (every
+/// namespace, veth, mount, and any process still inside) when dropped.
+#[derive(Debug)]
+pub struct TestHosts {
+    script: PathBuf,
+    name: String,
+}
+
+/// Why test hosts could not be brought up.
+#[derive(Debug)]
+pub enum UpError {
+    /// They cannot be made on this machine (exit 3: not root, no namespaces, tools missing).
+    Cannot(String),
+    /// The script failed otherwise (a bug or a broken machine).
+    Failed(String),
+}
+
+impl TestHosts {
+    /// Brings up `hosts` named `<name>-<host>` with `script` (`testhosts.sh`).
+    pub fn up(script: &Path, name: &str, hosts: &[&str]) -> Result<Self, UpError> {
+        let sut = TestHosts {
+            script: script.to_path_buf(),
+            name: name.to_string(),
+        };
+        let out = Command::new(script)
+            .arg("up")
+            .arg(name)
+            .args(hosts)
+            .output()
+            .map_err(|e| UpError::Failed(format!("cannot run {}: {e}", script.display())))?;
+        let text = String::from_utf8_lossy(&out.stderr).trim().to_string();
+        match out.status.code() {
+            Some(0) => Ok(sut),
+            Some(3) => Err(UpError::Cannot(text)),
+            _ => Err(UpError::Failed(format!(
+                "{} up {name} failed ({}): {text}",
+                script.display(),
+                out.status
+            ))),
+        }
+    }
+
+    /// The program and arguments that run `program args` on `host`.
+    pub fn exec(&self, host: &str, program: &Path, args: &[String]) -> (PathBuf, Vec<String>) {
+        let mut all = vec![
+            "exec".to_string(),
+            self.name.clone(),
+            host.to_string(),
+            program.display().to_string(),
+        ];
+        all.extend(args.iter().cloned());
+        (self.script.clone(), all)
+    }
+}
+
+impl Drop for TestHosts {
+    fn drop(&mut self) {
+        let _ = Command::new(&self.script)
+            .args(["down", &self.name])
+            .stdout(std::process::Stdio::null())
+            .status();
+    }
+}
+
+/// `scripts/lib/testhosts.sh`: `opts.testhosts`, else in the current directory, else above the
+/// binary (`target/<profile>/ptswarm`), else above the scenario file.
+pub fn find_script(opts: &BenchOptions) -> Option<PathBuf> {
+    if let Some(s) = &opts.testhosts {
+        return Some(s.clone());
+    }
+    let rel = Path::new("scripts/lib/testhosts.sh");
+    let cwd = std::env::current_dir().ok();
+    let exe = std::fs::canonicalize(&opts.exe).ok();
+    let topo = std::fs::canonicalize(&opts.topology).ok();
+    cwd.iter()
+        .flat_map(|d| d.ancestors().take(1))
+        .chain(exe.iter().flat_map(|p| p.ancestors().skip(1)))
+        .chain(topo.iter().flat_map(|p| p.ancestors().skip(1)))
+        .map(|d| d.join(rel))
+        .find(|p| p.is_file())
+}
+
+/// The scenario `text` (single-host) on the two test hosts: the `[[host]]` tables of [`HOSTS`]
+/// at [`host_address`] port [`SCENARIO_PORT`], the plant and the leader on `a`, and the
+/// followers whose index (file order) `remote` accepts on `b`.
+pub fn on_two_hosts(text: &str, remote: impl Fn(usize) -> bool) -> Result<String, String> {
+    if text.lines().any(|l| l.trim_start().starts_with("[[host]]")) {
+        return Err("already has [[host]] tables: give a single-host scenario".into());
+    }
+    let mut out = String::with_capacity(text.len() + 256);
+    let mut k = 0;
+    for line in text.lines() {
+        out.push_str(line);
+        out.push('\n');
+        if line.trim() == "[[follower]]" {
+            if remote(k) {
+                out.push_str(&format!("host = \"{}\"\n", HOSTS[1]));
+            }
+            k += 1;
+        }
+    }
+    for (i, h) in HOSTS.iter().enumerate() {
+        out.push_str(&format!(
+            "\n[[host]]\nname = \"{h}\"\nlisten = \"tcp/{}:{SCENARIO_PORT}\"\n",
+            host_address(i)
+        ));
+    }
+    out.push_str(&format!(
+        "\n[placement]\nplant = \"{0}\"\nleader = \"{0}\"\n",
+        HOSTS[0]
+    ));
+    Ok(out)
+}
+
+/// Followers of a scenario text (its `[[follower]]` tables).
+fn followers_in(text: &str) -> usize {
+    text.lines().filter(|l| l.trim() == "[[follower]]").count()
+}
+
+fn read(path: &Path) -> Result<String, BenchError> {
+    std::fs::read_to_string(path).map_err(crate::io_err("cannot read", path))
+}
+
+/// Writes `text` placed on two hosts by `remote` next to the other generated topologies.
+fn write_two_hosts(
+    ctx: &Ctx<'_>,
+    source: &Path,
+    text: &str,
+    name: &str,
+    remote: impl Fn(usize) -> bool,
+) -> Result<PathBuf, BenchError> {
+    let placed = on_two_hosts(text, remote).map_err(|reason| BenchError::Parse {
+        path: source.to_path_buf(),
+        reason,
+    })?;
+    let path = ctx.topologies()?.join(format!("{name}.toml"));
+    std::fs::write(&path, placed).map_err(crate::io_err("cannot write", &path))?;
+    Ok(path)
+}
+
+/// Steps of the multihost part (for the progress bar).
+pub const STEPS: usize = 2 + 2 + REMOTE_PAPER.len() + 1 + 2;
+
+fn note_run(progress: &Progress, r: &MultihostRun) {
+    let f = &r.figures;
+    progress.note(&format!(
+        "{}: N={} ({} on host b): round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, digest {}",
+        f.name,
+        f.n_followers,
+        r.remote_followers,
+        f.round.p50_us,
+        f.round.p99_us,
+        f.ticks_per_s,
+        match r.digest_matches {
+            Some(true) => "= one-host iceoryx2",
+            Some(false) => "DIFFERS from one-host iceoryx2",
+            None => "-",
+        }
+    ));
+}
+
+fn note_rtt(progress: &Progress, p: &PingPongFigures) {
+    progress.note(&format!(
+        "raw round trip a <-> b over {} ({}): p50 {:.1} us, p99 {:.1} us",
+        p.transport, p.wait, p.rtt.p50_us, p.rtt.p99_us
+    ));
+}
+
+/// Runs the multihost part into `report.multihost`.
+pub(crate) fn run(
+    opts: &BenchOptions,
+    ctx: &Ctx<'_>,
+    progress: &Progress,
+    report: &mut BenchReport,
+) -> Result<(), BenchError> {
+    let s = &opts.sizes;
+    let secs = s.multihost_s;
+    let w = DEFAULT_WAIT;
+    let mh = &mut report.multihost;
+    // One host, no test hosts needed: the references.
+    progress.step("multihost: paper, one host, iceoryx2");
+    let ice = ctx.lockstep(&opts.topology, "iceoryx2", w, secs, "mh-paper-iceoryx2")?;
+    let reference = ice.trace_digest.clone();
+    let record = |runs: &mut Vec<MultihostRun>, row: MultihostRun| {
+        note_run(progress, &row);
+        runs.push(row);
+        progress.done();
+    };
+    let paper = |setup: &str, remote: usize, f: crate::LockstepRun| {
+        MultihostRun::new("paper", setup, remote, f, reference.as_deref())
+    };
+    record(&mut mh.runs, paper("one host, iceoryx2", 0, ice));
+    progress.step("multihost: paper, one host, every edge over Zenoh");
+    let zen = ctx.lockstep(&opts.topology, "zenoh", w, secs, "mh-paper-zenoh")?;
+    record(&mut mh.runs, paper("one host, zenoh", 0, zen));
+    let n = s.multihost_64_n;
+    progress.step(&format!("multihost: tree of {n}, one host"));
+    let tree = ctx.generate_tree(n)?;
+    let tree_one = ctx.lockstep(
+        &tree,
+        "iceoryx2",
+        w,
+        s.multihost_64_s,
+        &format!("mh-tree-{n}-iceoryx2"),
+    )?;
+    let tree_reference = tree_one.trace_digest.clone();
+    let tree_row = |setup: &str, remote: usize, f: crate::LockstepRun| {
+        MultihostRun::new("tree", setup, remote, f, tree_reference.as_deref())
+    };
+    record(&mut mh.runs, tree_row("one host, iceoryx2", 0, tree_one));
+    // Two test hosts.
+    let Some(script) = find_script(opts) else {
+        mh.skipped = Some(
+            "scripts/lib/testhosts.sh not found (run from the repository, or give --testhosts)"
+                .into(),
+        );
+        return Ok(());
+    };
+    let name = format!("bh{:05x}", std::process::id() & 0xfffff);
+    let hosts = match TestHosts::up(&script, &name, &HOSTS) {
+        Ok(h) => h,
+        Err(UpError::Cannot(reason)) => {
+            progress.note(&format!("multihost rows SKIPPED: {reason}"));
+            mh.skipped = Some(reason);
+            return Ok(());
+        }
+        Err(UpError::Failed(reason)) => {
+            return Err(BenchError::TestHosts { reason });
+        }
+    };
+    for kind in ["tcp", "zenoh"] {
+        progress.step(&format!("multihost: raw round trip a <-> b over {kind}"));
+        let p = ctx.rtt_between(&hosts, kind, w)?;
+        note_rtt(progress, &p);
+        mh.rtt.push(p);
+        progress.done();
+    }
+    let paper_text = read(&opts.topology)?;
+    let n_paper = followers_in(&paper_text);
+    for remote in REMOTE_PAPER {
+        let remote = remote.min(n_paper);
+        progress.step(&format!("multihost: paper, {remote} followers on host b"));
+        let name = format!("mh-paper-two-hosts-{remote}");
+        let topo = write_two_hosts(ctx, &opts.topology, &paper_text, &name, |k| {
+            k >= n_paper - remote
+        })?;
+        let on = if remote > 0 { &HOSTS[..] } else { &HOSTS[..1] };
+        let f = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name)?;
+        record(&mut mh.runs, paper("two hosts", remote, f));
+    }
+    progress.step(&format!("multihost: tree of {n}, half on host b"));
+    let tree_text = read(&tree)?;
+    let name = format!("mh-tree-{n}-two-hosts");
+    let topo = write_two_hosts(ctx, &tree, &tree_text, &name, |k| k >= n - n / 2)?;
+    progress.done();
+    progress.step(&format!("multihost: tree of {n}, two hosts"));
+    let f = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, s.multihost_64_s, &name)?;
+    record(&mut mh.runs, tree_row("two hosts", n / 2, f));
+    drop(hosts);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn on_two_hosts_places_the_chosen_followers_works() {
+        let text = "[scenario]\nname = \"x\"\n\n[[follower]]\nname = \"F1\"\n\n[[follower]]\nname = \"F2\"\n";
+        let sut = on_two_hosts(text, |k| k == 1).unwrap();
+        let f2 = sut.find("name = \"F2\"").unwrap();
+        let host_b = sut.find("host = \"b\"").unwrap();
+        assert!(host_b < f2 && host_b > sut.find("name = \"F1\"").unwrap());
+        assert_eq!(sut.matches("host = \"b\"").count(), 1);
+        assert!(sut.contains("[[host]]\nname = \"a\"\nlisten = \"tcp/10.77.0.1:7447\""));
+        assert!(sut.contains("[[host]]\nname = \"b\"\nlisten = \"tcp/10.77.0.2:7447\""));
+        assert!(sut.contains("[placement]\nplant = \"a\"\nleader = \"a\""));
+        assert!(on_two_hosts(&sut, |_| true).is_err());
+        assert_eq!(followers_in(&sut), 2);
+    }
+
+    #[test]
+    fn paper_with_two_on_b_is_paper_two_hosts_works() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../topologies");
+        let paper = std::fs::read_to_string(root.join("paper.toml")).unwrap();
+        let placed = on_two_hosts(&paper, |k| k >= 2).unwrap();
+        let sut = ptswarm_scenario::Scenario::from_toml_str(&placed, Path::new("x.toml")).unwrap();
+        let want = ptswarm_scenario::Scenario::load(root.join("paper-two-hosts.toml")).unwrap();
+        assert_eq!(sut.hosts, want.hosts);
+        assert!(sut.hosts.as_ref().unwrap().is_split());
+        let none = on_two_hosts(&paper, |_| false).unwrap();
+        let none = ptswarm_scenario::Scenario::from_toml_str(&none, Path::new("x.toml")).unwrap();
+        assert!(!none.hosts.unwrap().is_split());
+    }
+}
