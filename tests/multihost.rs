@@ -582,6 +582,12 @@ fn bench_multihost_quick_has_every_row_works() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap();
     let mh = &json["multihost"];
+    assert_eq!(
+        mh["failed"].as_array().unwrap().len(),
+        0,
+        "{}",
+        mh["failed"]
+    );
     let skipped = mh["skipped"].as_str();
     let mut want: Vec<(&str, &str, u64)> = vec![
         ("paper", "one host, iceoryx2", 0),
@@ -599,7 +605,7 @@ fn bench_multihost_quick_has_every_row_works() {
                 ("paper", "two hosts", 0),
                 ("paper", "two hosts", 2),
                 ("paper", "two hosts", 4),
-                ("tree", "two hosts", 8),
+                ("tree", "two hosts", 8), // the subtree under F2
             ]);
             let rtt = mh["rtt"].as_array().unwrap();
             let kinds: Vec<&str> = rtt

@@ -7,16 +7,19 @@
 //!   on host `b`, the client on host `a`);
 //! * the lock-step round of the paper scenario with 0, 2 and 4 followers on host `b` (one
 //!   `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts);
-//! * a tree of [`crate::Sizes::multihost_64_n`] followers split over the two hosts (half on
-//!   `b`), with its ticks/s;
+//! * a tree of [`crate::Sizes::multihost_64_n`] followers split over the two hosts (the
+//!   subtree under F2, half of the followers, on `b`: one follower edge, F1 → F2, crosses
+//!   hosts, besides the plant's edges to every follower on `b`), with its ticks/s;
 //!
 //! next to the rows that need no test hosts, measured in the same run: the paper scenario on
 //! one host over iceoryx2 and with every edge over Zenoh (`--transport zenoh`), and the tree
 //! on one host over iceoryx2. Every run's trace digest is compared with the one-host iceoryx2
 //! run of the same scenario. When test hosts cannot be made here (not root, no network
 //! namespaces: `testhosts.sh up` exits 3) the rows over two hosts are skipped and the reason
-//! is recorded (`multihost.skipped` in bench.json); the one-host rows still run.
+//! is recorded (`multihost.skipped` in bench.json); the one-host rows still run. A row whose
+//! run fails is recorded in `multihost.failed` (with its log) and the part goes on.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -156,6 +159,31 @@ pub fn on_two_hosts(text: &str, remote: impl Fn(usize) -> bool) -> Result<String
     Ok(out)
 }
 
+/// Follower `root` and every follower below it (its out-neighbours, theirs, ...), by index.
+pub fn subtree(scenario: &ptswarm_scenario::Scenario, root: usize) -> BTreeSet<usize> {
+    let mut seen = BTreeSet::new();
+    let mut next = vec![root];
+    while let Some(i) = next.pop() {
+        if seen.insert(i) {
+            next.extend(scenario.out_neighbours(i));
+        }
+    }
+    seen
+}
+
+/// The followers of the tree `path` that go on host `b`: the subtree under F1's first
+/// out-neighbour (F2 in a generated tree: half of the followers).
+fn tree_remote(path: &Path) -> Result<BTreeSet<usize>, BenchError> {
+    let s = ptswarm_scenario::Scenario::load(path).map_err(|e| BenchError::Parse {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok(match s.out_neighbours(0).first() {
+        Some(&child) => subtree(&s, child),
+        None => BTreeSet::new(),
+    })
+}
+
 /// Followers of a scenario text (its `[[follower]]` tables).
 fn followers_in(text: &str) -> usize {
     text.lines().filter(|l| l.trim() == "[[follower]]").count()
@@ -274,9 +302,10 @@ pub(crate) fn run(
     };
     for kind in ["tcp", "zenoh"] {
         progress.step(&format!("multihost: raw round trip a <-> b over {kind}"));
-        let p = ctx.rtt_between(&hosts, kind, w)?;
-        note_rtt(progress, &p);
-        mh.rtt.push(p);
+        if let Some(p) = tolerate(progress, &mut mh.failed, ctx.rtt_between(&hosts, kind, w))? {
+            note_rtt(progress, &p);
+            mh.rtt.push(p);
+        }
         progress.done();
     }
     let paper_text = read(&opts.topology)?;
@@ -289,19 +318,44 @@ pub(crate) fn run(
             k >= n_paper - remote
         })?;
         let on = if remote > 0 { &HOSTS[..] } else { &HOSTS[..1] };
-        let f = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name)?;
-        record(&mut mh.runs, paper("two hosts", remote, f));
+        let run = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name);
+        match tolerate(progress, &mut mh.failed, run)? {
+            Some(f) => record(&mut mh.runs, paper("two hosts", remote, f)),
+            None => progress.done(),
+        }
     }
     progress.step(&format!("multihost: tree of {n}, half on host b"));
     let tree_text = read(&tree)?;
+    let remote = tree_remote(&tree)?;
     let name = format!("mh-tree-{n}-two-hosts");
-    let topo = write_two_hosts(ctx, &tree, &tree_text, &name, |k| k >= n - n / 2)?;
+    let topo = write_two_hosts(ctx, &tree, &tree_text, &name, |k| remote.contains(&k))?;
     progress.done();
     progress.step(&format!("multihost: tree of {n}, two hosts"));
-    let f = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, s.multihost_64_s, &name)?;
-    record(&mut mh.runs, tree_row("two hosts", n / 2, f));
+    let run = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, s.multihost_64_s, &name);
+    match tolerate(progress, &mut mh.failed, run)? {
+        Some(f) => record(&mut mh.runs, tree_row("two hosts", remote.len(), f)),
+        None => progress.done(),
+    }
     drop(hosts);
     Ok(())
+}
+
+/// A row's result: its figures, or `None` with the failure recorded in `failed` and printed
+/// (the part goes on); a stop (Ctrl-C) is passed on.
+fn tolerate<T>(
+    progress: &Progress,
+    failed: &mut Vec<String>,
+    result: Result<T, BenchError>,
+) -> Result<Option<T>, BenchError> {
+    match result {
+        Ok(t) => Ok(Some(t)),
+        Err(e @ BenchError::Stopped { .. }) => Err(e),
+        Err(e) => {
+            progress.note(&format!("multihost row FAILED: {e}"));
+            failed.push(e.to_string());
+            Ok(None)
+        }
+    }
 }
 
 #[cfg(test)]
@@ -321,6 +375,25 @@ mod tests {
         assert!(sut.contains("[placement]\nplant = \"a\"\nleader = \"a\""));
         assert!(on_two_hosts(&sut, |_| true).is_err());
         assert_eq!(followers_in(&sut), 2);
+    }
+
+    #[test]
+    fn tree_remote_is_the_subtree_under_f2_works() {
+        let dir = std::env::temp_dir().join(format!("bench-subtree-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("tree-16.toml");
+        std::fs::write(
+            &path,
+            ptswarm_scenario::generate(ptswarm_scenario::GraphKind::Tree, 16, 1),
+        )
+        .unwrap();
+        let sut = tree_remote(&path).unwrap();
+        // F2 (index 1) and below: F4, F5, F8-F11, F16 (binary tree in file order).
+        assert_eq!(
+            sut.into_iter().collect::<Vec<_>>(),
+            [1, 3, 4, 7, 8, 9, 10, 15]
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -200,6 +200,8 @@ pub struct MultihostFigures {
     /// Why the rows over two test hosts were not measured (not root, no network namespaces:
     /// the message of `scripts/lib/testhosts.sh up`); `None` when they were.
     pub skipped: Option<String>,
+    /// The rows whose run failed (what, how, where its log is); the others were measured.
+    pub failed: Vec<String>,
     /// Raw round trip between the two test hosts: `tcp` (std::net, `TCP_NODELAY`) and `zenoh`
     /// (the Zenoh backend's session, publishers and wake-up).
     pub rtt: Vec<PingPongFigures>,
@@ -762,6 +764,9 @@ impl BenchReport {
         let mh = &self.multihost;
         let missing = |what: &str| match &mh.skipped {
             Some(why) => format!("{what} skipped: {why}"),
+            None if !mh.failed.is_empty() => {
+                format!("a row failed (multihost.failed): {}", mh.failed.join("; "))
+            }
             None => format!("{what} not run (multihost part)"),
         };
         let ice = mh.paper("one host, iceoryx2", 0);
@@ -804,7 +809,7 @@ impl BenchReport {
                     "{:.1} us / {:.1} us",
                     z.figures.round.p50_us, i.figures.round.p50_us
                 ),
-                None => "multihost part not run".into(),
+                None => missing("the one-host rows"),
             },
         ));
     }
@@ -1057,13 +1062,16 @@ impl BenchReport {
     /// The markdown of the multihost part (f).
     fn multihost_markdown(&self, m: &mut String) {
         let mh = &self.multihost;
-        if mh.runs.is_empty() && mh.skipped.is_none() {
+        if mh.runs.is_empty() && mh.skipped.is_none() && mh.failed.is_empty() {
             return;
         }
         let _ = writeln!(m, "## (f) Several hosts (issue 11)\n");
         let _ = writeln!(m, "Two test hosts on this machine (`scripts/lib/testhosts.sh`: network namespaces joined by a veth bridge, private `/dev/shm` and `/tmp/iceoryx2`: only TCP between them); host a runs the plant and the leader. Two hosts = one `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts. Wait `{DEFAULT_WAIT}`.\n");
         if let Some(why) = &mh.skipped {
             let _ = writeln!(m, "**The rows over two test hosts were skipped:** {why}\n");
+        }
+        for f in &mh.failed {
+            let _ = writeln!(m, "**FAILED:** {f}\n");
         }
         if !mh.rtt.is_empty() {
             let _ = writeln!(m, "Raw round trip between host a and host b:\n");

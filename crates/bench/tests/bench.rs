@@ -176,6 +176,7 @@ fn bench_quick_writes_every_section_works() {
     assert_eq!(ls[3]["figures"]["n_followers"], 16);
     assert_eq!(lv["paced"].as_array().expect("levers.paced").len(), 3);
     let mh = &json["multihost"];
+    assert_eq!(mh["failed"], serde_json::json!([]), "multihost rows failed");
     let runs = mh["runs"].as_array().expect("multihost.runs");
     let two_hosts = if mh["skipped"].is_null() { 4 } else { 0 };
     assert_eq!(
