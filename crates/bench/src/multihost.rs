@@ -302,7 +302,12 @@ pub(crate) fn run(
     };
     for kind in ["tcp", "zenoh"] {
         progress.step(&format!("multihost: raw round trip a <-> b over {kind}"));
-        if let Some(p) = tolerate(progress, &mut mh.failed, ctx.rtt_between(&hosts, kind, w))? {
+        if let Some(p) = tolerate(
+            ctx,
+            progress,
+            &mut mh.failed,
+            ctx.rtt_between(&hosts, kind, w),
+        )? {
             note_rtt(progress, &p);
             mh.rtt.push(p);
         }
@@ -319,7 +324,7 @@ pub(crate) fn run(
         })?;
         let on = if remote > 0 { &HOSTS[..] } else { &HOSTS[..1] };
         let run = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name);
-        match tolerate(progress, &mut mh.failed, run)? {
+        match tolerate(ctx, progress, &mut mh.failed, run)? {
             Some(f) => record(&mut mh.runs, paper("two hosts", remote, f)),
             None => progress.done(),
         }
@@ -332,7 +337,7 @@ pub(crate) fn run(
     progress.done();
     progress.step(&format!("multihost: tree of {n}, two hosts"));
     let run = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, s.multihost_64_s, &name);
-    match tolerate(progress, &mut mh.failed, run)? {
+    match tolerate(ctx, progress, &mut mh.failed, run)? {
         Some(f) => record(&mut mh.runs, tree_row("two hosts", remote.len(), f)),
         None => progress.done(),
     }
@@ -343,6 +348,7 @@ pub(crate) fn run(
 /// A row's result: its figures, or `None` with the failure recorded in `failed` and printed
 /// (the part goes on); a stop (Ctrl-C) is passed on.
 fn tolerate<T>(
+    ctx: &Ctx<'_>,
     progress: &Progress,
     failed: &mut Vec<String>,
     result: Result<T, BenchError>,
@@ -350,6 +356,9 @@ fn tolerate<T>(
     match result {
         Ok(t) => Ok(Some(t)),
         Err(e @ BenchError::Stopped { .. }) => Err(e),
+        Err(e) if ctx.stopped() => Err(BenchError::Stopped {
+            what: e.to_string(),
+        }),
         Err(e) => {
             progress.note(&format!("multihost row FAILED: {e}"));
             failed.push(e.to_string());

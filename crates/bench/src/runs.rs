@@ -158,6 +158,11 @@ impl<'a> Ctx<'a> {
         Ok((child, log))
     }
 
+    /// True once the benchmark was asked to stop ([`BenchOptions::stop`]).
+    pub(crate) fn stopped(&self) -> bool {
+        self.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst))
+    }
+
     /// Waits for `child` up to `timeout`; stops it by PID when it overruns.
     fn finish(
         &self,
@@ -175,23 +180,31 @@ impl<'a> Ctx<'a> {
         let give_up = Instant::now() + timeout;
         let mut failure = None;
         while failure.is_none() && !running.is_empty() {
-            let stopped = self.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+            // Before the exit statuses: a Ctrl-C reaches the children too, and their failing
+            // exits are the stop's, not failures of their own.
+            let stopped = self.stopped();
             let mut k = 0;
             while k < running.len() {
                 let (what, child, log) = &mut running[k];
                 match child.try_wait() {
-                    Ok(Some(status)) if status.success() => {
-                        running.swap_remove(k);
-                        continue;
-                    }
                     Ok(Some(status)) => {
-                        failure = Some(BenchError::Child {
-                            what: what.clone(),
-                            status: status.to_string(),
-                            log: log.clone(),
-                        });
+                        // Reaped: off the list, so that it is never signalled by PID again.
+                        let e = if stopped {
+                            Some(BenchError::Stopped { what: what.clone() })
+                        } else if status.success() {
+                            None
+                        } else {
+                            Some(BenchError::Child {
+                                what: what.clone(),
+                                status: status.to_string(),
+                                log: log.clone(),
+                            })
+                        };
                         running.swap_remove(k);
-                        break;
+                        if e.is_some() {
+                            failure = e;
+                            break;
+                        }
                     }
                     Ok(None) if stopped => {
                         failure = Some(BenchError::Stopped { what: what.clone() });
