@@ -16,6 +16,10 @@ set -euo pipefail
 topo=${1:?usage: scripts/spawn_multihost.sh <scenario> <out-dir>}
 out=${2:?usage: scripts/spawn_multihost.sh <scenario> <out-dir>}
 here=$(cd "$(dirname "$0")/.." && pwd)
+# The launchers run inside the test hosts' namespaces: give them absolute paths.
+[ -f "$topo" ] || { echo "spawn_multihost: $topo: no such scenario file" >&2; exit 2; }
+topo=$(realpath "$topo")
+mkdir -p "$out" && out=$(realpath "$out")
 bin=${PTSWARM_BIN:-$here/target/release/ptswarm}
 if [ ! -x "$bin" ]; then
   (cd "$here" && cargo build --release --quiet)
