@@ -95,11 +95,14 @@ fn stats(v: &Value, keys: &[&str], path: &Path) -> Result<Stats, BenchError> {
 
 impl<'a> Ctx<'a> {
     pub(crate) fn new(opts: &BenchOptions, _progress: &'a Progress) -> Result<Self, BenchError> {
-        let logs = opts.out.join("logs");
+        // Absolute paths: the children on test hosts run in other mount namespaces, where
+        // nsenter starts them in `/`.
+        let out = std::fs::canonicalize(&opts.out).map_err(io_err("cannot resolve", &opts.out))?;
+        let logs = out.join("logs");
         std::fs::create_dir_all(&logs).map_err(io_err("cannot create", &logs))?;
         Ok(Self {
-            exe: opts.exe.clone(),
-            out: opts.out.clone(),
+            exe: std::fs::canonicalize(&opts.exe).map_err(io_err("cannot resolve", &opts.exe))?,
+            out,
             logs,
             cyclictest: opts
                 .cyclictest
