@@ -11,7 +11,8 @@ use ptswarm_trace::record::STAGE_COUNT;
 use ptswarm_transport::{FollowerTransport, RecvError};
 
 use super::{
-    bit, on_plant_silence, set_bit, transport_err, PeerOptions, PLANT_CHECK, STARTUP_TIMEOUT,
+    bit, ended_without_end, on_plant_silence, set_bit, transport_err, PeerOptions, PLANT_CHECK,
+    STARTUP_TIMEOUT,
 };
 use crate::clock::Clock;
 use crate::core::{tick_time, FollowerRole};
@@ -224,10 +225,23 @@ impl<'a> Follower<'a> {
                 Ok(s) => return Ok(s),
                 Err(RecvError::Timeout) => {
                     let silent_for = self.clock.now() - start;
+                    let done = self.computed > 0 && self.at_least + 1 >= self.scenario.ticks();
                     let tp = &mut *self.tp;
-                    on_plant_silence(started, silent_for, self.opts.idle_timeout, "state", || {
-                        tp.plant_alive()
-                    })?
+                    let silence = on_plant_silence(
+                        started,
+                        silent_for,
+                        self.opts.idle_timeout,
+                        "state",
+                        || tp.plant_alive(),
+                    );
+                    if ended_without_end(done, silence)? {
+                        return Ok(StateMsg {
+                            layout_version: LAYOUT_VERSION,
+                            tick: self.scenario.ticks(),
+                            flags: state_flags::END,
+                            ..StateMsg::default()
+                        });
+                    }
                 }
                 Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
                 Err(e) => return Err(transport_err(e)),

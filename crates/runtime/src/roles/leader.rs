@@ -7,7 +7,7 @@ use ptswarm_msgs::{ClockMsg, ShareMsg, LAYOUT_VERSION, LEADER_INDEX};
 use ptswarm_scenario::Scenario;
 use ptswarm_transport::{LeaderTransport, RecvError};
 
-use super::{on_plant_silence, transport_err, PeerOptions, PLANT_CHECK};
+use super::{ended_without_end, on_plant_silence, transport_err, PeerOptions, PLANT_CHECK};
 use crate::clock::Clock;
 use crate::core::{tick_time, LeaderRole};
 use crate::RunError;
@@ -77,14 +77,18 @@ impl<'a> Leader<'a> {
                         self.last_clock
                     };
                     let silent_for = self.clock.now() - since;
+                    let done = self.count > 0 && self.at_least + 1 >= self.scenario.ticks();
                     let tp = &mut *self.tp;
-                    on_plant_silence(
+                    let silence = on_plant_silence(
                         self.count > 0,
                         silent_for,
                         self.opts.idle_timeout,
                         "clock",
                         || tp.plant_alive(),
-                    )?;
+                    );
+                    if ended_without_end(done, silence)? {
+                        return Ok(None);
+                    }
                 }
                 Err(RecvError::Shutdown) => return Err(RunError::Interrupted),
                 Err(e) => return Err(transport_err(e)),

@@ -115,6 +115,22 @@ fn transport_err(e: impl std::fmt::Display) -> RunError {
     RunError::Transport(e.to_string())
 }
 
+/// Whether a plant's silence after the last tick (`done`: this role answered it) is the end
+/// of the run: the plant finished and went away, or is writing its results, but its END
+/// sample was lost on the way (a congested network link drops samples). Then true, with a
+/// warning; before the last tick the silence stays the error `silence` says.
+fn ended_without_end(done: bool, silence: Result<(), RunError>) -> Result<bool, RunError> {
+    match silence {
+        Err(e @ (RunError::PlantLost | RunError::Fatal(_))) if done => {
+            tracing::warn!(
+                "no END from the plant after the last tick ({e}): the run is over, its END was lost"
+            );
+            Ok(true)
+        }
+        other => other.map(|()| false),
+    }
+}
+
 /// What a follower or the leader does when nothing came from the plant for [`PLANT_CHECK`]:
 /// before the first message, keep waiting up to [`STARTUP_TIMEOUT`] (the plant may start last);
 /// after it, fail when the plant's process is gone (`plant_alive`, only asked then: it lists

@@ -23,6 +23,11 @@ use crate::network::{SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::output::{RunInfo, RunOutputs};
 use crate::RunError;
 
+/// How many times the plant sends END at the end of a run.
+const END_SENDS: usize = 3;
+/// The pause between two sends of END.
+const END_RESEND_GAP: std::time::Duration = std::time::Duration::from_millis(10);
+
 /// What the plant knows about one follower.
 #[derive(Debug, Clone)]
 struct FollowerBook {
@@ -674,27 +679,35 @@ impl<'a> Plant<'a> {
         }
         let end_tick = self.core.tick;
         let t = self.core.t();
-        for i in 0..self.followers.len() {
-            let msg = StateMsg {
+        // END is sent END_SENDS times: a network link that drops samples under congestion
+        // (Zenoh between hosts) must not leave a remote role waiting for it. A role that
+        // answered the last tick also takes the plant's silence as the end (roles::mod).
+        for round in 0..END_SENDS {
+            if round > 0 {
+                std::thread::sleep(END_RESEND_GAP);
+            }
+            for i in 0..self.followers.len() {
+                let msg = StateMsg {
+                    layout_version: LAYOUT_VERSION,
+                    vehicle: i as u32,
+                    run_tag: self.tag,
+                    tick: end_tick,
+                    t,
+                    flags: state_flags::END,
+                    stamp_published_ns: self.clock.now_ns(),
+                    ..StateMsg::default()
+                };
+                let _ = self.tp.publish_state(i, &msg);
+            }
+            let _ = self.tp.publish_clock(&ClockMsg {
                 layout_version: LAYOUT_VERSION,
-                vehicle: i as u32,
                 run_tag: self.tag,
-                tick: end_tick,
+                tick: u64::MAX,
                 t,
-                flags: state_flags::END,
                 stamp_published_ns: self.clock.now_ns(),
-                ..StateMsg::default()
-            };
-            let _ = self.tp.publish_state(i, &msg);
+                ..ClockMsg::default()
+            });
         }
-        let _ = self.tp.publish_clock(&ClockMsg {
-            layout_version: LAYOUT_VERSION,
-            run_tag: self.tag,
-            tick: u64::MAX,
-            t,
-            stamp_published_ns: self.clock.now_ns(),
-            ..ClockMsg::default()
-        });
         let mut extra = self.opts.extra.clone();
         if let serde_json::Value::Object(m) = &mut extra {
             m.insert("completed".into(), self.completed.into());
