@@ -462,13 +462,16 @@ fn plant_host_lost_remote_roles_exit_nonzero_works() {
     };
     let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "30");
     pid_of(&b, "F3");
-    pid_of(&a, "plant");
+    let plant = pid_of(&a, "plant");
     std::thread::sleep(std::time::Duration::from_secs(3));
     let out = Command::new("ip")
         .args(["netns", "pids", &format!("{}-a", hosts.name)])
         .output()
         .unwrap();
     let lost_at = std::time::Instant::now();
+    // The plant first: a plant that outlives its launcher gets SIGTERM (its parent-death
+    // signal) and ends the run properly, with END, which is not a lost host.
+    signal(plant, libc::SIGKILL);
     for p in String::from_utf8_lossy(&out.stdout).split_whitespace() {
         signal(p.parse().unwrap(), libc::SIGKILL);
     }
