@@ -528,11 +528,12 @@ impl LatencyBuilder {
     pub fn observe(&mut self, tick: &TickRecord) {
         self.ticks += 1;
         self.grow(tick.vehicles.len());
-        let stamps: Vec<Stamps> = tick.vehicles.iter().map(|v| v.stamps).collect();
         let Some(hosts) = self.hosts.as_mut() else {
-            self.measure(&stamps);
+            // One clock: measured at once, without a copy (the plant calls this every tick).
+            self.measure(&tick.vehicles, |v| &v.stamps);
             return;
         };
+        let stamps: Vec<Stamps> = tick.vehicles.iter().map(|v| v.stamps).collect();
         for (v, r) in stamps.iter().zip(&hosts.remote) {
             let sample = r.and_then(|_| {
                 let at = |s: Stage| v[s as usize];
@@ -578,7 +579,7 @@ impl LatencyBuilder {
                     }
                 }
             }
-            self.measure(tick);
+            self.measure(tick, |v| v);
         }
         pending.clear();
         if let Some(hosts) = self.hosts.as_mut() {
@@ -587,10 +588,11 @@ impl LatencyBuilder {
     }
 
     /// Records the stages of one tick's stamps (all on the plant's clock, or all on one host).
-    fn measure(&mut self, stamps: &[Stamps]) {
+    fn measure<V>(&mut self, vehicles: &[V], stamps_of: fn(&V) -> &Stamps) {
+        let stamps = || vehicles.iter().map(stamps_of);
         let mut any = false;
         let round = LatencyStage::ALL.len() - 1;
-        for (i, v) in stamps.iter().enumerate() {
+        for (i, v) in stamps().enumerate() {
             for (k, stage) in LatencyStage::ALL.iter().enumerate() {
                 match stage.duration(v) {
                     None => {}
@@ -609,13 +611,11 @@ impl LatencyBuilder {
             self.ticks_with_stamps += 1;
         }
         // Overall round: latest barrier minus earliest state publication.
-        let first = stamps
-            .iter()
+        let first = stamps()
             .map(|v| v[Stage::StatePublished as usize])
             .filter(|&s| s != 0)
             .min();
-        let last = stamps
-            .iter()
+        let last = stamps()
             .map(|v| v[Stage::BarrierDone as usize])
             .max()
             .filter(|&s| s != 0);
@@ -625,8 +625,7 @@ impl LatencyBuilder {
             }
         }
         // Critical path: the follower whose command arrived last, and its longest stage.
-        let last_cmd = stamps
-            .iter()
+        let last_cmd = stamps()
             .enumerate()
             .filter(|(_, v)| v[Stage::CmdReceived as usize] != 0)
             .max_by_key(|(_, v)| v[Stage::CmdReceived as usize]);
