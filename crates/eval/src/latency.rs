@@ -187,10 +187,17 @@ struct Hist {
     max: u64,
 }
 
+/// Significant digits of the run-wide histograms (0.1 % resolution).
+const OVERALL_DIGITS: u8 = 3;
+/// Significant digits of the per-follower histograms (1 % resolution): a swarm of 64 has 512
+/// of them, filled every tick; at 3 digits they take 60 MB and each record is a cache miss,
+/// at 2 they take 5 MB.
+const PER_FOLLOWER_DIGITS: u8 = 2;
+
 impl Hist {
-    fn new() -> Self {
+    fn new(digits: u8) -> Self {
         Self {
-            h: Histogram::new(3).expect("3 significant digits is a valid precision"),
+            h: Histogram::new(digits).expect("2 or 3 significant digits is a valid precision"),
             sum: 0,
             min: u64::MAX,
             max: 0,
@@ -451,8 +458,11 @@ struct Hosts {
     window_start: u64,
 }
 
-fn hists() -> Vec<Hist> {
-    LatencyStage::ALL.iter().map(|_| Hist::new()).collect()
+fn hists(digits: u8) -> Vec<Hist> {
+    LatencyStage::ALL
+        .iter()
+        .map(|_| Hist::new(digits))
+        .collect()
 }
 
 impl LatencyBuilder {
@@ -461,8 +471,8 @@ impl LatencyBuilder {
         let n = followers.len();
         Self {
             followers,
-            per: (0..n).map(|_| hists()).collect(),
-            overall: hists(),
+            per: (0..n).map(|_| hists(PER_FOLLOWER_DIGITS)).collect(),
+            overall: hists(OVERALL_DIGITS),
             inverted: [0; LatencyStage::ALL.len()],
             ticks: 0,
             ticks_with_stamps: 0,
@@ -515,7 +525,7 @@ impl LatencyBuilder {
     fn grow(&mut self, n: usize) {
         while self.per.len() < n {
             let i = self.per.len();
-            self.per.push(hists());
+            self.per.push(hists(PER_FOLLOWER_DIGITS));
             self.last_cmd.push(0);
             self.longest.push([0; LatencyStage::CHAIN.len()]);
             if self.followers.len() <= i {
@@ -655,10 +665,10 @@ impl LatencyBuilder {
         let p = self.pacing.get_or_insert_with(|| Pacing {
             ticks: 0,
             period_ns,
-            late: Hist::new(),
+            late: Hist::new(OVERALL_DIGITS),
             early: 0,
             max_early_ns: 0,
-            round: Hist::new(),
+            round: Hist::new(OVERALL_DIGITS),
             misses: 0,
         });
         p.ticks += 1;

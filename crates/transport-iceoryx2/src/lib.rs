@@ -11,7 +11,7 @@
 //! | send | loan a sample, write the payload in place, send (one copy into shared memory; [`Publish::send_with`] writes it in place) |
 //! | refresh | re-connect the publisher when the subscriber set changed, so history reaches late subscribers |
 //! | sender proof | the role of the node that owns the sample's publisher ([`Sender::Role`], [`Sender::Outsider`]): see [publisher identity](#publisher-identity) |
-//! | notifier / listener | event service `ptswarm/<run-id>/<role>/wake` |
+//! | notifier / listener | a futex slot of the run's [wake-up table](wake) (`/dev/shm/ptswarm_wake.<run-id>`): no syscall when the target polls; or, for a backend that must `poll(2)` the wake-up with other descriptors ([`Iceoryx2::open_node_with`], [`WakeKind::Event`]), the event service `ptswarm/<run-id>/<role>/wake` |
 //! | liveness | `Node::list`: alive, dead (the kernel released the node's file lock, survives SIGKILL), absent; one listing per process shared by every question, repeated no sooner than 20 times its own duration (see [node table](#node-table)) |
 //! | remove dead | `DeadNodeView::blocking_remove_stale_resources` |
 //!
@@ -83,6 +83,7 @@ use ptswarm_transport::backend::{
 use ptswarm_transport::BackendError;
 
 pub mod settings;
+pub mod wake;
 
 pub use settings::{
     open_event, open_publish_subscribe, EventSettings, PubSubSettings, SwarmServiceSettings,
@@ -379,39 +380,37 @@ impl Backend for Iceoryx2 {
         role: Role,
         n_followers: usize,
     ) -> Result<Iceoryx2Node, BackendError> {
-        let name = names.node_name(role);
-        let node_name = NodeName::new(&name).map_err(Iceoryx2Error::name(&name))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| Iceoryx2Error::Node {
-                name: name.clone(),
-                source: Box::new(e),
-            })?;
-        Ok(Iceoryx2Node {
-            names: names.clone(),
-            role,
-            settings: SwarmServiceSettings::for_swarm(n_followers),
-            node,
-        })
+        Self::open_node_with(names, role, n_followers, WakeKind::Futex)
     }
 
     /// Removes the stale resources of every dead iceoryx2 node on the host (of any run, or of
-    /// no ptswarm run at all).
+    /// no ptswarm run at all), and the [wake-up tables](wake) of runs with no live node.
     fn cleanup_stale() -> usize {
-        match list_nodes() {
-            Ok(nodes) => nodes
-                .into_iter()
-                .filter_map(|n| n.dead)
-                .map(remove_stale)
-                .filter(|cleaned| *cleaned)
-                .count(),
-            Err(_) => 0,
-        }
+        let nodes = match list_nodes() {
+            Ok(nodes) => nodes,
+            Err(_) => return 0,
+        };
+        let me = std::process::id();
+        let live: BTreeSet<String> = nodes
+            .iter()
+            .filter(|n| n.alive && n.pid != Some(me))
+            .filter_map(|n| n.name.as_deref())
+            .filter_map(|name| name.strip_prefix("ptswarm/"))
+            .filter_map(|rest| rest.split('/').next())
+            .map(str::to_owned)
+            .collect();
+        let tables = wake::cleanup_stale(|run| live.contains(run));
+        nodes
+            .into_iter()
+            .filter_map(|n| n.dead)
+            .map(remove_stale)
+            .filter(|cleaned| *cleaned)
+            .count()
+            + tables
     }
 
-    /// The nodes (any state) and services whose names start with `ptswarm/<run-id>/`.
+    /// The nodes (any state) and services whose names start with `ptswarm/<run-id>/`, and the
+    /// run's [wake-up table](wake).
     fn run_resources(names: &ServiceNames) -> Result<Vec<String>, BackendError> {
         let prefix = names.prefix();
         let mut out: Vec<String> = list_nodes()?
@@ -429,7 +428,55 @@ impl Backend for Iceoryx2 {
         })
         .map_err(|e| Iceoryx2Error::List(Box::new(e)))?;
         out.extend(services);
+        if wake::exists(names.run_id()) {
+            out.push(format!("/dev/shm/{}", wake::table_name(names.run_id())));
+        }
         Ok(out)
+    }
+}
+
+/// How a node's processes wake each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WakeKind {
+    /// Futex slots of the run's [wake-up table](wake) (the default).
+    Futex,
+    /// iceoryx2 event services, whose listener has a descriptor to `poll(2)`
+    /// ([`Iceoryx2Listener::fd`]): for a backend that waits on other descriptors too.
+    Event,
+}
+
+impl Iceoryx2 {
+    /// [`Backend::open_node`] with the wake-up mechanism `wake`; every process of a run on
+    /// one host must use the same.
+    pub fn open_node_with(
+        names: &ServiceNames,
+        role: Role,
+        n_followers: usize,
+        wake: WakeKind,
+    ) -> Result<Iceoryx2Node, BackendError> {
+        let name = names.node_name(role);
+        let node_name = NodeName::new(&name).map_err(Iceoryx2Error::name(&name))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| Iceoryx2Error::Node {
+                name: name.clone(),
+                source: Box::new(e),
+            })?;
+        let table = match wake {
+            WakeKind::Futex => Some(
+                wake::WakeTable::open(names.run_id()).map_err(|e| Box::new(e) as BackendError)?,
+            ),
+            WakeKind::Event => None,
+        };
+        Ok(Iceoryx2Node {
+            names: names.clone(),
+            role,
+            settings: SwarmServiceSettings::for_swarm(n_followers),
+            table,
+            node,
+        })
     }
 }
 
@@ -438,6 +485,8 @@ pub struct Iceoryx2Node {
     names: ServiceNames,
     role: Role,
     settings: SwarmServiceSettings,
+    /// The run's wake-up table ([`WakeKind::Futex`]), `None` for [`WakeKind::Event`].
+    table: Option<std::sync::Arc<wake::WakeTable>>,
     node: Node<ipc::Service>,
 }
 
@@ -510,13 +559,20 @@ impl BackendNode for Iceoryx2Node {
     }
 
     fn notifier(&mut self, target: Role) -> Result<Iceoryx2Notifier, BackendError> {
+        if let Some(table) = &self.table {
+            return Ok(Iceoryx2Notifier::Futex(
+                table
+                    .notifier(target)
+                    .map_err(|e| Box::new(e) as BackendError)?,
+            ));
+        }
         let name = self.names.wake(target);
         let factory = open_event(&self.node, &name, &self.settings.wake)?;
         let notifier = factory
             .notifier_builder()
             .create()
             .map_err(Iceoryx2Error::port(&name))?;
-        Ok(Iceoryx2Notifier {
+        Ok(Iceoryx2Notifier::Event {
             name,
             _factory: factory,
             notifier,
@@ -524,13 +580,20 @@ impl BackendNode for Iceoryx2Node {
     }
 
     fn listener(&mut self) -> Result<Iceoryx2Listener, BackendError> {
+        if let Some(table) = &self.table {
+            return Ok(Iceoryx2Listener::Futex(
+                table
+                    .listener(self.role)
+                    .map_err(|e| Box::new(e) as BackendError)?,
+            ));
+        }
         let name = self.names.wake(self.role);
         let factory = open_event(&self.node, &name, &self.settings.wake)?;
         let listener = factory
             .listener_builder()
             .create()
             .map_err(Iceoryx2Error::port(&name))?;
-        Ok(Iceoryx2Listener {
+        Ok(Iceoryx2Listener::Event {
             name,
             _factory: factory,
             listener,
@@ -846,58 +909,92 @@ impl PublisherIds {
     }
 }
 
-/// A notifier on another process's wake-up event.
-pub struct Iceoryx2Notifier {
-    name: String,
-    _factory: EventFactory<ipc::Service>,
-    notifier: Notifier<ipc::Service>,
+/// A notifier on another process's wake-up.
+pub enum Iceoryx2Notifier {
+    /// A futex slot of the run's [wake-up table](wake).
+    Futex(wake::FutexNotifier),
+    /// An iceoryx2 event service ([`WakeKind::Event`]).
+    Event {
+        /// The event service's name.
+        name: String,
+        /// Keeps the service open.
+        _factory: EventFactory<ipc::Service>,
+        /// The port.
+        notifier: Notifier<ipc::Service>,
+    },
 }
 
 impl Notify for Iceoryx2Notifier {
-    /// Cheap when the listener has not consumed the previous wake-up (a spinning receiver):
-    /// iceoryx2 then skips the socket write.
+    /// No syscall when the target polls: a futex slot wakes only a sleeping listener, and
+    /// iceoryx2's event skips the socket write while the previous wake-up is not consumed.
     fn notify(&mut self) -> Result<(), BackendError> {
-        self.notifier
-            .notify()
-            .map(|_| ())
-            .map_err(Iceoryx2Error::io("notify", &self.name))
+        match self {
+            Iceoryx2Notifier::Futex(n) => n.notify().map_err(|e| Box::new(e) as BackendError),
+            Iceoryx2Notifier::Event { name, notifier, .. } => notifier
+                .notify()
+                .map(|_| ())
+                .map_err(Iceoryx2Error::io("notify", name)),
+        }
     }
 }
 
 /// The process's wake-up listener.
-pub struct Iceoryx2Listener {
-    name: String,
-    _factory: EventFactory<ipc::Service>,
-    listener: Listener<ipc::Service>,
+pub enum Iceoryx2Listener {
+    /// Its futex slot of the run's [wake-up table](wake).
+    Futex(wake::FutexListener),
+    /// Its iceoryx2 event service ([`WakeKind::Event`]).
+    Event {
+        /// The event service's name.
+        name: String,
+        /// Keeps the service open.
+        _factory: EventFactory<ipc::Service>,
+        /// The port.
+        listener: Listener<ipc::Service>,
+    },
 }
 
 impl Iceoryx2Listener {
     /// The descriptor that becomes readable when the listener is notified, to `poll(2)` it
-    /// together with other wake-ups (a backend that routes some channels elsewhere).
-    pub fn fd(&self) -> std::os::fd::BorrowedFd<'_> {
+    /// together with other wake-ups (a backend that routes some channels elsewhere); `None`
+    /// for a futex listener (open the node with [`WakeKind::Event`]).
+    pub fn fd(&self) -> Option<std::os::fd::BorrowedFd<'_>> {
         use iceoryx2::prelude::FileDescriptorBased;
-        // SAFETY: the descriptor is the listener's own and stays open while `self` lives,
-        // which bounds the borrow.
-        unsafe {
-            std::os::fd::BorrowedFd::borrow_raw(self.listener.file_descriptor().native_handle())
+        match self {
+            Iceoryx2Listener::Futex(_) => None,
+            // SAFETY: the descriptor is the listener's own and stays open while `self` lives,
+            // which bounds the borrow.
+            Iceoryx2Listener::Event { listener, .. } => Some(unsafe {
+                std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle())
+            }),
         }
     }
 
     /// Consumes the pending wake-ups without blocking.
     pub fn drain(&mut self) -> Result<(), BackendError> {
-        self.listener
-            .try_wait(|_| {})
-            .map(|_| ())
-            .map_err(Iceoryx2Error::io("wait", &self.name))
+        match self {
+            Iceoryx2Listener::Futex(l) => {
+                l.drain();
+                Ok(())
+            }
+            Iceoryx2Listener::Event { name, listener, .. } => listener
+                .try_wait(|_| {})
+                .map(|_| ())
+                .map_err(Iceoryx2Error::io("wait", name)),
+        }
     }
 }
 
 impl Listen for Iceoryx2Listener {
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
-        // The callback receives the drained event ids; the wake-up alone is what matters.
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(Iceoryx2Error::io("wait", &self.name)(e)),
+        match self {
+            Iceoryx2Listener::Futex(l) => l.block(timeout).map_err(|e| Box::new(e) as BackendError),
+            // The callback receives the drained event ids; the wake-up alone is what matters.
+            Iceoryx2Listener::Event { name, listener, .. } => {
+                match listener.timed_wait(|_| {}, timeout) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+                    Err(e) => Err(Iceoryx2Error::io("wait", name)(e)),
+                }
+            }
         }
     }
 }

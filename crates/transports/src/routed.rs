@@ -9,7 +9,7 @@
 //! |---|---|---|
 //! | publisher | iceoryx2 publisher when some reader is local | Zenoh publisher when some reader is remote (both when both) |
 //! | subscriber | iceoryx2 when the writer is local | Zenoh when the writer is remote |
-//! | notifier | iceoryx2 wake event | nothing (the Zenoh sample wakes the reader) |
+//! | notifier | iceoryx2 wake event ([`WakeKind::Event`]: a descriptor to poll) | nothing (the Zenoh sample wakes the reader) |
 //! | liveness | iceoryx2 node state | Zenoh liveliness token |
 //!
 //! The process's listener `poll(2)`s its iceoryx2 wake event and the `eventfd` its Zenoh
@@ -34,7 +34,7 @@ use ptswarm_transport::backend::{
 use ptswarm_transport::BackendError;
 use ptswarm_transport_iceoryx2::{
     Iceoryx2, Iceoryx2Listener, Iceoryx2Node, Iceoryx2Notifier, Iceoryx2Publisher,
-    Iceoryx2Subscriber,
+    Iceoryx2Subscriber, WakeKind,
 };
 use ptswarm_transport_zenoh::{
     poll_readable, Wake, Zenoh, ZenohNode, ZenohPublisher, ZenohSubscriber,
@@ -81,7 +81,9 @@ impl Backend for Routed {
         Ok(RoutedNode {
             names: names.clone(),
             role,
-            local: Iceoryx2::open_node(names, role, n_followers)?,
+            // The listener polls the iceoryx2 wake-up with the Zenoh eventfd: an event service
+            // has a descriptor, a futex slot has none.
+            local: Iceoryx2::open_node_with(names, role, n_followers, WakeKind::Event)?,
             remote,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
@@ -300,7 +302,11 @@ pub struct RoutedListener {
 
 impl Listen for RoutedListener {
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
-        poll_readable(&[self.local.fd(), self.wake.fd()], timeout)?;
+        let local = self
+            .local
+            .fd()
+            .ok_or("the routed backend's iceoryx2 node has no event wake-up")?;
+        poll_readable(&[local, self.wake.fd()], timeout)?;
         self.local.drain()?;
         self.wake.drain();
         Ok(())

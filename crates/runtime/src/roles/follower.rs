@@ -109,6 +109,8 @@ pub struct Follower<'a> {
     was_lost: bool,
     /// Cut off from the leader at the last tick.
     was_cut_off: bool,
+    /// The last lost mask and whether it cut this follower off ([`Follower::cut_off`]).
+    reach: Option<([u64; 2], bool)>,
     /// The vehicle's offset from its slot at the last tick computed while lost.
     lost_offset: Option<[f64; 3]>,
     /// A re-entry into the formation is due at the next computed tick (reconnected, or taken
@@ -159,6 +161,7 @@ impl<'a> Follower<'a> {
             net_anchor: None,
             was_lost: false,
             was_cut_off: false,
+            reach: None,
             lost_offset: None,
             reentry_due: false,
             cur: None,
@@ -295,10 +298,7 @@ impl<'a> Follower<'a> {
             self.leader_lost = true;
         }
         // Edges from lost followers are dropped; without a path to the leader, hold.
-        let alive: Vec<bool> = (0..self.scenario.followers.len())
-            .map(|j| j == self.index || !bit(&lost_mask, j))
-            .collect();
-        let cut_off = !reachable_from_leader(&self.neighbour_lists, &alive)[self.index];
+        let cut_off = self.cut_off(&lost_mask);
         if std::mem::replace(&mut self.was_cut_off, cut_off) && !cut_off {
             // Reconnected: the formation moved on while the point was held. Re-enter, from
             // where this tick's shares say the vehicle is.
@@ -348,6 +348,23 @@ impl<'a> Follower<'a> {
             stamps,
         });
         Ok(())
+    }
+
+    /// Whether the lost followers of `lost_mask` cut this follower off from the leader. The
+    /// mask changes only when a follower is lost or taken back, so the search runs then and
+    /// not every tick.
+    fn cut_off(&mut self, lost_mask: &[u64; 2]) -> bool {
+        if let Some((mask, cut_off)) = self.reach {
+            if mask == *lost_mask {
+                return cut_off;
+            }
+        }
+        let alive: Vec<bool> = (0..self.scenario.followers.len())
+            .map(|j| j == self.index || !bit(lost_mask, j))
+            .collect();
+        let cut_off = !reachable_from_leader(&self.neighbour_lists, &alive)[self.index];
+        self.reach = Some((*lost_mask, cut_off));
+        cut_off
     }
 
     fn leader_reported_dead(&self, tick: u64) {
