@@ -843,8 +843,10 @@ mod tests {
         assert_eq!(f1_outer["count"], 1000);
         assert_eq!(f1_outer["min"], 10.0);
         assert_eq!(f1_outer["max"], 10.999);
+        // Per-follower quantiles have 1 % resolution (PER_FOLLOWER_DIGITS); min, max and mean
+        // are exact.
         let p50 = f1_outer["p50"].as_f64().unwrap();
-        assert!((p50 - 10.5).abs() < 0.02, "{p50}");
+        assert!((p50 - 10.5).abs() <= 0.011 * 10.5, "{p50}");
         let mean = f1_outer["mean"].as_f64().unwrap();
         assert!((mean - 10.4995).abs() < 1e-9, "{mean}");
         assert_eq!(j["followers"]["F1"]["state_hop"]["p99"], 3.0);

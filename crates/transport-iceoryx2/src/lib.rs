@@ -234,6 +234,7 @@ static NODE_TABLE: Mutex<NodeTable> = Mutex::new(NodeTable {
     nodes: Vec::new(),
     listed_at: None,
     took: Duration::ZERO,
+    stale_since: None,
 });
 
 /// A liveness question is answered from [`NODE_TABLE`] while the table is younger than this
@@ -253,6 +254,9 @@ struct NodeTable {
     listed_at: Option<Instant>,
     /// How long that listing took.
     took: Duration,
+    /// When this process last created a node: a listing that started before it misses the
+    /// node, so the next liveness question lists again (a process's own nodes are known).
+    stale_since: Option<Instant>,
 }
 
 impl NodeTable {
@@ -262,12 +266,17 @@ impl NodeTable {
         let now = Instant::now();
         self.listed_at = Some(now);
         self.took = now - started;
+        if self.stale_since.is_some_and(|t| t <= started) {
+            self.stale_since = None;
+        }
     }
 
     /// True when a liveness question should list again ([`LIVENESS_COST_FACTOR`]).
     fn due_for_liveness(&self) -> bool {
-        self.listed_at
-            .is_none_or(|t| t.elapsed() >= self.took * LIVENESS_COST_FACTOR)
+        self.stale_since.is_some()
+            || self
+                .listed_at
+                .is_none_or(|t| t.elapsed() >= self.took * LIVENESS_COST_FACTOR)
     }
 
     /// True when a miss may list again.
@@ -464,6 +473,10 @@ impl Iceoryx2 {
                 name: name.clone(),
                 source: Box::new(e),
             })?;
+        NODE_TABLE
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .stale_since = Some(Instant::now());
         let table = match wake {
             WakeKind::Futex => Some(
                 wake::WakeTable::open(names.run_id()).map_err(|e| Box::new(e) as BackendError)?,
@@ -985,6 +998,21 @@ impl Iceoryx2Listener {
 }
 
 impl Listen for Iceoryx2Listener {
+    fn mark(&mut self) {
+        if let Iceoryx2Listener::Futex(l) = self {
+            l.mark();
+        }
+    }
+
+    fn block_for(&mut self, timeout: Duration, missing: u32) -> Result<(), BackendError> {
+        match self {
+            Iceoryx2Listener::Futex(l) => l
+                .block_for(timeout, missing)
+                .map_err(|e| Box::new(e) as BackendError),
+            Iceoryx2Listener::Event { .. } => self.block(timeout),
+        }
+    }
+
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
         match self {
             Iceoryx2Listener::Futex(l) => l.block(timeout).map_err(|e| Box::new(e) as BackendError),

@@ -16,10 +16,16 @@
 //! * **notify** adds one to the target's `seq` and, only if the target said it is asleep,
 //!   calls `FUTEX_WAKE`: a target that polls (the yield phase of `hybrid`, `yield`) costs no
 //!   syscall at all.
-//! * **block** says "asleep", re-reads `seq`, and sleeps in `FUTEX_WAIT` only if nothing came
-//!   since its last block (both sides use sequentially consistent atomics: either the
-//!   notifier sees "asleep" and wakes, or the listener sees the new `seq` and returns; no
-//!   wake-up is lost). The timeout is the kernel's, relative, on the monotonic clock.
+//! * **block** says "asleep" and how many notifications it waits for (`want`: the wait loop
+//!   marks `seq` before each poll and the poll says how many inputs are still missing, each
+//!   announced by one notification), re-reads `seq`, and sleeps in `FUTEX_WAIT` until `seq`
+//!   reaches `want`; a notifier calls `FUTEX_WAKE` only for the notification that reaches it.
+//!   A plant waiting for 64 commands is woken once, by the last, instead of 64 times (each a
+//!   context switch and a poll of every pending subscriber). Both sides use sequentially
+//!   consistent atomics: either the notifier sees "asleep" and `want`, or the listener sees
+//!   the new `seq`; no wake-up is lost. More notifications than inputs (a re-offer, a
+//!   refresh, a stray sample) only wake it early. The timeout is the kernel's, relative, on
+//!   the monotonic clock.
 //!
 //! # The table
 //!
@@ -45,7 +51,7 @@ use std::io;
 use std::ptr::NonNull;
 use std::sync::atomic::{AtomicU32, Ordering::SeqCst};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ptswarm_msgs::Role;
 use rustix::fs::Mode;
@@ -73,6 +79,10 @@ struct Slot {
     seq: AtomicU32,
     /// Non-zero while the role's process is in (or entering) `FUTEX_WAIT`.
     sleeping: AtomicU32,
+    /// The `seq` the sleeper waits for: a notification that leaves `seq` short of it does
+    /// not wake it ([`FutexListener::block_for`]).
+    want: AtomicU32,
+    _reserved: AtomicU32,
 }
 
 /// The shared memory's layout.
@@ -225,12 +235,17 @@ impl FutexNotifier {
     /// Wakes the target (every process waiting on its slot).
     pub fn notify(&self) -> io::Result<()> {
         let slot = self.table.slot(self.slot);
-        slot.seq.fetch_add(1, SeqCst);
-        if slot.sleeping.load(SeqCst) != 0 {
+        let seq = slot.seq.fetch_add(1, SeqCst).wrapping_add(1);
+        if slot.sleeping.load(SeqCst) != 0 && reached(seq, slot.want.load(SeqCst)) {
             futex::wake(&slot.seq, futex::Flags::empty(), i32::MAX as u32)?;
         }
         Ok(())
     }
+}
+
+/// `seq` is at or past `want` (wrapping: within half the range).
+fn reached(seq: u32, want: u32) -> bool {
+    (seq.wrapping_sub(want) as i32) >= 0
 }
 
 /// A process's wake-up: blocks in `FUTEX_WAIT` on its slot.
@@ -243,27 +258,49 @@ pub struct FutexListener {
 }
 
 impl FutexListener {
-    /// Blocks until notified (since the last block returned) or `timeout` passes; a signal
-    /// ends the block early. Spurious returns are allowed.
+    /// Takes the notifications so far as seen: [`FutexListener::block_for`] counts from here.
+    pub fn mark(&mut self) {
+        self.seen = self.table.slot(self.slot).seq.load(SeqCst);
+    }
+
+    /// Blocks until notified since the last block returned (or [`FutexListener::mark`]) or
+    /// `timeout` passes; a signal ends the block early. Spurious returns are allowed.
     pub fn block(&mut self, timeout: Duration) -> io::Result<()> {
+        self.block_for(timeout, 1)
+    }
+
+    /// Blocks until `missing` notifications came since the last mark (or the last block), or
+    /// `timeout` passes, or a signal arrives.
+    pub fn block_for(&mut self, timeout: Duration, missing: u32) -> io::Result<()> {
         let slot = self.table.slot(self.slot);
+        let want = self.seen.wrapping_add(missing.max(1));
+        let deadline = Instant::now() + timeout;
+        slot.want.store(want, SeqCst);
         slot.sleeping.store(1, SeqCst);
-        let now = slot.seq.load(SeqCst);
-        let result = if now == self.seen {
+        let mut result = Ok(());
+        loop {
+            let now = slot.seq.load(SeqCst);
+            if reached(now, want) {
+                break;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
             let ts = rustix::time::Timespec {
-                tv_sec: timeout.as_secs().min(i64::MAX as u64) as _,
-                tv_nsec: timeout.subsec_nanos() as _,
+                tv_sec: left.as_secs().min(i64::MAX as u64) as _,
+                tv_nsec: left.subsec_nanos() as _,
             };
             match futex::wait(&slot.seq, futex::Flags::empty(), now, Some(&ts)) {
-                Ok(())
-                | Err(rustix::io::Errno::AGAIN)
-                | Err(rustix::io::Errno::INTR)
-                | Err(rustix::io::Errno::TIMEDOUT) => Ok(()),
-                Err(e) => Err(io::Error::from(e)),
+                // Woken, or `seq` moved before we slept: look again.
+                Ok(()) | Err(rustix::io::Errno::AGAIN) => {}
+                Err(rustix::io::Errno::INTR) | Err(rustix::io::Errno::TIMEDOUT) => break,
+                Err(e) => {
+                    result = Err(io::Error::from(e));
+                    break;
+                }
             }
-        } else {
-            Ok(())
-        };
+        }
         slot.sleeping.store(0, SeqCst);
         self.seen = slot.seq.load(SeqCst);
         result
@@ -301,7 +338,6 @@ pub(crate) fn exists(run_id: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::time::Instant;
 
     fn run(name: &str) -> String {
         format!("wake-{name}-{}", std::process::id())
@@ -369,6 +405,33 @@ mod tests {
             "woken by another slot: {took:?}"
         );
         assert!(took < Duration::from_secs(4), "not woken: {took:?}");
+    }
+
+    #[test]
+    fn a_counting_block_sleeps_through_the_first_notifications_works() {
+        let id = run("count");
+        let table = WakeTable::open(&id).unwrap();
+        let mut plant = table.listener(Role::Plant).unwrap();
+        let cmd = table.notifier(Role::Plant).unwrap();
+        plant.mark();
+        let senders = std::thread::spawn(move || {
+            for _ in 0..3 {
+                std::thread::sleep(Duration::from_millis(40));
+                cmd.notify().unwrap();
+            }
+        });
+        let t = Instant::now();
+        plant.block_for(Duration::from_secs(5), 3).unwrap();
+        let took = t.elapsed();
+        senders.join().unwrap();
+        assert!(
+            took >= Duration::from_millis(110),
+            "woken before the third: {took:?}"
+        );
+        assert!(
+            took < Duration::from_secs(4),
+            "not woken by the third: {took:?}"
+        );
     }
 
     #[test]

@@ -235,4 +235,17 @@ pub trait Notify {
 pub trait Listen {
     /// Blocks until woken or `timeout` passes (spurious wake-ups are fine).
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError>;
+
+    /// Called by the wait loop before each poll of the subscribers: wake-ups from now on are
+    /// the ones [`Listen::block_for`] counts. Default: nothing.
+    fn mark(&mut self) {}
+
+    /// Blocks until `missing` wake-ups came since the last [`Listen::mark`] (the poll found
+    /// that many inputs still missing, each announced by one wake-up) or `timeout` passes.
+    /// A listener that can count (a futex slot) lets a plant waiting for 64 commands sleep
+    /// through the first 63; the default blocks until the first, as [`Listen::block`].
+    fn block_for(&mut self, timeout: Duration, missing: u32) -> Result<(), BackendError> {
+        let _ = missing;
+        self.block(timeout)
+    }
 }

@@ -29,7 +29,7 @@ use ptswarm_msgs::{state_flags, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
 use crate::backend::{Backend, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness, Trust};
-use crate::wait::Input;
+use crate::wait::{Input, Missing};
 use crate::{DropCounters, FollowerTransport, WaitStrategy};
 
 /// Future-tick shares kept per in-neighbour slot; the oldest is dropped (and counted) beyond.
@@ -290,11 +290,11 @@ impl<B: Backend> FollowerTransport for Follower<B> {
                     }
                 }
             }
-            let done = !pending.iter().any(|p| *p);
-            if !done && chores.liveness {
+            let missing = pending.iter().filter(|p| **p).count();
+            if missing > 0 && chores.liveness {
                 plant.check(node)?;
             }
-            Ok(done)
+            Ok(Missing(missing))
         })
     }
 

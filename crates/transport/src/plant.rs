@@ -20,7 +20,7 @@ use ptswarm_msgs::{stamp, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, Teleme
 use crate::backend::{Backend, BackendNode, Channel};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PeerWatch, Trust};
-use crate::wait::Input;
+use crate::wait::{Input, Missing};
 use crate::{DropCounters, PlantTransport, WaitStrategy};
 
 /// The plant process's endpoint over backend `B` (node `ptswarm/<run-id>/plant`).
@@ -168,7 +168,7 @@ impl<B: Backend> PlantTransport for Plant<B> {
                     }
                 }
             }
-            Ok(!pending.iter().any(|p| *p))
+            Ok(Missing(pending.iter().filter(|p| **p).count()))
         })
     }
 

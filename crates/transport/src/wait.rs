@@ -299,6 +299,36 @@ struct Plan {
     poll_until: Instant,
 }
 
+/// What one poll of a wait found: done, or how many inputs are still missing.
+pub(crate) trait Polled {
+    /// Every input is there.
+    fn done(&self) -> bool;
+    /// Inputs still missing, each announced by one wake-up (at least 1 when not done).
+    fn missing(&self) -> u32;
+}
+
+impl Polled for bool {
+    fn done(&self) -> bool {
+        *self
+    }
+    fn missing(&self) -> u32 {
+        1
+    }
+}
+
+/// A poll's count of inputs still missing (0: done).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Missing(pub(crate) usize);
+
+impl Polled for Missing {
+    fn done(&self) -> bool {
+        self.0 == 0
+    }
+    fn missing(&self) -> u32 {
+        self.0.clamp(1, u32::MAX as usize) as u32
+    }
+}
+
 /// A wait strategy, the process's listener and the shutdown flag.
 pub(crate) struct Waiter<L> {
     strategy: WaitStrategy,
@@ -333,21 +363,21 @@ impl<L: Listen> Waiter<L> {
     /// Calls `poll` until it returns `Ok(true)`, the deadline passes (`Timeout`) or the shutdown
     /// flag is raised (`Shutdown`). `poll` is always called at least once, first without chores.
     /// An input without a phase of its own (the ping-pong): [`Waiter::wait_for`] learns none.
-    pub(crate) fn wait(
+    pub(crate) fn wait<P: Polled>(
         &mut self,
         deadline: Instant,
-        poll: impl FnMut(Chores) -> Result<bool, RecvError>,
+        poll: impl FnMut(Chores) -> Result<P, RecvError>,
     ) -> Result<(), RecvError> {
         self.wait_inner(None, deadline, poll)
     }
 
     /// [`Waiter::wait`] for `input`: with [`WaitStrategy::Timed`] in a paced run, learns when
     /// `input` arrives and sleeps until just before it is due.
-    pub(crate) fn wait_for(
+    pub(crate) fn wait_for<P: Polled>(
         &mut self,
         input: Input,
         deadline: Instant,
-        poll: impl FnMut(Chores) -> Result<bool, RecvError>,
+        poll: impl FnMut(Chores) -> Result<P, RecvError>,
     ) -> Result<(), RecvError> {
         self.wait_inner(Some(input), deadline, poll)
     }
@@ -398,11 +428,11 @@ impl<L: Listen> Waiter<L> {
         }
     }
 
-    fn wait_inner(
+    fn wait_inner<P: Polled>(
         &mut self,
         input: Option<Input>,
         deadline: Instant,
-        mut poll: impl FnMut(Chores) -> Result<bool, RecvError>,
+        mut poll: impl FnMut(Chores) -> Result<P, RecvError>,
     ) -> Result<(), RecvError> {
         let start = Instant::now();
         let mut next_refresh = start + REFRESH_PERIOD;
@@ -410,7 +440,9 @@ impl<L: Listen> Waiter<L> {
         let mut chores = Chores::default();
         let mut plan = None;
         loop {
-            if poll(chores)? {
+            self.listener.mark();
+            let polled = poll(chores)?;
+            if polled.done() {
                 if let (
                     Some(input),
                     WaitStrategy::Timed {
@@ -449,12 +481,12 @@ impl<L: Listen> Waiter<L> {
             match self.strategy {
                 WaitStrategy::Spin => core::hint::spin_loop(),
                 WaitStrategy::Yield => std::thread::yield_now(),
-                WaitStrategy::Block => self.block(deadline - now)?,
+                WaitStrategy::Block => self.block(deadline - now, polled.missing())?,
                 WaitStrategy::Hybrid { spin } => {
                     if now - start < spin {
                         std::thread::yield_now();
                     } else {
-                        self.block(deadline - now)?;
+                        self.block(deadline - now, polled.missing())?;
                     }
                 }
                 WaitStrategy::Timed { lead, period } => {
@@ -466,16 +498,16 @@ impl<L: Listen> Waiter<L> {
                             std::thread::sleep((w.min(deadline) - now).min(BLOCK_SLICE))
                         }
                         _ if now < poll_until => std::thread::yield_now(),
-                        _ => self.block(deadline - now)?,
+                        _ => self.block(deadline - now, polled.missing())?,
                     }
                 }
             }
         }
     }
 
-    fn block(&mut self, remaining: Duration) -> Result<(), RecvError> {
+    fn block(&mut self, remaining: Duration, missing: u32) -> Result<(), RecvError> {
         self.listener
-            .block(remaining.min(BLOCK_SLICE))
+            .block_for(remaining.min(BLOCK_SLICE), missing)
             .map_err(|source| RecvError::Backend {
                 backend: self.backend,
                 operation: Operation::Block,
