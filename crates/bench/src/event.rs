@@ -4,7 +4,10 @@
 //! * [`EventKind::Ipc`]: the event of an iceoryx2 `ipc::Service` (the event the iceoryx2
 //!   transport wakes its processes with; a unix-datagram trigger), and
 //! * [`EventKind::Semaphore`]: iceoryx2-cal's `SemaphoreShmCountingBitSet` event (a
-//!   process-shared POSIX semaphore in shared memory; `blocking_wait` is `sem_wait`).
+//!   process-shared POSIX semaphore in shared memory; `blocking_wait` is `sem_wait`), and
+//! * [`EventKind::Futex`]: the iceoryx2 backend's futex wake-up table
+//!   ([`ptswarm_transport_iceoryx2::wake`], what the transport uses now; each side blocks in
+//!   `FUTEX_WAIT` until notified).
 //!
 //! The server is `ptswarm event-ping-pong-server` (a child), the client runs in the benchmark
 //! process. Both block with `blocking_wait`: a hung peer is stopped by PID by the benchmark
@@ -20,6 +23,8 @@ use iceoryx2_cal::event::{
     Event, FileName, Listener, ListenerBuilder, NamedConceptBuilder, Notifier, NotifierBuilder,
     SemaphoreShmCountingBitSet,
 };
+use ptswarm_msgs::Role;
+use ptswarm_transport_iceoryx2::wake::{FutexListener, FutexNotifier, WakeTable};
 
 /// Which event implementation a ping-pong runs over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,17 +33,21 @@ pub enum EventKind {
     Ipc,
     /// iceoryx2-cal's semaphore event `SemaphoreShmCountingBitSet` (`sem-event`).
     Semaphore,
+    /// The iceoryx2 backend's futex wake-up table (`futex-table`).
+    Futex,
 }
 
 impl EventKind {
     /// Both, in table order.
-    pub const ALL: [EventKind; 2] = [EventKind::Ipc, EventKind::Semaphore];
+    pub const ALL: [EventKind; 3] = [EventKind::Ipc, EventKind::Semaphore, EventKind::Futex];
 
-    /// `ipc-event` or `sem-event` (the name on the command line and in `bench.json`).
+    /// `ipc-event`, `sem-event` or `futex-table` (the name on the command line and in
+    /// `bench.json`).
     pub fn as_str(self) -> &'static str {
         match self {
             EventKind::Ipc => "ipc-event",
             EventKind::Semaphore => "sem-event",
+            EventKind::Futex => "futex-table",
         }
     }
 }
@@ -50,7 +59,9 @@ impl core::str::FromStr for EventKind {
         EventKind::ALL
             .into_iter()
             .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown event kind {s:?}: expected ipc-event or sem-event"))
+            .ok_or_else(|| {
+                format!("unknown event kind {s:?}: expected ipc-event, sem-event or futex-table")
+            })
     }
 }
 
@@ -196,18 +207,86 @@ impl<E: EventState, T: Event<E>> Side for CalSide<E, T> {
     }
 }
 
-fn side(kind: EventKind, own: &str, peer: &str) -> Result<Box<dyn Side>, String> {
+/// One side over the run's futex wake-up table: it listens on its role's slot and notifies
+/// the peer's; the stop is a notification of the [`STOP_ROLE`] slot, then of the peer.
+struct FutexSide {
+    table: std::sync::Arc<WakeTable>,
+    listener: FutexListener,
+    notifier: FutexNotifier,
+    stop: FutexNotifier,
+}
+
+/// The slot whose notification tells the server to stop.
+const STOP_ROLE: Role = Role::Tool("bench-stop");
+
+impl FutexSide {
+    fn new(run_id: &str, own: Role, peer: Role) -> Result<Self, String> {
+        let table = WakeTable::open(run_id).map_err(|e| format!("wake-up table: {e}"))?;
+        let err = |e: std::io::Error| e.to_string();
+        Ok(Self {
+            listener: table.listener(own).map_err(err)?,
+            notifier: table.notifier(peer).map_err(err)?,
+            stop: table.notifier(STOP_ROLE).map_err(err)?,
+            table,
+        })
+    }
+}
+
+impl Side for FutexSide {
+    fn notify(&mut self, id: usize) -> Result<usize, String> {
+        if id >= STOP {
+            self.stop.notify().map_err(|e| format!("notify: {e}"))?;
+        }
+        self.notifier
+            .notify()
+            .map(|()| 1)
+            .map_err(|e| format!("notify: {e}"))
+    }
+
+    fn wait(&mut self) -> Result<usize, String> {
+        // In slices: a peer that never comes ends the wait after CONNECT_TIMEOUT.
+        let give_up = Instant::now() + CONNECT_TIMEOUT;
+        loop {
+            let woken = self
+                .listener
+                .block_for(Duration::from_millis(100), 1)
+                .map_err(|e| format!("FUTEX_WAIT: {e}"))?;
+            if woken {
+                let stopped = self
+                    .table
+                    .notifications(STOP_ROLE)
+                    .map_err(|e| e.to_string())?;
+                return Ok(if stopped > 0 { STOP } else { 0 });
+            }
+            if Instant::now() >= give_up {
+                return Err("no notification within the connect timeout".into());
+            }
+        }
+    }
+}
+
+/// The server's (`server`) or the client's side of run `run_id`.
+fn side(kind: EventKind, run_id: &str, server: bool) -> Result<Box<dyn Side>, String> {
+    let (ping, pong) = names(run_id);
+    let (own, peer) = if server { (ping, pong) } else { (pong, ping) };
+    let (own_role, peer_role) = if server {
+        (Role::BenchServer, Role::BenchClient)
+    } else {
+        (Role::BenchClient, Role::BenchServer)
+    };
     Ok(match kind {
-        EventKind::Ipc => Box::new(IpcSide::new(own, peer)?),
-        EventKind::Semaphore => Box::new(CalSide::<_, SemaphoreShmCountingBitSet>::new(own, peer)?),
+        EventKind::Ipc => Box::new(IpcSide::new(&own, &peer)?),
+        EventKind::Semaphore => {
+            Box::new(CalSide::<_, SemaphoreShmCountingBitSet>::new(&own, &peer)?)
+        }
+        EventKind::Futex => Box::new(FutexSide::new(run_id, own_role, peer_role)?),
     })
 }
 
 /// The server of run `run_id`: echoes every ping until the client's stop; returns the number
 /// of pings echoed.
 pub fn event_ping_pong_server(kind: EventKind, run_id: &str) -> Result<u64, String> {
-    let (ping, pong) = names(run_id);
-    let mut side = side(kind, &ping, &pong)?;
+    let mut side = side(kind, run_id, true)?;
     let mut served = 0;
     loop {
         if side.wait()? >= STOP {
@@ -225,8 +304,7 @@ pub fn event_ping_pong_client(
     run_id: &str,
     iterations: usize,
 ) -> Result<Vec<u64>, String> {
-    let (ping, pong) = names(run_id);
-    let mut side = side(kind, &pong, &ping)?;
+    let mut side = side(kind, run_id, false)?;
     // The first ping is repeated until it reaches the server's listener (a notification sent
     // before the listener exists is lost); its echoes are drained with the warm-up.
     retry("the server's listener", || match side.notify(0) {

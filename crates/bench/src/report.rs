@@ -75,12 +75,12 @@ impl PingPongFigures {
     }
 }
 
-/// (e) One event-only two-process ping-pong (the wake-up hop alone, both sides
-/// `blocking_wait`).
+/// (e) One event-only two-process ping-pong (the wake-up hop alone, both sides asleep until
+/// notified).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EventPingPongFigures {
-    /// `ipc-event` (iceoryx2 `ipc::Service` event) or `sem-event` (iceoryx2-cal
-    /// `SemaphoreShmCountingBitSet`).
+    /// `ipc-event` (iceoryx2 `ipc::Service` event), `sem-event` (iceoryx2-cal
+    /// `SemaphoreShmCountingBitSet`) or `futex-table` (the transport's futex wake-up table).
     pub kind: String,
     /// `/dev/cpu_dma_latency`: `off`, `held at 0` or `not permitted (...)`.
     pub dma_latency: String,
@@ -982,7 +982,7 @@ impl BenchReport {
             let _ = writeln!(m, "## (e) Levers, back to back\n");
         }
         if !lv.event_pingpong.is_empty() {
-            let _ = writeln!(m, "Event-only ping-pong (no payload, both sides `blocking_wait`): iceoryx2 `ipc::Service` event vs iceoryx2-cal `SemaphoreShmCountingBitSet`.\n");
+            let _ = writeln!(m, "Event-only ping-pong (no payload, both sides sleep until notified): iceoryx2 `ipc::Service` event, iceoryx2-cal `SemaphoreShmCountingBitSet` (`blocking_wait`) and the transport's futex wake-up table (`FUTEX_WAIT`).\n");
             let _ = writeln!(m, "| event | dma latency | p50 | p90 | p99 | max | samples |\n|---|---|---:|---:|---:|---:|---:|");
             for e in &lv.event_pingpong {
                 let r = &e.rtt;

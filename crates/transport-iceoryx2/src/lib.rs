@@ -592,6 +592,21 @@ impl BackendNode for Iceoryx2Node {
         })
     }
 
+    /// The [wake-up table](wake)'s group slot when every target is a follower or the
+    /// leader (they all wait on it), else `None`.
+    fn group_notifier(
+        &mut self,
+        targets: &[Role],
+    ) -> Result<Option<Iceoryx2Notifier>, BackendError> {
+        let members = targets
+            .iter()
+            .all(|r| matches!(r, Role::Follower(_) | Role::Leader));
+        Ok(match &self.table {
+            Some(table) if members => Some(Iceoryx2Notifier::Futex(table.group_notifier())),
+            _ => None,
+        })
+    }
+
     fn listener(&mut self) -> Result<Iceoryx2Listener, BackendError> {
         if let Some(table) = &self.table {
             return Ok(Iceoryx2Listener::Futex(
@@ -923,6 +938,9 @@ impl PublisherIds {
 }
 
 /// A notifier on another process's wake-up.
+// Opened once per peer and never moved on the hot path: the size of the event variant costs
+// nothing, a box would cost an indirection on every notify.
+#[allow(clippy::large_enum_variant)]
 pub enum Iceoryx2Notifier {
     /// A futex slot of the run's [wake-up table](wake).
     Futex(wake::FutexNotifier),
@@ -952,6 +970,8 @@ impl Notify for Iceoryx2Notifier {
 }
 
 /// The process's wake-up listener.
+// One per process, never moved on the hot path (see `Iceoryx2Notifier`).
+#[allow(clippy::large_enum_variant)]
 pub enum Iceoryx2Listener {
     /// Its futex slot of the run's [wake-up table](wake).
     Futex(wake::FutexListener),
@@ -986,7 +1006,7 @@ impl Iceoryx2Listener {
     pub fn drain(&mut self) -> Result<(), BackendError> {
         match self {
             Iceoryx2Listener::Futex(l) => {
-                l.drain();
+                l.mark();
                 Ok(())
             }
             Iceoryx2Listener::Event { name, listener, .. } => listener
@@ -1008,6 +1028,7 @@ impl Listen for Iceoryx2Listener {
         match self {
             Iceoryx2Listener::Futex(l) => l
                 .block_for(timeout, missing)
+                .map(|_| ())
                 .map_err(|e| Box::new(e) as BackendError),
             Iceoryx2Listener::Event { .. } => self.block(timeout),
         }

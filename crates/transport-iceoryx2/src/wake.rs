@@ -37,6 +37,14 @@
 //! each other's wake-ups, which is allowed, never a lost one), then one per follower up to
 //! [`MAX_FOLLOWERS`].
 //!
+//! **The group.** Waking the 4 followers and the leader of the paper scenario one by one cost
+//! the plant about 20 µs per `FUTEX_WAKE` on the VM (each wakes a sleeper on another vCPU,
+//! and each woken follower may preempt the plant before it wakes the next). So followers
+//! and the leader also wait on one group slot (`futex_waitv` on both words, Linux 5.16+),
+//! and the plant notifies the group once per tick, after it published every state
+//! ([`WakeTable::group_notifier`]): one syscall wakes them all. The group slot's `sleeping` is
+//! a count (many sleepers).
+//!
 //! Every opener counts itself in `users` and the last to close it removes the name (open
 //! mappings stay valid). A process killed by a fault never closes it: [`cleanup_stale`]
 //! removes the table of a run with no live iceoryx2 node (outside the calling process), so
@@ -67,7 +75,10 @@ pub const MAX_FOLLOWERS: usize = 128;
 pub const TOOL_SLOTS: usize = 8;
 /// Slots of the fixed roles: plant, leader, launcher, bench server, bench client.
 const FIXED_SLOTS: usize = 5;
-const SLOTS: usize = FIXED_SLOTS + TOOL_SLOTS + MAX_FOLLOWERS;
+/// The group slot: every follower and the leader wait on it too; the plant's one
+/// notification of a tick's states and clock wakes them all in one `FUTEX_WAKE`.
+const GROUP_SLOT: usize = FIXED_SLOTS + TOOL_SLOTS + MAX_FOLLOWERS;
+const SLOTS: usize = GROUP_SLOT + 1;
 /// Bytes of a table: one page.
 pub const TABLE_LEN: usize = 4096;
 const _: () = assert!(std::mem::size_of::<Table>() <= TABLE_LEN);
@@ -184,6 +195,11 @@ impl WakeTable {
         &self.name
     }
 
+    /// The notifications `role`'s slot has had (wrapping; the slot's `seq`).
+    pub fn notifications(&self, role: Role) -> io::Result<u32> {
+        Ok(self.slot(slot_index(role)?).seq.load(SeqCst))
+    }
+
     /// A notifier that wakes `target`.
     pub fn notifier(self: &Arc<Self>, target: Role) -> io::Result<FutexNotifier> {
         Ok(FutexNotifier {
@@ -192,11 +208,24 @@ impl WakeTable {
         })
     }
 
+    /// A notifier that wakes every follower and the leader of the run on this host at once.
+    pub fn group_notifier(self: &Arc<Self>) -> FutexNotifier {
+        FutexNotifier {
+            table: self.clone(),
+            slot: GROUP_SLOT,
+        }
+    }
+
     /// The wake-up listener of `role` (its process's).
     pub fn listener(self: &Arc<Self>, role: Role) -> io::Result<FutexListener> {
         let slot = slot_index(role)?;
+        // Counting from 0, not from the slot's current count: a notification sent before the
+        // listener existed (a peer faster to start) wakes its first block instead of being
+        // lost; a restarted process gets one spurious wake-up at most.
+        let group = matches!(role, Role::Follower(_) | Role::Leader).then_some(0);
         Ok(FutexListener {
-            seen: self.slot(slot).seq.load(SeqCst),
+            seen: 0,
+            group,
             table: self.clone(),
             slot,
         })
@@ -236,7 +265,8 @@ impl FutexNotifier {
     pub fn notify(&self) -> io::Result<()> {
         let slot = self.table.slot(self.slot);
         let seq = slot.seq.fetch_add(1, SeqCst).wrapping_add(1);
-        if slot.sleeping.load(SeqCst) != 0 && reached(seq, slot.want.load(SeqCst)) {
+        let due = self.slot == GROUP_SLOT || reached(seq, slot.want.load(SeqCst));
+        if slot.sleeping.load(SeqCst) != 0 && due {
             futex::wake(&slot.seq, futex::Flags::empty(), i32::MAX as u32)?;
         }
         Ok(())
@@ -255,44 +285,56 @@ pub struct FutexListener {
     slot: usize,
     /// `seq` when the last block returned: a difference means a notification since.
     seen: u32,
+    /// The group slot's `seq` at the last mark, for a follower or the leader.
+    group: Option<u32>,
 }
 
 impl FutexListener {
     /// Takes the notifications so far as seen: [`FutexListener::block_for`] counts from here.
     pub fn mark(&mut self) {
         self.seen = self.table.slot(self.slot).seq.load(SeqCst);
+        if let Some(g) = self.group.as_mut() {
+            *g = self.table.slot(GROUP_SLOT).seq.load(SeqCst);
+        }
     }
 
     /// Blocks until notified since the last block returned (or [`FutexListener::mark`]) or
     /// `timeout` passes; a signal ends the block early. Spurious returns are allowed.
     pub fn block(&mut self, timeout: Duration) -> io::Result<()> {
-        self.block_for(timeout, 1)
+        self.block_for(timeout, 1).map(|_| ())
     }
 
     /// Blocks until `missing` notifications came since the last mark (or the last block), or
-    /// `timeout` passes, or a signal arrives.
-    pub fn block_for(&mut self, timeout: Duration, missing: u32) -> io::Result<()> {
-        let slot = self.table.slot(self.slot);
+    /// `timeout` passes, or a signal arrives; true when they came.
+    pub fn block_for(&mut self, timeout: Duration, missing: u32) -> io::Result<bool> {
+        let table = self.table.clone();
+        let slot = table.slot(self.slot);
+        let group = self.group.map(|seen| (table.slot(GROUP_SLOT), seen));
         let want = self.seen.wrapping_add(missing.max(1));
         let deadline = Instant::now() + timeout;
         slot.want.store(want, SeqCst);
         slot.sleeping.store(1, SeqCst);
-        let mut result = Ok(());
+        if let Some((g, _)) = group {
+            g.sleeping.fetch_add(1, SeqCst);
+        }
+        let mut result = Ok(false);
         loop {
             let now = slot.seq.load(SeqCst);
-            if reached(now, want) {
+            let group_now = group.map(|(g, seen)| (g, seen, g.seq.load(SeqCst)));
+            if reached(now, want) || group_now.is_some_and(|(_, seen, n)| n != seen) {
+                result = Ok(true);
                 break;
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 break;
             }
-            let ts = rustix::time::Timespec {
-                tv_sec: left.as_secs().min(i64::MAX as u64) as _,
-                tv_nsec: left.subsec_nanos() as _,
+            let slept = match group_now {
+                None => futex::wait(&slot.seq, futex::Flags::empty(), now, Some(&timespec(left))),
+                Some((g, _, group_seq)) => wait_both(&slot.seq, now, &g.seq, group_seq, left),
             };
-            match futex::wait(&slot.seq, futex::Flags::empty(), now, Some(&ts)) {
-                // Woken, or `seq` moved before we slept: look again.
+            match slept {
+                // Woken, or a word moved before we slept: look again.
                 Ok(()) | Err(rustix::io::Errno::AGAIN) => {}
                 Err(rustix::io::Errno::INTR) | Err(rustix::io::Errno::TIMEDOUT) => break,
                 Err(e) => {
@@ -302,16 +344,46 @@ impl FutexListener {
             }
         }
         slot.sleeping.store(0, SeqCst);
-        self.seen = slot.seq.load(SeqCst);
+        if let Some((g, _)) = group {
+            g.sleeping.fetch_sub(1, SeqCst);
+        }
+        self.mark();
         result
     }
 }
 
-impl FutexListener {
-    /// Takes every notification so far as seen, without blocking.
-    pub fn drain(&mut self) {
-        self.seen = self.table.slot(self.slot).seq.load(SeqCst);
+fn timespec(d: Duration) -> rustix::time::Timespec {
+    rustix::time::Timespec {
+        tv_sec: d.as_secs().min(i64::MAX as u64) as _,
+        tv_nsec: d.subsec_nanos() as _,
     }
+}
+
+/// `futex_waitv` on two shared words until either is woken or `left` passes.
+fn wait_both(
+    a: &AtomicU32,
+    a_val: u32,
+    b: &AtomicU32,
+    b_val: u32,
+    left: Duration,
+) -> rustix::io::Result<()> {
+    let word = |w: &AtomicU32, val: u32| {
+        let mut wait = futex::Wait::new();
+        wait.val = u64::from(val);
+        wait.uaddr = futex::WaitPtr::new(w.as_ptr().cast());
+        wait.flags = futex::WaitFlags::SIZE_U32;
+        wait
+    };
+    // waitv's timeout is absolute.
+    let now = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
+    let end = Duration::new(now.tv_sec as u64, now.tv_nsec as u32) + left;
+    futex::waitv(
+        &[word(a, a_val), word(b, b_val)],
+        futex::WaitvFlags::empty(),
+        Some(&timespec(end)),
+        futex::ClockId::Monotonic,
+    )
+    .map(|_| ())
 }
 
 /// Removes the tables of runs that have no live iceoryx2 node outside this process (`live`
@@ -361,7 +433,9 @@ mod tests {
         let tool = slot_of(Role::Tool("telemetry")).unwrap();
         assert!((FIXED_SLOTS..FIXED_SLOTS + TOOL_SLOTS).contains(&tool));
         assert_eq!(slot_of(Role::Follower(MAX_FOLLOWERS)), None);
-        assert!(SLOTS <= seen.len() + TOOL_SLOTS);
+        // Every slot is a role's, a tool's or the group's.
+        assert!(!seen.contains(&GROUP_SLOT));
+        assert_eq!(SLOTS, seen.len() + TOOL_SLOTS + 1);
     }
 
     #[test]
@@ -432,6 +506,35 @@ mod tests {
             took < Duration::from_secs(4),
             "not woken by the third: {took:?}"
         );
+    }
+
+    #[test]
+    fn one_group_notification_wakes_every_follower_and_the_leader_works() {
+        let id = run("group");
+        let table = WakeTable::open(&id).unwrap();
+        let group = table.group_notifier();
+        let sleepers: Vec<_> = [Role::Follower(0), Role::Follower(1), Role::Leader]
+            .into_iter()
+            .map(|role| {
+                let mut l = table.listener(role).unwrap();
+                l.mark();
+                std::thread::spawn(move || {
+                    let t = Instant::now();
+                    let woken = l.block_for(Duration::from_secs(5), 1).unwrap();
+                    (woken, t.elapsed())
+                })
+            })
+            .collect();
+        // The plant's own listener is not in the group.
+        let mut plant = table.listener(Role::Plant).unwrap();
+        plant.mark();
+        std::thread::sleep(Duration::from_millis(50));
+        group.notify().unwrap();
+        for s in sleepers {
+            let (woken, took) = s.join().unwrap();
+            assert!(woken && took < Duration::from_secs(4), "{woken} {took:?}");
+        }
+        assert!(!plant.block_for(Duration::from_millis(20), 1).unwrap());
     }
 
     #[test]

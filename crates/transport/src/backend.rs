@@ -186,6 +186,14 @@ pub trait BackendNode {
     ) -> Result<Self::Subscriber<M>, BackendError>;
     /// Opens a notifier that wakes `target`.
     fn notifier(&mut self, target: Role) -> Result<Self::Notifier, BackendError>;
+    /// Opens one notifier that wakes every role of `targets` at once (one syscall for the
+    /// plant's tick instead of one per follower), if the backend can; `None`: the caller
+    /// opens one [`notifier`](BackendNode::notifier) per target. It may also wake other roles
+    /// of the run (spurious wake-ups are allowed).
+    fn group_notifier(&mut self, targets: &[Role]) -> Result<Option<Self::Notifier>, BackendError> {
+        let _ = targets;
+        Ok(None)
+    }
     /// Opens this node's wake-up listener (once per node).
     fn listener(&mut self) -> Result<Self::Listener, BackendError>;
     /// The other roles of the run this backend sees, with their liveness (a role may appear

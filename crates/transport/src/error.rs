@@ -24,6 +24,8 @@ pub enum Operation {
     Send(Channel),
     /// Waking a role.
     Notify(Role),
+    /// Waking the followers and the leader at once.
+    NotifyGroup,
     /// Receiving on a channel.
     Receive(Channel),
     /// Blocking on the wake-up listener.
@@ -42,6 +44,7 @@ impl core::fmt::Display for Operation {
             Operation::OpenListener => f.write_str("opening the wake-up listener"),
             Operation::Send(c) => write!(f, "sending on {c}"),
             Operation::Notify(r) => write!(f, "waking {r}"),
+            Operation::NotifyGroup => f.write_str("waking the followers and the leader"),
             Operation::Receive(c) => write!(f, "receiving on {c}"),
             Operation::Block => f.write_str("blocking on the wake-up listener"),
             Operation::Resources => f.write_str("listing or removing run resources"),

@@ -18,8 +18,10 @@ use std::time::Instant;
 use ptswarm_msgs::{stamp, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg};
 
 use crate::backend::{Backend, BackendNode, Channel};
-use crate::error::{ArgumentError, RecvError, TransportError};
-use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PeerWatch, Trust};
+use crate::error::{ArgumentError, Operation, RecvError, TransportError};
+use crate::protocol::{
+    backend_err, recv_err, DropReason, Endpoint, GroupWake, Inbox, Outbox, PeerWatch, Trust,
+};
 use crate::wait::{Input, Missing};
 use crate::{DropCounters, PlantTransport, WaitStrategy};
 
@@ -29,6 +31,10 @@ pub struct Plant<B: Backend> {
     states: Vec<Outbox<B, StateMsg>>,
     clock: Outbox<B, ClockMsg>,
     telemetry: Outbox<B, TelemetryMsg>,
+    /// The backend's one wake-up of every follower and the leader, if it has one: then the
+    /// states and the clock are sent without their own wake-ups, and the group is woken once,
+    /// after the last follower's state (or when the plant starts to wait).
+    group: Option<GroupWake<B>>,
     peers: PeerWatch,
     // Dropped last: every port above belongs to its node.
     ep: Endpoint<B>,
@@ -45,19 +51,30 @@ impl<B: Backend> Plant<B> {
             return Err(ArgumentError::NoFollowers.into());
         }
         let mut ep = Endpoint::<B>::new(run_id, Role::Plant, n_followers, wait)?;
+        let members: Vec<Role> = (0..n_followers)
+            .map(Role::Follower)
+            .chain([Role::Leader])
+            .collect();
+        let group = ep
+            .node
+            .group_notifier(&members)
+            .map_err(backend_err::<B>(Operation::OpenNotifier(Role::Leader)))?
+            .map(GroupWake::new);
+        let each = group.is_none();
         let mut cmds = Vec::with_capacity(n_followers);
         let mut states = Vec::with_capacity(n_followers);
         for i in 0..n_followers {
             cmds.push(ep.inbox(Channel::Cmd(i))?);
-            states.push(ep.outbox(Channel::State(i), &[Role::Follower(i)], true)?);
+            states.push(ep.outbox(Channel::State(i), &[Role::Follower(i)], each)?);
         }
-        let clock = ep.outbox(Channel::Clock, &[Role::Leader], true)?;
+        let clock = ep.outbox(Channel::Clock, &[Role::Leader], each)?;
         let telemetry = ep.outbox(Channel::Telemetry, &[crate::TELEMETRY_READER], false)?;
         Ok(Self {
             cmds,
             states,
             clock,
             telemetry,
+            group,
             peers: PeerWatch::default(),
             ep,
         })
@@ -99,15 +116,28 @@ impl<B: Backend> Plant<B> {
 
 impl<B: Backend> PlantTransport for Plant<B> {
     fn publish_clock(&mut self, msg: &ClockMsg) -> Result<(), TransportError> {
-        self.clock.send(msg)
+        self.clock.send(msg)?;
+        if let Some(g) = self.group.as_mut() {
+            g.owe();
+        }
+        Ok(())
     }
 
+    /// With a group wake-up, the state of the last follower (or the next wait) wakes them all.
     fn publish_state(&mut self, vehicle: usize, msg: &StateMsg) -> Result<(), TransportError> {
         let n = self.states.len();
         self.states
             .get_mut(vehicle)
             .ok_or(ArgumentError::VehicleOutOfRange { index: vehicle, n })?
-            .send(msg)
+            .send(msg)?;
+        if let Some(g) = self.group.as_mut() {
+            g.owe();
+            if vehicle + 1 == n {
+                g.flush()
+                    .map_err(backend_err::<B>(Operation::NotifyGroup))?;
+            }
+        }
+        Ok(())
     }
 
     fn collect_cmds(
@@ -126,11 +156,15 @@ impl<B: Backend> PlantTransport for Plant<B> {
             }
             .into());
         }
+        if let Some(g) = self.group.as_mut() {
+            g.flush().map_err(recv_err::<B>(Operation::NotifyGroup))?;
+        }
         let Self {
             cmds,
             states,
             clock,
             telemetry,
+            group,
             ep,
             ..
         } = self;
@@ -142,11 +176,16 @@ impl<B: Backend> PlantTransport for Plant<B> {
         } = ep;
         waiter.wait_for(Input::Cmds, deadline, |chores| {
             if chores.refresh {
+                let mut again = false;
                 for state in states.iter_mut() {
-                    state.refresh();
+                    again |= state.refresh();
                 }
-                clock.refresh();
+                again |= clock.refresh();
                 telemetry.refresh();
+                if let (true, Some(g)) = (again, group.as_mut()) {
+                    g.owe();
+                    let _ = g.flush();
+                }
             }
             for (i, inbox) in cmds.iter_mut().enumerate() {
                 if !pending[i] {

@@ -256,17 +256,50 @@ impl<B: Backend, M: Message> Outbox<B, M> {
         Ok(())
     }
 
-    /// Re-delivers history to late readers and wakes them (failures retried next time).
-    pub(crate) fn refresh(&mut self) {
-        if self.publisher.refresh() {
+    /// Re-delivers history to late readers and wakes them (failures retried next time);
+    /// true when something was re-delivered.
+    pub(crate) fn refresh(&mut self) -> bool {
+        let again = self.publisher.refresh();
+        if again {
             for (_, wake) in &mut self.wakes {
                 let _ = wake.notify();
             }
         }
+        again
     }
 
     pub(crate) fn subscribers(&self) -> usize {
         self.publisher.subscribers()
+    }
+}
+
+/// One notifier for the readers of several outboxes ([`BackendNode::group_notifier`]), sent
+/// once after they all sent: the plant's tick wakes every follower and the leader in one go.
+pub(crate) struct GroupWake<B: Backend> {
+    notifier: Notifier<B>,
+    /// Something was sent since the last wake-up.
+    due: bool,
+}
+
+impl<B: Backend> GroupWake<B> {
+    pub(crate) fn new(notifier: Notifier<B>) -> Self {
+        Self {
+            notifier,
+            due: false,
+        }
+    }
+
+    /// Something was sent: the next [`GroupWake::flush`] wakes the group.
+    pub(crate) fn owe(&mut self) {
+        self.due = true;
+    }
+
+    /// Wakes the group if something was sent since the last wake-up.
+    pub(crate) fn flush(&mut self) -> Result<(), crate::error::BackendError> {
+        if std::mem::take(&mut self.due) {
+            self.notifier.notify()?;
+        }
+        Ok(())
     }
 }
 
