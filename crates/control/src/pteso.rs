@@ -112,36 +112,89 @@ impl Pteso {
     /// Integrates from `t` to `t + dt` (RK4) with the measured angle `y`, the coupling `f_phi`
     /// and the torque `tau` held over the step.
     pub fn step(&mut self, t: f64, dt: f64, y: [f64; 3], f_phi: [f64; 3], tau: [f64; 3]) {
-        let g = self.g;
-        let l = self.l;
-        let [gam_cbrt, gam_23] = self.gam_pow;
         // RK4 evaluates the schedule at t, t + dt/2 (twice) and t + dt on every axis: once each
-        // here (the same expressions as `rk4_step`'s), looked up by value below.
-        let tf = self.tf;
+        // here (the same expressions as `rk4_step`'s), with the gains of Lemma 2 at that time,
+        // looked up by value below.
         let h2 = 0.5 * dt;
         let times = [t, t + h2, t + dt];
-        let sched = times.map(|s| self.schedule(s));
-        let sched_at = |s: f64| match times.iter().position(|&ts| ts == s) {
-            Some(i) => sched[i],
-            None => schedule(tf, g.xi_max, s),
+        let this = Lemma2Gains {
+            g: self.g,
+            tf: self.tf,
+            gam_pow: self.gam_pow,
+            l: self.l,
+        };
+        let gains = [this.at(times[0]), this.at(times[1]), this.at(times[2])];
+        let gains_at = |s: f64| match times.iter().position(|&ts| ts == s) {
+            Some(i) => gains[i],
+            None => this.at(s),
         };
         for a in 0..3 {
             let b = tau[a] / self.inertia[a];
             self.x[a] = rk4_step(t, dt, &self.x[a], |s, x| {
-                let (xi, tt) = sched_at(s);
+                let c = gains_at(s);
                 let e1 = y[a] - x[0];
-                let z = g.zeta * xi;
                 [
-                    x[1] + tt * z * l[0] * e1 + (1.0 - tt) * g.k1 * gam_cbrt * sig(e1, 2.0 / 3.0),
+                    x[1] + c.lin[0] * e1 + c.pow[0] * sig_scaled(c.pow[0], e1, 2.0 / 3.0),
                     f_phi[a]
                         + b
                         + x[2]
-                        + tt * z * z * l[1] * e1
-                        + (1.0 - tt) * g.k2 * gam_23 * sig(e1, 1.0 / 3.0),
-                    tt * z * z * z * l[2] * e1 + (1.0 - tt) * g.k3 * g.gam * sgn(e1),
+                        + c.lin[1] * e1
+                        + c.pow[1] * sig_scaled(c.pow[1], e1, 1.0 / 3.0),
+                    c.lin[2] * e1 + c.pow[2] * sgn(e1),
                 ]
             });
         }
+    }
+}
+
+/// What Lemma 2's gains at a time are made of: the gains, `tf`, `Gam^(1/3)`, `Gam^(2/3)`, `l`.
+#[derive(Debug, Clone, Copy)]
+struct Lemma2Gains {
+    g: PtesoGains,
+    tf: f64,
+    gam_pow: [f64; 2],
+    l: [f64; 3],
+}
+
+impl Lemma2Gains {
+    /// The coefficients of `e1` and of its powers in Lemma 2's right-hand sides at time `s`,
+    /// each the same product, in the same order, as written out in the law:
+    /// `T zeta Xi l1`, `T (zeta Xi)^2 l2`, `T (zeta Xi)^3 l3` and `(1-T) k1 Gam^(1/3)`,
+    /// `(1-T) k2 Gam^(2/3)`, `(1-T) k3 Gam`.
+    fn at(&self, s: f64) -> StageGains {
+        let g = &self.g;
+        let l = self.l;
+        let [gam_cbrt, gam_23] = self.gam_pow;
+        let (xi, tt) = schedule(self.tf, g.xi_max, s);
+        let z = g.zeta * xi;
+        StageGains {
+            lin: [tt * z * l[0], tt * z * z * l[1], tt * z * z * z * l[2]],
+            pow: [
+                (1.0 - tt) * g.k1 * gam_cbrt,
+                (1.0 - tt) * g.k2 * gam_23,
+                (1.0 - tt) * g.k3 * g.gam,
+            ],
+        }
+    }
+}
+
+/// Lemma 2's gains at one RK4 stage time (see [`Lemma2Gains::at`]).
+#[derive(Debug, Clone, Copy)]
+struct StageGains {
+    lin: [f64; 3],
+    pow: [f64; 3],
+}
+
+/// `sig(e)^a`, or, when its coefficient `c` is zero (`T = 1`, before `tf`), `sgn(e)`: then
+/// `c * sig(e)^a` and `c * sgn(e)` are the same signed zero for every finite `e` (`|e|^a` is
+/// positive and finite for `e != 0` and `a` in (0, 1), and `sig(+-0)^a = sgn(+-0) = +0`), so
+/// the product keeps its bits without the `powf`. A non-finite `e` takes `sig` (NaN either way).
+#[inline]
+fn sig_scaled(c: f64, e: f64, a: f64) -> f64 {
+    if c == 0.0 && e.is_finite() {
+        sgn(e)
+    } else {
+        sig(e, a)
     }
 }
 
@@ -163,6 +216,70 @@ fn schedule(tf: f64, xi_max: f64, t: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// [`Pteso::step`] as first written: Lemma 2's gains multiplied out in every RK4 stage and
+    /// `sig` always evaluated.
+    fn step_as_written(
+        sut: &mut Pteso,
+        t: f64,
+        dt: f64,
+        y: [f64; 3],
+        f_phi: [f64; 3],
+        tau: [f64; 3],
+    ) {
+        let g = sut.g;
+        let l = sut.l;
+        let [gam_cbrt, gam_23] = sut.gam_pow;
+        let tf = sut.tf;
+        for a in 0..3 {
+            let b = tau[a] / sut.inertia[a];
+            sut.x[a] = rk4_step(t, dt, &sut.x[a], |s, x| {
+                let (xi, tt) = schedule(tf, g.xi_max, s);
+                let e1 = y[a] - x[0];
+                let z = g.zeta * xi;
+                [
+                    x[1] + tt * z * l[0] * e1 + (1.0 - tt) * g.k1 * gam_cbrt * sig(e1, 2.0 / 3.0),
+                    f_phi[a]
+                        + b
+                        + x[2]
+                        + tt * z * z * l[1] * e1
+                        + (1.0 - tt) * g.k2 * gam_23 * sig(e1, 1.0 / 3.0),
+                    tt * z * z * z * l[2] * e1 + (1.0 - tt) * g.k3 * g.gam * sgn(e1),
+                ]
+            });
+        }
+    }
+
+    proptest! {
+        /// Proves the hoisted stage gains and the `powf` skipped before `tf` leave every bit of
+        /// the observer state as the law written out gives, before, across and after `tf`,
+        /// including a measurement equal to the estimate (`e1 = +-0`).
+        #[test]
+        fn pteso_step_is_bit_identical_to_the_law_as_written(
+            t in 0.0f64..4.0,
+            th in -1.0f64..1.0,
+            om in -5.0f64..5.0,
+            dy in prop_oneof![Just(0.0f64), Just(-0.0f64), -1e-3f64..1e-3, -0.5f64..0.5],
+            fp in -3.0f64..3.0,
+            tau in -1.0f64..1.0,
+        ) {
+            let inertia = [2.276e-2, 2.276e-2, 3.132e-2];
+            let mut sut = Pteso::new(PtesoGains::default(), 2.0, inertia, [th, -th, 0.5 * th], [om, 0.0, -om]);
+            let mut reference = sut;
+            let y = [th + dy, -th - dy, 0.5 * th];
+            for k in 0..5 {
+                let tk = t + k as f64 * 1e-3;
+                sut.step(tk, 1e-3, y, [fp, -fp, 0.0], [tau, 0.0, -tau]);
+                step_as_written(&mut reference, tk, 1e-3, y, [fp, -fp, 0.0], [tau, 0.0, -tau]);
+                for a in 0..3 {
+                    for i in 0..3 {
+                        prop_assert_eq!(sut.x[a][i].to_bits(), reference.x[a][i].to_bits(), "t {} axis {} state {}", tk, a, i);
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn prescribed_time_scaling_grows_inside_the_window_works() {
