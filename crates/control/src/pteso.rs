@@ -1,6 +1,6 @@
 //! Prescribed-time scaling (Lemma 1) and the prescribed-time ESO of the attitude loop (Lemma 2).
 
-use ptswarm_model::rk4::rk4_step;
+use ptswarm_model::rk4::{rk4_step_staged, RK4_STAGE_TIME};
 
 use crate::laws::{sgn, sig};
 use crate::params::PtesoGains;
@@ -112,26 +112,20 @@ impl Pteso {
     /// Integrates from `t` to `t + dt` (RK4) with the measured angle `y`, the coupling `f_phi`
     /// and the torque `tau` held over the step.
     pub fn step(&mut self, t: f64, dt: f64, y: [f64; 3], f_phi: [f64; 3], tau: [f64; 3]) {
-        // RK4 evaluates the schedule at t, t + dt/2 (twice) and t + dt on every axis: once each
-        // here (the same expressions as `rk4_step`'s), with the gains of Lemma 2 at that time,
-        // looked up by value below.
+        // RK4 evaluates the schedule at t, t + dt/2 (twice) and t + dt on every axis: Lemma 2's
+        // gains at those times once each here (the same expressions as `rk4_step_staged`'s).
         let h2 = 0.5 * dt;
-        let times = [t, t + h2, t + dt];
         let this = Lemma2Gains {
             g: self.g,
             tf: self.tf,
             gam_pow: self.gam_pow,
             l: self.l,
         };
-        let gains = [this.at(times[0]), this.at(times[1]), this.at(times[2])];
-        let gains_at = |s: f64| match times.iter().position(|&ts| ts == s) {
-            Some(i) => gains[i],
-            None => this.at(s),
-        };
+        let gains = [this.at(t), this.at(t + h2), this.at(t + dt)];
         for a in 0..3 {
             let b = tau[a] / self.inertia[a];
-            self.x[a] = rk4_step(t, dt, &self.x[a], |s, x| {
-                let c = gains_at(s);
+            self.x[a] = rk4_step_staged(t, dt, &self.x[a], |stage, _, x| {
+                let c = &gains[RK4_STAGE_TIME[stage]];
                 let e1 = y[a] - x[0];
                 [
                     x[1] + c.lin[0] * e1 + c.pow[0] * sig_scaled(c.pow[0], e1, 2.0 / 3.0),
@@ -217,6 +211,7 @@ fn schedule(tf: f64, xi_max: f64, t: f64) -> (f64, f64) {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use ptswarm_model::rk4::rk4_step;
 
     /// [`Pteso::step`] as first written: Lemma 2's gains multiplied out in every RK4 stage and
     /// `sig` always evaluated.
