@@ -161,12 +161,15 @@ fn bench_quick_writes_every_section_works() {
     let events = lv["event_pingpong"]
         .as_array()
         .expect("levers.event_pingpong");
-    assert_eq!(events.len(), 4, "2 event kinds x 2 dma latency settings");
+    assert_eq!(events.len(), 6, "3 event kinds x 2 dma latency settings");
     for i in 0..events.len() {
         assert!(finite(&json, &format!("/levers/event_pingpong/{i}/rtt/p50_us")) > 0.0);
     }
     let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
-    assert_eq!(kinds, ["ipc-event", "sem-event", "ipc-event", "sem-event"]);
+    assert_eq!(
+        kinds,
+        ["ipc-event", "sem-event", "futex-table", "ipc-event", "sem-event", "futex-table"]
+    );
     let ls = lv["lockstep"].as_array().expect("levers.lockstep");
     assert_eq!(ls.len(), 6, "3 settings x (paper, tree)");
     for (i, r) in ls.iter().enumerate() {

@@ -40,7 +40,8 @@
 //! **The group.** Waking the 4 followers and the leader of the paper scenario one by one cost
 //! the plant about 20 µs per `FUTEX_WAKE` on the VM (each wakes a sleeper on another vCPU,
 //! and each woken follower may preempt the plant before it wakes the next). So followers
-//! and the leader also wait on one group slot (`futex_waitv` on both words, Linux 5.16+),
+//! and the leader also wait on one group slot (`futex_waitv` on both words, Linux 5.16+;
+//! before, they wait on their own word in 1 ms slices and look at the group's in between),
 //! and the plant notifies the group once per tick, after it published every state
 //! ([`WakeTable::group_notifier`]): one syscall wakes them all. The group slot's `sleeping` is
 //! a count (many sleepers).
@@ -377,13 +378,25 @@ fn wait_both(
     // waitv's timeout is absolute.
     let now = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     let end = Duration::new(now.tv_sec as u64, now.tv_nsec as u32) + left;
-    futex::waitv(
+    match futex::waitv(
         &[word(a, a_val), word(b, b_val)],
         futex::WaitvFlags::empty(),
         Some(&timespec(end)),
         futex::ClockId::Monotonic,
-    )
-    .map(|_| ())
+    ) {
+        // A kernel before 5.16: wait on the own word in slices of 1 ms, so that a group
+        // notification is seen within one.
+        Err(rustix::io::Errno::NOSYS) => match futex::wait(
+            a,
+            futex::Flags::empty(),
+            a_val,
+            Some(&timespec(left.min(Duration::from_millis(1)))),
+        ) {
+            Err(rustix::io::Errno::TIMEDOUT) => Ok(()),
+            other => other,
+        },
+        other => other.map(|_| ()),
+    }
 }
 
 /// Removes the tables of runs that have no live iceoryx2 node outside this process (`live`
