@@ -168,7 +168,14 @@ fn bench_quick_writes_every_section_works() {
     let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
     assert_eq!(
         kinds,
-        ["ipc-event", "sem-event", "futex-table", "ipc-event", "sem-event", "futex-table"]
+        [
+            "ipc-event",
+            "sem-event",
+            "futex-table",
+            "ipc-event",
+            "sem-event",
+            "futex-table"
+        ]
     );
     let ls = lv["lockstep"].as_array().expect("levers.lockstep");
     assert_eq!(ls.len(), 6, "3 settings x (paper, tree)");

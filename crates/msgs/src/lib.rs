@@ -34,10 +34,12 @@
 //! | [`TelemetryMsg`] | `ptswarm::v1::TelemetryMsg` | 4272 | 8 | `telemetry` |
 //! | [`PingMsg`] | `ptswarm::v1::PingMsg` | 32 | 8 | `bench/ping`, `bench/pong` |
 //!
-//! All services are publish-subscribe without a user header; the wake-up events
-//! `<role>/wake` carry no payload. A foreign client should `open` them (the run creates
-//! them); a client that may create them must request exactly the capacities of
-//! `ptswarm_transport_iceoryx2::SwarmServiceSettings::for_swarm(n)`.
+//! All services are publish-subscribe without a user header. A foreign client should `open`
+//! them (the run creates them); a client that may create them must request exactly the
+//! capacities of `ptswarm_transport_iceoryx2::SwarmServiceSettings::for_swarm(n)`. A process
+//! of a one-host run is woken through the futex table of `ptswarm_transport_iceoryx2::wake`,
+//! not through an iceoryx2 event; the event services `<role>/wake` (no payload) exist only
+//! in a run over several hosts (the routed backend), so a foreign reader polls.
 //!
 //! # Common rules
 //!
@@ -747,7 +749,7 @@ impl core::fmt::Display for Role {
 /// | `ptswarm/<run-id>/clock` | publish-subscribe | [`ClockMsg`] |
 /// | `ptswarm/<run-id>/telemetry` | publish-subscribe | [`TelemetryMsg`] |
 /// | `ptswarm/<run-id>/bench/ping`, `.../bench/pong` | publish-subscribe | [`PingMsg`] |
-/// | `ptswarm/<run-id>/<role>/wake` | event | none (wake-up only) |
+/// | `ptswarm/<run-id>/<role>/wake` | event | none (wake-up only; runs over several hosts) |
 ///
 /// Node names are `ptswarm/<run-id>/<role>`, see [`Role`].
 ///

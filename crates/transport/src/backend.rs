@@ -21,9 +21,13 @@
 //!   dynamic config and the node list once per unseen id and caches it, so the per-sample
 //!   cost is one `u128` compare against the last publisher seen. How a backend resolves, and
 //!   what it does about a second live node with a role's name, is the backend's to document.
-//! * **Wake-ups are separate from data** ([`Notify`], [`Listen`]): iceoryx2 needs an event
-//!   next to each sample; where a send is the wake-up (a socket), the notifier is a no-op and
-//!   the listener blocks on the data itself.
+//! * **Wake-ups are separate from data** ([`Notify`], [`Listen`]): iceoryx2 needs a wake-up
+//!   next to each sample (a futex slot of the backend's wake-up table); where a send is the
+//!   wake-up (a socket), the notifier is a no-op and the listener blocks on the data itself.
+//!   A listener may count ([`Listen::mark`], [`Listen::block_for`]: sleep until as many
+//!   wake-ups came as inputs are missing), and a backend may wake a group of roles with one
+//!   notifier ([`BackendNode::group_notifier`]: the plant's tick wakes every follower and the
+//!   leader at once); the defaults wake on the first and open one notifier per role.
 //! * **Liveness is per role** ([`Liveness`]): alive, dead (the process is gone, its resources
 //!   not yet removed) or absent. The core turns it into "seen alive, then gone".
 //!
