@@ -48,6 +48,10 @@ cleanup() {
   for p in "${all_pids[@]}"; do kill -CONT "$p" 2>/dev/null || true; kill -TERM "$p" 2>/dev/null || true; done
   sleep 0.5
   for p in "${all_pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  for p in "${all_pids[@]}"; do wait "$p" 2>/dev/null || true; done
+  # What the SIGKILLed processes left (dead iceoryx2 nodes, the run's wake-up table), as
+  # `ptswarm launch` does at the end of a run.
+  "$bin" clean >/dev/null 2>&1 || true
 }
 trap 'cleanup; exit 130' INT TERM
 
