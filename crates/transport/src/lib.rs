@@ -154,7 +154,9 @@ impl DropCounters {
 
 /// The plant's side of the lock-step: publishes states and the clock, collects commands.
 pub trait PlantTransport {
-    /// Publishes the clock of a tick to the leader and wakes it.
+    /// Publishes the clock of a tick to the leader and wakes it (with the backend's group
+    /// wake-up: together with the followers, after the last follower's state or when the
+    /// plant starts to wait; so publish the clock before the states).
     fn publish_clock(&mut self, msg: &ClockMsg) -> Result<(), TransportError>;
     /// Publishes the state of `vehicle` and wakes its follower.
     fn publish_state(&mut self, vehicle: usize, msg: &StateMsg) -> Result<(), TransportError>;

@@ -686,6 +686,16 @@ impl<'a> Plant<'a> {
             if round > 0 {
                 std::thread::sleep(END_RESEND_GAP);
             }
+            // The clock first, as in a tick: the last follower's state wakes every reader
+            // (a transport with a group wake-up sends one after the last state).
+            let _ = self.tp.publish_clock(&ClockMsg {
+                layout_version: LAYOUT_VERSION,
+                run_tag: self.tag,
+                tick: u64::MAX,
+                t,
+                stamp_published_ns: self.clock.now_ns(),
+                ..ClockMsg::default()
+            });
             for i in 0..self.followers.len() {
                 let msg = StateMsg {
                     layout_version: LAYOUT_VERSION,
@@ -699,14 +709,6 @@ impl<'a> Plant<'a> {
                 };
                 let _ = self.tp.publish_state(i, &msg);
             }
-            let _ = self.tp.publish_clock(&ClockMsg {
-                layout_version: LAYOUT_VERSION,
-                run_tag: self.tag,
-                tick: u64::MAX,
-                t,
-                stamp_published_ns: self.clock.now_ns(),
-                ..ClockMsg::default()
-            });
         }
         let mut extra = self.opts.extra.clone();
         if let serde_json::Value::Object(m) = &mut extra {
