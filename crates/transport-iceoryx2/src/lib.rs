@@ -395,6 +395,8 @@ impl Backend for Iceoryx2 {
     /// Removes the stale resources of every dead iceoryx2 node on the host (of any run, or of
     /// no ptswarm run at all), and the [wake-up tables](wake) of runs with no live node.
     fn cleanup_stale() -> usize {
+        // The tables first, then the nodes (see `wake::tables`).
+        let tables = wake::tables();
         let nodes = match list_nodes() {
             Ok(nodes) => nodes,
             Err(_) => return 0,
@@ -408,7 +410,7 @@ impl Backend for Iceoryx2 {
             .filter_map(|rest| rest.split('/').next())
             .map(str::to_owned)
             .collect();
-        let tables = wake::cleanup_stale(|run| live.contains(run));
+        let tables = wake::cleanup_stale(&tables, |run| live.contains(run));
         nodes
             .into_iter()
             .filter_map(|n| n.dead)

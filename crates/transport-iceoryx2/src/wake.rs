@@ -399,16 +399,31 @@ fn wait_both(
     }
 }
 
-/// Removes the tables of runs that have no live iceoryx2 node outside this process (`live`
-/// names the runs that have one); returns how many were removed.
-pub(crate) fn cleanup_stale(live: impl Fn(&str) -> bool) -> usize {
+/// The runs that have a table on this host now.
+///
+/// A clean-up takes these *before* it lists the nodes, then removes those whose run had no
+/// live node in the listing ([`cleanup_stale`]): a process opens its run's table after it
+/// created its node, so the creator of a table that existed before the listing was in the
+/// listing if it lives. A table created while the listing ran (a run starting while another
+/// process cleans up; with 66 processes a listing takes seconds) is not a candidate.
+pub(crate) fn tables() -> Vec<String> {
     let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return 0;
+        return Vec::new();
     };
     dir.filter_map(Result::ok)
         .filter_map(|e| e.file_name().into_string().ok())
         .filter_map(|n| n.strip_prefix(TABLE_PREFIX).map(str::to_owned))
-        .filter(|run| ptswarm_msgs::validate_run_id(run).is_ok() && !live(run))
+        .filter(|run| ptswarm_msgs::validate_run_id(run).is_ok())
+        .collect()
+}
+
+/// Removes the tables of the `candidates` ([`tables`], taken before the node listing) whose
+/// run had no live iceoryx2 node outside this process (`live` names the runs that had one);
+/// returns how many were removed.
+pub(crate) fn cleanup_stale(candidates: &[String], live: impl Fn(&str) -> bool) -> usize {
+    candidates
+        .iter()
+        .filter(|run| !live(run))
         .filter(|run| shm::unlink(table_name(run).as_str()).is_ok())
         .count()
 }
@@ -563,10 +578,23 @@ mod tests {
         // An orphan (its users were killed): removed when its run has no live node.
         let orphan = run("orphan");
         std::mem::forget(WakeTable::open(&orphan).unwrap());
-        assert_eq!(cleanup_stale(|_| true), 0, "a live run's table removed");
+        let candidates = tables();
+        assert!(candidates.contains(&orphan));
+        assert_eq!(
+            cleanup_stale(&candidates, |_| true),
+            0,
+            "a live run's table removed"
+        );
         assert!(exists(&orphan));
-        assert_eq!(cleanup_stale(|r| r != orphan), 1);
+        // A table created after the candidates were taken (a run starting) is kept.
+        let starting = run("starting");
+        let fresh = WakeTable::open(&starting).unwrap();
+        let only = |r: &str| r != orphan && r != starting;
+        assert_eq!(cleanup_stale(&candidates, only), 1);
         assert!(!exists(&orphan));
+        assert!(exists(&starting));
+        drop(fresh);
+        assert!(!exists(&starting));
     }
 
     #[test]
