@@ -600,9 +600,7 @@ impl BackendNode for Iceoryx2Node {
         &mut self,
         targets: &[Role],
     ) -> Result<Option<Iceoryx2Notifier>, BackendError> {
-        let members = targets
-            .iter()
-            .all(|r| matches!(r, Role::Follower(_) | Role::Leader));
+        let members = targets.iter().all(|r| wake::in_group(*r));
         Ok(match &self.table {
             Some(table) if members => Some(Iceoryx2Notifier::Futex(table.group_notifier())),
             _ => None,

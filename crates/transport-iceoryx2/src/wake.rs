@@ -223,7 +223,7 @@ impl WakeTable {
         // Counting from 0, not from the slot's current count: a notification sent before the
         // listener existed (a peer faster to start) wakes its first block instead of being
         // lost; a restarted process gets one spurious wake-up at most.
-        let group = matches!(role, Role::Follower(_) | Role::Leader).then_some(0);
+        let group = in_group(role).then_some(0);
         Ok(FutexListener {
             seen: 0,
             group,
@@ -231,6 +231,12 @@ impl WakeTable {
             slot,
         })
     }
+}
+
+/// Whether `role` waits on the group slot too (a follower or the leader): a
+/// [`WakeTable::group_notifier`] wakes exactly these.
+pub fn in_group(role: Role) -> bool {
+    matches!(role, Role::Follower(_) | Role::Leader)
 }
 
 fn slot_index(role: Role) -> io::Result<usize> {
