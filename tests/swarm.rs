@@ -165,6 +165,14 @@ fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
             "plant, launcher, leader, 4 followers: {cpu}"
         );
         assert_eq!(cpu["ticks"], 999);
+        // The window is the ticks after tick 0, not the start-up or the writing of the
+        // outputs: ticks 1..=999 start 1 ms apart from the end of tick 0 on, so the window
+        // lasts at least 998 ms and its rate never beats the pacing; it is shorter than the
+        // plant's whole wall time.
+        let rate = cpu["ticks_per_s"].as_f64().unwrap();
+        assert!(rate > 0.0 && rate <= 1001.5, "{cpu}");
+        let window = cpu["wall_s"].as_f64().unwrap();
+        assert!(window < s["wall_time_s"].as_f64().unwrap(), "{cpu} {s}");
         let dma = s["dma_latency"].as_str().unwrap();
         if extra.is_some() {
             assert_eq!(dma, "off");

@@ -129,11 +129,14 @@ pub struct LockstepRun {
     pub duration_s: f64,
     /// Ticks integrated.
     pub ticks: u64,
-    /// Wall time of the plant's tick loop (`summary.json` `wall_time_s`).
+    /// Wall time of the plant, start-up (every process up, tick 0) included (`summary.json`
+    /// `wall_time_s`).
     pub wall_time_s: f64,
-    /// Ticks per wall second.
+    /// Ticks per wall second once running: over the ticks after tick 0 (`summary.json`
+    /// `cpu.ticks_per_s`, end of tick 0 to end of the last tick), or over `wall_time_s` when
+    /// the plant did not report it.
     pub ticks_per_s: f64,
-    /// Simulated seconds per wall second.
+    /// Simulated seconds per wall second, at `ticks_per_s`.
     pub real_time_factor: f64,
     /// The lock-step round (state published → barrier complete), one sample per tick.
     pub round: Stats,

@@ -726,6 +726,13 @@ pub fn read_lockstep(
     let wall = num(&sum, &["wall_time_s"], &spath)?;
     let ticks = sum["ticks"].as_u64().unwrap_or(0);
     let dt = sum["dt"].as_f64().unwrap_or(0.001);
+    // The steady rate (after start-up, before the outputs are written) when the plant gives
+    // it, else over the plant's whole wall time.
+    let ticks_per_s = match sum["cpu"]["ticks_per_s"].as_f64() {
+        Some(r) if r > 0.0 => r,
+        _ if wall > 0.0 => ticks as f64 / wall,
+        _ => 0.0,
+    };
     let n = lat["follower_order"].as_array().map_or(0, |a| a.len());
     let mut stages = BTreeMap::new();
     let mut cdf = BTreeMap::new();
@@ -758,12 +765,8 @@ pub fn read_lockstep(
         duration_s: secs,
         ticks,
         wall_time_s: wall,
-        ticks_per_s: if wall > 0.0 { ticks as f64 / wall } else { 0.0 },
-        real_time_factor: if wall > 0.0 {
-            ticks as f64 * dt / wall
-        } else {
-            0.0
-        },
+        ticks_per_s,
+        real_time_factor: ticks_per_s * dt,
         round,
         stages,
         cdf,

@@ -56,7 +56,9 @@ impl CpuSample {
     }
 
     /// The `cpu` object of `summary.json` for the `ticks` run between `self` and `end`: CPU
-    /// time of the processes alive at both samples, per tick and in cores.
+    /// time of the processes alive at both samples, per tick and in cores, and the tick rate
+    /// over that window (`ticks_per_s`: the steady rate, without the start-up of the
+    /// processes and the writing of the outputs).
     pub fn report(&self, end: &CpuSample, ticks: u64) -> serde_json::Value {
         let mut total = 0u64;
         let mut counted = 0usize;
@@ -80,7 +82,8 @@ impl CpuSample {
             "cores": if wall > 0.0 { total as f64 / 1e9 / wall } else { 0.0 },
             "ticks": ticks,
             "processes": counted,
-            "source": "/proc/<pid>/task/*/schedstat of the plant, the launcher and its children, end of tick 0 to end of run",
+            "ticks_per_s": if wall > 0.0 { ticks as f64 / wall } else { 0.0 },
+            "source": "/proc/<pid>/task/*/schedstat of the plant, the launcher and its children, end of tick 0 to end of the last tick",
         })
     }
 }

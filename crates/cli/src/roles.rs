@@ -298,15 +298,21 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    // CPU of every process of the run from the end of tick 0 (start-up done) to the end.
+    // CPU of every process of the run, and the wall time, from the end of tick 0 (start-up
+    // done) to the end of the last tick (before the outputs are written).
     let mut cpu_start = None;
+    let mut cpu_end = None;
+    let last = s.ticks().saturating_sub(1);
     let result = run_plant(&s, &args.out, &opts, tp.as_mut(), &mut injector, &mut |k| {
         if k == 0 {
             cpu_start = Some(crate::cpu::CpuSample::take(&pids));
         }
+        if k == last {
+            cpu_end = Some(crate::cpu::CpuSample::take(&pids));
+        }
         pb.set_position(k)
     });
-    let cpu_end = crate::cpu::CpuSample::take(&pids);
+    let cpu_end = cpu_end.unwrap_or_else(|| crate::cpu::CpuSample::take(&pids));
     pb.finish_and_clear();
     let mut entries = vec![("dma_latency", serde_json::Value::from(dma.describe()))];
     if let (Some(start), Ok(_)) = (&cpu_start, &result) {

@@ -115,11 +115,22 @@ pub struct Plant<'a> {
     /// Round (state published -> barrier complete) in ns, for the telemetry's round p99.
     rounds: hdrhistogram::Histogram<u64>,
     period_ns: Option<u64>,
-    t0_ns: u64,
+    /// Paced: when tick 1 started (ns), the origin of the schedule.
+    t1_ns: u64,
     wall0: Instant,
     completed: bool,
     cur: TickState,
     faults: Vec<Fault>,
+    /// Lock-step: the last integrated tick, not yet fed to the outputs (see
+    /// [`Plant::record_deferred`]).
+    deferred: Option<Deferred>,
+}
+
+/// An integrated tick whose recording waits for the next tick's states to be out.
+struct Deferred {
+    record: TickRecord,
+    /// Paced runs: (scheduled start, actual start, round, period) in ns.
+    pacing: Option<(u64, u64, u64, u64)>,
 }
 
 impl<'a> Plant<'a> {
@@ -174,7 +185,7 @@ impl<'a> Plant<'a> {
             stamps: vec![[0; STAGE_COUNT]; n],
             rounds: hdrhistogram::Histogram::new(3).map_err(|e| RunError::Io(e.to_string()))?,
             period_ns: opts.rate_hz.map(|r| (1e9 / r) as u64),
-            t0_ns: 0,
+            t1_ns: 0,
             wall0: now,
             completed: true,
             cur: TickState {
@@ -188,6 +199,7 @@ impl<'a> Plant<'a> {
                 got_cmd: vec![false; n],
             },
             faults: Vec::new(),
+            deferred: None,
         })
     }
 
@@ -224,7 +236,7 @@ impl<'a> Plant<'a> {
             .cloned()
             .collect();
         if due.iter().any(|f| f.target == FaultTarget::Plant) {
-            self.outputs.flush()?;
+            self.outputs()?.flush()?;
         }
         let injected = self.injector.inject(tick, &due);
         let now = self.clock.now();
@@ -238,19 +250,22 @@ impl<'a> Plant<'a> {
                 FaultTarget::Plant => {}
             }
         }
-        // Paced mode: tick k starts at t0 + k / rate (absolute deadlines).
+        // Paced mode: tick 0 is the start-up (it ends when every process answered its first
+        // state, milliseconds to seconds later); tick 1 starts as soon as it is over, tick k
+        // at that instant t1 + (k - 1) / rate (absolute deadlines). Anchored at tick 0's start
+        // instead, every tick until the schedule caught up with the start-up started late.
         self.cur.scheduled = match self.period_ns {
             Some(p) if tick > 0 => {
-                let due = self.t0_ns + tick * p;
+                if tick == 1 {
+                    self.t1_ns = self.clock.now_ns();
+                }
+                let due = self.t1_ns + (tick - 1) * p;
                 self.clock.sleep_until_ns(due);
                 Some(due)
             }
             _ => None,
         };
         self.cur.start_ns = self.clock.now_ns();
-        if tick == 0 {
-            self.t0_ns = self.cur.start_ns;
-        }
         Ok(true)
     }
 
@@ -401,8 +416,9 @@ impl<'a> Plant<'a> {
         let event = loss.found_dead_at(self.cur.tick, self.cur.t);
         let amended = *loss;
         log_fault(self.scenario, &event);
-        self.outputs
-            .found_dead(index, &amended, &event, self.scenario)?;
+        let scenario = self.scenario;
+        self.outputs()?
+            .found_dead(index, &amended, &event, scenario)?;
         Ok(())
     }
 
@@ -600,16 +616,46 @@ impl<'a> Plant<'a> {
                 [SHARE_AGE_NONE; SHARE_AGE_SLOTS]
             };
         }
-        self.outputs.observe(&record)?;
-        if let (Some(p), Some(s)) = (self.period_ns, self.cur.scheduled) {
-            self.outputs.observe_pacing(s, self.cur.start_ns, round, p);
-        }
         let every = self.scenario.run.telemetry_every;
         if every > 0 && self.cur.tick.is_multiple_of(every) {
             let msg = self.telemetry(&record);
             let _ = self.tp.publish_telemetry(&msg);
         }
+        let pacing = match (self.period_ns, self.cur.scheduled) {
+            (Some(p), Some(s)) => Some((s, self.cur.start_ns, round, p)),
+            _ => None,
+        };
+        self.deferred = Some(Deferred { record, pacing });
+        if self.period_ns.is_some() {
+            // Paced: the rest of the period is idle, record now (off the next round).
+            self.record_deferred()?;
+        }
         Ok(())
+    }
+
+    /// Feeds the last integrated tick to the outputs (digest, summary, latency, trace, MCAP),
+    /// if it is not yet.
+    ///
+    /// Lock-step, [`Plant::integrate`] leaves this to the caller, to be done after the next
+    /// tick's [`Plant::publish`]: the recording (at 64 followers most of the plant's work of a
+    /// tick: SHA-256, histograms, encoding) then runs while the followers compute, instead of
+    /// between their rounds. Everything else written to the outputs (a fault, a flush, the end
+    /// of the run) records the deferred tick first, so the order of the trace is that of the
+    /// ticks and faults as they happened.
+    pub fn record_deferred(&mut self) -> Result<(), RunError> {
+        if let Some(d) = self.deferred.take() {
+            self.outputs.observe(&d.record)?;
+            if let Some((s, a, r, p)) = d.pacing {
+                self.outputs.observe_pacing(s, a, r, p);
+            }
+        }
+        Ok(())
+    }
+
+    /// The outputs, with the deferred tick recorded.
+    fn outputs(&mut self) -> Result<&mut RunOutputs, RunError> {
+        self.record_deferred()?;
+        Ok(&mut self.outputs)
     }
 
     fn record(
@@ -631,7 +677,8 @@ impl<'a> Plant<'a> {
             found_dead: None,
         };
         log_fault(self.scenario, &fault);
-        self.outputs.fault(&fault, self.scenario)?;
+        let scenario = self.scenario;
+        self.outputs()?.fault(&fault, scenario)?;
         self.faults.push(fault);
         Ok(())
     }
@@ -722,6 +769,7 @@ impl<'a> Plant<'a> {
             let wall = self.clock.now() - self.wall0;
             m.insert("wall_time_s".into(), wall.as_secs_f64().into());
         }
+        self.record_deferred()?;
         let summary = self.outputs.finish(end_tick, extra)?;
         if !self.completed {
             return Err(RunError::Interrupted);
@@ -799,7 +847,8 @@ fn cmd_to_output(c: &CmdMsg) -> FollowerOutput {
 /// the run's outputs in `out`; `injector` injects the faults of `opts.faults` at their ticks.
 /// Returns the summary.
 ///
-/// `progress` is called every 100 ticks with the tick number (a progress bar).
+/// `progress` is called with the tick number after every 100th tick and after the last one
+/// (a progress bar; the CPU figures of `ptswarm plant` are taken at tick 0 and at the last).
 pub fn run_plant(
     scenario: &Scenario,
     out: &std::path::Path,
@@ -815,6 +864,7 @@ pub fn run_plant(
             break;
         }
         plant.publish()?;
+        plant.record_deferred()?;
         loop {
             match plant.collect()? {
                 Barrier::Complete => break,
@@ -824,7 +874,7 @@ pub fn run_plant(
         }
         plant.rejoin_window()?;
         plant.integrate()?;
-        if tick.is_multiple_of(100) {
+        if tick.is_multiple_of(100) || tick + 1 == plant.ticks() {
             progress(tick);
         }
     }

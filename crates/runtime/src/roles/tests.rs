@@ -481,6 +481,38 @@ fn restarted_follower_rejoins_and_its_out_neighbour_reconnects_works() {
     }
     assert_eq!(out.restarted.len(), 1);
     assert!(out.restarted[0].is_ok(), "{:?}", out.restarted[0]);
+    assert_faults_between_their_ticks(&run, s.ticks(), 4);
+}
+
+/// Every fault of `run`'s trace (`expected` of them) sits between the tick records of the tick
+/// before it and of its own tick, as it happened: the plant records a lock-step tick only after
+/// the next tick's states are out, and must still write it before that tick's faults.
+fn assert_faults_between_their_ticks(run: &TestRun, ticks: u64, expected: usize) {
+    let reader = ptswarm_trace::TraceReader::open(run.dir.join("trace.bin")).unwrap();
+    let mut last_tick = None;
+    let mut faults = 0;
+    for frame in reader {
+        match frame.unwrap() {
+            ptswarm_trace::record::Frame::Tick(t) => {
+                assert_eq!(t.tick, last_tick.map_or(0, |k| k + 1), "ticks in order");
+                last_tick = Some(t.tick);
+            }
+            ptswarm_trace::record::Frame::Fault(f) => {
+                faults += 1;
+                assert_eq!(
+                    f.tick.checked_sub(1),
+                    last_tick,
+                    "{} {} at tick {} after tick record {last_tick:?}",
+                    f.target,
+                    f.kind,
+                    f.tick
+                );
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(faults, expected);
+    assert_eq!(last_tick, Some(ticks - 1), "every tick recorded");
 }
 
 #[test]
@@ -614,9 +646,18 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
     let clock = Arc::new(JumpingClock::default());
     let mut tp = Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap();
     let leader = spawn_leader(&s, &run.id);
-    let followers: Vec<_> = (0..n)
-        .map(|i| spawn_follower(&s, &run.id, i, false))
-        .collect();
+    // A slow start-up: the followers come 50 ms after the plant, so tick 0 lasts that long.
+    const LATE: Duration = Duration::from_millis(50);
+    let started_ns = crate::clock::Clock::now_ns(clock.as_ref());
+    let late = {
+        let (s, id) = (s.clone(), run.id.clone());
+        std::thread::spawn(move || {
+            std::thread::sleep(LATE);
+            (0..n)
+                .map(|i| spawn_follower(&s, &id, i, false))
+                .collect::<Vec<_>>()
+        })
+    };
     let opts = PlantOptions {
         run_id: run.id.clone(),
         rate_hz: Some(100.0),
@@ -641,7 +682,7 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
     assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
     drop(tp);
     assert!(leader.join().unwrap().is_ok());
-    for f in followers {
+    for f in late.join().unwrap() {
         assert_eq!(f.join().unwrap().ok(), Some(300));
     }
     let sleeps = clock.sleeps.lock().unwrap().clone();
@@ -649,6 +690,13 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
         sleeps.len(),
         299,
         "tick 0 starts at once, every later tick on its deadline"
+    );
+    // The schedule starts when the start-up is over: tick 1 is not due before tick 0 ended
+    // (anchored at tick 0's start, ticks 1-5 would all have been due in the past).
+    assert!(
+        sleeps[0] >= started_ns + LATE.as_nanos() as u64,
+        "tick 1 due {} ns after the plant started",
+        sleeps[0] - started_ns
     );
     for (k, w) in sleeps.windows(2).enumerate() {
         assert_eq!(w[1] - w[0], 10_000_000, "deadlines {k}, {}", k + 1);
