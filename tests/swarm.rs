@@ -139,18 +139,20 @@ fn launch_every_wait_strategy_gives_the_same_trace_works() {
 }
 
 /// Proves a paced run is bit-identical to `sim` with the time-triggered wait and with the
-/// lock-step default, and that the plant reports the CPU of every process and whether it held
-/// `/dev/cpu_dma_latency` (`--no-dma-latency`: off).
+/// lock-step default, and that the plant reports the CPU of every process, whether it held
+/// `/dev/cpu_dma_latency` (`--no-dma-latency`: off) and its scheduling policy (SCHED_FIFO 20
+/// by default where permitted, `--rt-priority 0`: SCHED_OTHER).
 #[test]
 fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
     let _guard = serial();
     let topo = topology("paper.toml");
     let reference = sim_digest(&topo, Some("1"));
-    for (wait, extra) in [("timed", None), ("hybrid", Some("--no-dma-latency"))] {
+    let defaults_off: &[&str] = &["--no-dma-latency", "--rt-priority", "0"];
+    for (wait, extra) in [("timed", None), ("hybrid", Some(defaults_off))] {
         let dir = RunDir::new("launch-paced");
         let run_id = unique_run_id(&format!("paced-{wait}"));
         let mut args = vec!["--duration", "1", "--rate", "1000", "--wait", wait];
-        args.extend(extra);
+        args.extend(extra.unwrap_or_default());
         launch(&topo, &dir, &run_id, &args);
         let s = summary(&dir.0);
         assert_eq!(
@@ -173,6 +175,10 @@ fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
         assert!(rate > 0.0 && rate <= 1001.5, "{cpu}");
         let window = cpu["wall_s"].as_f64().unwrap();
         assert!(window < s["wall_time_s"].as_f64().unwrap(), "{cpu} {s}");
+        // A paced swarm of 6 processes runs SCHED_FIFO where permitted, unless told not to.
+        let sched = s["scheduling"].as_str().unwrap();
+        let fifo = extra.is_none() && ptswarm_cli::rt::fifo_permitted(20);
+        assert_eq!(sched, if fifo { "SCHED_FIFO 20" } else { "SCHED_OTHER" });
         let dma = s["dma_latency"].as_str().unwrap();
         if extra.is_some() {
             assert_eq!(dma, "off");

@@ -102,9 +102,15 @@ pub const EVENT_ROWS: usize = 4;
 pub const LEVER_LOCKSTEP: [(&str, bool); 3] =
     [(DEFAULT_WAIT, false), (DEFAULT_WAIT, true), ("auto", false)];
 
-/// The paced lever variants of the paper scenario (`--wait`, `--pin`), back to back.
-pub const LEVER_PACED: [(&str, bool); 3] =
-    [(PACED_WAIT, false), (PACED_WAIT, true), ("auto", false)];
+/// The paced lever variants of the paper scenario, back to back: (lever, `--wait`, more
+/// `launch` arguments). The last runs SCHED_OTHER, against the SCHED_FIFO that `launch` picks
+/// for a small paced swarm when permitted.
+pub const LEVER_PACED: [(&str, &str, &[&str]); 4] = [
+    ("baseline", PACED_WAIT, &[]),
+    ("cpu affinity", PACED_WAIT, &["--pin"]),
+    ("adaptive wait", "auto", &[]),
+    ("SCHED_OTHER", PACED_WAIT, &["--rt-priority", "0"]),
+];
 
 /// The wait strategies of every transport at the largest N of the scaling part (`spin` is left
 /// out: N + 2 spinning processes on a few cores barely advance).
@@ -606,10 +612,12 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             dma,
         )?;
         note_paced(&paced);
+        let paced_sched = paced.sched.clone();
         report.jitter.paced = Some(paced);
         progress.done();
         progress.step("cyclictest");
-        report.jitter.cyclictest = ctx.cyclictest("cyclictest", s.jitter_s, rate, dma)?;
+        report.jitter.cyclictest =
+            ctx.cyclictest("cyclictest", s.jitter_s, rate, dma, &paced_sched)?;
         if report.jitter.cyclictest.is_none() {
             progress.note(
                 "cyclictest NOT INSTALLED (Debian package rt-tests; scripts/bench_jitter.sh installs it): the lateness comparison is skipped",
@@ -633,10 +641,11 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         };
         let v = ctx.paced(name, &opts.topology, s.jitter_s, rate, PACED_WAIT, !dma)?;
         note_paced(&v);
+        let v_sched = v.sched.clone();
         report.jitter.variants.push(v);
         progress.done();
         progress.step("cyclictest, the other dma latency setting");
-        let c = ctx.cyclictest("cyclictest-other-dma", s.jitter_s, rate, !dma)?;
+        let c = ctx.cyclictest("cyclictest-other-dma", s.jitter_s, rate, !dma, &v_sched)?;
         if dma {
             report.jitter.cyclictest_no_dma = c;
         } else {
@@ -654,10 +663,12 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         let name = format!("paced-1khz-tree-{n}");
         let p64 = ctx.paced(&name, &topo, s.paced_64_s, rate, PACED_WAIT, dma)?;
         note_paced(&p64);
+        let sched_64 = p64.sched.clone();
         report.jitter.paced_64 = Some(p64);
         progress.done();
         progress.step(&format!("cyclictest, {} s", s.paced_64_s));
-        report.jitter.cyclictest_64 = ctx.cyclictest("cyclictest-64", s.paced_64_s, rate, dma)?;
+        report.jitter.cyclictest_64 =
+            ctx.cyclictest("cyclictest-64", s.paced_64_s, rate, dma, &sched_64)?;
         progress.done();
     }
     if p.levers {
@@ -729,10 +740,17 @@ fn levers(
             progress.done();
         }
     }
-    for (wait, pin) in LEVER_PACED {
-        let name = format!("lever-paced-{wait}{}", if pin { "-pin" } else { "" });
+    for (lever, wait, extra) in LEVER_PACED {
+        let suffix: String = extra
+            .iter()
+            .map(|a| a.trim_start_matches('-'))
+            .collect::<Vec<_>>()
+            .join("-");
+        let name = match suffix.is_empty() {
+            true => format!("lever-paced-{wait}"),
+            false => format!("lever-paced-{wait}-{suffix}"),
+        };
         progress.step(&name);
-        let extra: &[&str] = if pin { &["--pin"] } else { &[] };
         let p = ctx.paced_with(
             &name,
             &opts.topology,
@@ -751,16 +769,14 @@ fn levers(
             p.start_late.p99_us,
             p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
         ));
-        let lever = if pin {
-            "cpu affinity"
-        } else if wait == "auto" {
-            "adaptive wait"
-        } else {
-            "baseline"
-        };
+        let mut setting = format!("--wait {wait}");
+        for a in extra {
+            setting.push(' ');
+            setting.push_str(a);
+        }
         lv.paced.push(LeverRow {
             lever: lever.into(),
-            setting: format!("--wait {wait}{}", if pin { " --pin" } else { "" }),
+            setting,
             figures: p,
         });
         progress.done();

@@ -292,7 +292,8 @@ pub struct PacedFigures {
     pub round: Stats,
     /// Rounds that ended after the next tick was due.
     pub deadline_misses: u64,
-    /// Scheduling policy asked for (`SCHED_OTHER` or `SCHED_FIFO <prio>`).
+    /// Scheduling policy the swarm ran under (`summary.json` `scheduling`: `SCHED_OTHER` or
+    /// `SCHED_FIFO <prio>`, with a note when a priority was not permitted).
     pub sched: String,
     /// The run directory.
     pub dir: PathBuf,

@@ -549,7 +549,7 @@ impl<'a> Ctx<'a> {
         let rate = format!("{rate_hz}");
         let mut args = launch_args(topology, &dir, &run_id, wait, &rate, secs, Some("iceoryx2"));
         args.extend(extra.iter().map(|a| a.to_string()));
-        if let Some(p) = self.rt_priority {
+        if let (Some(p), false) = (self.rt_priority, extra.contains(&"--rt-priority")) {
             args.extend(["--rt-priority".into(), p.to_string()]);
         }
         if !dma_latency {
@@ -586,28 +586,35 @@ impl<'a> Ctx<'a> {
             early_starts: at(&j, &["pacing", "early_starts"]).as_u64().unwrap_or(0),
             round: stats(&j, &["pacing", "round"], &path)?,
             deadline_misses,
-            sched: sched_name(self.rt_priority),
+            // What the swarm ran under (`launch` picks SCHED_FIFO for a small paced swarm
+            // when permitted), else what was asked for.
+            sched: sum["scheduling"]
+                .as_str()
+                .map_or_else(|| sched_name(self.rt_priority), str::to_owned),
             dir,
         })
     }
 
     /// (d) cyclictest at the same interval for the same number of loops, one thread under the
-    /// same scheduling policy as the paced swarm, holding `/dev/cpu_dma_latency` at 0 as the
-    /// swarm does (its default) or not (`--laptop`) when `dma_latency` is false; `None` when
-    /// it is not installed. `name` names its log.
+    /// scheduling policy of the paced swarm it is compared with (`sched`, a
+    /// [`PacedFigures::sched`](crate::report::PacedFigures)), holding `/dev/cpu_dma_latency`
+    /// at 0 as the swarm does (its default) or not (`--laptop`) when `dma_latency` is false;
+    /// `None` when it is not installed. `name` names its log.
     pub(crate) fn cyclictest(
         &self,
         name: &str,
         secs: f64,
         rate_hz: f64,
         dma_latency: bool,
+        sched: &str,
     ) -> Result<Option<CyclictestFigures>, BenchError> {
+        let rt_priority = fifo_priority(sched);
         let Some(exe) = self.cyclictest.clone() else {
             return Ok(None);
         };
         let interval_us = (1e6 / rate_hz).round() as u64;
         let loops = (secs * rate_hz).round().max(1.0) as u64;
-        let prio = self.rt_priority.unwrap_or(0).to_string();
+        let prio = rt_priority.unwrap_or(0).to_string();
         let mut args: Vec<String> = [
             "-q",
             "-p",
@@ -637,7 +644,7 @@ impl<'a> Ctx<'a> {
         let command = format!("{} {}", exe.display(), args.join(" "));
         parse_cyclictest(&text, command, interval_us, loops)
             .map(|mut c| {
-                c.sched = sched_name(self.rt_priority);
+                c.sched = sched_name(rt_priority);
                 Some(c)
             })
             .ok_or_else(|| BenchError::Parse {
@@ -656,6 +663,15 @@ fn hold_dma_latency() -> std::io::Result<std::fs::File> {
         .open("/dev/cpu_dma_latency")?;
     f.write_all(&0i32.to_ne_bytes())?;
     Ok(f)
+}
+
+/// The priority of `SCHED_FIFO <p>` (the start of a [`PacedFigures::sched`](crate::report::PacedFigures));
+/// `None` for any other policy.
+pub(crate) fn fifo_priority(sched: &str) -> Option<i32> {
+    sched
+        .strip_prefix("SCHED_FIFO ")
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
 }
 
 fn sched_name(rt_priority: Option<i32>) -> String {

@@ -184,7 +184,24 @@ fn bench_quick_writes_every_section_works() {
         assert!(r["setting"].as_str().unwrap().starts_with("--wait"));
     }
     assert_eq!(ls[3]["figures"]["n_followers"], 16);
-    assert_eq!(lv["paced"].as_array().expect("levers.paced").len(), 3);
+    let paced = lv["paced"].as_array().expect("levers.paced");
+    assert_eq!(paced.len(), 4);
+    // The paced default runs SCHED_FIFO where permitted; the SCHED_OTHER lever never does, and
+    // the cyclictest it is compared with runs under the swarm's policy.
+    let sched = |r: &serde_json::Value| r["figures"]["sched"].as_str().unwrap().to_string();
+    let expected = if fifo_permitted() {
+        "SCHED_FIFO 20"
+    } else {
+        "SCHED_OTHER"
+    };
+    assert_eq!(sched(&paced[0]), expected);
+    assert_eq!(paced[3]["lever"], "SCHED_OTHER");
+    assert_eq!(sched(&paced[3]), "SCHED_OTHER");
+    let head = json["jitter"]["paced"]["sched"].as_str().unwrap();
+    if !json["jitter"]["cyclictest"].is_null() {
+        let cyc = json["jitter"]["cyclictest"]["sched"].as_str().unwrap();
+        assert!(head.starts_with(cyc), "swarm {head}, cyclictest {cyc}");
+    }
     let mh = &json["multihost"];
     assert_eq!(mh["failed"], serde_json::json!([]), "multihost rows failed");
     let runs = mh["runs"].as_array().expect("multihost.runs");
@@ -220,4 +237,16 @@ fn bench_quick_writes_every_section_works() {
     }
     assert!(report.markdown.contains("## Targets"));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Whether this process may run a thread under SCHED_FIFO 20 (what `launch` asks for a small
+/// paced swarm): a short-lived thread asks.
+fn fifo_permitted() -> bool {
+    std::thread::spawn(|| {
+        let param = libc::sched_param { sched_priority: 20 };
+        // SAFETY: pthread_setschedparam(3) on the calling thread with a valid param.
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
+    })
+    .join()
+    .unwrap()
 }

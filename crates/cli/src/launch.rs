@@ -212,6 +212,26 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         drops_dir: None,
     };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
+    // Paced and small enough to sleep between ticks: SCHED_FIFO, so that no SCHED_OTHER
+    // thread of the host holds a CPU a woken role needs (see `rt::PACED_RT_PRIORITY`). Never
+    // in lock-step, nor above 4 processes per CPU: a swarm that cannot keep its period would
+    // hold the CPUs under SCHED_FIFO.
+    let processes = placement.local.len();
+    let small = processes <= ptswarm_transport::AUTO_HYBRID_PROCESSES_PER_CORE * cpus.len();
+    if rt.rt_priority.is_none() && rate.is_some() && small {
+        let prio = crate::rt::PACED_RT_PRIORITY;
+        if crate::rt::fifo_permitted(prio) {
+            rt.rt_priority = Some(prio);
+            println!(
+                "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio} (--rt-priority 0 for SCHED_OTHER)",
+                cpus.len()
+            );
+        } else {
+            eprintln!(
+                "launch: warning: SCHED_FIFO {prio} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); the paced swarm runs SCHED_OTHER and may miss deadlines while kernel threads hold a CPU"
+            );
+        }
+    }
     common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);
     if let Some(Err(e)) = args.rt.cpu.as_deref().map(crate::rt::parse_cpu_list) {
         eprintln!(

@@ -314,7 +314,13 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     });
     let cpu_end = cpu_end.unwrap_or_else(|| crate::cpu::CpuSample::take(&pids));
     pb.finish_and_clear();
-    let mut entries = vec![("dma_latency", serde_json::Value::from(dma.describe()))];
+    let mut entries = vec![
+        ("dma_latency", serde_json::Value::from(dma.describe())),
+        (
+            "scheduling",
+            serde_json::Value::from(crate::rt::describe_scheduling(args.peer.rt.rt_priority)),
+        ),
+    ];
     if let (Some(start), Ok(_)) = (&cpu_start, &result) {
         entries.push(("cpu", start.report(&cpu_end, s.ticks().saturating_sub(1))));
     }

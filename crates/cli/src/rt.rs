@@ -23,10 +23,12 @@ pub struct RtArgs {
     /// `launch --host` runs: iceoryx2 inside a host, Zenoh between hosts).
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
-    /// Run under SCHED_FIFO at this priority (1-99); without permission (CAP_SYS_NICE or
+    /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it
+    /// `launch` runs a paced swarm of at most 4 processes per CPU under SCHED_FIFO 20 when
+    /// permitted, every other run SCHED_OTHER. Without permission (CAP_SYS_NICE or
     /// RLIMIT_RTPRIO) a warning is printed and the process stays SCHED_OTHER. Beware: spinning
     /// SCHED_FIFO processes on fewer cores than processes starve everything else.
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: Option<i32>,
     /// Pin the process to these CPUs (`0`, `0,1`, `0-3,6`); on failure a warning is printed
     /// and the process stays unpinned. The launcher passes the same list to every child.
@@ -81,7 +83,7 @@ impl RtArgs {
         if self.mlock {
             lock_memory(who);
         }
-        if let Some(prio) = self.rt_priority {
+        if let Some(prio) = self.rt_priority.filter(|p| *p > 0) {
             let param = libc::sched_param {
                 sched_priority: prio,
             };
@@ -92,6 +94,51 @@ impl RtArgs {
             }
         }
         Ok(())
+    }
+}
+
+/// The SCHED_FIFO priority `launch` gives every process of a paced swarm of at most
+/// [`ptswarm_transport::AUTO_HYBRID_PROCESSES_PER_CORE`] processes per CPU when permitted
+/// (`--rt-priority 0`: SCHED_OTHER). Above the kernel's threads of SCHED_OTHER: on the 2-vCPU
+/// VM of the measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s, and woken
+/// followers queued behind it on its CPU for 1.8 ms while the other CPU idled (`perf sched`):
+/// a run of deadline misses each time.
+pub const PACED_RT_PRIORITY: i32 = 20;
+
+/// Whether this process may run a thread under SCHED_FIFO at `prio`: a short-lived thread
+/// asks for it (the calling thread keeps its policy).
+pub fn fifo_permitted(prio: i32) -> bool {
+    std::thread::spawn(move || {
+        let param = libc::sched_param {
+            sched_priority: prio,
+        };
+        // SAFETY: pthread_setschedparam(3) on the calling thread with a valid param.
+        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
+}
+
+/// The calling process's scheduling policy as `summary.json` tells it (`scheduling`):
+/// `SCHED_FIFO <priority>`, `SCHED_RR <priority>` or `SCHED_OTHER`, with ` (SCHED_FIFO <p>
+/// not permitted)` when `asked` for a priority the process did not get.
+pub fn describe_scheduling(asked: Option<i32>) -> String {
+    // SAFETY: sched_getscheduler(2) / sched_getparam(2) on the calling process; `param` is a
+    // valid out-pointer.
+    let (policy, prio) = unsafe {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        let policy = libc::sched_getscheduler(0);
+        libc::sched_getparam(0, &mut param);
+        (policy, param.sched_priority)
+    };
+    let now = match policy {
+        libc::SCHED_FIFO => format!("SCHED_FIFO {prio}"),
+        libc::SCHED_RR => format!("SCHED_RR {prio}"),
+        _ => "SCHED_OTHER".to_string(),
+    };
+    match asked.filter(|p| *p > 0) {
+        Some(p) if policy != libc::SCHED_FIFO => format!("{now} (SCHED_FIFO {p} not permitted)"),
+        _ => now,
     }
 }
 
