@@ -290,9 +290,10 @@ pub struct BenchOptions {
     pub progress: bool,
     /// The `cyclictest` binary; `None` looks it up on `PATH`.
     pub cyclictest: Option<PathBuf>,
-    /// Run the jitter part under SCHED_FIFO at this priority: `--rt-priority N` for every
-    /// process of the paced swarm and `-p N` for cyclictest (both fall back to SCHED_OTHER with a
-    /// warning where not permitted). `None`: both SCHED_OTHER.
+    /// `--rt-priority N` for every process of the jitter part's paced swarms (0: SCHED_OTHER;
+    /// falls back to SCHED_OTHER with a warning where not permitted). `None`: what `launch`
+    /// picks (SCHED_FIFO for a small paced swarm where permitted). Each cyclictest runs under
+    /// the policy the swarm it is compared with ran under (`summary.json` `scheduling`).
     pub jitter_rt_priority: Option<i32>,
     /// Hold `/dev/cpu_dma_latency` at 0 in the headline paced runs (`jitter.paced`,
     /// `jitter.paced_64`) and in their cyclictest, as a paced `ptswarm launch` does by default;

@@ -34,9 +34,11 @@ pub struct BenchArgs {
     /// The paper scenario (lock-step and jitter parts).
     #[arg(long, default_value = "topologies/paper.toml")]
     pub topology: PathBuf,
-    /// Run the jitter part under SCHED_FIFO at this priority (the paced swarm with
-    /// `--rt-priority N`, cyclictest with `-p N`); default: both SCHED_OTHER.
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    /// Run the jitter part's paced swarms with `--rt-priority N` (0: SCHED_OTHER); default:
+    /// what `launch` picks (SCHED_FIFO 20 for the paper scenario where permitted, SCHED_OTHER
+    /// for the tree of 64). Each cyclictest runs under the policy of the swarm it is compared
+    /// with (`-p`).
+    #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: Option<i32>,
     /// Do not hold `/dev/cpu_dma_latency` at 0 in the headline paced runs (and run cyclictest
     /// with `--laptop`); the lever rows measure the other setting anyway.

@@ -83,6 +83,12 @@ pub const SHARE_AGE_SLOTS: usize = 8;
 /// `sender` value of a [`ShareMsg`] published by the virtual leader.
 pub const LEADER_INDEX: u32 = u32::MAX;
 
+/// The largest swarm the wire format carries: one bit per follower in
+/// [`StateMsg::lost_mask`]. The scenario's limit and the wake-up table's follower slots are
+/// this constant.
+pub const MAX_FOLLOWERS: usize = 128;
+const _: () = assert!(MAX_FOLLOWERS == 64 * 2, "lost_mask is [u64; 2]");
+
 /// Capacity of the per-vehicle arrays of [`TelemetryMsg`]; a larger swarm reports its first
 /// `MAX_TELEMETRY_VEHICLES` vehicles only.
 pub const MAX_TELEMETRY_VEHICLES: usize = 128;

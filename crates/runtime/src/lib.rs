@@ -19,6 +19,7 @@ pub mod drops;
 pub mod faults;
 pub mod network;
 pub mod output;
+pub mod recorder;
 pub mod roles;
 pub mod sim;
 

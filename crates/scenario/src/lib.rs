@@ -74,8 +74,9 @@ pub use run::{Failsafe, LeaderLoss, RunSettings, WaitSetting};
 
 use locate::Locator;
 
-/// The largest swarm a scenario may describe.
-pub const MAX_FOLLOWERS: usize = 128;
+/// The largest swarm a scenario may describe: the wire format's limit (one bit per follower
+/// in a state's lost mask).
+pub use ptswarm_msgs::MAX_FOLLOWERS;
 
 /// Minimum distance between two followers' formation slots (`delta_inf`) and between two initial
 /// positions (`p0`), in metres.

@@ -70,8 +70,8 @@ use rustix::thread::futex;
 
 /// The POSIX shared-memory name prefix of a run's table (`ptswarm_wake.<run-id>`).
 pub const TABLE_PREFIX: &str = "ptswarm_wake.";
-/// Followers a table has slots for (the scenario's limit).
-pub const MAX_FOLLOWERS: usize = 128;
+/// Followers a table has slots for: the wire format's (and the scenario's) limit.
+pub use ptswarm_msgs::MAX_FOLLOWERS;
 /// Slots shared by [`Role::Tool`]s.
 pub const TOOL_SLOTS: usize = 8;
 /// Slots of the fixed roles: plant, leader, launcher, bench server, bench client.

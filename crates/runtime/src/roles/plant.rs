@@ -21,6 +21,7 @@ use crate::core::PlantCore;
 use crate::faults::{Detected, Fault, FaultInjector, FaultKind, FaultSpec, FaultTarget, Policy};
 use crate::network::{SHARE_AGE_NONE, SHARE_AGE_SLOTS};
 use crate::output::{RunInfo, RunOutputs};
+use crate::recorder::Recorder;
 use crate::RunError;
 
 /// How many times the plant sends END at the end of a run.
@@ -98,7 +99,8 @@ pub struct Plant<'a> {
     tp: &'a mut dyn PlantTransport,
     injector: &'a mut dyn FaultInjector,
     clock: &'a dyn Clock,
-    outputs: RunOutputs,
+    /// The run's outputs, on their own thread.
+    outputs: Recorder,
     core: PlantCore,
     tag: u64,
     followers: Vec<FollowerBook>,
@@ -121,16 +123,6 @@ pub struct Plant<'a> {
     completed: bool,
     cur: TickState,
     faults: Vec<Fault>,
-    /// Lock-step: the last integrated tick, not yet fed to the outputs (see
-    /// [`Plant::record_deferred`]).
-    deferred: Option<Deferred>,
-}
-
-/// An integrated tick whose recording waits for the next tick's states to be out.
-struct Deferred {
-    record: TickRecord,
-    /// Paced runs: (scheduled start, actual start, round, period) in ns.
-    pacing: Option<(u64, u64, u64, u64)>,
 }
 
 impl<'a> Plant<'a> {
@@ -149,7 +141,7 @@ impl<'a> Plant<'a> {
         };
         // A run id the transport would refuse: say so before creating any output.
         ServiceNames::new(&opts.run_id).map_err(transport_err)?;
-        let outputs = RunOutputs::create(scenario, out, &info)?;
+        let outputs = Recorder::start(RunOutputs::create(scenario, out, &info)?, scenario)?;
         let clock = opts.clock.as_ref();
         let now = clock.now();
         Ok(Self {
@@ -199,7 +191,6 @@ impl<'a> Plant<'a> {
                 got_cmd: vec![false; n],
             },
             faults: Vec::new(),
-            deferred: None,
         })
     }
 
@@ -236,7 +227,7 @@ impl<'a> Plant<'a> {
             .cloned()
             .collect();
         if due.iter().any(|f| f.target == FaultTarget::Plant) {
-            self.outputs()?.flush()?;
+            self.outputs.flush()?;
         }
         let injected = self.injector.inject(tick, &due);
         let now = self.clock.now();
@@ -416,9 +407,7 @@ impl<'a> Plant<'a> {
         let event = loss.found_dead_at(self.cur.tick, self.cur.t);
         let amended = *loss;
         log_fault(self.scenario, &event);
-        let scenario = self.scenario;
-        self.outputs()?
-            .found_dead(index, &amended, &event, scenario)?;
+        self.outputs.found_dead(index, amended, event)?;
         Ok(())
     }
 
@@ -625,37 +614,7 @@ impl<'a> Plant<'a> {
             (Some(p), Some(s)) => Some((s, self.cur.start_ns, round, p)),
             _ => None,
         };
-        self.deferred = Some(Deferred { record, pacing });
-        if self.period_ns.is_some() {
-            // Paced: the rest of the period is idle, record now (off the next round).
-            self.record_deferred()?;
-        }
-        Ok(())
-    }
-
-    /// Feeds the last integrated tick to the outputs (digest, summary, latency, trace, MCAP),
-    /// if it is not yet.
-    ///
-    /// Lock-step, [`Plant::integrate`] leaves this to the caller, to be done after the next
-    /// tick's [`Plant::publish`]: the recording (at 64 followers most of the plant's work of a
-    /// tick: SHA-256, histograms, encoding) then runs while the followers compute, instead of
-    /// between their rounds. Everything else written to the outputs (a fault, a flush, the end
-    /// of the run) records the deferred tick first, so the order of the trace is that of the
-    /// ticks and faults as they happened.
-    pub fn record_deferred(&mut self) -> Result<(), RunError> {
-        if let Some(d) = self.deferred.take() {
-            self.outputs.observe(&d.record)?;
-            if let Some((s, a, r, p)) = d.pacing {
-                self.outputs.observe_pacing(s, a, r, p);
-            }
-        }
-        Ok(())
-    }
-
-    /// The outputs, with the deferred tick recorded.
-    fn outputs(&mut self) -> Result<&mut RunOutputs, RunError> {
-        self.record_deferred()?;
-        Ok(&mut self.outputs)
+        self.outputs.observe(record, pacing)
     }
 
     fn record(
@@ -677,8 +636,7 @@ impl<'a> Plant<'a> {
             found_dead: None,
         };
         log_fault(self.scenario, &fault);
-        let scenario = self.scenario;
-        self.outputs()?.fault(&fault, scenario)?;
+        self.outputs.fault(fault)?;
         self.faults.push(fault);
         Ok(())
     }
@@ -769,7 +727,6 @@ impl<'a> Plant<'a> {
             let wall = self.clock.now() - self.wall0;
             m.insert("wall_time_s".into(), wall.as_secs_f64().into());
         }
-        self.record_deferred()?;
         let summary = self.outputs.finish(end_tick, extra)?;
         if !self.completed {
             return Err(RunError::Interrupted);
@@ -864,7 +821,6 @@ pub fn run_plant(
             break;
         }
         plant.publish()?;
-        plant.record_deferred()?;
         loop {
             match plant.collect()? {
                 Barrier::Complete => break,
