@@ -437,6 +437,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    if plant_local && plant_status.is_none() {
+        // The plant exited between its own check and the check of everyone above.
+        plant_status = procs[0].child.wait().ok();
+    }
     let statuses: Vec<(String, Option<i32>)> = procs
         .iter_mut()
         .map(|p| (p.role.clone(), p.child.wait().ok().and_then(|s| s.code())))
