@@ -173,6 +173,8 @@ fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
         // plant's whole wall time.
         let rate = cpu["ticks_per_s"].as_f64().unwrap();
         assert!(rate > 0.0 && rate <= 1001.5, "{cpu}");
+        // /proc/stat is readable here: the host's steal over the window is a number of ms.
+        assert!(cpu["host_steal_ms"].is_u64(), "{cpu}");
         let window = cpu["wall_s"].as_f64().unwrap();
         assert!(window < s["wall_time_s"].as_f64().unwrap(), "{cpu} {s}");
         // A paced swarm of 6 processes runs SCHED_FIFO where permitted, unless told not to.

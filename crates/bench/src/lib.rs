@@ -589,17 +589,19 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let dma = opts.dma_latency;
     let note_paced = |p: &PacedFigures| {
         progress.note(&format!(
-            "{}: N={} wait {} dma {}: round p50 {:.1} us, p99 {:.1} us, misses {} ({:.2} %), start late p99 {:.1} us, CPU {} us/tick",
+            "{}: N={} wait {} dma {} {}: round p50 {:.1} us, p99 {:.1} us, misses {} ({:.2} %), start late p99 {:.1} us, CPU {} us/tick, host steal {} ms",
             p.name,
             p.n_followers,
             p.wait,
             p.dma_latency,
+            p.sched,
             p.round.p50_us,
             p.round.p99_us,
             p.deadline_misses,
             p.miss_pct,
             p.start_late.p99_us,
-            p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
+            p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}")),
+            p.host_steal_ms.map_or("-".into(), |s| s.to_string())
         ))
     };
     if p.jitter {

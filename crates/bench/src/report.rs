@@ -276,6 +276,9 @@ pub struct PacedFigures {
     pub cpu_per_tick_us: Option<f64>,
     /// CPU time over wall time: cores kept busy.
     pub cpu_cores: Option<f64>,
+    /// CPU time the VM's host stole during the run, every CPU (`summary.json`
+    /// `cpu.host_steal_ms`): misses no code of the run causes; `None` where unknown.
+    pub host_steal_ms: Option<u64>,
     /// Deadline misses in % of the paced ticks.
     pub miss_pct: f64,
     /// Rate, Hz.

@@ -574,6 +574,7 @@ impl<'a> Ctx<'a> {
             dma_latency: sum["dma_latency"].as_str().unwrap_or("unknown").to_string(),
             cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
             cpu_cores: sum["cpu"]["cores"].as_f64(),
+            host_steal_ms: sum["cpu"]["host_steal_ms"].as_u64(),
             miss_pct: if ticks > 0 {
                 100.0 * deadline_misses as f64 / ticks as f64
             } else {

@@ -39,11 +39,25 @@ pub fn run_pids(extra: &serde_json::Value) -> Vec<u32> {
     pids
 }
 
+/// Time the hypervisor ran something else while this machine's CPUs wanted to run, summed
+/// over the CPUs, in ms (`/proc/stat`'s `steal`, in clock ticks of 10 ms); `None` where not
+/// readable.
+pub fn host_steal_ms() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = text.lines().find(|l| l.starts_with("cpu "))?;
+    let ticks: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    // SAFETY: sysconf(3) with a valid name; no memory is passed.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    let hz = if hz > 0 { hz as u64 } else { 100 };
+    Some(ticks * 1000 / hz)
+}
+
 /// CPU time of a set of processes at one instant.
 #[derive(Debug, Clone)]
 pub struct CpuSample {
     at: Instant,
     per_pid: Vec<(u32, Option<u64>)>,
+    steal_ms: Option<u64>,
 }
 
 impl CpuSample {
@@ -52,13 +66,15 @@ impl CpuSample {
         Self {
             at: Instant::now(),
             per_pid: pids.iter().map(|&p| (p, process_cpu_ns(p))).collect(),
+            steal_ms: host_steal_ms(),
         }
     }
 
     /// The `cpu` object of `summary.json` for the `ticks` run between `self` and `end`: CPU
-    /// time of the processes alive at both samples, per tick and in cores, and the tick rate
-    /// over that window (`ticks_per_s`: the steady rate, without the start-up of the
-    /// processes and the writing of the outputs).
+    /// time of the processes alive at both samples, per tick and in cores, the tick rate over
+    /// that window (`ticks_per_s`: the steady rate, without the start-up of the processes and
+    /// the writing of the outputs) and the CPU time the VM's host stole meanwhile
+    /// (`host_steal_ms`, every CPU of the machine; `null` where unknown).
     pub fn report(&self, end: &CpuSample, ticks: u64) -> serde_json::Value {
         let mut total = 0u64;
         let mut counted = 0usize;
@@ -83,6 +99,11 @@ impl CpuSample {
             "ticks": ticks,
             "processes": counted,
             "ticks_per_s": if wall > 0.0 { ticks as f64 / wall } else { 0.0 },
+            // A VM's host taking the CPUs away: the deadline misses no code of the run causes.
+            "host_steal_ms": match (self.steal_ms, end.steal_ms) {
+                (Some(a), Some(b)) => serde_json::Value::from(b.saturating_sub(a)),
+                _ => serde_json::Value::Null,
+            },
             "source": "/proc/<pid>/task/*/schedstat of the plant, the launcher and its children, end of tick 0 to end of the last tick",
         })
     }

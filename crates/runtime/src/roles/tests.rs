@@ -485,8 +485,8 @@ fn restarted_follower_rejoins_and_its_out_neighbour_reconnects_works() {
 }
 
 /// Every fault of `run`'s trace (`expected` of them) sits between the tick records of the tick
-/// before it and of its own tick, as it happened: the plant records a lock-step tick only after
-/// the next tick's states are out, and must still write it before that tick's faults.
+/// before it and of its own tick, as it happened, and every tick is recorded once, in order:
+/// the plant hands ticks and faults to its recorder thread, which must keep their order.
 fn assert_faults_between_their_ticks(run: &TestRun, ticks: u64, expected: usize) {
     let reader = ptswarm_trace::TraceReader::open(run.dir.join("trace.bin")).unwrap();
     let mut last_tick = None;
