@@ -4,10 +4,16 @@
 //! Recording a tick (the SHA-256 digest, the summary, the latency histograms, `trace.bin`,
 //! `trace.mcap`) is most of the plant's own work at 64 followers, several hundred µs to ms a
 //! tick. Done on the plant's thread it held up every round (lock-step) or the next tick's start
-//! (paced, when the disk stalled a write). On its own thread, at a low priority (SCHED_OTHER,
-//! nice [`RECORDER_NICE`], whatever the plant's policy), it runs while the plant waits and
-//! when a CPU is free; the plant's thread only moves the tick's record into a bounded queue
-//! ([`QUEUE_TICKS`]: when the recorder falls that far behind, the plant waits for it).
+//! (paced, when the disk stalled a write). On its own thread, under SCHED_IDLE whatever the
+//! plant's policy, it runs only on a CPU no role of the swarm wants, and any role that wakes
+//! takes the CPU back at once; the plant's thread only moves the tick's record into a bounded
+//! queue ([`QUEUE_TICKS`]: when the recorder falls that far behind, the plant waits for it,
+//! and the CPUs it frees let the recorder catch up).
+//!
+//! Measured back to back on the 2-vCPU VM, paper scenario, 5 s lock-step: under SCHED_OTHER at
+//! nice 10 the recorder took time slices inside the rounds (round p50 97-107 µs, p99 523-686
+//! µs, 7 000-7 200 ticks/s); under SCHED_IDLE round p50 84-86 µs, p99 166-267 µs, 4 700-5 500
+//! ticks/s (on the plant's thread before: p50 140 µs, p99 238 µs, 3 900 ticks/s).
 //!
 //! The order of ticks, faults and flushes is that of the calls, so the trace and the digest
 //! are the same as with the outputs on the plant's thread. A failure of the recorder (a full
@@ -26,9 +32,6 @@ use crate::RunError;
 
 /// Ticks the queue holds before the plant waits for the recorder.
 pub const QUEUE_TICKS: usize = 256;
-
-/// The recorder thread's nice value (0 = the plant's; 19 = lowest).
-pub const RECORDER_NICE: i32 = 10;
 
 /// Paced runs: (scheduled start, actual start, round, period) of a tick, in ns.
 pub type Pacing = (u64, u64, u64, u64);
@@ -189,16 +192,12 @@ fn record(
     Ok(None)
 }
 
-/// Puts the calling thread under SCHED_OTHER at nice [`RECORDER_NICE`] (it inherited the
-/// plant's policy, SCHED_FIFO in a small paced run): the roles of the swarm always come first.
-/// Silently kept where refused.
+/// Puts the calling thread under SCHED_IDLE (it inherited the plant's policy, SCHED_FIFO in a
+/// small paced run): the roles of the swarm always come first. Silently kept where refused.
 fn lower_priority() {
     let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: sched_setscheduler(2) / setpriority(2) on the calling thread (tid) with valid
-    // arguments; no memory is shared.
+    // SAFETY: sched_setscheduler(2) on the calling thread (tid) with a valid param.
     unsafe {
-        let tid = libc::gettid();
-        libc::sched_setscheduler(tid, libc::SCHED_OTHER, &param);
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, RECORDER_NICE);
+        libc::sched_setscheduler(libc::gettid(), libc::SCHED_IDLE, &param);
     }
 }
