@@ -290,6 +290,8 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         extra,
         faults,
         clock: ptswarm_runtime::roles::system_clock(),
+        // Roles that sleep while they wait leave idle CPU to an idle recorder; pollers do not.
+        recorder_idle: !matches!(wait, WaitStrategy::Spin | WaitStrategy::Yield),
     };
     let mut injector = crate::inject::SignalInjector::from_specs(&opts.faults);
     let started = std::time::Instant::now();

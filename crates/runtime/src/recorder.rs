@@ -5,10 +5,13 @@
 //! `trace.mcap`) is most of the plant's own work at 64 followers, several hundred µs to ms a
 //! tick. Done on the plant's thread it held up every round (lock-step) or the next tick's start
 //! (paced, when the disk stalled a write). On its own thread, under SCHED_IDLE whatever the
-//! plant's policy, it runs only on a CPU no role of the swarm wants, and any role that wakes
-//! takes the CPU back at once; the plant's thread only moves the tick's record into a bounded
-//! queue ([`QUEUE_TICKS`]: when the recorder falls that far behind, the plant waits for it,
-//! and the CPUs it frees let the recorder catch up).
+//! plant's policy (when the roles sleep while they wait), it runs only on a CPU no role of the
+//! swarm wants, and any role that wakes takes the CPU back at once; the plant's thread only
+//! moves the tick's record into a bounded queue ([`QUEUE_TICKS`]: when the recorder falls that
+//! far behind, the plant waits for it, and the CPUs it frees let the recorder catch up). With
+//! roles that poll (`spin`, `yield`) no CPU is ever free, and a SCHED_IDLE recorder starved the
+//! run (a `spin` lock-step fell from 56 to 10 ticks/s): the recorder then runs SCHED_OTHER at
+//! nice [`RECORDER_NICE`].
 //!
 //! Measured back to back on the 2-vCPU VM, paper scenario, 5 s lock-step: under SCHED_OTHER at
 //! nice 10 the recorder took time slices inside the rounds (round p50 97-107 µs, p99 523-686
@@ -32,6 +35,9 @@ use crate::RunError;
 
 /// Ticks the queue holds before the plant waits for the recorder.
 pub const QUEUE_TICKS: usize = 256;
+
+/// The recorder's nice value when it cannot be SCHED_IDLE (roles that poll).
+pub const RECORDER_NICE: i32 = 10;
 
 /// Paced runs: (scheduled start, actual start, round, period) of a tick, in ns.
 pub type Pacing = (u64, u64, u64, u64);
@@ -60,14 +66,15 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts the recorder thread on `outputs` (`scenario` describes the faults).
-    pub fn start(outputs: RunOutputs, scenario: &Scenario) -> Result<Self, RunError> {
+    /// Starts the recorder thread on `outputs` (`scenario` describes the faults), under
+    /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`].
+    pub fn start(outputs: RunOutputs, scenario: &Scenario, idle: bool) -> Result<Self, RunError> {
         let (tx, rx) = sync_channel(QUEUE_TICKS);
         let scenario = scenario.clone();
         let thread = std::thread::Builder::new()
             .name("ptswarm-recorder".into())
             .spawn(move || {
-                lower_priority();
+                lower_priority(idle);
                 record(outputs, &scenario, rx)
             })
             .map_err(|e| RunError::Io(format!("cannot start the recorder thread: {e}")))?;
@@ -192,12 +199,23 @@ fn record(
     Ok(None)
 }
 
-/// Puts the calling thread under SCHED_IDLE (it inherited the plant's policy, SCHED_FIFO in a
-/// small paced run): the roles of the swarm always come first. Silently kept where refused.
-fn lower_priority() {
+/// Puts the calling thread under SCHED_IDLE (`idle`) or SCHED_OTHER at nice
+/// [`RECORDER_NICE`]; it inherited the plant's policy, SCHED_FIFO in a small paced run. The
+/// roles of the swarm come first. Silently kept where refused.
+fn lower_priority(idle: bool) {
     let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: sched_setscheduler(2) on the calling thread (tid) with a valid param.
+    let policy = if idle {
+        libc::SCHED_IDLE
+    } else {
+        libc::SCHED_OTHER
+    };
+    // SAFETY: sched_setscheduler(2) / setpriority(2) on the calling thread (tid) with valid
+    // arguments; no memory is shared.
     unsafe {
-        libc::sched_setscheduler(libc::gettid(), libc::SCHED_IDLE, &param);
+        let tid = libc::gettid();
+        libc::sched_setscheduler(tid, policy, &param);
+        if !idle {
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, RECORDER_NICE);
+        }
     }
 }

@@ -74,6 +74,10 @@ pub struct PlantOptions {
     pub faults: Vec<crate::faults::FaultSpec>,
     /// The clock the plant reads and paces with.
     pub clock: Arc<dyn Clock>,
+    /// Run the recorder thread under SCHED_IDLE ([`crate::recorder`]): when the roles sleep
+    /// while they wait (`block`, `hybrid`, `timed`). With `spin` or `yield` no CPU is ever
+    /// idle and an idle recorder would starve the run: it runs SCHED_OTHER at nice 10 then.
+    pub recorder_idle: bool,
 }
 
 /// Options of a follower or leader process.

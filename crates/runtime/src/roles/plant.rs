@@ -141,7 +141,11 @@ impl<'a> Plant<'a> {
         };
         // A run id the transport would refuse: say so before creating any output.
         ServiceNames::new(&opts.run_id).map_err(transport_err)?;
-        let outputs = Recorder::start(RunOutputs::create(scenario, out, &info)?, scenario)?;
+        let outputs = Recorder::start(
+            RunOutputs::create(scenario, out, &info)?,
+            scenario,
+            opts.recorder_idle,
+        )?;
         let clock = opts.clock.as_ref();
         let now = clock.now();
         Ok(Self {

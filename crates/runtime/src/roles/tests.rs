@@ -266,6 +266,7 @@ fn run_swarm_lagging(
         extra: serde_json::json!({}),
         faults,
         clock: system_clock(),
+        recorder_idle: true,
     };
     let mut injector = InProcInjector {
         run: run.id.clone(),
@@ -667,6 +668,7 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
         extra: serde_json::json!({}),
         faults: Vec::new(),
         clock: clock.clone(),
+        recorder_idle: true,
     };
     let t0 = Instant::now();
     let summary = run_plant(
