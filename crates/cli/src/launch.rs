@@ -168,6 +168,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
     let cpus = allowed_cpus();
+    // Whether the roles poll while they wait (`spin`, `yield`): then never SCHED_FIFO below.
+    let mut polling = matches!(
+        scenario.run.wait,
+        ptswarm_scenario::WaitSetting::Spin | ptswarm_scenario::WaitSetting::Yield
+    );
     if let Some(w) = &args.wait {
         let w = if w == "auto" {
             let rate = crate::roles::parse_rate(&args.rate)
@@ -190,6 +195,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         } else {
             w.clone()
         };
+        polling = w == "spin" || w == "yield";
         common.extend(["--wait".into(), w]);
     }
     if let Some(d) = args.duration {
@@ -214,11 +220,12 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
     // Paced and small enough to sleep between ticks: SCHED_FIFO, so that no SCHED_OTHER
     // thread of the host holds a CPU a woken role needs (see `rt::PACED_RT_PRIORITY`). Never
-    // in lock-step, nor above 4 processes per CPU: a swarm that cannot keep its period would
-    // hold the CPUs under SCHED_FIFO.
+    // in lock-step, nor above 4 processes per CPU, nor with a polling wait: a swarm that does
+    // not sleep would hold the CPUs under SCHED_FIFO (a paced `yield` swarm missed 86 % of
+    // its deadlines so, and starved the host).
     let processes = placement.local.len();
     let small = processes <= ptswarm_transport::AUTO_HYBRID_PROCESSES_PER_CORE * cpus.len();
-    if rt.rt_priority.is_none() && rate.is_some() && small {
+    if rt.rt_priority.is_none() && rate.is_some() && small && !polling {
         let prio = crate::rt::PACED_RT_PRIORITY;
         if crate::rt::fifo_permitted(prio) {
             rt.rt_priority = Some(prio);
