@@ -119,6 +119,11 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
             // Liveness is not under test: a loaded machine must not declare anyone hung.
             "--tick-timeout-ms",
             "5000",
+            // Neither is scheduling: under the paced default, SCHED_FIFO, the rogue
+            // (SCHED_OTHER) runs only between rounds and its forged command of the current
+            // tick rarely reaches the plant while it collects that tick.
+            "--rt-priority",
+            "0",
         ])
         .output()
         .unwrap();
