@@ -256,3 +256,42 @@ fn launch_refuses_a_bad_file_and_starts_nothing_works() {
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
+
+/// Proves `ptswarm launch` refuses a bad `--wait` or `--rate` itself, before it starts a
+/// process: exit code 2, one line naming the option, no process started (no "plant pid" line,
+/// no output directory, no node or service of its run id). Before, a bad `--wait` started the
+/// whole swarm, every role printed the error and the launcher exited 1.
+#[test]
+fn launch_refuses_a_bad_wait_or_rate_and_starts_nothing_works() {
+    let _guard = serial();
+    let dir = RunDir::new("launch-bad-option");
+    for (option, value) in [("--wait", "bogus"), ("--wait", "hybrid:x"), ("--rate", "0")] {
+        let run_id = unique_run_id("badopt");
+        let out_dir = dir.join("run");
+        let out = ptswarm()
+            .arg("launch")
+            .arg(topology("paper.toml"))
+            .arg("--out")
+            .arg(&out_dir)
+            .args(["--run-id", &run_id, "--no-report", "--duration", "1"])
+            .args([option, value])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(2), "{option} {value}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{option} {value}: {stderr}");
+        assert!(
+            stderr.starts_with(&format!("error: {option} {value}")),
+            "{stderr}"
+        );
+        assert!(!stdout.contains("plant pid"), "{option} {value}: {stdout}");
+        assert!(
+            !out_dir.exists(),
+            "a refused launch created {}",
+            out_dir.display()
+        );
+        let left = leftovers(&run_id);
+        assert!(left.is_empty(), "run {run_id} left {left:?}");
+    }
+}

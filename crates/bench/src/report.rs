@@ -474,8 +474,9 @@ pub struct BenchReport {
     /// (c) the largest N of the scaling part over every transport and wait strategy of
     /// [`crate::SCALING_WAITS`] (iceoryx2 vs UDS at N = 64).
     pub scaling_waits: Vec<LockstepRun>,
-    /// One follower's controller step, µs: the criterion bench's loop
-    /// (`cargo bench -p ptswarm-control --bench follower`) timed in this process, median of
+    /// One follower's controller step, µs: the loop of the criterion bench
+    /// `follower_controller_step_30s` (`cargo bench -p ptswarm-control --bench follower`: the
+    /// fixture restarted every 30 s of simulated time) timed in this process, median of
     /// batches.
     pub controller_step_us: Option<f64>,
     /// (d) paced jitter and cyclictest.
@@ -751,7 +752,7 @@ impl BenchReport {
         // 6. The controller step.
         t.push(Target::new(
             "controller step",
-            "one follower's controller step (criterion loop, timed in-process)",
+            "one follower's controller step over the paper run's 30 s (criterion loop, timed in-process)",
             self.controller_step_us,
             "us",
             "<=",
@@ -941,7 +942,7 @@ impl BenchReport {
             let _ = writeln!(m);
         }
         if let Some(us) = self.controller_step_us {
-            let _ = writeln!(m, "## Controller step\n\nOne follower's controller step (the criterion bench's loop, timed in this process, median of batches): {us:.3} µs.\n");
+            let _ = writeln!(m, "## Controller step\n\nOne follower's controller step over the phases of the paper's 30 s run (the loop of the criterion bench `follower_controller_step_30s`, timed in this process, median of batches): {us:.3} µs.\n");
         }
         if self.jitter.paced.is_some()
             || self.jitter.cyclictest.is_some()

@@ -1,18 +1,19 @@
 //! One follower's controller step, timed in this process: the fixture of the criterion bench
-//! `cargo bench -p ptswarm-control --bench follower` ([`StepFixture`]: same controller, state
-//! and inputs), so that `ptswarm bench` reports the figure without cargo.
+//! `cargo bench -p ptswarm-control --bench follower` ([`RunFixture`]: same controller, state
+//! and inputs, restarted every 30 s of simulated time as its `follower_controller_step_30s`),
+//! so that `ptswarm bench` reports the figure without cargo.
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use ptswarm_control::fixture::StepFixture;
+use ptswarm_control::fixture::RunFixture;
 
 /// Batches timed; the median batch is reported.
 pub const BATCHES: usize = 15;
 
 /// The median over [`BATCHES`] batches of `iterations` steps of the time per step, µs.
 pub fn controller_step_us(iterations: usize) -> f64 {
-    let mut sut = StepFixture::new();
+    let mut sut = RunFixture::new();
     let iterations = iterations.max(1);
     let mut per_step: Vec<f64> = (0..BATCHES)
         .map(|_| {

@@ -189,11 +189,12 @@ fn bench_quick_writes_every_section_works() {
     // The paced default runs SCHED_FIFO where permitted; the SCHED_OTHER lever never does, and
     // the cyclictest it is compared with runs under the swarm's policy.
     let sched = |r: &serde_json::Value| r["figures"]["sched"].as_str().unwrap().to_string();
-    let expected = if fifo_permitted() {
-        "SCHED_FIFO 20"
-    } else {
-        "SCHED_OTHER"
-    };
+    let expected =
+        if ptswarm_transport::sched::fifo_permitted(ptswarm_transport::sched::PACED_RT_PRIORITY) {
+            "SCHED_FIFO 20"
+        } else {
+            "SCHED_OTHER"
+        };
     assert_eq!(sched(&paced[0]), expected);
     assert_eq!(paced[3]["lever"], "SCHED_OTHER");
     assert_eq!(sched(&paced[3]), "SCHED_OTHER");
@@ -237,16 +238,4 @@ fn bench_quick_writes_every_section_works() {
     }
     assert!(report.markdown.contains("## Targets"));
     let _ = std::fs::remove_dir_all(&out);
-}
-
-/// Whether this process may run a thread under SCHED_FIFO 20 (what `launch` asks for a small
-/// paced swarm): a short-lived thread asks.
-fn fifo_permitted() -> bool {
-    std::thread::spawn(|| {
-        let param = libc::sched_param { sched_priority: 20 };
-        // SAFETY: pthread_setschedparam(3) on the calling thread with a valid param.
-        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
-    })
-    .join()
-    .unwrap()
 }

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use clap::Args;
 
 use ptswarm_scenario::{Placed, Scenario};
+use ptswarm_transport::WaitStrategy;
 
 use crate::rt::TransportKind;
 use crate::{load_scenario, multihost, shutdown_flag};
@@ -142,9 +143,42 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     ) {
         return c;
     }
-    if let Err(c) = crate::roles::parse_rate(&args.rate) {
-        return c;
-    }
+    let rate = match crate::roles::parse_rate(&args.rate) {
+        Ok(r) => r.or(scenario.run.rate_hz),
+        Err(c) => return c,
+    };
+    let placement = match Placement::of(&args, &scenario) {
+        Ok(p) => p,
+        Err(c) => return c,
+    };
+    let cpus = allowed_cpus();
+    // `--wait`, checked before anything starts; `auto` is resolved here for every child, from
+    // the processes of this host only (the others run on other CPUs).
+    let wait = match args.wait.as_deref() {
+        None => None,
+        Some("auto") => {
+            let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
+            let processes = placement.local.len();
+            let chosen = WaitStrategy::adaptive(processes, cpus.len(), period);
+            println!(
+                "launch: --wait auto: {chosen} ({processes} processes on {} CPUs, {})",
+                cpus.len(),
+                if period.is_some() {
+                    "paced"
+                } else {
+                    "lock-step"
+                }
+            );
+            Some(chosen)
+        }
+        Some(w) => match w.parse::<WaitStrategy>() {
+            Ok(s) => Some(s),
+            Err(e) => {
+                eprintln!("error: --wait {w}: {e}");
+                return ExitCode::from(2);
+            }
+        },
+    };
     let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
         Ok(f) => f,
         Err(e) => {
@@ -157,46 +191,19 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("error: --run-id {run_id:?}: {e}");
         return ExitCode::from(2);
     }
-    let placement = match Placement::of(&args, &scenario) {
-        Ok(p) => p,
-        Err(c) => return c,
-    };
     let mut rt = args.rt.clone();
     rt.transport = placement.kind;
     ptswarm_transports::cleanup_stale(rt.transport);
     let shutdown = shutdown_flag();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
-    let cpus = allowed_cpus();
     // Whether the roles poll while they wait (`spin`, `yield`): then never SCHED_FIFO below.
-    let mut polling = matches!(
-        scenario.run.wait,
-        ptswarm_scenario::WaitSetting::Spin | ptswarm_scenario::WaitSetting::Yield
+    let polling = matches!(
+        wait.unwrap_or_else(|| crate::roles::scenario_wait(&scenario)),
+        WaitStrategy::Spin | WaitStrategy::Yield
     );
-    if let Some(w) = &args.wait {
-        let w = if w == "auto" {
-            let rate = crate::roles::parse_rate(&args.rate)
-                .unwrap_or(None)
-                .or(scenario.run.rate_hz);
-            let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
-            // The processes of this host only: the others run on other CPUs.
-            let processes = placement.local.len();
-            let chosen = ptswarm_transport::WaitStrategy::adaptive(processes, cpus.len(), period);
-            println!(
-                "launch: --wait auto: {chosen} ({processes} processes on {} CPUs, {})",
-                cpus.len(),
-                if period.is_some() {
-                    "paced"
-                } else {
-                    "lock-step"
-                }
-            );
-            chosen.to_string()
-        } else {
-            w.clone()
-        };
-        polling = w == "spin" || w == "yield";
-        common.extend(["--wait".into(), w]);
+    if let Some(w) = wait {
+        common.extend(["--wait".into(), w.to_string()]);
     }
     if let Some(d) = args.duration {
         common.extend(["--duration".into(), d.to_string()]);
@@ -204,9 +211,6 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Every role knows the rate: the plant paces at it, a `timed` wait sleeps by it.
     common.extend(["--rate".into(), args.rate.clone()]);
     // Every role uses the same tick timeout (the followers drop silent neighbours after half).
-    let rate = crate::roles::parse_rate(&args.rate)
-        .unwrap_or(None)
-        .or(scenario.run.rate_hz);
     let peer = crate::roles::PeerArgs {
         topology: args.topology.clone(),
         run_id: run_id.clone(),
@@ -259,7 +263,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             Vec::new()
         }
     };
-    if args.rt.rt_priority.is_some() && matches!(args.wait.as_deref(), Some("spin" | "yield")) {
+    if args.rt.rt_priority.is_some() && polling {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
     common.extend(rt.forward());

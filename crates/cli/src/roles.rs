@@ -160,14 +160,19 @@ fn configured_wait(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCo
             eprintln!("error: --wait {w}: {e}");
             ExitCode::from(2)
         }),
-        None => Ok(match s.run.wait {
-            ptswarm_scenario::WaitSetting::Spin => WaitStrategy::Spin,
-            ptswarm_scenario::WaitSetting::Yield => WaitStrategy::Yield,
-            ptswarm_scenario::WaitSetting::Block => WaitStrategy::Block,
-            ptswarm_scenario::WaitSetting::Hybrid => WaitStrategy::Hybrid {
-                spin: Duration::from_micros(s.run.hybrid_spin_us),
-            },
-        }),
+        None => Ok(scenario_wait(s)),
+    }
+}
+
+/// The wait strategy of the scenario's `[run] wait` (and `hybrid_spin_us`).
+pub fn scenario_wait(s: &Scenario) -> WaitStrategy {
+    match s.run.wait {
+        ptswarm_scenario::WaitSetting::Spin => WaitStrategy::Spin,
+        ptswarm_scenario::WaitSetting::Yield => WaitStrategy::Yield,
+        ptswarm_scenario::WaitSetting::Block => WaitStrategy::Block,
+        ptswarm_scenario::WaitSetting::Hybrid => WaitStrategy::Hybrid {
+            spin: Duration::from_micros(s.run.hybrid_spin_us),
+        },
     }
 }
 

@@ -97,27 +97,7 @@ impl RtArgs {
     }
 }
 
-/// The SCHED_FIFO priority `launch` gives every process of a paced swarm of at most
-/// [`ptswarm_transport::AUTO_HYBRID_PROCESSES_PER_CORE`] processes per CPU whose wait sleeps
-/// (not `spin` or `yield`), when permitted (`--rt-priority 0`: SCHED_OTHER). Above the kernel's threads of SCHED_OTHER: on the 2-vCPU
-/// VM of the measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s, and woken
-/// followers queued behind it on its CPU for 1.8 ms while the other CPU idled (`perf sched`):
-/// a run of deadline misses each time.
-pub const PACED_RT_PRIORITY: i32 = 20;
-
-/// Whether this process may run a thread under SCHED_FIFO at `prio`: a short-lived thread
-/// asks for it (the calling thread keeps its policy).
-pub fn fifo_permitted(prio: i32) -> bool {
-    std::thread::spawn(move || {
-        let param = libc::sched_param {
-            sched_priority: prio,
-        };
-        // SAFETY: pthread_setschedparam(3) on the calling thread with a valid param.
-        unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
-    })
-    .join()
-    .unwrap_or(false)
-}
+pub use ptswarm_transport::sched::{fifo_permitted, PACED_RT_PRIORITY};
 
 /// The calling process's scheduling policy as `summary.json` tells it (`scheduling`):
 /// `SCHED_FIFO <priority>`, `SCHED_RR <priority>` or `SCHED_OTHER`, with ` (SCHED_FIFO <p>

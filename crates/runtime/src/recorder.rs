@@ -22,8 +22,11 @@
 //! are the same as with the outputs on the plant's thread. A failure of the recorder (a full
 //! disk) is returned by the next call, or by [`Recorder::finish`].
 
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::collections::VecDeque;
+use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 use ptswarm_eval::RunSummary;
 use ptswarm_scenario::Scenario;
@@ -35,6 +38,19 @@ use crate::RunError;
 
 /// Ticks the queue holds before the plant waits for the recorder.
 pub const QUEUE_TICKS: usize = 256;
+
+/// The plant wakes the recorder when this many jobs are queued (or for a flush or the
+/// finish), not for every tick: see [`BATCH_WAIT`].
+pub const WAKE_AT: usize = 8;
+
+/// The longest the recorder sleeps with jobs queued: it then records what is there, so a slow
+/// paced run is recorded within this of its ticks.
+///
+/// Woken for every tick (a channel's `send` to a sleeping receiver), the recorder cost the
+/// plant a `FUTEX_WAKE` per tick and itself a context switch per tick (`perf`: 11 % of the
+/// recorder's samples in `finish_task_switch`, paper scenario with `trace.mcap`); in batches
+/// both are paid once per [`WAKE_AT`] ticks, or per 10 ms.
+pub const BATCH_WAIT: Duration = Duration::from_millis(10);
 
 /// The recorder's nice value when it cannot be SCHED_IDLE (roles that poll).
 pub const RECORDER_NICE: i32 = 10;
@@ -59,9 +75,123 @@ enum Job {
     },
 }
 
+impl Job {
+    /// The plant waits for the answer: wake the recorder at once.
+    fn urgent(&self) -> bool {
+        matches!(self, Job::Flush(_) | Job::Finish { .. })
+    }
+}
+
+/// The queue between the plant (producer) and the recorder (consumer), in call order.
+#[derive(Default)]
+struct Queue {
+    state: Mutex<QueueState>,
+    /// The recorder waits here for jobs.
+    ready: Condvar,
+    /// The plant waits here for room.
+    room: Condvar,
+}
+
+#[derive(Default)]
+struct QueueState {
+    jobs: VecDeque<Job>,
+    /// The plant will queue nothing more (the [`Recorder`] was dropped or finished).
+    closed: bool,
+    /// The recorder thread ended (finished, failed or panicked): nothing is taken any more.
+    stopped: bool,
+    /// The recorder sleeps on `ready` / the plant on `room`: a notification is owed only then
+    /// (a `Condvar` notification is a syscall even with nobody waiting).
+    recorder_waiting: bool,
+    plant_waiting: bool,
+}
+
+impl Queue {
+    fn lock(&self) -> MutexGuard<'_, QueueState> {
+        // A panic while holding the lock leaves only a queue of jobs behind: still usable.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The plant's side: queues `job`, waiting while the queue is full; `false` when the
+    /// recorder has stopped.
+    fn push(&self, job: Job) -> bool {
+        let mut st = self.lock();
+        while st.jobs.len() >= QUEUE_TICKS && !st.stopped {
+            if st.recorder_waiting {
+                self.ready.notify_one();
+            }
+            st.plant_waiting = true;
+            st = self.room.wait(st).unwrap_or_else(|e| e.into_inner());
+            st.plant_waiting = false;
+        }
+        if st.stopped {
+            return false;
+        }
+        let wake = job.urgent() || st.jobs.len() + 1 >= WAKE_AT;
+        st.jobs.push_back(job);
+        if wake && st.recorder_waiting {
+            self.ready.notify_one();
+        }
+        true
+    }
+
+    /// The plant's side: nothing more comes.
+    fn close(&self) {
+        let mut st = self.lock();
+        st.closed = true;
+        if st.recorder_waiting {
+            self.ready.notify_one();
+        }
+    }
+
+    /// The recorder's side: moves every queued job into `batch` (empty on entry), sleeping
+    /// until there is one; `false` when the queue is closed and empty.
+    fn take(&self, batch: &mut VecDeque<Job>) -> bool {
+        let mut st = self.lock();
+        loop {
+            if !st.jobs.is_empty() {
+                std::mem::swap(&mut st.jobs, batch);
+                if st.plant_waiting {
+                    self.room.notify_one();
+                }
+                return true;
+            }
+            if st.closed {
+                return false;
+            }
+            st.recorder_waiting = true;
+            st = self
+                .ready
+                .wait_timeout(st, BATCH_WAIT)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+            st.recorder_waiting = false;
+        }
+    }
+
+    /// The recorder's side, on every way out of its thread: the plant stops waiting for it.
+    fn stop(&self) {
+        let mut st = self.lock();
+        st.stopped = true;
+        if st.plant_waiting {
+            self.room.notify_one();
+        }
+    }
+}
+
+/// Marks the queue stopped when the recorder thread ends, however it ends (a panic too).
+struct StopOnDrop(Arc<Queue>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.stop();
+    }
+}
+
 /// The recorder thread and the queue to it.
 pub struct Recorder {
-    tx: Option<SyncSender<Job>>,
+    queue: Arc<Queue>,
+    /// Cleared by [`Recorder::finish`] and by a failure: nothing more is queued.
+    open: bool,
     thread: Option<JoinHandle<Result<Option<RunSummary>, RunError>>>,
 }
 
@@ -69,17 +199,20 @@ impl Recorder {
     /// Starts the recorder thread on `outputs` (`scenario` describes the faults), under
     /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`].
     pub fn start(outputs: RunOutputs, scenario: &Scenario, idle: bool) -> Result<Self, RunError> {
-        let (tx, rx) = sync_channel(QUEUE_TICKS);
+        let queue = Arc::new(Queue::default());
         let scenario = scenario.clone();
+        let theirs = queue.clone();
         let thread = std::thread::Builder::new()
             .name("ptswarm-recorder".into())
             .spawn(move || {
+                let _stop = StopOnDrop(theirs.clone());
                 lower_priority(idle);
-                record(outputs, &scenario, rx)
+                record(outputs, &scenario, &theirs)
             })
             .map_err(|e| RunError::Io(format!("cannot start the recorder thread: {e}")))?;
         Ok(Self {
-            tx: Some(tx),
+            queue,
+            open: true,
             thread: Some(thread),
         })
     }
@@ -123,7 +256,7 @@ impl Recorder {
     /// returns the summary.
     pub fn finish(mut self, ticks: u64, extra: serde_json::Value) -> Result<RunSummary, RunError> {
         self.send(Job::Finish { ticks, extra })?;
-        self.tx = None;
+        self.close();
         match self.join()? {
             Some(summary) => Ok(summary),
             None => Err(RunError::Io("the recorder ended without a summary".into())),
@@ -131,16 +264,22 @@ impl Recorder {
     }
 
     fn send(&mut self, job: Job) -> Result<(), RunError> {
-        let sent = self.tx.as_ref().map(|tx| tx.send(job).is_ok());
-        match sent {
-            Some(true) => Ok(()),
-            _ => Err(self.failure()),
+        if self.open && self.queue.push(job) {
+            Ok(())
+        } else {
+            Err(self.failure())
+        }
+    }
+
+    fn close(&mut self) {
+        if std::mem::take(&mut self.open) {
+            self.queue.close();
         }
     }
 
     /// The recorder stopped: its error.
     fn failure(&mut self) -> RunError {
-        self.tx = None;
+        self.close();
         match self.join() {
             Err(e) => e,
             Ok(_) => RunError::Io("the recorder thread ended early".into()),
@@ -160,39 +299,42 @@ impl Drop for Recorder {
     /// An unfinished run (an error on the plant's side): the queued ticks are still recorded
     /// and the trace flushed, so that what happened until then is on disk.
     fn drop(&mut self) {
-        self.tx = None;
+        self.close();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
     }
 }
 
-/// The recorder's loop: every job in order until [`Job::Finish`] (the summary) or the plant's
-/// end of the queue (`None`, after flushing the trace).
+/// The recorder's loop: every job in order, in batches, until [`Job::Finish`] (the summary)
+/// or the plant's end of the queue (`None`, after flushing the trace).
 fn record(
     mut outputs: RunOutputs,
     scenario: &Scenario,
-    rx: Receiver<Job>,
+    queue: &Queue,
 ) -> Result<Option<RunSummary>, RunError> {
-    while let Ok(job) = rx.recv() {
-        match job {
-            Job::Tick(record, pacing) => {
-                outputs.observe(&record)?;
-                if let Some((s, a, r, p)) = pacing {
-                    outputs.observe_pacing(s, a, r, p);
+    let mut batch = VecDeque::with_capacity(QUEUE_TICKS);
+    while queue.take(&mut batch) {
+        while let Some(job) = batch.pop_front() {
+            match job {
+                Job::Tick(record, pacing) => {
+                    outputs.observe(&record)?;
+                    if let Some((s, a, r, p)) = pacing {
+                        outputs.observe_pacing(s, a, r, p);
+                    }
                 }
+                Job::Fault(f) => outputs.fault(&f, scenario)?,
+                Job::FoundDead {
+                    index,
+                    amended,
+                    event,
+                } => outputs.found_dead(index, &amended, &event, scenario)?,
+                Job::Flush(ack) => {
+                    outputs.flush()?;
+                    let _ = ack.send(());
+                }
+                Job::Finish { ticks, extra } => return outputs.finish(ticks, extra).map(Some),
             }
-            Job::Fault(f) => outputs.fault(&f, scenario)?,
-            Job::FoundDead {
-                index,
-                amended,
-                event,
-            } => outputs.found_dead(index, &amended, &event, scenario)?,
-            Job::Flush(ack) => {
-                outputs.flush()?;
-                let _ = ack.send(());
-            }
-            Job::Finish { ticks, extra } => return outputs.finish(ticks, extra).map(Some),
         }
     }
     outputs.flush()?;
@@ -217,5 +359,121 @@ fn lower_priority(idle: bool) {
         if !idle {
             libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, RECORDER_NICE);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    fn tick(k: u64) -> Job {
+        Job::Tick(
+            TickRecord {
+                tick: k,
+                ..TickRecord::default()
+            },
+            None,
+        )
+    }
+
+    fn ticks_of(batch: &VecDeque<Job>) -> Vec<u64> {
+        batch
+            .iter()
+            .map(|j| match j {
+                Job::Tick(r, _) => r.tick,
+                _ => u64::MAX,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn queue_hands_jobs_over_in_order_and_in_batches_works() {
+        let q = Queue::default();
+        for k in 0..5 {
+            assert!(q.push(tick(k)));
+        }
+        let mut batch = VecDeque::new();
+        assert!(q.take(&mut batch));
+        assert_eq!(ticks_of(&batch), vec![0, 1, 2, 3, 4]);
+        batch.clear();
+        q.close();
+        // Closed and empty: the recorder's loop ends.
+        assert!(!q.take(&mut batch));
+    }
+
+    #[test]
+    fn queue_makes_the_plant_wait_when_full_works() {
+        let q = Arc::new(Queue::default());
+        for k in 0..QUEUE_TICKS as u64 {
+            assert!(q.push(tick(k)));
+        }
+        let pushed = Arc::new(AtomicBool::new(false));
+        let plant = {
+            let (q, pushed) = (q.clone(), pushed.clone());
+            std::thread::spawn(move || {
+                let ok = q.push(tick(QUEUE_TICKS as u64));
+                pushed.store(true, Ordering::SeqCst);
+                ok
+            })
+        };
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(
+            !pushed.load(Ordering::SeqCst),
+            "a full queue took one more job"
+        );
+        let mut batch = VecDeque::new();
+        assert!(q.take(&mut batch));
+        assert_eq!(batch.len(), QUEUE_TICKS);
+        assert!(plant.join().unwrap());
+        batch.clear();
+        assert!(q.take(&mut batch));
+        assert_eq!(ticks_of(&batch), vec![QUEUE_TICKS as u64]);
+    }
+
+    #[test]
+    fn queue_releases_a_waiting_plant_when_the_recorder_stops_works() {
+        let q = Arc::new(Queue::default());
+        for k in 0..QUEUE_TICKS as u64 {
+            assert!(q.push(tick(k)));
+        }
+        let plant = {
+            let q = q.clone();
+            std::thread::spawn(move || q.push(tick(0)))
+        };
+        std::thread::sleep(Duration::from_millis(20));
+        // The recorder thread ends (a failure): the plant's push returns false, not hangs.
+        drop(StopOnDrop(q.clone()));
+        assert!(!plant.join().unwrap());
+        assert!(!q.push(tick(1)));
+    }
+
+    #[test]
+    fn queue_hands_a_concurrent_recorder_every_job_in_order_works() {
+        // A recorder thread taking batches while the plant pushes (woken by every WAKE_AT-th
+        // job, by the urgent flush, or by its own BATCH_WAIT) gets every job once, in order.
+        let q = Arc::new(Queue::default());
+        let recorder = {
+            let q = q.clone();
+            std::thread::spawn(move || {
+                let mut all = Vec::new();
+                let mut batch = VecDeque::new();
+                while q.take(&mut batch) {
+                    all.extend(ticks_of(&batch));
+                    batch.clear();
+                }
+                all
+            })
+        };
+        for k in 0..100 {
+            assert!(q.push(tick(k)));
+        }
+        let (ack, done) = sync_channel(1);
+        assert!(q.push(Job::Flush(ack)));
+        drop(done);
+        q.close();
+        let all = recorder.join().unwrap();
+        let expected: Vec<u64> = (0..100).chain([u64::MAX]).collect();
+        assert_eq!(all, expected);
     }
 }

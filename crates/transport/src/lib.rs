@@ -100,6 +100,7 @@ pub mod leader;
 pub mod pingpong;
 pub mod plant;
 mod protocol;
+pub mod sched;
 pub mod telemetry;
 mod wait;
 
