@@ -248,13 +248,7 @@ fn launch_refuses_a_bad_file_and_starts_nothing_works() {
         .output()
         .unwrap();
     assert_refused(&out, &path, line, bad);
-    assert!(
-        !out_dir.exists(),
-        "a refused launch created {}",
-        out_dir.display()
-    );
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_started_nothing(&out_dir, &run_id);
 }
 
 /// Proves `ptswarm launch` refuses a bad `--wait` or `--rate` itself, before it starts a
@@ -286,12 +280,18 @@ fn launch_refuses_a_bad_wait_or_rate_and_starts_nothing_works() {
             "{stderr}"
         );
         assert!(!stdout.contains("plant pid"), "{option} {value}: {stdout}");
-        assert!(
-            !out_dir.exists(),
-            "a refused launch created {}",
-            out_dir.display()
-        );
-        let left = leftovers(&run_id);
-        assert!(left.is_empty(), "run {run_id} left {left:?}");
+        assert_started_nothing(&out_dir, &run_id);
     }
+}
+
+/// Asserts a refused launch of `run_id` left nothing: no output directory `out_dir`, no
+/// resource of any backend (`ptswarm_transports::run_resources`).
+fn assert_started_nothing(out_dir: &Path, run_id: &str) {
+    assert!(
+        !out_dir.exists(),
+        "a refused launch created {}",
+        out_dir.display()
+    );
+    let left = leftovers(run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
