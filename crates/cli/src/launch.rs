@@ -171,12 +171,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             );
             Some(chosen)
         }
-        Some(w) => match w.parse::<WaitStrategy>() {
+        Some(w) => match crate::roles::parse_wait(w) {
             Ok(s) => Some(s),
-            Err(e) => {
-                eprintln!("error: --wait {w}: {e}");
-                return ExitCode::from(2);
-            }
+            Err(c) => return c,
         },
     };
     let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
@@ -198,10 +195,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
     // Whether the roles poll while they wait (`spin`, `yield`): then never SCHED_FIFO below.
-    let polling = matches!(
-        wait.unwrap_or_else(|| crate::roles::scenario_wait(&scenario)),
-        WaitStrategy::Spin | WaitStrategy::Yield
-    );
+    let polling = wait
+        .unwrap_or_else(|| crate::roles::scenario_wait(&scenario))
+        .polls();
     if let Some(w) = wait {
         common.extend(["--wait".into(), w.to_string()]);
     }

@@ -156,12 +156,17 @@ pub fn wait_strategy(
 
 fn configured_wait(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCode> {
     match &peer.wait {
-        Some(w) => w.parse().map_err(|e| {
-            eprintln!("error: --wait {w}: {e}");
-            ExitCode::from(2)
-        }),
+        Some(w) => parse_wait(w),
         None => Ok(scenario_wait(s)),
     }
+}
+
+/// Parses `--wait` (not `auto`, which the caller resolves), with the error on stderr.
+pub fn parse_wait(w: &str) -> Result<WaitStrategy, ExitCode> {
+    w.parse().map_err(|e| {
+        eprintln!("error: --wait {w}: {e}");
+        ExitCode::from(2)
+    })
 }
 
 /// The wait strategy of the scenario's `[run] wait` (and `hybrid_spin_us`).
@@ -296,7 +301,7 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         faults,
         clock: ptswarm_runtime::roles::system_clock(),
         // Roles that sleep while they wait leave idle CPU to an idle recorder; pollers do not.
-        recorder_idle: !matches!(wait, WaitStrategy::Spin | WaitStrategy::Yield),
+        recorder_idle: !wait.polls(),
     };
     let mut injector = crate::inject::SignalInjector::from_specs(&opts.faults);
     let started = std::time::Instant::now();

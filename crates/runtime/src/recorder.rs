@@ -134,7 +134,7 @@ impl Queue {
         true
     }
 
-    /// The plant's side: nothing more comes.
+    /// The plant's side: nothing more comes (again: no change).
     fn close(&self) {
         let mut st = self.lock();
         st.closed = true;
@@ -190,8 +190,7 @@ impl Drop for StopOnDrop {
 /// The recorder thread and the queue to it.
 pub struct Recorder {
     queue: Arc<Queue>,
-    /// Cleared by [`Recorder::finish`] and by a failure: nothing more is queued.
-    open: bool,
+    /// Taken when the thread is joined (the finish, a failure): nothing more is queued then.
     thread: Option<JoinHandle<Result<Option<RunSummary>, RunError>>>,
 }
 
@@ -212,7 +211,6 @@ impl Recorder {
             .map_err(|e| RunError::Io(format!("cannot start the recorder thread: {e}")))?;
         Ok(Self {
             queue,
-            open: true,
             thread: Some(thread),
         })
     }
@@ -256,7 +254,7 @@ impl Recorder {
     /// returns the summary.
     pub fn finish(mut self, ticks: u64, extra: serde_json::Value) -> Result<RunSummary, RunError> {
         self.send(Job::Finish { ticks, extra })?;
-        self.close();
+        self.queue.close();
         match self.join()? {
             Some(summary) => Ok(summary),
             None => Err(RunError::Io("the recorder ended without a summary".into())),
@@ -264,22 +262,16 @@ impl Recorder {
     }
 
     fn send(&mut self, job: Job) -> Result<(), RunError> {
-        if self.open && self.queue.push(job) {
+        if self.thread.is_some() && self.queue.push(job) {
             Ok(())
         } else {
             Err(self.failure())
         }
     }
 
-    fn close(&mut self) {
-        if std::mem::take(&mut self.open) {
-            self.queue.close();
-        }
-    }
-
     /// The recorder stopped: its error.
     fn failure(&mut self) -> RunError {
-        self.close();
+        self.queue.close();
         match self.join() {
             Err(e) => e,
             Ok(_) => RunError::Io("the recorder thread ended early".into()),
@@ -299,7 +291,7 @@ impl Drop for Recorder {
     /// An unfinished run (an error on the plant's side): the queued ticks are still recorded
     /// and the trace flushed, so that what happened until then is on disk.
     fn drop(&mut self) {
-        self.close();
+        self.queue.close();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }

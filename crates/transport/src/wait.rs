@@ -104,6 +104,13 @@ impl WaitStrategy {
         }
     }
 
+    /// Whether a process with this wait never sleeps while it waits (`spin`, `yield`): it holds
+    /// its CPU between ticks, so it must not run under SCHED_FIFO, and no CPU is left idle for
+    /// a SCHED_IDLE thread.
+    pub fn polls(&self) -> bool {
+        matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
+    }
+
     /// The strategy for a run of tick period `period` (`None`: lock-step): sets the period of
     /// [`WaitStrategy::Timed`], returns every other strategy unchanged.
     pub fn with_period(self, period: Option<Duration>) -> Self {
