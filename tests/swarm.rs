@@ -260,6 +260,7 @@ fn launch_tree_of_64_runs_to_completion_works() {
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["processes"].as_object().unwrap().len(), 64 + 3);
+    assert_eq!(pinned_processes(&s), pinned_by_default(64 + 2));
     assert_eq!(
         s["trace_digest"].as_str().unwrap(),
         sim_digest(&topo, Some("0.3"))
@@ -267,25 +268,48 @@ fn launch_tree_of_64_runs_to_completion_works() {
     assert_clean(&run_id);
 }
 
-/// Proves `--pin` (one CPU per process) and `--wait auto` run the paper scenario to the same
-/// numbers as `sim`, and that `--pin` with `--cpu` is refused (exit code 2).
+/// How many of a swarm's `processes` `launch` pins by default: all up to 4 per CPU, else none.
+fn pinned_by_default(processes: usize) -> usize {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if processes <= 4 * cpus {
+        processes
+    } else {
+        0
+    }
+}
+
+/// The processes of a run's `summary.json` with a `cpu` (pinned by the launcher).
+fn pinned_processes(s: &serde_json::Value) -> usize {
+    s["processes"]
+        .as_object()
+        .unwrap()
+        .values()
+        .filter(|p| p["cpu"].is_u64())
+        .count()
+}
+
+/// Proves the paper scenario is pinned by default on a machine of 2 CPUs or more (every
+/// process but the launcher on a CPU, in `summary.json`), not with `--no-pin`, and that pinned, unpinned and `--wait auto` runs
+/// give the same numbers as `sim`; `--pin` with `--cpu` is refused (exit code 2).
 #[test]
 fn launch_pinned_and_auto_wait_give_the_same_trace_works() {
     let _guard = serial();
     let topo = topology("paper.toml");
     let reference = sim_digest(&topo, Some("1"));
-    let variants: [&[&str]; 2] = [&["--pin", "--wait", "hybrid"], &["--wait", "auto"]];
-    for (i, args) in variants.into_iter().enumerate() {
+    let variants: [(&[&str], usize); 3] = [
+        (&[], pinned_by_default(6)),
+        (&["--no-pin", "--wait", "hybrid"], 0),
+        (&["--wait", "auto"], pinned_by_default(6)),
+    ];
+    for (i, (args, pinned)) in variants.into_iter().enumerate() {
         let dir = RunDir::new("launch-lever");
         let run_id = unique_run_id(&format!("lever{i}"));
         let mut all = vec!["--duration", "1"];
         all.extend_from_slice(args);
         launch(&topo, &dir, &run_id, &all);
-        assert_eq!(
-            summary(&dir.0)["trace_digest"].as_str().unwrap(),
-            reference,
-            "{args:?}"
-        );
+        let s = summary(&dir.0);
+        assert_eq!(s["trace_digest"].as_str().unwrap(), reference, "{args:?}");
+        assert_eq!(pinned_processes(&s), pinned, "{args:?}: {}", s["processes"]);
         assert_clean(&run_id);
     }
     let out = ptswarm()

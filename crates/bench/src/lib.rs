@@ -19,8 +19,9 @@
 //! * the controller step of one follower, timed in this process;
 //! * (e) **levers** of issue 12, back to back: the wake-up hop alone over iceoryx2's ipc event
 //!   and iceoryx2-cal's semaphore event (`blocking_wait`, with and without
-//!   `/dev/cpu_dma_latency` held at 0); CPU affinity (`launch --pin`) in lock-step at N = 64
-//!   and paced at N = 4; the adaptive wait (`--wait auto`) at N = 4 and 64;
+//!   `/dev/cpu_dma_latency` held at 0); CPU affinity (`launch --pin` and `--no-pin`) in lock-step
+//!   at N = 4 and 64 and paced at N = 4 (`--no-pin` against the pinned default); the adaptive
+//!   wait (`--wait auto`) at N = 4 and 64;
 //! * (f) **multihost** of issue 11 ([`multihost`]): the raw round trip between two test hosts
 //!   (network namespaces, `scripts/lib/testhosts.sh`) over plain TCP and over Zenoh, the
 //!   lock-step round of the paper scenario with 0, 2 and 4 followers on the second host, a
@@ -97,17 +98,21 @@ pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];
 /// `/dev/cpu_dma_latency` held at 0.
 pub const EVENT_ROWS: usize = 4;
 
-/// The lock-step lever variants at each N (`--wait`, `--pin`), back to back: the default, the
-/// default pinned, the adaptive wait.
-pub const LEVER_LOCKSTEP: [(&str, bool); 3] =
-    [(DEFAULT_WAIT, false), (DEFAULT_WAIT, true), ("auto", false)];
+/// The lock-step lever variants at each N (`--wait`, whether pinned), back to back: the
+/// default wait unpinned (`--no-pin`), pinned (`--pin`), the adaptive wait (pinned as `launch`
+/// decides: a swarm of at most 4 processes per CPU).
+pub const LEVER_LOCKSTEP: [(&str, Option<bool>); 3] = [
+    (DEFAULT_WAIT, Some(false)),
+    (DEFAULT_WAIT, Some(true)),
+    ("auto", None),
+];
 
 /// The paced lever variants of the paper scenario, back to back: (lever, `--wait`, more
 /// `launch` arguments). The last runs SCHED_OTHER, against the SCHED_FIFO that `launch` picks
 /// for a small paced swarm when permitted.
 pub const LEVER_PACED: [(&str, &str, &[&str]); 4] = [
     ("baseline", PACED_WAIT, &[]),
-    ("cpu affinity", PACED_WAIT, &["--pin"]),
+    ("no cpu affinity", PACED_WAIT, &["--no-pin"]),
     ("adaptive wait", "auto", &[]),
     ("SCHED_OTHER", PACED_WAIT, &["--rt-priority", "0"]),
 ];
@@ -712,12 +717,18 @@ fn levers(
     progress.done();
     for (label, topo) in [("paper", opts.topology.clone()), ("tree", tree)] {
         for (wait, pin) in LEVER_LOCKSTEP {
+            let flag = match pin {
+                Some(true) => Some("--pin"),
+                Some(false) => Some("--no-pin"),
+                None => None,
+            };
             let name = format!(
                 "lever-lockstep-{label}-{wait}{}",
-                if pin { "-pin" } else { "" }
+                flag.map_or(String::new(), |f| format!("-{}", f.trim_start_matches('-')))
             );
             progress.step(&name);
-            let extra: &[&str] = if pin { &["--pin"] } else { &[] };
+            let extra: Vec<&str> = flag.into_iter().collect();
+            let extra = extra.as_slice();
             let run = ctx.lockstep_with(&topo, "iceoryx2", wait, s.lever_s, &name, extra)?;
             progress.note(&format!(
                 "{name}: N={} round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
@@ -728,16 +739,17 @@ fn levers(
                 run.cpu_per_tick_us
                     .map_or("-".into(), |c| format!("{c:.1}"))
             ));
-            let lever = if pin {
-                "cpu affinity"
-            } else if wait == "auto" {
-                "adaptive wait"
-            } else {
-                "baseline"
+            let lever = match pin {
+                Some(true) => "cpu affinity",
+                Some(false) => "no cpu affinity",
+                None => "adaptive wait",
             };
             lv.lockstep.push(LeverRow {
                 lever: lever.into(),
-                setting: format!("--wait {wait}{}", if pin { " --pin" } else { "" }),
+                setting: format!(
+                    "--wait {wait}{}",
+                    flag.map_or(String::new(), |f| format!(" {f}"))
+                ),
                 figures: run,
             });
             progress.done();

@@ -93,7 +93,7 @@ pub struct EventPingPongFigures {
 /// (e) One run of a lever: which lever, its setting, the figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LeverRow<T> {
-    /// `baseline`, `cpu affinity` or `adaptive wait`.
+    /// `baseline`, `cpu affinity`, `no cpu affinity`, `adaptive wait` or `SCHED_OTHER`.
     pub lever: String,
     /// The `ptswarm launch` options of the run.
     pub setting: String,
@@ -106,9 +106,10 @@ pub struct LeverRow<T> {
 pub struct LeverFigures {
     /// The wake-up hop alone: ipc event vs semaphore event, without and with the dma latency.
     pub event_pingpong: Vec<EventPingPongFigures>,
-    /// Lock-step, paper scenario and a large tree: default, pinned (`--pin`), `--wait auto`.
+    /// Lock-step, paper scenario and a large tree: unpinned (`--no-pin`), pinned (`--pin`),
+    /// `--wait auto`.
     pub lockstep: Vec<LeverRow<LockstepRun>>,
-    /// Paced 1 kHz, paper scenario: default, pinned, `--wait auto`.
+    /// Paced 1 kHz, paper scenario: default (pinned), unpinned, `--wait auto`, SCHED_OTHER.
     pub paced: Vec<LeverRow<PacedFigures>>,
 }
 

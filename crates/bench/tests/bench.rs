@@ -184,6 +184,8 @@ fn bench_quick_writes_every_section_works() {
         assert!(r["setting"].as_str().unwrap().starts_with("--wait"));
     }
     assert_eq!(ls[3]["figures"]["n_followers"], 16);
+    assert!(ls[0]["setting"].as_str().unwrap().ends_with("--no-pin"));
+    assert!(ls[1]["setting"].as_str().unwrap().ends_with("--pin"));
     let paced = lv["paced"].as_array().expect("levers.paced");
     assert_eq!(paced.len(), 4);
     // The paced default runs SCHED_FIFO where permitted; the SCHED_OTHER lever never does, and

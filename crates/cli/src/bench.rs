@@ -22,7 +22,7 @@ pub struct BenchArgs {
     /// tree of 64 followers and its cyclictest), levers (back to back: the event-only
     /// ping-pong of iceoryx2's ipc event vs iceoryx2-cal's semaphore event with
     /// `blocking_wait`, without and with `/dev/cpu_dma_latency` held at 0; CPU affinity,
-    /// `launch --pin`, and the adaptive `--wait auto`, each next to the default, in lock-step
+    /// `launch --pin` and `--no-pin`, and the adaptive `--wait auto`, in lock-step
     /// on the paper scenario and a tree of 64 followers and paced at 1 kHz on the paper
     /// scenario; bench.json `levers`), multihost (issue 11: the raw round trip between two
     /// test hosts over plain TCP and Zenoh, the lock-step round of the paper scenario with 0,

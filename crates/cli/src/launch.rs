@@ -33,9 +33,14 @@ pub struct LaunchArgs {
     pub wait: Option<String>,
     /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
     /// first, the leader to the second, follower i to the (3 + i)-th (modulo their number).
-    /// Not with `--cpu` (which pins every process to the same list).
-    #[arg(long)]
+    /// The default for a swarm of at most 4 processes per CPU (`--no-pin` turns it off);
+    /// `--pin` pins a larger one too. Not with `--cpu` (which pins every process to the same
+    /// list, and turns the default off).
+    #[arg(long, conflicts_with = "no_pin")]
     pub pin: bool,
+    /// Let the kernel place the processes (no pinning; see `--pin`).
+    #[arg(long)]
+    pub no_pin: bool,
     /// Tick rate: `max` (lock-step as fast as possible) or ticks per second (paced real time).
     #[arg(long, default_value = "max")]
     pub rate: String,
@@ -82,6 +87,13 @@ fn allowed_cpus() -> Vec<usize> {
     } else {
         cpus
     }
+}
+
+/// The CPU a child's arguments pin it to (`--cpu <n>`, as the launcher's pinning writes it).
+fn pinned_cpu(args: &[String]) -> Option<usize> {
+    args.windows(2)
+        .find(|w| w[0] == "--cpu")
+        .and_then(|w| w[1].parse().ok())
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -251,9 +263,19 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         eprintln!("error: --pin and --cpu: choose one (--pin gives every process its own CPU)");
         return ExitCode::from(2);
     }
-    // --pin: the k-th process (plant, leader, followers in order) on CPU k modulo the CPUs.
+    // Pinned (`--pin`, or by default a swarm of at most 4 processes per CPU without `--cpu`):
+    // the k-th process (plant, leader, followers in order) on CPU k modulo the CPUs. Unpinned,
+    // the kernel put every woken follower of a paced tick on the CPU it last ran on, one after
+    // the other, while the plant held the other (README, "One CPU per process").
+    let pinned = args.pin || (small && !args.no_pin && args.rt.cpu.is_none());
+    if pinned && !args.pin && cpus.len() > 1 {
+        println!(
+            "launch: {processes} processes on {} CPUs: pinned round robin (plant, leader, followers; --no-pin to let the kernel place them)",
+            cpus.len()
+        );
+    }
     let pin = |k: usize| -> Vec<String> {
-        if args.pin && !cpus.is_empty() {
+        if pinned && !cpus.is_empty() {
             vec!["--cpu".into(), cpus[k % cpus.len()].to_string()]
         } else {
             Vec::new()
@@ -322,10 +344,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         "launcher".into(),
         serde_json::json!({ "pid": std::process::id() }),
     );
-    for p in &procs {
+    for (p, (_, a)) in procs.iter().zip(&specs) {
         let mut entry = serde_json::json!({ "pid": p.child.id() });
         if let Some(h) = &placement.host_name {
             entry["host"] = h.clone().into();
+        }
+        if let Some(cpu) = pinned_cpu(a) {
+            entry["cpu"] = cpu.into();
         }
         processes.insert(p.role.clone(), entry);
     }
@@ -341,6 +366,12 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         if placement.is_local(Placed::Plant) {
             processes.insert("plant".into(), serde_json::json!({ "host": h }));
         }
+    }
+    if let (true, Some(cpu)) = (placement.is_local(Placed::Plant), pinned_cpu(&pin(0))) {
+        let entry = processes
+            .entry("plant")
+            .or_insert_with(|| serde_json::json!({}));
+        entry["cpu"] = cpu.into();
     }
     let fault_pids: Vec<String> = faults
         .iter()

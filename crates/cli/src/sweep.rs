@@ -38,7 +38,7 @@ pub const DIVERGED_M: f64 = 10.0;
 pub enum Mode {
     /// `ptswarm sim`: one process per run.
     Sim,
-    /// `ptswarm launch`: a multi-process swarm per run.
+    /// `ptswarm launch`: a multi-process swarm per run (`--no-pin` when several run at once).
     Launch,
 }
 
@@ -588,6 +588,11 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
                 .arg("--no-report");
             if let (Mode::Launch, Some(t)) = (args.mode, &args.transport) {
                 cmd.arg("--transport").arg(t);
+            }
+            // Swarms side by side: each pinned round robin from the first CPU would pile onto
+            // the same CPUs and leave the others idle.
+            if args.mode == Mode::Launch && jobs > 1 {
+                cmd.arg("--no-pin");
             }
             let stdout = std::fs::File::create(dir.join("stdout.txt"))?;
             let stderr = std::fs::File::create(dir.join("stderr.txt"))?;
