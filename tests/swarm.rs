@@ -289,8 +289,9 @@ fn pinned_processes(s: &serde_json::Value) -> usize {
 }
 
 /// Proves the paper scenario is pinned by default on a machine of 2 CPUs or more (every
-/// process but the launcher on a CPU, in `summary.json`), not with `--no-pin`, and that pinned, unpinned and `--wait auto` runs
-/// give the same numbers as `sim`; `--pin` with `--cpu` is refused (exit code 2).
+/// process but the launcher on a CPU, in `summary.json`), not with `--no-pin`, and that
+/// pinned, unpinned and `--wait auto` runs give the same numbers as `sim`; `--pin` with
+/// `--cpu` is refused (exit code 2).
 #[test]
 fn launch_pinned_and_auto_wait_give_the_same_trace_works() {
     let _guard = serial();

@@ -260,7 +260,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         return ExitCode::from(2);
     }
     if args.pin && args.rt.cpu.is_some() {
-        eprintln!("error: --pin and --cpu: choose one (--pin gives every process its own CPU)");
+        eprintln!("error: --pin and --cpu: choose one (--pin pins each process to one CPU, round robin; --cpu pins every process to one list)");
         return ExitCode::from(2);
     }
     // Pinned (`--pin`, or by default a swarm of at most 4 processes per CPU without `--cpu`):
