@@ -8,7 +8,8 @@
 //!   (`--transport uds`);
 //! * (b) **lock-step**: the paper scenario (`ptswarm launch`) for every wait strategy over both
 //!   transports, reading `latency.json` (round p50/p99, per stage) and `summary.json`
-//!   (`cpu.ticks_per_s`: the rate after start-up; `wall_time_s`);
+//!   (`cpu.ticks_per_s`: the rate after start-up; `wall_time_s`); every lock-step row runs with
+//!   a 10 s tick timeout, so that a host stall does not declare a follower hung mid-row;
 //! * (c) **scaling**: generated tree topologies with N = 4 … 64 followers, round p50/p99 and the
 //!   per-follower cost round p50 / N;
 //! * (d) **jitter**: the paper scenario paced at 1 kHz (tick-start lateness, round, deadline

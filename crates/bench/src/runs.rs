@@ -391,8 +391,7 @@ impl<'a> Ctx<'a> {
             let host_dir = dir.join(host);
             std::fs::create_dir_all(&host_dir).map_err(io_err("cannot create", &host_dir))?;
             let mut args = launch_args(topology, &host_dir, &run_id, wait, "max", secs, None);
-            // Figures, not fault detection: a loaded machine must not make anyone look hung.
-            args.extend(["--host", host, "--tick-timeout-ms", "10000"].map(String::from));
+            args.extend(["--host", host].map(String::from));
             let (program, args) = hosts.exec(host, &self.exe, &args);
             let what = format!("{name}-{host}");
             match self.spawn(&what, &program, &args) {
@@ -724,8 +723,16 @@ fn launch_args(
     if let Some(t) = transport {
         args.extend(["--transport".into(), t.into()]);
     }
+    if rate == "max" {
+        args.extend(["--tick-timeout-ms".into(), LOCKSTEP_TICK_TIMEOUT_MS.into()]);
+    }
     args
 }
+
+/// The tick timeout of the lock-step rows (ms): they measure figures, not fault detection, and
+/// a host that stalls the swarm for half a second (steal on a shared VM) must not make a
+/// follower look hung and change the row's trace. Paced rows keep the scenario's.
+const LOCKSTEP_TICK_TIMEOUT_MS: &str = "10000";
 
 /// Reads the figures of a finished lock-step run directory (run `run_id`).
 pub fn read_lockstep(
