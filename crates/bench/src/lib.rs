@@ -99,13 +99,13 @@ pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];
 /// `/dev/cpu_dma_latency` held at 0.
 pub const EVENT_ROWS: usize = 4;
 
-/// The lock-step lever variants at each N (`--wait`, whether pinned), back to back: the
-/// default wait unpinned (`--no-pin`), pinned (`--pin`), the adaptive wait (pinned as `launch`
-/// decides: a swarm of at most 4 processes per CPU).
-pub const LEVER_LOCKSTEP: [(&str, Option<bool>); 3] = [
-    (DEFAULT_WAIT, Some(false)),
-    (DEFAULT_WAIT, Some(true)),
-    ("auto", None),
+/// The lock-step lever variants at each N, back to back: (lever, `--wait`, more `launch`
+/// arguments). The default wait unpinned (`--no-pin`), pinned (`--pin`), the adaptive wait
+/// (pinned as `launch` decides: a swarm of at most 4 processes per CPU).
+pub const LEVER_LOCKSTEP: [(&str, &str, &[&str]); 3] = [
+    ("no cpu affinity", DEFAULT_WAIT, &["--no-pin"]),
+    ("cpu affinity", DEFAULT_WAIT, &["--pin"]),
+    ("adaptive wait", "auto", &[]),
 ];
 
 /// The paced lever variants of the paper scenario, back to back: (lever, `--wait`, more
@@ -717,19 +717,9 @@ fn levers(
     let tree = ctx.generate_tree(s.lever_n)?;
     progress.done();
     for (label, topo) in [("paper", opts.topology.clone()), ("tree", tree)] {
-        for (wait, pin) in LEVER_LOCKSTEP {
-            let flag = match pin {
-                Some(true) => Some("--pin"),
-                Some(false) => Some("--no-pin"),
-                None => None,
-            };
-            let name = format!(
-                "lever-lockstep-{label}-{wait}{}",
-                flag.map_or(String::new(), |f| format!("-{}", f.trim_start_matches('-')))
-            );
+        for (lever, wait, extra) in LEVER_LOCKSTEP {
+            let (name, setting) = lever_run(&format!("lockstep-{label}"), wait, extra);
             progress.step(&name);
-            let extra: Vec<&str> = flag.into_iter().collect();
-            let extra = extra.as_slice();
             let run = ctx.lockstep_with(&topo, "iceoryx2", wait, s.lever_s, &name, extra)?;
             progress.note(&format!(
                 "{name}: N={} round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
@@ -740,32 +730,16 @@ fn levers(
                 run.cpu_per_tick_us
                     .map_or("-".into(), |c| format!("{c:.1}"))
             ));
-            let lever = match pin {
-                Some(true) => "cpu affinity",
-                Some(false) => "no cpu affinity",
-                None => "adaptive wait",
-            };
             lv.lockstep.push(LeverRow {
                 lever: lever.into(),
-                setting: format!(
-                    "--wait {wait}{}",
-                    flag.map_or(String::new(), |f| format!(" {f}"))
-                ),
+                setting,
                 figures: run,
             });
             progress.done();
         }
     }
     for (lever, wait, extra) in LEVER_PACED {
-        let suffix: String = extra
-            .iter()
-            .map(|a| a.trim_start_matches('-'))
-            .collect::<Vec<_>>()
-            .join("-");
-        let name = match suffix.is_empty() {
-            true => format!("lever-paced-{wait}"),
-            false => format!("lever-paced-{wait}-{suffix}"),
-        };
+        let (name, setting) = lever_run("paced", wait, extra);
         progress.step(&name);
         let p = ctx.paced_with(
             &name,
@@ -785,11 +759,6 @@ fn levers(
             p.start_late.p99_us,
             p.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.0}"))
         ));
-        let mut setting = format!("--wait {wait}");
-        for a in extra {
-            setting.push(' ');
-            setting.push_str(a);
-        }
         lv.paced.push(LeverRow {
             lever: lever.into(),
             setting,
@@ -798,4 +767,45 @@ fn levers(
         progress.done();
     }
     Ok(())
+}
+
+/// A lever run's name (`lever-<part>-<wait>[-<args without dashes>]`, its directory under
+/// `runs/` and its log) and its setting (`--wait <wait> <args>`, as `bench.json` shows it).
+fn lever_run(part: &str, wait: &str, extra: &[&str]) -> (String, String) {
+    let mut name = format!("lever-{part}-{wait}");
+    let mut setting = format!("--wait {wait}");
+    for a in extra {
+        name.push('-');
+        name.push_str(a.trim_start_matches('-'));
+        setting.push(' ');
+        setting.push_str(a);
+    }
+    (name, setting)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lever_run_names_and_settings_works() {
+        assert_eq!(
+            lever_run("lockstep-paper", "hybrid", &["--no-pin"]),
+            (
+                "lever-lockstep-paper-hybrid-no-pin".to_string(),
+                "--wait hybrid --no-pin".to_string()
+            )
+        );
+        assert_eq!(
+            lever_run("paced", "hybrid", &["--rt-priority", "0"]),
+            (
+                "lever-paced-hybrid-rt-priority-0".to_string(),
+                "--wait hybrid --rt-priority 0".to_string()
+            )
+        );
+        assert_eq!(
+            lever_run("paced", "auto", &[]),
+            ("lever-paced-auto".to_string(), "--wait auto".to_string())
+        );
+    }
 }
