@@ -947,7 +947,9 @@ pub fn collect_shares_holds_only_the_next_tick<B: Backend>() {
 
 /// The leader takes its first clock whatever its tick, then `k` or `k + 1`; a clock further
 /// ahead is dropped as `future_tick` the first time, and taken when the plant's clock is seen
-/// ahead again at a later tick (the plant went on while the leader was silent); END always.
+/// ahead again at a later tick (the plant went on while the leader was silent) or at the same
+/// tick (the plant's re-offer: it waits there for the leader's share, and the clocks in between
+/// never reached the leader); END always.
 pub fn recv_clock_keeps_to_its_tick_window<B: Backend>() {
     let run = TestRun::<B>::new("clock-window");
     let tag = run.tag();
@@ -977,10 +979,19 @@ pub fn recv_clock_keeps_to_its_tick_window<B: Backend>() {
         ));
         plant.send(Channel::Clock, Role::Leader, &[clock(11)]);
         assert_eq!(sut.recv_clock(4, soon(1000)).expect("ahead again").tick, 11);
+        // The plant waits at 20 for this leader's share and re-offers it (12 to 19 were lost
+        // to a full queue): the first sighting is dropped, the re-offer taken.
+        plant.send(Channel::Clock, Role::Leader, &[clock(20)]);
+        assert!(matches!(
+            sut.recv_clock(11, soon(100)),
+            Err(RecvError::Timeout)
+        ));
+        plant.send(Channel::Clock, Role::Leader, &[clock(20)]);
+        assert_eq!(sut.recv_clock(11, soon(1000)).expect("re-offer").tick, 20);
         plant.send(Channel::Clock, Role::Leader, &[clock(u64::MAX)]);
-        assert_eq!(sut.recv_clock(11, soon(1000)).expect("end").tick, u64::MAX);
-        assert_eq!(sut.drops().future_tick, 2);
-        assert_eq!(sut.drops().total(), 2);
+        assert_eq!(sut.recv_clock(20, soon(1000)).expect("end").tick, u64::MAX);
+        assert_eq!(sut.drops().future_tick, 3);
+        assert_eq!(sut.drops().total(), 3);
     }
     run.assert_no_resources_left();
 }

@@ -6,11 +6,15 @@
 //! | [`Channel::Share`]`(None)` | publisher, read (and woken) by each out-neighbour |
 //!
 //! Tick window (see [`check`](crate::check)): `recv_clock(k, ..)` takes the clock of tick `k`
-//! (a re-offer) or `k + 1`, from the plant's publisher only. The plant does not wait for the
-//! leader, so after a hang (SIGSTOP) it is further ahead: a clock beyond the window is taken as
-//! this endpoint's first clock, as the END clock (`u64::MAX`), or when the plant's clock is
-//! seen ahead of the window a second time, at a later tick (the first such clock is dropped as
-//! `future_tick`): one stray sample never moves the leader, a plant that went on does.
+//! (a re-offer) or `k + 1`, from the plant's publisher only. The plant waits for the leader
+//! only in the ticks where some follower expects its share (with a `[network]` model that
+//! drops the leader's shares, not every tick), and not at all after a hang (SIGSTOP): it can
+//! be further ahead, and the clocks in between may be gone (a full receive queue). A clock
+//! beyond the window is taken as this endpoint's first clock, as the END clock (`u64::MAX`),
+//! or when the plant's clock is seen ahead of the window a second time, at the same tick (a
+//! re-offer: the plant waits there for this share) or a later one (the first such clock is
+//! dropped as `future_tick`): one stray sample never moves the leader, a plant that went on
+//! or waits ahead does.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -31,8 +35,8 @@ pub struct Leader<B: Backend> {
     plant: PlantLiveness,
     /// No clock taken yet: the first may be of any tick.
     first_clock: bool,
-    /// The latest tick of a trusted clock seen beyond the window (dropped as future): a later
-    /// one beyond the window re-synchronises.
+    /// The latest tick of a trusted clock seen beyond the window (dropped as future): another
+    /// one beyond the window, of this tick (a re-offer) or later, re-synchronises.
     ahead: Option<u64>,
     // Dropped last: every port above belongs to its node.
     ep: Endpoint<B>,
@@ -105,7 +109,7 @@ impl<B: Backend> LeaderTransport for Leader<B> {
             if trust == Trust::Untrusted {
                 return false;
             }
-            let again = ahead.is_some_and(|a| m.tick > a);
+            let again = ahead.is_some_and(|a| m.tick >= a);
             *ahead = Some(ahead.map_or(m.tick, |a| a.max(m.tick)));
             again
         };

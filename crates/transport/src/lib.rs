@@ -242,8 +242,9 @@ pub trait LeaderTransport {
     /// Waits for the newest clock sample of tick `tick_at_least` or `tick_at_least + 1`, from
     /// the plant's publisher. A later tick is taken only as this endpoint's first clock, as
     /// the END clock (`u64::MAX`), or when the plant's clock is seen beyond the window a
-    /// second time at a later tick (the plant went on while this leader was silent); the first
-    /// such sample is dropped as `future_tick`.
+    /// second time, at the same tick (a re-offer: the plant waits there for this share) or a
+    /// later one (the plant went on while this leader lagged); the first such sample is
+    /// dropped as `future_tick`.
     fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError>;
     /// Publishes the leader's share and wakes each out-neighbour.
     fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError>;

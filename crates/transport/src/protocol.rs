@@ -87,8 +87,8 @@ pub fn trust(sender: Sender, channel: Channel) -> Trust {
 ///    the clock of `k` or `k + 1`. Beyond the window only a re-synchronisation passes: a
 ///    follower's first state, the plant's END, a state that tells a follower it was declared
 ///    lost (`REJOIN_ALLOWED`: the plant went on without it), the leader's first clock, and a
-///    clock ahead of the window for the second time (the plant went on while the leader was
-///    silent);
+///    clock ahead of the window for the second time, of the same tick or later (the plant went
+///    on while the leader lagged, and may wait there for its share);
 /// 3. publisher identity ([`trust`]): [`UntrustedPublisher`](DropReason::UntrustedPublisher)
 ///    when the link proves another role or no role of the run sent it.
 ///

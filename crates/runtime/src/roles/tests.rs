@@ -10,12 +10,12 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ptswarm_msgs::{ClockMsg, CmdMsg, Role, StateMsg, TelemetryMsg};
+use ptswarm_msgs::{ClockMsg, CmdMsg, Role, ShareMsg, StateMsg, TelemetryMsg};
 use ptswarm_scenario::{Neighbour, Scenario};
 use ptswarm_transport::inproc::{self, InProcess};
 use ptswarm_transport::{
-    DropCounters, Follower, FollowerTransport, Leader, Plant, PlantTransport, RecvError,
-    TransportError, WaitStrategy,
+    DropCounters, Follower, FollowerTransport, Leader, LeaderTransport, Plant, PlantTransport,
+    RecvError, TransportError, WaitStrategy,
 };
 
 use super::{run_follower, run_leader, run_plant, system_clock, PeerOptions, PlantOptions};
@@ -61,12 +61,16 @@ impl Drop for TestRun {
 }
 
 fn peer_opts(run: &str, rejoin: bool) -> PeerOptions {
+    peer_opts_timing_out(run, rejoin, TICK_TIMEOUT / 2)
+}
+
+fn peer_opts_timing_out(run: &str, rejoin: bool, neighbour_timeout: Duration) -> PeerOptions {
     PeerOptions {
         run_id: run.into(),
         shutdown: Arc::new(AtomicBool::new(false)),
         idle_timeout: Duration::from_secs(10),
         rejoin,
-        neighbour_timeout: TICK_TIMEOUT / 2,
+        neighbour_timeout,
         clock: system_clock(),
     }
 }
@@ -82,7 +86,11 @@ fn spawn_leader(s: &Scenario, run: &str) -> JoinHandle<PeerResult> {
 }
 
 fn spawn_follower(s: &Scenario, run: &str, index: usize, rejoin: bool) -> JoinHandle<PeerResult> {
-    let (s, run) = (s.clone(), run.to_string());
+    spawn_follower_with(s, index, peer_opts(run, rejoin))
+}
+
+fn spawn_follower_with(s: &Scenario, index: usize, opts: PeerOptions) -> JoinHandle<PeerResult> {
+    let (s, run) = (s.clone(), opts.run_id.clone());
     let ins: Vec<Option<usize>> = s.followers[index]
         .neighbours
         .iter()
@@ -96,7 +104,7 @@ fn spawn_follower(s: &Scenario, run: &str, index: usize, rejoin: bool) -> JoinHa
     let mut tp =
         Follower::<InProcess>::new(&run, index, &ins, &outs, n, WaitStrategy::Block).unwrap();
     tp.set_last_tick(s.ticks());
-    std::thread::spawn(move || run_follower(&s, index, &peer_opts(&run, rejoin), &mut tp))
+    std::thread::spawn(move || run_follower(&s, index, &opts, &mut tp))
 }
 
 fn role_of(target: FaultTarget) -> Role {
@@ -173,15 +181,23 @@ impl Outcome {
 /// race of a loaded host: a SIGKILLed follower's node still looks alive when the plant's tick
 /// timeout expires (the kernel has not finished tearing the process down, or the node list
 /// was read just before), and it is seen dead only later.
+/// It also counts the clocks it publishes of one tick (offer and re-offers), for a test that
+/// waits for them.
 struct LaggingLiveness {
     inner: Plant<InProcess>,
     until: u64,
     tick: u64,
     held: Vec<Role>,
+    clocks_of: Option<(u64, Arc<AtomicU64>)>,
 }
 
 impl PlantTransport for LaggingLiveness {
     fn publish_clock(&mut self, msg: &ClockMsg) -> Result<(), TransportError> {
+        if let Some((tick, n)) = &self.clocks_of {
+            if msg.tick == *tick {
+                n.fetch_add(1, Ordering::SeqCst);
+            }
+        }
         self.inner.publish_clock(msg)
     }
     fn publish_state(&mut self, vehicle: usize, msg: &StateMsg) -> Result<(), TransportError> {
@@ -252,6 +268,7 @@ fn run_swarm_lagging(
         until: lag_until,
         tick: 0,
         held: Vec::new(),
+        clocks_of: None,
     };
     let leader = spawn_leader(s, &run.id);
     let followers: Vec<_> = (0..n)
@@ -611,6 +628,160 @@ fn lost_plant_ends_every_follower_and_the_leader_with_plant_lost_works() {
     assert!(trace.end.is_none());
     assert_eq!(trace.ticks.len() as u64, 300 / s.run.record_every.max(1));
     assert!(out.took < Duration::from_secs(5), "{:?}", out.took);
+}
+
+/// The leader's endpoint, paused once: on its call for the clock after tick `at`, it waits
+/// until the plant has published the clock of `at + 2` `offers` times, then takes what came.
+struct PausedLeader {
+    inner: Leader<InProcess>,
+    at: u64,
+    offers: u64,
+    published: Arc<AtomicU64>,
+    /// The tick taken right after the pause.
+    taken: Arc<AtomicU64>,
+}
+
+impl LeaderTransport for PausedLeader {
+    fn recv_clock(&mut self, tick_at_least: u64, deadline: Instant) -> Result<ClockMsg, RecvError> {
+        if tick_at_least != self.at {
+            return self.inner.recv_clock(tick_at_least, deadline);
+        }
+        let give_up = Instant::now() + Duration::from_secs(5);
+        while self.published.load(Ordering::SeqCst) < self.offers && Instant::now() < give_up {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let got = self.inner.recv_clock(tick_at_least, deadline)?;
+        self.taken.store(got.tick, Ordering::SeqCst);
+        self.at = u64::MAX;
+        Ok(got)
+    }
+    fn publish_share(&mut self, msg: &ShareMsg) -> Result<(), TransportError> {
+        self.inner.publish_share(msg)
+    }
+    fn plant_alive(&mut self) -> bool {
+        self.inner.plant_alive()
+    }
+    fn drops(&self) -> DropCounters {
+        self.inner.drops()
+    }
+    fn set_shutdown_flag(&mut self, flag: Arc<AtomicBool>) {
+        self.inner.set_shutdown_flag(flag)
+    }
+}
+
+/// With a `[network]` model that drops the leader's shares, the plant does not wait for the
+/// leader in every tick and can run ahead of a slow leader. Here no follower gets the
+/// leader's share of tick `k + 1`, so the plant goes on to `k + 2` and waits there for it,
+/// re-offering the clock, while the leader is paused after `k`. The clock of `k + 1` is gone
+/// from the leader's queue when it wakes (the re-offers overwrote it): the first clock of
+/// `k + 2` it sees is ahead of its window, and the re-offer must bring it there. It did not
+/// (a second sighting had to be of a later tick): the leader stayed behind until the
+/// followers declared it silent and held its last state, and the run left `sim`'s.
+#[test]
+fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../topologies/paper.toml"
+    ))
+    .unwrap();
+    let text = format!("{text}\n[network]\nseed = 3\nleader = true\nloss = 0.3\n");
+    let mut s = Scenario::from_toml_str(&text, std::path::Path::new("paper+network.toml")).unwrap();
+    s.duration = 0.4;
+    // A tick k with the leader's share expected at k - 1, k and k + 2, by nobody at k + 1.
+    let mut edges: Vec<_> = s
+        .leader_out_neighbours()
+        .iter()
+        .map(|&i| crate::network::EdgeChannel::new(&s, Neighbour::Leader, i))
+        .collect();
+    let expected: Vec<bool> = (0..s.ticks())
+        .map(|t| {
+            edges
+                .iter_mut()
+                .any(|e| e.delivery(t) != crate::network::Delivery::Lost)
+        })
+        .collect();
+    let k = (100..expected.len() as u64 - 3)
+        .find(|&k| {
+            let e = |t: u64| expected[t as usize];
+            e(k - 1) && e(k) && !e(k + 1) && e(k + 2)
+        })
+        .expect("a tick to pause at");
+
+    let run = TestRun::new("leader-behind");
+    let n = s.followers.len();
+    // Long timeouts: only a leader that never catches up is declared silent.
+    let tick_timeout = Duration::from_secs(2);
+    let published = Arc::new(AtomicU64::new(0));
+    let taken = Arc::new(AtomicU64::new(u64::MAX));
+    let mut tp = LaggingLiveness {
+        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
+        until: 0,
+        tick: 0,
+        held: Vec::new(),
+        clocks_of: Some((k + 2, published.clone())),
+    };
+    let leader = {
+        let mut ltp = PausedLeader {
+            inner: Leader::<InProcess>::new(
+                &run.id,
+                &s.leader_out_neighbours(),
+                n,
+                WaitStrategy::Block,
+            )
+            .unwrap(),
+            at: k,
+            offers: inproc::QUEUE_CAPACITY as u64 + 1,
+            published,
+            taken: taken.clone(),
+        };
+        let (s, opts) = (
+            s.clone(),
+            peer_opts_timing_out(&run.id, false, tick_timeout / 2),
+        );
+        std::thread::spawn(move || run_leader(&s, &opts, &mut ltp))
+    };
+    let followers: Vec<_> = (0..n)
+        .map(|i| {
+            spawn_follower_with(
+                &s,
+                i,
+                peer_opts_timing_out(&run.id, false, tick_timeout / 2),
+            )
+        })
+        .collect();
+    let opts = PlantOptions {
+        run_id: run.id.clone(),
+        rate_hz: None,
+        tick_timeout,
+        startup_timeout: Duration::from_secs(10),
+        shutdown: Arc::new(AtomicBool::new(false)),
+        extra: serde_json::json!({}),
+        faults: Vec::new(),
+        clock: system_clock(),
+        recorder_idle: true,
+    };
+    let plant = run_plant(
+        &s,
+        &run.dir,
+        &opts,
+        &mut tp,
+        &mut crate::faults::NoInjector,
+        &mut |_| {},
+    )
+    .unwrap();
+    drop(tp);
+    let answered = leader.join().unwrap().expect("the leader ends at END");
+    assert!(answered < s.ticks(), "{answered}: k + 1 was skipped");
+    for f in followers {
+        assert_eq!(f.join().unwrap().ok(), Some(s.ticks()));
+    }
+    assert_eq!(taken.load(Ordering::SeqCst), k + 2, "paused at {k}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.dir.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["faults"], serde_json::json!([]), "paused at {k}");
+    let sim = crate::sim::run_sim(&s, &run.dir.join("sim"), |_| {}).unwrap();
+    assert_eq!(plant.trace_digest, sim.trace_digest);
 }
 
 /// A clock that jumps instead of sleeping: paced runs take no wall time, and every pacing
