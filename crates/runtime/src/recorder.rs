@@ -103,6 +103,15 @@ struct QueueState {
     /// (a `Condvar` notification is a syscall even with nobody waiting).
     recorder_waiting: bool,
     plant_waiting: bool,
+    /// The recorder thread's id once it runs under its lowered priority (0 before), and the
+    /// plant's nice value.
+    recorder_tid: libc::pid_t,
+    plant_nice: i32,
+    /// The plant found the queue full and raised the recorder to SCHED_OTHER at its own nice
+    /// value; the recorder lowers itself again when it has caught up.
+    boosted: bool,
+    /// How often the plant found the queue full (and waited).
+    waits: u64,
 }
 
 impl Queue {
@@ -113,9 +122,22 @@ impl Queue {
 
     /// The plant's side: queues `job`, waiting while the queue is full; `false` when the
     /// recorder has stopped.
+    ///
+    /// A full queue means the recorder gets no CPU: other work keeps both CPUs busy, and a
+    /// SCHED_IDLE thread (weight 3 against 1 024 at nice 0) then runs about 0.3 % of the
+    /// time, so recording 256 ticks took seconds and the whole swarm waited (followers ended
+    /// as the plant fell silent for their 10 s idle timeout). The plant, which waits for it
+    /// anyway, raises it to SCHED_OTHER at the plant's nice value until it has caught up.
     fn push(&self, job: Job) -> bool {
         let mut st = self.lock();
         while st.jobs.len() >= QUEUE_TICKS && !st.stopped {
+            if !st.plant_waiting {
+                st.waits += 1;
+            }
+            if !st.boosted && st.recorder_tid != 0 {
+                set_priority(st.recorder_tid, Priority::Normal(st.plant_nice));
+                st.boosted = true;
+            }
             if st.recorder_waiting {
                 self.ready.notify_one();
             }
@@ -144,9 +166,14 @@ impl Queue {
     }
 
     /// The recorder's side: moves every queued job into `batch` (empty on entry), sleeping
-    /// until there is one; `false` when the queue is closed and empty.
-    fn take(&self, batch: &mut VecDeque<Job>) -> bool {
+    /// until there is one; `false` when the queue is closed and empty. Caught up (the queue
+    /// empty) after the plant raised it, it goes back to `lowered`.
+    fn take(&self, batch: &mut VecDeque<Job>, lowered: Priority) -> bool {
         let mut st = self.lock();
+        if st.boosted && st.jobs.is_empty() {
+            set_priority(st.recorder_tid, lowered);
+            st.boosted = false;
+        }
         loop {
             if !st.jobs.is_empty() {
                 std::mem::swap(&mut st.jobs, batch);
@@ -166,6 +193,16 @@ impl Queue {
                 .0;
             st.recorder_waiting = false;
         }
+    }
+
+    /// The recorder's side, once its priority is lowered: the plant may raise it from now on.
+    fn lowered(&self, tid: libc::pid_t) {
+        self.lock().recorder_tid = tid;
+    }
+
+    /// The plant's side: how often it found the queue full.
+    fn waits(&self) -> u64 {
+        self.lock().waits
     }
 
     /// The recorder's side, on every way out of its thread: the plant stops waiting for it.
@@ -199,14 +236,20 @@ impl Recorder {
     /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`].
     pub fn start(outputs: RunOutputs, scenario: &Scenario, idle: bool) -> Result<Self, RunError> {
         let queue = Arc::new(Queue::default());
+        // SAFETY: getpriority(2) of the calling thread (it cannot fail for the caller itself).
+        queue.lock().plant_nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
         let scenario = scenario.clone();
         let theirs = queue.clone();
         let thread = std::thread::Builder::new()
             .name("ptswarm-recorder".into())
             .spawn(move || {
                 let _stop = StopOnDrop(theirs.clone());
-                lower_priority(idle);
-                record(outputs, &scenario, &theirs)
+                let lowered = if idle { Priority::Idle } else { Priority::Nice };
+                // SAFETY: gettid(2) has no preconditions.
+                let tid = unsafe { libc::gettid() };
+                set_priority(tid, lowered);
+                theirs.lowered(tid);
+                record(outputs, &scenario, &theirs, lowered)
             })
             .map_err(|e| RunError::Io(format!("cannot start the recorder thread: {e}")))?;
         Ok(Self {
@@ -255,6 +298,13 @@ impl Recorder {
     pub fn finish(mut self, ticks: u64, extra: serde_json::Value) -> Result<RunSummary, RunError> {
         self.send(Job::Finish { ticks, extra })?;
         self.queue.close();
+        let waits = self.queue.waits();
+        if waits > 0 {
+            tracing::warn!(
+                "the recorder fell {QUEUE_TICKS} ticks behind {waits} times (a busy host): the \
+                 plant waited for it, raising it to its own priority"
+            );
+        }
         match self.join()? {
             Some(summary) => Ok(summary),
             None => Err(RunError::Io("the recorder ended without a summary".into())),
@@ -304,9 +354,10 @@ fn record(
     mut outputs: RunOutputs,
     scenario: &Scenario,
     queue: &Queue,
+    lowered: Priority,
 ) -> Result<Option<RunSummary>, RunError> {
     let mut batch = VecDeque::with_capacity(QUEUE_TICKS);
-    while queue.take(&mut batch) {
+    while queue.take(&mut batch, lowered) {
         while let Some(job) = batch.pop_front() {
             match job {
                 Job::Tick(record, pacing) => {
@@ -333,23 +384,34 @@ fn record(
     Ok(None)
 }
 
-/// Puts the calling thread under SCHED_IDLE (`idle`) or SCHED_OTHER at nice
-/// [`RECORDER_NICE`]; it inherited the plant's policy, SCHED_FIFO in a small paced run. The
-/// roles of the swarm come first. Silently kept where refused.
-fn lower_priority(idle: bool) {
+/// The recorder thread's scheduling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Priority {
+    /// SCHED_IDLE: runs only on a CPU nothing else wants (the roles sleep while they wait).
+    Idle,
+    /// SCHED_OTHER at nice [`RECORDER_NICE`] (the roles poll: a SCHED_IDLE recorder would
+    /// never run).
+    Nice,
+    /// SCHED_OTHER at the plant's nice value, while the plant waits for it to catch up.
+    Normal(i32),
+}
+
+/// Puts thread `tid` of this process under `priority`. The recorder starts with the plant's
+/// policy (SCHED_FIFO in a small paced run) and lowers itself: the roles of the swarm come
+/// first. Silently kept where refused (an unprivileged process may not lower a nice value).
+fn set_priority(tid: libc::pid_t, priority: Priority) {
     let param = libc::sched_param { sched_priority: 0 };
-    let policy = if idle {
-        libc::SCHED_IDLE
-    } else {
-        libc::SCHED_OTHER
+    let (policy, nice) = match priority {
+        Priority::Idle => (libc::SCHED_IDLE, None),
+        Priority::Nice => (libc::SCHED_OTHER, Some(RECORDER_NICE)),
+        Priority::Normal(nice) => (libc::SCHED_OTHER, Some(nice)),
     };
-    // SAFETY: sched_setscheduler(2) / setpriority(2) on the calling thread (tid) with valid
+    // SAFETY: sched_setscheduler(2) / setpriority(2) on a thread of this process with valid
     // arguments; no memory is shared.
     unsafe {
-        let tid = libc::gettid();
         libc::sched_setscheduler(tid, policy, &param);
-        if !idle {
-            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, RECORDER_NICE);
+        if let Some(nice) = nice {
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice);
         }
     }
 }
@@ -386,12 +448,12 @@ mod tests {
             assert!(q.push(tick(k)));
         }
         let mut batch = VecDeque::new();
-        assert!(q.take(&mut batch));
+        assert!(q.take(&mut batch, Priority::Idle));
         assert_eq!(ticks_of(&batch), vec![0, 1, 2, 3, 4]);
         batch.clear();
         q.close();
         // Closed and empty: the recorder's loop ends.
-        assert!(!q.take(&mut batch));
+        assert!(!q.take(&mut batch, Priority::Idle));
     }
 
     #[test]
@@ -415,12 +477,69 @@ mod tests {
             "a full queue took one more job"
         );
         let mut batch = VecDeque::new();
-        assert!(q.take(&mut batch));
+        assert!(q.take(&mut batch, Priority::Idle));
         assert_eq!(batch.len(), QUEUE_TICKS);
         assert!(plant.join().unwrap());
         batch.clear();
-        assert!(q.take(&mut batch));
+        assert!(q.take(&mut batch, Priority::Idle));
         assert_eq!(ticks_of(&batch), vec![QUEUE_TICKS as u64]);
+    }
+
+    /// The calling thread's scheduling policy.
+    fn policy() -> libc::c_int {
+        // SAFETY: sched_getscheduler(2) of the calling thread.
+        unsafe { libc::sched_getscheduler(0) }
+    }
+
+    #[test]
+    fn a_full_queue_raises_an_idle_recorder_until_it_caught_up_works() {
+        // SAFETY: geteuid(2) has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            eprintln!(
+                "skipped: leaving SCHED_IDLE for SCHED_OTHER needs root (or a RLIMIT_NICE that \
+                 allows the plant's nice value)"
+            );
+            return;
+        }
+        let q = Arc::new(Queue::default());
+        let recorder = {
+            let q = q.clone();
+            std::thread::spawn(move || {
+                // SAFETY: gettid(2) has no preconditions.
+                let tid = unsafe { libc::gettid() };
+                set_priority(tid, Priority::Idle);
+                let idle = policy();
+                q.lowered(tid);
+                while !q.lock().plant_waiting {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                let raised = policy();
+                let mut batch = VecDeque::new();
+                let mut taken = 0;
+                let mut after = Vec::new();
+                while q.take(&mut batch, Priority::Idle) {
+                    taken += batch.len();
+                    batch.clear();
+                    after.push(policy());
+                }
+                // The closed, empty queue's last take lowered it again.
+                (idle, raised, taken, after, policy())
+            })
+        };
+        while q.lock().recorder_tid == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        for k in 0..=QUEUE_TICKS as u64 {
+            assert!(q.push(tick(k)));
+        }
+        q.close();
+        let (idle, raised, taken, after, end) = recorder.join().unwrap();
+        assert_eq!(idle, libc::SCHED_IDLE);
+        assert_eq!(raised, libc::SCHED_OTHER, "raised while the plant waits");
+        assert_eq!(taken, QUEUE_TICKS + 1);
+        assert_eq!(after.first(), Some(&libc::SCHED_OTHER), "{after:?}");
+        assert_eq!(end, libc::SCHED_IDLE, "lowered once caught up");
+        assert_eq!(q.waits(), 1);
     }
 
     #[test]
@@ -450,7 +569,7 @@ mod tests {
             std::thread::spawn(move || {
                 let mut all = Vec::new();
                 let mut batch = VecDeque::new();
-                while q.take(&mut batch) {
+                while q.take(&mut batch, Priority::Idle) {
                     all.extend(ticks_of(&batch));
                     batch.clear();
                 }
