@@ -93,7 +93,8 @@ fn network_zero_impairment_keeps_the_paper_digest_works() {
     assert!(!out.join("trace.bin").exists() && !out.join("trace.csv").exists());
 }
 
-fn launch(topo: &Path, out: &Path, transport: &str) -> serde_json::Value {
+/// `launch`'s summary, and its log (shown when an assertion on the run fails).
+fn launch(topo: &Path, out: &Path, transport: &str) -> (serde_json::Value, String) {
     let run_id = unique_run_id("net");
     let o = ptswarm()
         .arg("launch")
@@ -113,7 +114,10 @@ fn launch(topo: &Path, out: &Path, transport: &str) -> serde_json::Value {
     );
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "left behind: {left:?}");
-    summary(out)
+    (
+        summary(out),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 fn launch_equals_sim(transport: &str) {
@@ -121,9 +125,13 @@ fn launch_equals_sim(transport: &str) {
     let dir = RunDir::new("net-launch");
     let topo = paper_with(&dir, "impaired.toml", IMPAIRED);
     let s_sim = sim(&topo, &dir.join("sim"), &["--duration", "3"]);
-    let s_launch = launch(&topo, &dir.join("launch"), transport);
-    assert_eq!(s_launch["completed"], true);
-    assert_eq!(digest(&s_sim), digest(&s_launch), "{transport}");
+    let (s_launch, log) = launch(&topo, &dir.join("launch"), transport);
+    assert_eq!(s_launch["completed"], true, "{log}");
+    assert_eq!(
+        digest(&s_sim),
+        digest(&s_launch),
+        "{transport}: launch's log:\n{log}"
+    );
     // The same shares were used, at the same ages, in both modes.
     let (a, b) = (ages(&dir.join("sim")), ages(&dir.join("launch")));
     assert_eq!(a.len(), 3000);
