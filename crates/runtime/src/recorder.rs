@@ -300,9 +300,9 @@ impl Recorder {
         self.queue.close();
         let waits = self.queue.waits();
         if waits > 0 {
-            tracing::warn!(
-                "the recorder fell {QUEUE_TICKS} ticks behind {waits} times (a busy host): the \
-                 plant waited for it, raising it to its own priority"
+            tracing::info!(
+                "the recorder fell {QUEUE_TICKS} ticks behind {waits} times: the plant waited \
+                 for it, at the plant's priority meanwhile"
             );
         }
         match self.join()? {
