@@ -75,6 +75,21 @@ fn peer_opts_timing_out(run: &str, rejoin: bool, neighbour_timeout: Duration) ->
     }
 }
 
+/// The plant's options in these tests: lock-step, no faults, the system clock.
+fn plant_opts(run: &TestRun, tick_timeout: Duration) -> PlantOptions {
+    PlantOptions {
+        run_id: run.id.clone(),
+        rate_hz: None,
+        tick_timeout,
+        startup_timeout: Duration::from_secs(10),
+        shutdown: Arc::new(AtomicBool::new(false)),
+        extra: serde_json::json!({}),
+        faults: Vec::new(),
+        clock: system_clock(),
+        recorder_idle: true,
+    }
+}
+
 type PeerResult = Result<u64, RunError>;
 
 fn spawn_leader(s: &Scenario, run: &str) -> JoinHandle<PeerResult> {
@@ -275,15 +290,8 @@ fn run_swarm_lagging(
         .map(|i| spawn_follower(s, &run.id, i, false))
         .collect();
     let opts = PlantOptions {
-        run_id: run.id.clone(),
-        rate_hz: None,
-        tick_timeout: TICK_TIMEOUT,
-        startup_timeout: Duration::from_secs(10),
-        shutdown: Arc::new(AtomicBool::new(false)),
-        extra: serde_json::json!({}),
         faults,
-        clock: system_clock(),
-        recorder_idle: true,
+        ..plant_opts(run, TICK_TIMEOUT)
     };
     let mut injector = InProcInjector {
         run: run.id.clone(),
@@ -749,17 +757,7 @@ fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
             )
         })
         .collect();
-    let opts = PlantOptions {
-        run_id: run.id.clone(),
-        rate_hz: None,
-        tick_timeout,
-        startup_timeout: Duration::from_secs(10),
-        shutdown: Arc::new(AtomicBool::new(false)),
-        extra: serde_json::json!({}),
-        faults: Vec::new(),
-        clock: system_clock(),
-        recorder_idle: true,
-    };
+    let opts = plant_opts(&run, tick_timeout);
     let plant = run_plant(
         &s,
         &run.dir,
@@ -831,15 +829,9 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
         })
     };
     let opts = PlantOptions {
-        run_id: run.id.clone(),
         rate_hz: Some(100.0),
-        tick_timeout: TICK_TIMEOUT,
-        startup_timeout: Duration::from_secs(10),
-        shutdown: Arc::new(AtomicBool::new(false)),
-        extra: serde_json::json!({}),
-        faults: Vec::new(),
         clock: clock.clone(),
-        recorder_idle: true,
+        ..plant_opts(&run, TICK_TIMEOUT)
     };
     let t0 = Instant::now();
     let summary = run_plant(
