@@ -123,17 +123,18 @@ impl Queue {
     /// The plant's side: queues `job`, waiting while the queue is full; `false` when the
     /// recorder has stopped.
     ///
-    /// A full queue means the recorder gets no CPU: other work keeps both CPUs busy, and a
-    /// SCHED_IDLE thread (weight 3 against 1 024 at nice 0) then runs about 0.3 % of the
-    /// time, so recording 256 ticks took seconds and the whole swarm waited (followers ended
-    /// as the plant fell silent for their 10 s idle timeout). The plant, which waits for it
-    /// anyway, raises it to SCHED_OTHER at the plant's nice value until it has caught up.
+    /// A full queue is a recorder slower than the swarm (64 followers with `trace.mcap`), or
+    /// one that gets no CPU: when other work keeps both CPUs busy, a SCHED_IDLE thread (weight
+    /// 3 against 1 024 at nice 0) runs about 0.3 % of the time, so recording 256 ticks took
+    /// seconds and the whole swarm waited (followers ended as the plant fell silent for their
+    /// 10 s idle timeout). The plant, which waits for it anyway, raises it to SCHED_OTHER at
+    /// the plant's nice value until it has caught up.
     fn push(&self, job: Job) -> bool {
         let mut st = self.lock();
+        if st.jobs.len() >= QUEUE_TICKS && !st.stopped {
+            st.waits += 1;
+        }
         while st.jobs.len() >= QUEUE_TICKS && !st.stopped {
-            if !st.plant_waiting {
-                st.waits += 1;
-            }
             if !st.boosted && st.recorder_tid != 0 {
                 set_priority(st.recorder_tid, Priority::Normal(st.plant_nice));
                 st.boosted = true;
@@ -233,7 +234,8 @@ pub struct Recorder {
 
 impl Recorder {
     /// Starts the recorder thread on `outputs` (`scenario` describes the faults), under
-    /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`].
+    /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`]; raised to the
+    /// plant's nice value while the plant waits for it on a full queue.
     pub fn start(outputs: RunOutputs, scenario: &Scenario, idle: bool) -> Result<Self, RunError> {
         let queue = Arc::new(Queue::default());
         // SAFETY: getpriority(2) of the calling thread (it cannot fail for the caller itself).
