@@ -196,6 +196,7 @@ impl Outcome {
 /// race of a loaded host: a SIGKILLed follower's node still looks alive when the plant's tick
 /// timeout expires (the kernel has not finished tearing the process down, or the node list
 /// was read just before), and it is seen dead only later.
+///
 /// It also counts the clocks it publishes of one tick (offer and re-offers), for a test that
 /// waits for them.
 struct LaggingLiveness {
@@ -682,8 +683,8 @@ impl LeaderTransport for PausedLeader {
 /// leader's share of tick `k + 1`, so the plant goes on to `k + 2` and waits there for it,
 /// re-offering the clock, while the leader is paused after `k`. The clock of `k + 1` is gone
 /// from the leader's queue when it wakes (the re-offers overwrote it): the first clock of
-/// `k + 2` it sees is ahead of its window, and the re-offer must bring it there. It did not
-/// (a second sighting had to be of a later tick): the leader stayed behind until the
+/// `k + 2` it sees is ahead of its window, and the re-offer must bring it there. Before, it
+/// did not (a second sighting had to be of a later tick): the leader stayed behind until the
 /// followers declared it silent and held its last state, and the run left `sim`'s.
 #[test]
 fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
