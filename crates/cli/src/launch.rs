@@ -89,13 +89,6 @@ fn allowed_cpus() -> Vec<usize> {
     }
 }
 
-/// The CPU a child's arguments pin it to (`--cpu <n>`, as the launcher's pinning writes it).
-fn pinned_cpu(args: &[String]) -> Option<usize> {
-    args.windows(2)
-        .find(|w| w[0] == "--cpu")
-        .and_then(|w| w[1].parse().ok())
-}
-
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
 pub fn fresh_run_id() -> String {
     let ns = std::time::SystemTime::now()
@@ -274,12 +267,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             cpus.len()
         );
     }
+    let cpu_of =
+        |k: usize| -> Option<usize> { (pinned && !cpus.is_empty()).then(|| cpus[k % cpus.len()]) };
     let pin = |k: usize| -> Vec<String> {
-        if pinned && !cpus.is_empty() {
-            vec!["--cpu".into(), cpus[k % cpus.len()].to_string()]
-        } else {
-            Vec::new()
-        }
+        cpu_of(k).map_or_else(Vec::new, |c| vec!["--cpu".into(), c.to_string()])
     };
     if args.rt.rt_priority.is_some() && polling {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
@@ -297,7 +288,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Leader and followers first: the plant injects faults by PID and records every PID.
     // Leader and followers leave their dropped-sample counts in --out (folded in at the end).
     let drops_dir = vec!["--drops-dir".to_string(), args.out.display().to_string()];
-    let mut specs: Vec<(String, Vec<String>)> = Vec::new();
+    // (role, arguments, the CPU it is pinned to).
+    let mut specs: Vec<(String, Vec<String>, Option<usize>)> = Vec::new();
     let mut spec_env: Vec<multihost::Env> = Vec::new();
     if placement.is_local(Placed::Leader) {
         specs.push((
@@ -309,6 +301,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 pin(1),
             ]
             .concat(),
+            cpu_of(1),
         ));
         spec_env.push(placement.env_of(Placed::Leader));
     }
@@ -326,10 +319,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 pin(2 + i),
             ]
             .concat(),
+            cpu_of(2 + i),
         ));
         spec_env.push(placement.env_of(Placed::Follower(i)));
     }
-    for ((role, a), env) in specs.iter().zip(&spec_env) {
+    for ((role, a, _), env) in specs.iter().zip(&spec_env) {
         match spawn(role, a, env) {
             Ok(p) => procs.push(p),
             Err(e) => {
@@ -344,13 +338,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         "launcher".into(),
         serde_json::json!({ "pid": std::process::id() }),
     );
-    for (p, (_, a)) in procs.iter().zip(&specs) {
+    for (p, (_, _, cpu)) in procs.iter().zip(&specs) {
         let mut entry = serde_json::json!({ "pid": p.child.id() });
         if let Some(h) = &placement.host_name {
             entry["host"] = h.clone().into();
         }
-        if let Some(cpu) = pinned_cpu(a) {
-            entry["cpu"] = cpu.into();
+        if let Some(cpu) = cpu {
+            entry["cpu"] = (*cpu).into();
         }
         processes.insert(p.role.clone(), entry);
     }
@@ -367,7 +361,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             processes.insert("plant".into(), serde_json::json!({ "host": h }));
         }
     }
-    if let (true, Some(cpu)) = (placement.is_local(Placed::Plant), pinned_cpu(&pin(0))) {
+    if let (true, Some(cpu)) = (placement.is_local(Placed::Plant), cpu_of(0)) {
         let entry = processes
             .entry("plant")
             .or_insert_with(|| serde_json::json!({}));
@@ -510,7 +504,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
     }
     if args.out.join("summary.json").exists() {
-        let peers: Vec<String> = specs.iter().map(|(role, _)| role.clone()).collect();
+        let peers: Vec<String> = specs.iter().map(|(role, _, _)| role.clone()).collect();
         if let Err(e) = ptswarm_runtime::drops::merge_process_drops(&args.out, &peers) {
             tracing::warn!("dropped-sample counts of leader and followers not merged: {e}");
         }
