@@ -311,7 +311,16 @@ pub struct BenchOptions {
     /// Raised (by a Ctrl-C handler) to stop the benchmark: the running children are stopped
     /// by PID, the test hosts removed, and [`run_bench`] returns [`BenchError::Stopped`].
     pub stop: Option<Arc<AtomicBool>>,
+    /// Keep the trace files of every run (`trace.bin`, `trace.csv`, `trace.mcap`); `false`
+    /// removes them once the run's figures are read ([`TRACE_FILES`]): the runs still record
+    /// them, as `ptswarm launch` does, so the recording's cost stays in the figures.
+    pub keep_traces: bool,
 }
+
+/// The files of a run directory that `ptswarm bench` removes after reading the run's figures,
+/// unless [`BenchOptions::keep_traces`]: a 30 s run of the paper scenario writes about 270 MB
+/// of them.
+pub const TRACE_FILES: [&str; 3] = ["trace.bin", "trace.csv", "trace.mcap"];
 
 impl BenchOptions {
     /// The full benchmark of every part.
@@ -333,6 +342,7 @@ impl BenchOptions {
             dma_latency: true,
             testhosts: None,
             stop: None,
+            keep_traces: false,
         }
     }
 

@@ -36,6 +36,7 @@ pub(crate) struct Ctx<'a> {
     ping_iterations: usize,
     rt_priority: Option<i32>,
     stop: Option<Arc<AtomicBool>>,
+    keep_traces: bool,
     seq: AtomicUsize,
     _progress: std::marker::PhantomData<&'a Progress>,
 }
@@ -111,9 +112,20 @@ impl<'a> Ctx<'a> {
             ping_iterations: opts.sizes.ping_iterations,
             rt_priority: opts.jitter_rt_priority,
             stop: opts.stop.clone(),
+            keep_traces: opts.keep_traces,
             seq: AtomicUsize::new(0),
             _progress: std::marker::PhantomData,
         })
+    }
+
+    /// Removes the [`TRACE_FILES`](crate::TRACE_FILES) of run directory `dir`, whose figures
+    /// were read, unless the traces are kept.
+    fn prune(&self, dir: &Path) {
+        if !self.keep_traces {
+            for name in crate::TRACE_FILES {
+                let _ = std::fs::remove_file(dir.join(name));
+            }
+        }
     }
 
     fn run_id(&self, what: &str) -> String {
@@ -367,7 +379,9 @@ impl<'a> Ctx<'a> {
             log,
             Duration::from_secs_f64(120.0 + secs * 60.0),
         )?;
-        read_lockstep(&dir, name, &run_id, transport, wait, secs)
+        let run = read_lockstep(&dir, name, &run_id, transport, wait, secs)?;
+        self.prune(&dir);
+        Ok(run)
     }
 
     /// (f) One lock-step run of a scenario with `[[host]]` tables over the test hosts `on`
@@ -405,7 +419,11 @@ impl<'a> Ctx<'a> {
             }
         }
         self.finish_all(running, Duration::from_secs_f64(120.0 + secs * 60.0))?;
-        read_lockstep(&dir.join(on[0]), name, &run_id, "routed", wait, secs)
+        let run = read_lockstep(&dir.join(on[0]), name, &run_id, "routed", wait, secs)?;
+        for host in on {
+            self.prune(&dir.join(host));
+        }
+        Ok(run)
     }
 
     /// (f) The raw round trip between test hosts `a` (client) and `b` (server) over `kind`:
@@ -564,6 +582,7 @@ impl<'a> Ctx<'a> {
         let path = dir.join("latency.json");
         let j = read_json(&path)?;
         let sum = read_json(&dir.join("summary.json"))?;
+        self.prune(&dir);
         let ticks = at(&j, &["pacing", "ticks"]).as_u64().unwrap_or(0);
         let deadline_misses = at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0);
         Ok(PacedFigures {

@@ -239,5 +239,24 @@ fn bench_quick_writes_every_section_works() {
         }
     }
     assert!(report.markdown.contains("## Targets"));
+    // Without `keep_traces`, the runs keep their figures and lose their traces.
+    for i in 0..lockstep.len() {
+        let dir = PathBuf::from(lockstep[i]["dir"].as_str().expect("lockstep dir"));
+        assert!(dir.join("latency.json").is_file(), "{}", dir.display());
+    }
+    let mut stack = vec![out.join("runs")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap().map(Result::unwrap) {
+            let name = entry.file_name();
+            assert!(
+                !ptswarm_bench::TRACE_FILES.iter().any(|t| name == *t),
+                "{} kept",
+                entry.path().display()
+            );
+            if entry.file_type().unwrap().is_dir() {
+                stack.push(entry.path());
+            }
+        }
+    }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -52,6 +52,11 @@ pub struct BenchArgs {
     /// repository, found from the current directory, the binary or the scenario).
     #[arg(long, value_name = "PATH")]
     pub testhosts: Option<PathBuf>,
+    /// Keep every run's trace.bin, trace.csv and trace.mcap under runs/ (default: removed once
+    /// the run's figures are read; summary.json and latency.json stay). A full bench writes
+    /// about 9 GB of traces.
+    #[arg(long)]
+    pub keep_traces: bool,
 }
 
 /// `ptswarm bench`.
@@ -74,6 +79,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     opts.jitter_rt_priority = args.rt_priority;
     opts.dma_latency = !args.no_dma_latency;
     opts.testhosts = args.testhosts.clone();
+    opts.keep_traces = args.keep_traces;
     // Ctrl-C / SIGTERM: stop the children by PID and remove the test hosts, then fail.
     opts.stop = Some(crate::shutdown_flag());
     if let Some(secs) = args.paced_64_s {
