@@ -240,8 +240,8 @@ fn bench_quick_writes_every_section_works() {
     }
     assert!(report.markdown.contains("## Targets"));
     // Without `keep_traces`, the runs keep their figures and lose their traces.
-    for i in 0..lockstep.len() {
-        let dir = PathBuf::from(lockstep[i]["dir"].as_str().expect("lockstep dir"));
+    for row in lockstep {
+        let dir = PathBuf::from(row["dir"].as_str().expect("lockstep dir"));
         assert!(dir.join("latency.json").is_file(), "{}", dir.display());
     }
     let mut stack = vec![out.join("runs")];
