@@ -312,8 +312,9 @@ pub struct BenchOptions {
     /// by PID, the test hosts removed, and [`run_bench`] returns [`BenchError::Stopped`].
     pub stop: Option<Arc<AtomicBool>>,
     /// Keep the trace files of every run (`trace.bin`, `trace.csv`, `trace.mcap`); `false`
-    /// removes them once the run's figures are read ([`TRACE_FILES`]): the runs still record
-    /// them, as `ptswarm launch` does, so the recording's cost stays in the figures.
+    /// removes them once the run's figures are read ([`TRACE_FILES`]; a run whose figures
+    /// cannot be read keeps them, for the post-mortem): the runs still record them, as
+    /// `ptswarm launch` does, so the recording's cost stays in the figures.
     pub keep_traces: bool,
 }
 
