@@ -15,6 +15,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use ptswarm_eval::latency::PacingReport;
+use ptswarm_eval::{LatencyReport, LatencyStage};
 use ptswarm_transport::WaitStrategy;
 use serde_json::Value;
 
@@ -62,13 +64,10 @@ pub fn read_json(path: &Path) -> Result<Value, BenchError> {
     })
 }
 
-fn at<'v>(v: &'v Value, keys: &[&str]) -> &'v Value {
-    keys.iter().fold(v, |v, k| &v[*k])
-}
-
 /// The number at `keys` in `v`, or a parse error naming `path` and the keys.
 fn num(v: &Value, keys: &[&str], path: &Path) -> Result<f64, BenchError> {
-    at(v, keys)
+    keys.iter()
+        .fold(v, |v, k| &v[*k])
         .as_f64()
         .filter(|x| x.is_finite())
         .ok_or_else(|| BenchError::Parse {
@@ -77,20 +76,40 @@ fn num(v: &Value, keys: &[&str], path: &Path) -> Result<f64, BenchError> {
         })
 }
 
-fn stats(v: &Value, keys: &[&str], path: &Path) -> Result<Stats, BenchError> {
-    let s = at(v, keys);
-    let k = |name: &str| {
-        let mut full = keys.to_vec();
-        full.push(name);
-        num(v, &full, path)
+/// Reads a run's `latency.json` (the eval crate's [`LatencyReport`]).
+fn read_latency(path: &Path) -> Result<LatencyReport, BenchError> {
+    LatencyReport::read(path).map_err(|e| BenchError::Parse {
+        path: path.to_path_buf(),
+        // The error's own text names the path again.
+        reason: std::error::Error::source(&e).map_or_else(|| e.to_string(), |s| s.to_string()),
+    })
+}
+
+/// The bench's [`Stats`] of latency.json's statistics `s` (named `what` in an error): every
+/// figure must be there, which it is when the histogram has samples.
+fn stats(s: &ptswarm_eval::Stats, what: &str, path: &Path) -> Result<Stats, BenchError> {
+    let figure = |x: Option<f64>, name: &str| {
+        x.filter(|x| x.is_finite())
+            .ok_or_else(|| BenchError::Parse {
+                path: path.to_path_buf(),
+                reason: format!("no number at {what}.{name} ({} samples)", s.count),
+            })
     };
     Ok(Stats {
-        count: s["count"].as_u64().unwrap_or(0),
-        mean_us: k("mean")?,
-        p50_us: k("p50")?,
-        p90_us: k("p90")?,
-        p99_us: k("p99")?,
-        max_us: k("max")?,
+        count: s.count,
+        mean_us: figure(s.mean, "mean")?,
+        p50_us: figure(s.p50, "p50")?,
+        p90_us: figure(s.p90, "p90")?,
+        p99_us: figure(s.p99, "p99")?,
+        max_us: figure(s.max, "max")?,
+    })
+}
+
+/// latency.json's `pacing`, which a paced run has.
+fn pacing<'r>(lat: &'r LatencyReport, path: &Path) -> Result<&'r PacingReport, BenchError> {
+    lat.pacing.as_ref().ok_or_else(|| BenchError::Parse {
+        path: path.to_path_buf(),
+        reason: "no pacing section (not a paced run)".into(),
     })
 }
 
@@ -580,15 +599,15 @@ impl<'a> Ctx<'a> {
             Duration::from_secs_f64(120.0 + secs * 10.0),
         )?;
         let path = dir.join("latency.json");
-        let j = read_json(&path)?;
+        let lat = read_latency(&path)?;
         let sum = read_json(&dir.join("summary.json"))?;
         self.prune(&dir);
-        let ticks = at(&j, &["pacing", "ticks"]).as_u64().unwrap_or(0);
-        let deadline_misses = at(&j, &["pacing", "deadline_misses"]).as_u64().unwrap_or(0);
+        let p = pacing(&lat, &path)?;
+        let (ticks, deadline_misses) = (p.ticks, p.deadline_misses);
         Ok(PacedFigures {
             name: name.to_string(),
             wait: wait.to_string(),
-            n_followers: j["follower_order"].as_array().map_or(0, |a| a.len()),
+            n_followers: lat.follower_order.len(),
             dma_latency: sum["dma_latency"].as_str().unwrap_or("unknown").to_string(),
             cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
             cpu_cores: sum["cpu"]["cores"].as_f64(),
@@ -601,9 +620,9 @@ impl<'a> Ctx<'a> {
             rate_hz,
             duration_s: secs,
             ticks,
-            start_late: stats(&j, &["pacing", "start_late"], &path)?,
-            early_starts: at(&j, &["pacing", "early_starts"]).as_u64().unwrap_or(0),
-            round: stats(&j, &["pacing", "round"], &path)?,
+            start_late: stats(&p.start_late, "pacing.start_late", &path)?,
+            early_starts: p.early_starts,
+            round: stats(&p.round, "pacing.round", &path)?,
             deadline_misses,
             // What the swarm ran under (`launch` picks SCHED_FIFO for a small paced swarm
             // when permitted), else what was asked for.
@@ -764,7 +783,7 @@ pub fn read_lockstep(
 ) -> Result<LockstepRun, BenchError> {
     let lpath = dir.join("latency.json");
     let spath = dir.join("summary.json");
-    let lat = read_json(&lpath)?;
+    let lat = read_latency(&lpath)?;
     let sum = read_json(&spath)?;
     let wall = num(&sum, &["wall_time_s"], &spath)?;
     let ticks = sum["ticks"].as_u64().unwrap_or(0);
@@ -776,26 +795,26 @@ pub fn read_lockstep(
         _ if wall > 0.0 => ticks as f64 / wall,
         _ => 0.0,
     };
-    let n = lat["follower_order"].as_array().map_or(0, |a| a.len());
     let mut stages = BTreeMap::new();
     let mut cdf = BTreeMap::new();
-    if let Some(names) = lat["stages"].as_array() {
-        for s in names.iter().filter_map(|s| s.as_str()) {
-            if let Ok(st) = stats(&lat, &["overall", s], &lpath) {
-                stages.insert(s.to_string(), st);
-            }
-            let pts: Vec<[f64; 2]> = lat["cdf"][s]
-                .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|p| Some([p[0].as_f64()?, p[1].as_f64()?]))
-                        .collect()
-                })
-                .unwrap_or_default();
-            cdf.insert(s.to_string(), pts);
+    for stage in &lat.stages {
+        let name = stage.name();
+        if let Some(Ok(st)) = lat.overall.get(stage).map(|s| stats(s, name, &lpath)) {
+            stages.insert(name.to_string(), st);
         }
+        cdf.insert(
+            name.to_string(),
+            lat.cdf.get(stage).cloned().unwrap_or_default(),
+        );
     }
-    let round = stats(&lat, &["overall", "round"], &lpath)?;
+    let round = lat
+        .overall
+        .get(&LatencyStage::Round)
+        .ok_or_else(|| BenchError::Parse {
+            path: lpath.clone(),
+            reason: "no overall.round".into(),
+        })
+        .and_then(|s| stats(s, "overall.round", &lpath))?;
     Ok(LockstepRun {
         trace_digest: sum["trace_digest"].as_str().map(str::to_owned),
         cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
@@ -804,7 +823,7 @@ pub fn read_lockstep(
         run_id: run_id.to_string(),
         transport: transport.to_string(),
         wait: wait.to_string(),
-        n_followers: n,
+        n_followers: lat.follower_order.len(),
         duration_s: secs,
         ticks,
         wall_time_s: wall,
@@ -911,5 +930,34 @@ mod tests {
         assert_eq!(sut.p99_us, 99.0);
         assert_eq!(sut.over_1ms, 0);
         assert!(parse_cyclictest("nothing", "x".into(), 1000, 1).is_none());
+    }
+
+    /// A run without a single round (its latency.json written by the eval crate's builder,
+    /// as a plant writes it) is refused, naming the file and the figure; a paced figure asked
+    /// of a lock-step run names the missing section.
+    #[test]
+    fn read_lockstep_refuses_a_run_without_rounds_works() {
+        let dir = std::env::temp_dir().join(format!("ptswarm-bench-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lat = ptswarm_eval::LatencyBuilder::new(vec!["F1".into(), "F2".into()]).finish();
+        std::fs::write(dir.join("latency.json"), serde_json::to_vec(&lat).unwrap()).unwrap();
+        std::fs::write(
+            dir.join("summary.json"),
+            r#"{"wall_time_s": 1.0, "ticks": 0}"#,
+        )
+        .unwrap();
+        let err = read_lockstep(&dir, "r", "id", "iceoryx2", "hybrid", 1.0).unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("latency.json"), "{text}");
+        assert!(text.contains("overall.round.mean (0 samples)"), "{text}");
+        let lpath = dir.join("latency.json");
+        let read = read_latency(&lpath).unwrap();
+        assert_eq!(read.follower_order, ["F1", "F2"]);
+        let err = pacing(&read, &lpath).unwrap_err().to_string();
+        assert!(err.contains("no pacing section"), "{err}");
+        std::fs::write(&lpath, "{").unwrap();
+        let err = read_lockstep(&dir, "r", "id", "iceoryx2", "hybrid", 1.0).unwrap_err();
+        assert!(matches!(err, BenchError::Parse { .. }), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
