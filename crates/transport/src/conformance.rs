@@ -961,31 +961,32 @@ pub fn recv_clock_keeps_to_its_tick_window<B: Backend>() {
             tick,
             ..Default::default()
         };
+        // A clock ahead of the window `tick_at_least, +1` seen for the first time: dropped,
+        // and the wait for `tick_at_least` times out.
+        let first_sighting_dropped =
+            |plant: &mut Raw<B>, sut: &mut Leader<B>, ahead: u64, tick_at_least: u64| {
+                plant.send(Channel::Clock, Role::Leader, &[clock(ahead)]);
+                assert!(
+                    matches!(
+                        sut.recv_clock(tick_at_least, soon(100)),
+                        Err(RecvError::Timeout)
+                    ),
+                    "{ahead} at {tick_at_least}"
+                );
+            };
         plant.send(Channel::Clock, Role::Leader, &[clock(3)]);
         assert_eq!(sut.recv_clock(0, soon(1000)).expect("first").tick, 3);
-        plant.send(Channel::Clock, Role::Leader, &[clock(9)]);
-        assert!(matches!(
-            sut.recv_clock(3, soon(100)),
-            Err(RecvError::Timeout)
-        ));
+        first_sighting_dropped(&mut plant, &mut sut, 9, 3);
         plant.send(Channel::Clock, Role::Leader, &[clock(4)]);
         assert_eq!(sut.recv_clock(3, soon(1000)).expect("k+1").tick, 4);
         assert_eq!(sut.drops().future_tick, 1);
         // Taking an in-window clock forgot the one ahead: 10 is a first sighting again.
-        plant.send(Channel::Clock, Role::Leader, &[clock(10)]);
-        assert!(matches!(
-            sut.recv_clock(4, soon(100)),
-            Err(RecvError::Timeout)
-        ));
+        first_sighting_dropped(&mut plant, &mut sut, 10, 4);
         plant.send(Channel::Clock, Role::Leader, &[clock(11)]);
         assert_eq!(sut.recv_clock(4, soon(1000)).expect("ahead again").tick, 11);
         // The plant waits at 20 for this leader's share and re-offers it (12 to 19 were lost
         // to a full queue): the first sighting is dropped, the re-offer taken.
-        plant.send(Channel::Clock, Role::Leader, &[clock(20)]);
-        assert!(matches!(
-            sut.recv_clock(11, soon(100)),
-            Err(RecvError::Timeout)
-        ));
+        first_sighting_dropped(&mut plant, &mut sut, 20, 11);
         plant.send(Channel::Clock, Role::Leader, &[clock(20)]);
         assert_eq!(sut.recv_clock(11, soon(1000)).expect("re-offer").tick, 20);
         plant.send(Channel::Clock, Role::Leader, &[clock(u64::MAX)]);
