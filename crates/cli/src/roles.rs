@@ -345,11 +345,19 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     match result {
         Ok(summary) => {
             crate::print_summary(&summary);
-            let wall = started.elapsed().as_secs_f64();
+            // The run's own wall time (`wall_time_s`: start to last tick), and the whole
+            // process's, which adds start-up and the outputs written after the last tick
+            // (trace.csv and trace.mcap, from trace.bin).
+            let total = started.elapsed().as_secs_f64();
+            let run = summary
+                .extra
+                .get("wall_time_s")
+                .and_then(serde_json::Value::as_f64)
+                .unwrap_or(total);
             println!(
-                "plant: {} ticks in {wall:.2} s wall ({:.0} ticks/s); results in {}",
+                "plant: {} ticks in {run:.2} s wall ({:.0} ticks/s), {total:.2} s with start-up and outputs; results in {}",
                 s.ticks(),
-                s.ticks() as f64 / wall,
+                s.ticks() as f64 / run,
                 args.out.display()
             );
             ExitCode::SUCCESS

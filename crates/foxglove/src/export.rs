@@ -3,6 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use ptswarm_scenario::Scenario;
+use ptswarm_trace::record::Frame;
+use ptswarm_trace::TraceReader;
 
 use crate::description::RunDescription;
 use crate::error::ExportError;
@@ -15,8 +17,7 @@ pub const MCAP_FILE: &str = "trace.mcap";
 /// `<run_dir>/summary.json` when present, and the communication graph of `scenario` when
 /// given (a trace does not hold the graph: without it, `/scene` has no edges).
 ///
-/// Ticks are recorded as the live recorder would: those of `trace.bin` with
-/// `tick % options.every == 0`, faults in file order before the first tick after them.
+/// See [`record_trace`] for what is recorded.
 pub fn export_run(
     run_dir: &Path,
     scenario: Option<&Scenario>,
@@ -32,40 +33,77 @@ pub fn export_run_to(
     scenario: Option<&Scenario>,
     options: McapOptions,
 ) -> Result<PathBuf, ExportError> {
-    let trace = ptswarm_trace::read_all(run_dir.join("trace.bin")).map_err(|source| {
-        ExportError::Trace {
-            dir: run_dir.to_path_buf(),
-            source,
-        }
-    })?;
+    let reader = open_trace(run_dir)?;
     if let Some(s) = scenario {
-        if s.followers.len() != trace.header.followers.len() {
+        if s.followers.len() != reader.header().followers.len() {
             return Err(ExportError::FollowerCount {
-                run: trace.header.followers.len(),
+                run: reader.header().followers.len(),
                 scenario: s.followers.len(),
             });
         }
     }
     let verdicts = read_verdicts(&run_dir.join("summary.json"))?;
-    let desc = RunDescription::from_header(&trace.header, scenario);
-    let mut rec = McapRecorder::create(out, &desc, options)?;
-    let mut faults = trace.faults.iter().peekable();
-    for tick in &trace.ticks {
-        while let Some(f) = faults.next_if(|f| f.tick <= tick.tick) {
-            rec.fault(f);
+    let desc = RunDescription::from_header(reader.header(), scenario);
+    stream(reader, run_dir, out, &desc, options, &verdicts)
+}
+
+/// Writes `out` from the trace file `<run_dir>/trace.bin` of a run described by `desc`, with
+/// the claims `verdicts`: what [`McapRecorder`] fed with the run's ticks and faults as they
+/// happened writes, byte for byte, when `trace.bin` holds every tick it records
+/// (`options.every` a multiple of the trace's `record_every`).
+///
+/// The frames are read one at a time in file order (the order the plant recorded ticks and
+/// faults in), so a run of any length is exported in constant memory. A trace whose writer was
+/// killed is exported up to its last complete frame; the end of the run is then the tick after
+/// its last recorded one.
+///
+/// This is how a run writes its own `trace.mcap`: after the last tick, from the `trace.bin` it
+/// wrote while it ran (see the runtime's `RunOutputs`).
+pub fn record_trace(
+    run_dir: &Path,
+    out: &Path,
+    desc: &RunDescription,
+    options: McapOptions,
+    verdicts: &[Verdict],
+) -> Result<PathBuf, ExportError> {
+    let reader = open_trace(run_dir)?;
+    stream(reader, run_dir, out, desc, options, verdicts)
+}
+
+fn open_trace(run_dir: &Path) -> Result<TraceReader, ExportError> {
+    TraceReader::open(run_dir.join("trace.bin")).map_err(|source| ExportError::Trace {
+        dir: run_dir.to_path_buf(),
+        source,
+    })
+}
+
+fn stream(
+    reader: TraceReader,
+    run_dir: &Path,
+    out: &Path,
+    desc: &RunDescription,
+    options: McapOptions,
+    verdicts: &[Verdict],
+) -> Result<PathBuf, ExportError> {
+    let mut rec = McapRecorder::create(out, desc, options)?;
+    let (mut end, mut last) = (None, None);
+    for frame in reader {
+        match frame.map_err(|source| ExportError::Trace {
+            dir: run_dir.to_path_buf(),
+            source,
+        })? {
+            Frame::Tick(t) => {
+                rec.observe(&t);
+                last = Some(t.tick);
+            }
+            Frame::Fault(f) => rec.fault(&f),
+            Frame::End { ticks, .. } => end = Some(ticks),
+            // The reader ends before a second header.
+            Frame::Header(_) => {}
         }
-        rec.observe(tick);
     }
-    for f in faults {
-        rec.fault(f);
-    }
-    let ticks = trace
-        .end
-        .as_ref()
-        .map(|e| e.ticks)
-        .or_else(|| trace.ticks.last().map(|t| t.tick + 1))
-        .unwrap_or(0);
-    Ok(rec.finish(ticks, &verdicts)?)
+    let ticks = end.or(last.map(|t| t + 1)).unwrap_or(0);
+    Ok(rec.finish(ticks, verdicts)?)
 }
 
 /// The `claims` of a `summary.json`; none when the file does not exist.

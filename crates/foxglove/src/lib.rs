@@ -40,7 +40,7 @@
 //! | module | role |
 //! |---|---|
 //! | [`recorder`] | [`McapRecorder`], [`McapOptions`], the topic names |
-//! | [`export`](mod@export) | [`export_run`]: `trace.mcap` from `trace.bin` + `summary.json` |
+//! | [`export`](mod@export) | [`export_run`]: `trace.mcap` from `trace.bin` + `summary.json`; [`record_trace`]: a run's own `trace.mcap`, after its last tick |
 //! | [`scene`] | `/tf` and `/scene` from positions, attitudes and states |
 //! | [`schema`] | the ptswarm message types and their derived schemas |
 //! | [`description`] | [`RunDescription`]: identity and graph of a run |
@@ -64,7 +64,7 @@ pub use description::RunDescription;
 #[cfg(feature = "live")]
 pub use error::LiveError;
 pub use error::{ExportError, McapError};
-pub use export::{export_run, export_run_to, read_verdicts, MCAP_FILE};
+pub use export::{export_run, export_run_to, read_verdicts, record_trace, MCAP_FILE};
 /// Log levels of [`McapRecorder::log`].
 pub use foxglove::messages::log::Level;
 #[cfg(feature = "live")]

@@ -1,8 +1,9 @@
 //! The plant's recorder: a thread that owns the run's outputs ([`RunOutputs`]) and feeds them
 //! the ticks and faults the plant hands it, in order.
 //!
-//! Recording a tick (the SHA-256 digest, the summary, the latency histograms, `trace.bin`,
-//! `trace.mcap`) is most of the plant's own work at 64 followers, several hundred µs to ms a
+//! Recording a tick (the SHA-256 digest, the summary, the latency histograms, `trace.bin`;
+//! `trace.mcap` only when it cannot be derived from `trace.bin` after the run, see
+//! [`crate::output`]) is most of the plant's own work at 64 followers, a few hundred µs a
 //! tick. Done on the plant's thread it held up every round (lock-step) or the next tick's start
 //! (paced, when the disk stalled a write). On its own thread, under SCHED_IDLE whatever the
 //! plant's policy (when the roles sleep while they wait), it runs only on a CPU no role of the
@@ -123,7 +124,8 @@ impl Queue {
     /// The plant's side: queues `job`, waiting while the queue is full; `false` when the
     /// recorder has stopped.
     ///
-    /// A full queue is a recorder slower than the swarm (64 followers with `trace.mcap`), or
+    /// A full queue is a recorder slower than the swarm (64 followers with a live
+    /// `trace.mcap`), or
     /// one that gets no CPU: when other work keeps both CPUs busy, a SCHED_IDLE thread (weight
     /// 3 against 1 024 at nice 0) runs about 0.3 % of the time, so recording 256 ticks took
     /// seconds and the whole swarm waited (followers ended as the plant fell silent for their
