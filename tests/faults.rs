@@ -296,8 +296,9 @@ fn killed_plant_stops_every_process_and_keeps_the_trace_works() {
     assert_clean(&run_id);
 }
 
-/// Proves Ctrl-C (SIGINT) to the launcher at a random moment stops every process within 1 s
-/// and leaves nothing of the run in iceoryx2's shared memory.
+/// Proves Ctrl-C (SIGINT) to the launcher at a random moment stops every process within 1.5 s,
+/// leaves nothing of the run in iceoryx2's shared memory, and leaves the outputs of a run that
+/// had begun whole.
 #[test]
 fn ctrl_c_at_a_random_tick_stops_cleanly_works() {
     let _guard = serial();
@@ -328,6 +329,14 @@ fn ctrl_c_at_a_random_tick_stops_cleanly_works() {
         t0.elapsed()
     );
     assert_eq!(status.code(), Some(130));
+    // A run stopped after it began ticking keeps its outputs whole: the plant is not killed
+    // while it writes trace.csv and trace.mcap (an MCAP file ends with its magic only once
+    // closed).
+    if dir.0.join("summary.json").exists() {
+        let mcap = std::fs::read(dir.0.join("trace.mcap")).expect("trace.mcap written");
+        assert!(mcap.ends_with(b"\x89MCAP0\r\n"), "trace.mcap not closed");
+        assert!(dir.0.join("trace.csv").exists());
+    }
     assert_clean(&run_id);
 }
 

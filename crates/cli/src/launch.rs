@@ -13,7 +13,7 @@ use ptswarm_scenario::{Placed, Scenario};
 use ptswarm_transport::WaitStrategy;
 
 use crate::rt::TransportKind;
-use crate::{load_scenario, multihost, shutdown_flag};
+use crate::{load_scenario, multihost, shutdown_count};
 
 /// Arguments of `ptswarm launch`.
 #[derive(Debug, Clone, Args)]
@@ -196,7 +196,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let mut rt = args.rt.clone();
     rt.transport = placement.kind;
     ptswarm_transports::cleanup_stale(rt.transport);
-    let shutdown = shutdown_flag();
+    let shutdown = shutdown_count();
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
     // Whether the roles poll while they wait (`spin`, `yield`): then never SCHED_FIFO below.
@@ -425,12 +425,16 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let mut plant_done_at: Option<Instant> = None;
     let mut plant_status = None;
     loop {
-        if shutdown.load(Ordering::SeqCst) && term_at.is_none() {
+        let signals = shutdown.load(Ordering::SeqCst);
+        if signals > 0 && term_at.is_none() {
             // Ctrl-C / SIGTERM: stop everyone (SIGCONT first, for stopped processes).
             term_at = Some(Instant::now());
             for p in &procs {
                 signal(p, libc::SIGCONT);
                 signal(p, libc::SIGTERM);
+            }
+            if plant_local && plant_status.is_none() {
+                println!("launch: stopping; the plant writes the run's outputs (Ctrl-C again to kill every process now)");
             }
         }
         if plant_local && plant_status.is_none() {
@@ -457,10 +461,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 }
             }
         }
-        // Whatever has not stopped 0.8 s after SIGTERM is killed, by PID.
+        // Whatever has not stopped 0.8 s after SIGTERM is killed, by PID; but not the plant
+        // while it writes the run's outputs (trace.csv and trace.mcap of a long run take
+        // seconds), unless a second Ctrl-C / SIGTERM asks for it.
         if term_at.is_some_and(|t| t.elapsed() > Duration::from_millis(800)) {
-            for p in procs.iter_mut() {
-                if !matches!(p.child.try_wait(), Ok(Some(_))) {
+            for (k, p) in procs.iter_mut().enumerate() {
+                let writing = plant_local && k == 0 && signals < 2;
+                if !writing && !matches!(p.child.try_wait(), Ok(Some(_))) {
                     tracing::warn!("{} (pid {}) did not stop; killing it", p.role, p.child.id());
                     signal(p, libc::SIGKILL);
                     let _ = p.child.wait();
@@ -510,7 +517,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         }
         crate::maybe_report(&args.out, args.no_report);
     }
-    if shutdown.load(Ordering::SeqCst) {
+    if shutdown.load(Ordering::SeqCst) > 0 {
         return ExitCode::from(130);
     }
     let others_ok = statuses.iter().all(|(_, code)| *code == Some(0));

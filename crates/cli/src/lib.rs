@@ -30,7 +30,7 @@ pub mod sweep;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::Arc;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -266,6 +266,17 @@ pub fn shutdown_flag() -> Arc<AtomicBool> {
     let f = flag.clone();
     let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
     flag
+}
+
+/// How many times Ctrl-C or SIGTERM arrived (the first asks for a clean stop, a second one
+/// for an immediate one).
+pub fn shutdown_count() -> Arc<AtomicU32> {
+    let count = Arc::new(AtomicU32::new(0));
+    let c = count.clone();
+    let _ = ctrlc::set_handler(move || {
+        c.fetch_add(1, Ordering::SeqCst);
+    });
+    count
 }
 
 /// A progress bar over `ticks` when stderr is a terminal, hidden otherwise.
