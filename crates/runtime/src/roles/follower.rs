@@ -11,8 +11,8 @@ use ptswarm_trace::record::STAGE_COUNT;
 use ptswarm_transport::{FollowerTransport, RecvError};
 
 use super::{
-    bit, ended_without_end, on_plant_silence, set_bit, transport_err, PeerOptions, PLANT_CHECK,
-    STARTUP_TIMEOUT,
+    bit, ended_without_end, on_plant_silence, set_bit, transport_err, PeerOptions,
+    LEADER_BACK_WAIT, PLANT_CHECK, STARTUP_TIMEOUT,
 };
 use crate::clock::Clock;
 use crate::core::{tick_time, FollowerRole};
@@ -499,18 +499,18 @@ impl<'a> Follower<'a> {
         }
     }
 
-    /// The leader was only silent (not found dead by the plant): if its share of this tick is
-    /// here after all, it is back; resume tracking it.
+    /// The leader was only silent (not found dead by the plant): if its share of this tick
+    /// arrives within [`LEADER_BACK_WAIT`], it is back; resume tracking it.
     fn check_leader_back(&mut self, tick: u64) {
         let Some(k) = self.slots.iter().position(|nb| *nb == Neighbour::Leader) else {
             return;
         };
         let mut only_leader: Vec<bool> = (0..self.slots.len()).map(|j| j == k).collect();
         self.got[k].tick = u64::MAX;
-        let now = self.clock.now();
+        let deadline = self.clock.now() + LEADER_BACK_WAIT;
         if self
             .tp
-            .collect_shares(tick, &mut only_leader, &mut self.got, now)
+            .collect_shares(tick, &mut only_leader, &mut self.got, deadline)
             .is_ok()
             && self.got[k].tick == tick
         {

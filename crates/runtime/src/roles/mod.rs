@@ -52,6 +52,14 @@ pub const REJOIN_WINDOW: Duration = Duration::from_millis(5);
 /// How often a waiting follower or leader checks that the plant is still alive.
 pub const PLANT_CHECK: Duration = Duration::from_millis(100);
 
+/// How long a follower that lost a silent leader waits, each tick, for the leader's share of
+/// that tick before it goes on without it. The leader and the follower wake on the same clock;
+/// a follower with no other in-neighbour to wait for looked at once, before a resumed leader
+/// had published, and a late share is stale by the next tick: with the leader on the other
+/// CPU the follower lost that race for hundreds to thousands of ticks (2 s of a paced run, or
+/// the whole run). The wait is paid only while the leader is lost.
+pub const LEADER_BACK_WAIT: Duration = Duration::from_micros(300);
+
 /// Before the first state arrives the plant may not exist yet: wait up to this long for it.
 pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
