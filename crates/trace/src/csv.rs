@@ -11,7 +11,7 @@
 //! `stamp_*_ns` columns are the raw CLOCK_MONOTONIC stage stamps (0 in sim).
 
 use std::borrow::Borrow;
-use std::fmt;
+use std::fmt::{self, Write as _};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;
@@ -77,8 +77,38 @@ impl Serialize for Sci {
         } else if x.is_infinite() {
             s.serialize_str(if x > 0.0 { "Inf" } else { "-Inf" })
         } else {
-            s.collect_str(&format_args!("{x:e}"))
+            // Formatted on the stack: `collect_str` allocated a String per float (a third of
+            // the time of writing trace.csv went to malloc, realloc and free).
+            let mut buf = FloatBuf::default();
+            write!(buf, "{x:e}").map_err(|_| serde::ser::Error::custom("float too long"))?;
+            s.serialize_str(buf.as_str())
         }
+    }
+}
+
+/// Room for one `{:e}` float: the longest, `-2.2250738585072014e-308`, has 24 bytes.
+#[derive(Default)]
+struct FloatBuf {
+    bytes: [u8; 32],
+    len: usize,
+}
+
+impl FloatBuf {
+    fn as_str(&self) -> &str {
+        // Only whole `&str`s are copied in.
+        std::str::from_utf8(&self.bytes[..self.len]).expect("UTF-8 written")
+    }
+}
+
+impl fmt::Write for FloatBuf {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        let end = self.len + s.len();
+        self.bytes
+            .get_mut(self.len..end)
+            .ok_or(fmt::Error)?
+            .copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
     }
 }
 
@@ -383,6 +413,38 @@ mod tests {
     use super::*;
     use crate::reader::TraceEnd;
     use crate::testutil::{sample_header, sample_tick, temp_dir};
+
+    /// Proves the stack buffer prints every float as `{:e}` does, the longest ones included.
+    #[test]
+    fn sci_prints_as_lower_exp_works() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE / 3.0,
+            f64::from_bits(1),
+            f64::MAX,
+            f64::MIN,
+            -2.225_073_858_507_201_4e-308,
+            0.1 + 0.2,
+        ];
+        let mut bits = 0x9E37_79B9_7F4A_7C15_u64;
+        for _ in 0..10_000 {
+            bits = bits.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            let x = f64::from_bits(bits);
+            if x.is_finite() {
+                xs.push(x);
+            }
+        }
+        let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
+        for x in &xs {
+            w.serialize([Sci(*x)]).unwrap();
+        }
+        let out = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let want: String = xs.iter().map(|x| format!("{x:e}\n")).collect();
+        assert_eq!(out, want);
+    }
 
     fn sample_trace() -> Trace {
         let mut ticks: Vec<TickRecord> = (0..20).map(|k| sample_tick(k, 3)).collect();
