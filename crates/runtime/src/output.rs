@@ -89,6 +89,7 @@ impl RunOutputs {
             followers: followers.clone(),
         };
         let writer = if scenario.run.trace {
+            remove_stale(&dir.join("trace.csv"))?;
             Some(TraceWriter::create(dir.join("trace.bin"), &header)?)
         } else {
             None
@@ -133,6 +134,9 @@ impl RunOutputs {
         let mcap = if !scenario.run.mcap {
             Mcap::Off
         } else if !live_mcap && scenario.run.trace && options.every().is_multiple_of(record_every) {
+            // Written at the end: a previous run's file must not pass for this run's if this
+            // one is killed before (the live recorder truncates it at once).
+            remove_stale(&dir.join(MCAP_FILE))?;
             Mcap::AfterRun(desc, options)
         } else {
             Mcap::Live(Box::new(McapRecorder::create(
@@ -302,6 +306,18 @@ impl RunOutputs {
     }
 }
 
+/// Removes `path`, an output of an earlier run in the same directory that this run writes only
+/// at its end; nothing to do when it does not exist.
+fn remove_stale(path: &Path) -> Result<(), RunError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(RunError::Io(format!(
+            "cannot remove the earlier run's {}: {e}",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Writes pretty JSON to `path`.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), RunError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| RunError::Io(e.to_string()))?;
@@ -319,8 +335,9 @@ mod tests {
 
     /// Proves the `trace.mcap` a run derives from `trace.bin` after its last tick is the one a
     /// live recorder writes, byte for byte: the same ticks (a status change among them), a
-    /// fault and its found-dead event in the same order; and that it is not written before
-    /// the run ends.
+    /// fault and its found-dead event in the same order; that it is not written before the run
+    /// ends; and that an earlier run's `trace.mcap` and `trace.csv` in the directory are
+    /// removed when the run starts.
     #[test]
     fn mcap_after_the_run_equals_the_live_recording_works() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../topologies/paper.toml");
@@ -365,10 +382,19 @@ mod tests {
                 out.observe(t).unwrap();
             }
             let during = dir.join(MCAP_FILE).exists();
+            assert!(
+                !dir.join("trace.csv").exists(),
+                "{name}: a trace.csv before the end"
+            );
             out.finish(ticks.len() as u64, serde_json::json!({}))
                 .unwrap();
             (during, std::fs::read(dir.join(MCAP_FILE)).unwrap())
         };
+        // An earlier run's files in the directory are gone as soon as the run starts.
+        let after = root.path().join("after");
+        std::fs::create_dir_all(&after).unwrap();
+        std::fs::write(after.join(MCAP_FILE), b"an earlier run").unwrap();
+        std::fs::write(after.join("trace.csv"), b"an earlier run").unwrap();
         let (live_during, live) = run("live", true);
         let (after_during, after) = run("after", false);
         assert!(live_during, "the live recorder writes as the run goes");
