@@ -44,7 +44,8 @@ pub fn export_run_to(
     }
     let verdicts = read_verdicts(&run_dir.join("summary.json"))?;
     let desc = RunDescription::from_header(reader.header(), scenario);
-    stream(reader, run_dir, out, &desc, options, &verdicts)
+    drop(reader);
+    record_trace(run_dir, out, &desc, options, &verdicts)
 }
 
 /// Writes `out` from the trace file `<run_dir>/trace.bin` of a run described by `desc`, with
@@ -67,24 +68,6 @@ pub fn record_trace(
     verdicts: &[Verdict],
 ) -> Result<PathBuf, ExportError> {
     let reader = open_trace(run_dir)?;
-    stream(reader, run_dir, out, desc, options, verdicts)
-}
-
-fn open_trace(run_dir: &Path) -> Result<TraceReader, ExportError> {
-    TraceReader::open(run_dir.join("trace.bin")).map_err(|source| ExportError::Trace {
-        dir: run_dir.to_path_buf(),
-        source,
-    })
-}
-
-fn stream(
-    reader: TraceReader,
-    run_dir: &Path,
-    out: &Path,
-    desc: &RunDescription,
-    options: McapOptions,
-    verdicts: &[Verdict],
-) -> Result<PathBuf, ExportError> {
     let mut rec = McapRecorder::create(out, desc, options)?;
     let (mut end, mut last) = (None, None);
     for frame in reader {
@@ -104,6 +87,13 @@ fn stream(
     }
     let ticks = end.or(last.map(|t| t + 1)).unwrap_or(0);
     Ok(rec.finish(ticks, verdicts)?)
+}
+
+fn open_trace(run_dir: &Path) -> Result<TraceReader, ExportError> {
+    TraceReader::open(run_dir.join("trace.bin")).map_err(|source| ExportError::Trace {
+        dir: run_dir.to_path_buf(),
+        source,
+    })
 }
 
 /// The `claims` of a `summary.json`; none when the file does not exist.
