@@ -391,10 +391,10 @@ mod tests {
             (during, std::fs::read(dir.join(MCAP_FILE)).unwrap())
         };
         // An earlier run's files in the directory are gone as soon as the run starts.
-        let after = root.path().join("after");
-        std::fs::create_dir_all(&after).unwrap();
-        std::fs::write(after.join(MCAP_FILE), b"an earlier run").unwrap();
-        std::fs::write(after.join("trace.csv"), b"an earlier run").unwrap();
+        let earlier = root.path().join("after");
+        std::fs::create_dir_all(&earlier).unwrap();
+        std::fs::write(earlier.join(MCAP_FILE), b"an earlier run").unwrap();
+        std::fs::write(earlier.join("trace.csv"), b"an earlier run").unwrap();
         let (live_during, live) = run("live", true);
         let (after_during, after) = run("after", false);
         assert!(live_during, "the live recorder writes as the run goes");
