@@ -10,8 +10,9 @@
 //!   transports, reading `latency.json` (round p50/p99, per stage) and `summary.json`
 //!   (`cpu.ticks_per_s`: the rate after start-up; `wall_time_s`); every lock-step row runs with
 //!   a 10 s tick timeout, so that a host stall does not declare a follower hung mid-row;
-//! * (c) **scaling**: generated tree topologies with N = 4 … 64 followers, round p50/p99 and the
-//!   per-follower cost round p50 / N;
+//! * (c) **scaling**: generated tree topologies with N = 4 … 64 followers with the default
+//!   wait (`auto`, resolved per N as `launch` resolves it), round p50/p99 and the per-follower
+//!   cost round p50 / N;
 //! * (d) **jitter**: the paper scenario paced at 1 kHz (tick-start lateness, round, deadline
 //!   misses from `latency.json`, CPU per tick from `summary.json`) with the defaults of a paced
 //!   run, then back to back the levers (every other wait strategy; no `/dev/cpu_dma_latency`),
@@ -22,7 +23,8 @@
 //!   and iceoryx2-cal's semaphore event (`blocking_wait`, with and without
 //!   `/dev/cpu_dma_latency` held at 0); CPU affinity (`launch --pin` and `--no-pin`) in lock-step
 //!   at N = 4 and 64 and paced at N = 4 (`--no-pin` against the pinned default); the adaptive
-//!   wait (`--wait auto`) at N = 4 and 64;
+//!   wait (`--wait auto`, the default) against `hybrid` (the default before) at N = 4 and 64
+//!   in lock-step and at N = 4 paced;
 //! * (f) **multihost** of issue 11 ([`multihost`]): the raw round trip between two test hosts
 //!   (network namespaces, `scripts/lib/testhosts.sh`) over plain TCP and over Zenoh, the
 //!   lock-step round of the paper scenario with 0, 2 and 4 followers on the second host, a
@@ -60,6 +62,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::time::Duration;
 
 pub mod event;
 pub mod multihost;
@@ -85,37 +88,52 @@ pub fn transports() -> impl Iterator<Item = &'static str> {
         .map(|k| k.as_str())
 }
 
-/// The wait strategy of the scaling part and of the lock-step targets (the lock-step default).
-pub const DEFAULT_WAIT: &str = "hybrid";
+/// The wait of the scaling part, of the lock-step targets and of the headline paced runs:
+/// what `ptswarm launch` runs without `--wait` (the scenario's `[run] wait = "auto"`). The
+/// figures name what it resolved to ([`resolved_wait`]).
+pub const DEFAULT_WAIT: &str = "auto";
 
-/// The wait strategy of the headline paced runs (the default of a paced `ptswarm launch`;
-/// `timed` is one of the lever rows, not yet shown to win on the 2-vCPU development VM).
-pub const PACED_WAIT: &str = "hybrid";
+/// The wait strategies of the paced lever runs; the one the headline run resolved to is not
+/// run again.
+pub const PACED_WAITS: [&str; 4] = ["timed", "hybrid", "block", "yield"];
 
-/// The wait strategies of the paced lever runs, besides [`PACED_WAIT`].
-pub const PACED_WAITS: [&str; 4] = ["hybrid", "block", "yield", "timed"];
+/// `wait` as `ptswarm launch` runs it for `followers` followers, lock-step (`rate_hz` `None`)
+/// or paced: `auto` resolved as `launch` resolves it (from the processes and the CPUs this
+/// process may use, which its children inherit) to one of [`WAITS`]; any other name unchanged.
+pub fn resolved_wait(wait: &str, followers: usize, rate_hz: Option<f64>) -> String {
+    if wait != "auto" {
+        return wait.to_string();
+    }
+    let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
+    let cpus = ptswarm_transport::sched::allowed_cpus().len();
+    ptswarm_transport::WaitStrategy::adaptive(followers + 2, cpus, period)
+        .kind()
+        .to_string()
+}
 
 /// The event-only ping-pong rows of the levers part: every event kind, without and with
 /// `/dev/cpu_dma_latency` held at 0.
 pub const EVENT_ROWS: usize = 4;
 
 /// The lock-step lever variants at each N, back to back: (lever, `--wait`, more `launch`
-/// arguments). The default wait unpinned (`--no-pin`), pinned (`--pin`), the adaptive wait
-/// (pinned as `launch` decides: a swarm of at most 4 processes per CPU).
-pub const LEVER_LOCKSTEP: [(&str, &str, &[&str]); 3] = [
+/// arguments). The default (adaptive) wait unpinned (`--no-pin`), pinned (`--pin`), and as
+/// `launch` runs it (pinned for a swarm of at most 4 processes per CPU); `hybrid` (the
+/// default before 2026-12-23) as `launch` pins it.
+pub const LEVER_LOCKSTEP: [(&str, &str, &[&str]); 4] = [
     ("no cpu affinity", DEFAULT_WAIT, &["--no-pin"]),
     ("cpu affinity", DEFAULT_WAIT, &["--pin"]),
-    ("adaptive wait", "auto", &[]),
+    ("adaptive wait", DEFAULT_WAIT, &[]),
+    ("hybrid wait", "hybrid", &[]),
 ];
 
 /// The paced lever variants of the paper scenario, back to back: (lever, `--wait`, more
 /// `launch` arguments). The last runs SCHED_OTHER, against the SCHED_FIFO that `launch` picks
 /// for a small paced swarm when permitted.
 pub const LEVER_PACED: [(&str, &str, &[&str]); 4] = [
-    ("baseline", PACED_WAIT, &[]),
-    ("no cpu affinity", PACED_WAIT, &["--no-pin"]),
-    ("adaptive wait", "auto", &[]),
-    ("SCHED_OTHER", PACED_WAIT, &["--rt-priority", "0"]),
+    ("baseline", DEFAULT_WAIT, &[]),
+    ("no cpu affinity", DEFAULT_WAIT, &["--no-pin"]),
+    ("hybrid wait", "hybrid", &[]),
+    ("SCHED_OTHER", DEFAULT_WAIT, &["--rt-priority", "0"]),
 ];
 
 /// The wait strategies of every transport at the largest N of the scaling part (`spin` is left
@@ -511,7 +529,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     let s = &opts.sizes;
     let p = opts.parts;
-    let variants = PACED_WAITS.iter().filter(|w| **w != PACED_WAIT).count() + 1;
+    // The paced levers: every wait but the headline's, then the other dma latency setting.
+    let variants = PACED_WAITS.len();
     let steps = (p.latency as usize) * (2 * WAITS.len() * 2 + 1)
         + (p.scaling as usize) * (2 * s.scaling_n.len() + 2 * SCALING_WAITS.len())
         + (p.jitter as usize) * (2 + variants + 1)
@@ -581,7 +600,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             for transport in transports() {
                 for wait in SCALING_WAITS {
                     progress.step(&format!("scaling N={n}: {transport} {wait}"));
-                    let run = if transport == "iceoryx2" && wait == DEFAULT_WAIT {
+                    let run = if transport == "iceoryx2" && wait == default_run.wait {
                         default_run.clone()
                     } else {
                         ctx.lockstep(
@@ -628,9 +647,10 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             &opts.topology,
             s.jitter_s,
             rate,
-            PACED_WAIT,
+            DEFAULT_WAIT,
             dma,
         )?;
+        let paced_wait = paced.wait.clone();
         note_paced(&paced);
         let paced_sched = paced.sched.clone();
         report.jitter.paced = Some(paced);
@@ -645,7 +665,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         }
         progress.done();
         // The levers, back to back: every other wait strategy, then no dma latency.
-        for wait in PACED_WAITS.iter().filter(|w| **w != PACED_WAIT) {
+        for wait in PACED_WAITS.iter().filter(|w| **w != paced_wait) {
             progress.step(&format!("paced 1 kHz, wait {wait}"));
             let name = format!("paced-1khz-{wait}");
             let v = ctx.paced(&name, &opts.topology, s.jitter_s, rate, wait, dma)?;
@@ -659,7 +679,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         } else {
             "paced-1khz-dma-latency"
         };
-        let v = ctx.paced(name, &opts.topology, s.jitter_s, rate, PACED_WAIT, !dma)?;
+        let v = ctx.paced(name, &opts.topology, s.jitter_s, rate, DEFAULT_WAIT, !dma)?;
         note_paced(&v);
         let v_sched = v.sched.clone();
         report.jitter.variants.push(v);
@@ -681,7 +701,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         progress.done();
         progress.step(&format!("paced N={n}, {} s", s.paced_64_s));
         let name = format!("paced-1khz-tree-{n}");
-        let p64 = ctx.paced(&name, &topo, s.paced_64_s, rate, PACED_WAIT, dma)?;
+        let p64 = ctx.paced(&name, &topo, s.paced_64_s, rate, DEFAULT_WAIT, dma)?;
         note_paced(&p64);
         let sched_64 = p64.sched.clone();
         report.jitter.paced_64 = Some(p64);

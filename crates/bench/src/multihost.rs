@@ -300,13 +300,16 @@ pub(crate) fn run(
             return Err(BenchError::TestHosts { reason });
         }
     };
+    // The raw round trip is two processes in lock-step: `auto` as `launch` would resolve it
+    // (the ping-pong takes no `auto`).
+    let rtt_wait = crate::resolved_wait(w, 0, None);
     for kind in ["tcp", "zenoh"] {
         progress.step(&format!("multihost: raw round trip a <-> b over {kind}"));
         if let Some(p) = tolerate(
             ctx,
             progress,
             &mut mh.failed,
-            ctx.rtt_between(&hosts, kind, w),
+            ctx.rtt_between(&hosts, kind, &rtt_wait),
         )? {
             note_rtt(progress, &p);
             mh.rtt.push(p);

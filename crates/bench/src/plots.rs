@@ -19,13 +19,14 @@ const SIZE: (u32, u32) = (1024, 640);
 pub fn write_plots(report: &BenchReport, out: &Path) -> Result<Vec<PathBuf>, BenchError> {
     let text = register_font(None).is_some();
     let mut files = Vec::new();
+    let wait = report.default_lockstep_wait();
     for transport in transports() {
-        let Some(run) = report.run(transport, DEFAULT_WAIT) else {
+        let Some(run) = report.run(transport, &wait) else {
             continue;
         };
         let path = out.join(format!("round_cdf_{transport}.png"));
         let title = format!(
-            "Lock-step round per stage, paper scenario, {transport}, {DEFAULT_WAIT} ({} ticks)",
+            "Lock-step round per stage, paper scenario, {transport}, {wait} ({} ticks)",
             run.ticks
         );
         draw_cdf(&path, &title, &run.cdf, text).map_err(|e| BenchError::Plot {
@@ -120,7 +121,13 @@ fn draw_scaling(path: &Path, report: &BenchReport, text: bool) -> DrawResult<()>
     if text {
         builder
             .caption(
-                format!("Scaling: generated trees, iceoryx2, {DEFAULT_WAIT}"),
+                format!(
+                    "Scaling: generated trees, iceoryx2, {}",
+                    report
+                        .scaling
+                        .first()
+                        .map_or(DEFAULT_WAIT, |p| p.wait.as_str())
+                ),
                 text_style(20),
             )
             .x_label_area_size(45)

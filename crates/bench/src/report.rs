@@ -106,10 +106,11 @@ pub struct LeverRow<T> {
 pub struct LeverFigures {
     /// The wake-up hop alone: ipc event vs semaphore event, without and with the dma latency.
     pub event_pingpong: Vec<EventPingPongFigures>,
-    /// Lock-step, paper scenario and a large tree: unpinned (`--no-pin`), pinned (`--pin`),
-    /// `--wait auto`.
+    /// Lock-step, paper scenario and a large tree, the default wait (`auto`) unpinned
+    /// (`--no-pin`), pinned (`--pin`), as `launch` runs it, and `--wait hybrid`.
     pub lockstep: Vec<LeverRow<LockstepRun>>,
-    /// Paced 1 kHz, paper scenario: default (pinned), unpinned, `--wait auto`, SCHED_OTHER.
+    /// Paced 1 kHz, paper scenario: default (`auto`, pinned), unpinned, `--wait hybrid`,
+    /// SCHED_OTHER.
     pub paced: Vec<LeverRow<PacedFigures>>,
 }
 
@@ -233,6 +234,8 @@ impl MultihostFigures {
 pub struct ScalingPoint {
     /// Followers.
     pub n: usize,
+    /// The wait strategy the run used (the default, resolved).
+    pub wait: String,
     /// Round p50.
     pub round_p50_us: f64,
     /// Round p99.
@@ -252,6 +255,7 @@ impl ScalingPoint {
     pub fn from_run(n: usize, run: &LockstepRun) -> Self {
         Self {
             n,
+            wait: run.wait.clone(),
             round_p50_us: run.round.p50_us,
             round_p99_us: run.round.p99_us,
             per_follower_us: run.round.p50_us / n.max(1) as f64,
@@ -335,7 +339,7 @@ pub struct CyclictestFigures {
 /// (d) Paced jitter next to cyclictest.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct JitterFigures {
-    /// The paced paper scenario with the defaults of a paced run ([`crate::PACED_WAIT`],
+    /// The paced paper scenario with the defaults of a paced run ([`crate::DEFAULT_WAIT`],
     /// `/dev/cpu_dma_latency` held at 0).
     pub paced: Option<PacedFigures>,
     /// cyclictest at the same interval (holding `/dev/cpu_dma_latency` at 0, its default);
@@ -557,6 +561,24 @@ impl BenchReport {
             .find(|r| r.transport == transport && r.wait == wait)
     }
 
+    /// The wait `launch` runs the paper scenario with in lock-step by default
+    /// ([`crate::DEFAULT_WAIT`] resolved for its followers, 4 when it did not run).
+    pub fn default_lockstep_wait(&self) -> String {
+        let n = self.lockstep.first().map_or(4, |r| r.n_followers);
+        crate::resolved_wait(DEFAULT_WAIT, n, None)
+    }
+
+    /// The waits of the scaling points, each once, in order (e.g. `yield`).
+    fn scaling_waits_named(&self) -> String {
+        let mut names: Vec<&str> = Vec::new();
+        for p in &self.scaling {
+            if !names.contains(&p.wait.as_str()) {
+                names.push(&p.wait);
+            }
+        }
+        names.join(", ")
+    }
+
     /// The fastest run (round p50) of `transport` among `runs`.
     fn best<'r>(runs: &'r [LockstepRun], transport: &str) -> Option<&'r LockstepRun> {
         runs.iter()
@@ -566,7 +588,8 @@ impl BenchReport {
 
     /// Computes the goals of issue 12, then those of issue 11, from the figures measured.
     pub fn compute_targets(&mut self) {
-        let w = DEFAULT_WAIT;
+        let w = self.default_lockstep_wait();
+        let w = w.as_str();
         let not_run = |what: &str| format!("{what} not run");
         let mut t = Vec::new();
         let paced = self.jitter.paced.as_ref();
@@ -881,7 +904,8 @@ impl BenchReport {
         if !self.scaling.is_empty() {
             let _ = writeln!(
                 m,
-                "## (c) Scaling (generated trees, iceoryx2, {DEFAULT_WAIT})\n"
+                "## (c) Scaling (generated trees, iceoryx2, the default wait `{DEFAULT_WAIT}`: {})\n",
+                self.scaling_waits_named()
             );
             let _ = writeln!(m, "| N | round p50 | round p99 | per follower (p50 / N) | ticks/s | CPU µs/tick |\n|---:|---:|---:|---:|---:|---:|");
             for s in &self.scaling {
@@ -1075,7 +1099,7 @@ impl BenchReport {
             return;
         }
         let _ = writeln!(m, "## (f) Several hosts (issue 11)\n");
-        let _ = writeln!(m, "Two test hosts on this machine (`scripts/lib/testhosts.sh`: network namespaces joined by a veth bridge, private `/dev/shm` and `/tmp/iceoryx2`: only TCP between them); host a runs the plant and the leader. Two hosts = one `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts. Wait `{DEFAULT_WAIT}`.\n");
+        let _ = writeln!(m, "Two test hosts on this machine (`scripts/lib/testhosts.sh`: network namespaces joined by a veth bridge, private `/dev/shm` and `/tmp/iceoryx2`: only TCP between them); host a runs the plant and the leader. Two hosts = one `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts. Wait `{DEFAULT_WAIT}` ({}).\n", self.default_lockstep_wait());
         if let Some(why) = &mh.skipped {
             let _ = writeln!(m, "**The rows over two test hosts were skipped:** {why}\n");
         }

@@ -606,7 +606,7 @@ impl<'a> Ctx<'a> {
         let (ticks, deadline_misses) = (p.ticks, p.deadline_misses);
         Ok(PacedFigures {
             name: name.to_string(),
-            wait: wait.to_string(),
+            wait: crate::resolved_wait(wait, lat.follower_order.len(), Some(rate_hz)),
             n_followers: lat.follower_order.len(),
             dma_latency: sum["dma_latency"].as_str().unwrap_or("unknown").to_string(),
             cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
@@ -822,7 +822,7 @@ pub fn read_lockstep(
         name: name.to_string(),
         run_id: run_id.to_string(),
         transport: transport.to_string(),
-        wait: wait.to_string(),
+        wait: crate::resolved_wait(wait, lat.follower_order.len(), None),
         n_followers: lat.follower_order.len(),
         duration_s: secs,
         ticks,

@@ -116,11 +116,18 @@ fn bench_quick_writes_every_section_works() {
             .collect::<Vec<_>>(),
         [4, 8, 16]
     );
-    for i in 0..scaling.len() {
+    // Every run names the wait it ran with: the default `auto` resolved as `launch` resolves it.
+    let resolved = |n: usize, rate: Option<f64>| ptswarm_bench::resolved_wait("auto", n, rate);
+    for (i, p) in scaling.iter().enumerate() {
         for k in ["round_p50_us", "round_p99_us", "per_follower_us"] {
             assert!(finite(&json, &format!("/scaling/{i}/{k}")) > 0.0);
         }
+        let n = p["n"].as_u64().unwrap() as usize;
+        assert_eq!(p["wait"], resolved(n, None).as_str(), "scaling N={n}");
     }
+    let paced_wait = resolved(4, Some(1000.0));
+    assert_ne!(paced_wait, "auto");
+    assert_eq!(json["jitter"]["paced"]["wait"], paced_wait.as_str());
     for k in ["p50_us", "p99_us", "max_us"] {
         finite(&json, &format!("/jitter/paced/start_late/{k}"));
     }
@@ -148,6 +155,15 @@ fn bench_quick_writes_every_section_works() {
         4,
         "3 other waits + the other dma latency setting"
     );
+    let other_waits: Vec<&str> = variants[..3]
+        .iter()
+        .map(|v| v["wait"].as_str().unwrap())
+        .collect();
+    assert!(
+        !other_waits.contains(&paced_wait.as_str()),
+        "{other_waits:?}"
+    );
+    assert_eq!(variants[3]["wait"], paced_wait.as_str());
     for key in ["paced", "paced_64"] {
         let p = &json["jitter"][key];
         assert!(p["ticks"].as_u64().unwrap() > 0, "{key}");
@@ -178,12 +194,14 @@ fn bench_quick_writes_every_section_works() {
         ]
     );
     let ls = lv["lockstep"].as_array().expect("levers.lockstep");
-    assert_eq!(ls.len(), 6, "3 settings x (paper, tree)");
+    assert_eq!(ls.len(), 8, "4 settings x (paper, tree)");
     for (i, r) in ls.iter().enumerate() {
         assert!(finite(&json, &format!("/levers/lockstep/{i}/figures/ticks_per_s")) > 0.0);
         assert!(r["setting"].as_str().unwrap().starts_with("--wait"));
     }
-    assert_eq!(ls[3]["figures"]["n_followers"], 16);
+    assert_eq!(ls[3]["figures"]["n_followers"], 4);
+    assert_eq!(ls[4]["figures"]["n_followers"], 16);
+    assert_eq!(ls[3]["figures"]["wait"], "hybrid");
     assert!(ls[0]["setting"].as_str().unwrap().ends_with("--no-pin"));
     assert!(ls[1]["setting"].as_str().unwrap().ends_with("--pin"));
     let paced = lv["paced"].as_array().expect("levers.paced");

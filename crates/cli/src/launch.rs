@@ -27,8 +27,8 @@ pub struct LaunchArgs {
     #[arg(long)]
     pub run_id: Option<String>,
     /// Wait strategy of every process: spin, yield, block, hybrid[:µs], timed[:µs] or auto
-    /// (chosen from the number of processes, of CPUs and the pacing: yield with at most one
-    /// process per CPU in lock-step, hybrid up to 4 per CPU or when paced, block beyond).
+    /// (default: the scenario's `[run] wait`, itself `auto` unless set). auto = yield in
+    /// lock-step; paced, timed for a swarm of at most 4 processes per CPU, hybrid beyond.
     #[arg(long)]
     pub wait: Option<String>,
     /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
@@ -67,26 +67,6 @@ pub struct LaunchArgs {
     /// to the others.
     #[arg(long, value_name = "NAME")]
     pub host: Option<String>,
-}
-
-/// The CPUs this process may run on (sched_getaffinity), in increasing order; `[0]` when
-/// unknown.
-fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: an all-zero cpu_set_t is a valid empty set.
-    let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
-    // SAFETY: sched_getaffinity(2) on the calling process with the set's own size.
-    let ok =
-        unsafe { libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) }
-            == 0;
-    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize)
-        // SAFETY: CPU_ISSET reads bit `c` < CPU_SETSIZE of a valid set.
-        .filter(|&c| ok && unsafe { libc::CPU_ISSET(c, &set) })
-        .collect();
-    if cpus.is_empty() {
-        vec![0]
-    } else {
-        cpus
-    }
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -156,17 +136,18 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(p) => p,
         Err(c) => return c,
     };
-    let cpus = allowed_cpus();
-    // `--wait`, checked before anything starts; `auto` is resolved here for every child, from
-    // the processes of this host only (the others run on other CPUs).
-    let wait = match args.wait.as_deref() {
-        None => None,
-        Some("auto") => {
+    let cpus = ptswarm_transport::sched::allowed_cpus();
+    // `--wait` or the scenario's, checked before anything starts; `auto` (the default) is
+    // resolved here for every child, from the processes of this host only (the others run on
+    // other CPUs), and every child is given the result.
+    let wait = match crate::roles::requested_wait(args.wait.as_deref(), &scenario) {
+        Ok(Some(w)) => w,
+        Ok(None) => {
             let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
             let processes = placement.local.len();
             let chosen = WaitStrategy::adaptive(processes, cpus.len(), period);
             println!(
-                "launch: --wait auto: {chosen} ({processes} processes on {} CPUs, {})",
+                "launch: wait auto: {chosen} ({processes} processes on {} CPUs, {}; --wait to choose)",
                 cpus.len(),
                 if period.is_some() {
                     "paced"
@@ -174,12 +155,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                     "lock-step"
                 }
             );
-            Some(chosen)
+            chosen
         }
-        Some(w) => match crate::roles::parse_wait(w) {
-            Ok(s) => Some(s),
-            Err(c) => return c,
-        },
+        Err(c) => return c,
     };
     let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
         Ok(f) => f,
@@ -200,12 +178,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let topo = args.topology.display().to_string();
     let mut common = vec![topo.clone(), "--run-id".into(), run_id.clone()];
     // Whether the roles poll while they wait (`spin`, `yield`): then never SCHED_FIFO below.
-    let polling = wait
-        .unwrap_or_else(|| crate::roles::scenario_wait(&scenario))
-        .polls();
-    if let Some(w) = wait {
-        common.extend(["--wait".into(), w.to_string()]);
-    }
+    let polling = wait.polls();
+    common.extend(["--wait".into(), wait.to_string()]);
     if let Some(d) = args.duration {
         common.extend(["--duration".into(), d.to_string()]);
     }
@@ -229,7 +203,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // not sleep would hold the CPUs under SCHED_FIFO (a paced `yield` swarm missed 86 % of
     // its deadlines so, and starved the host).
     let processes = placement.local.len();
-    let small = processes <= ptswarm_transport::AUTO_HYBRID_PROCESSES_PER_CORE * cpus.len();
+    let small = processes <= ptswarm_transport::SMALL_SWARM_PROCESSES_PER_CORE * cpus.len();
     if rt.rt_priority.is_none() && rate.is_some() && small && !polling {
         let prio = crate::rt::PACED_RT_PRIORITY;
         if crate::rt::fifo_permitted(prio) {

@@ -132,31 +132,38 @@ pub fn run_rate(peer: &PeerArgs, s: &Scenario) -> Result<Option<f64>, ExitCode> 
     Ok(parse_rate(&peer.rate)?.or(s.run.rate_hz))
 }
 
-/// The wait strategy of `--wait`, or the scenario's, for a run at `rate_hz` (`None` =
-/// lock-step): a `timed` wait is given the run's period.
+/// The wait strategy of `--wait`, or the scenario's `[run] wait`, for a run at `rate_hz`
+/// (`None` = lock-step): `auto` resolved, a `timed` wait given the run's period.
 pub fn wait_strategy(
     peer: &PeerArgs,
     s: &Scenario,
     rate_hz: Option<f64>,
 ) -> Result<WaitStrategy, ExitCode> {
     let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
-    if peer.wait.as_deref() == Some("auto") {
-        // `launch` resolves `auto` for all its children; a role started alone does the same
-        // from the online CPUs (not its own affinity, which `--cpu` may narrow).
-        // SAFETY: sysconf(3) has no preconditions.
-        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
-        return Ok(WaitStrategy::adaptive(
-            s.followers.len() + 2,
-            online,
-            period,
-        ));
+    match requested_wait(peer.wait.as_deref(), s)? {
+        Some(w) => Ok(w.with_period(period)),
+        None => {
+            // `launch` resolves `auto` for all its children (and passes `--wait`); a role
+            // started alone does the same from the online CPUs (not its own affinity, which
+            // `--cpu` may narrow).
+            // SAFETY: sysconf(3) has no preconditions.
+            let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+            Ok(WaitStrategy::adaptive(
+                s.followers.len() + 2,
+                online,
+                period,
+            ))
+        }
     }
-    Ok(configured_wait(peer, s)?.with_period(period))
 }
 
-fn configured_wait(peer: &PeerArgs, s: &Scenario) -> Result<WaitStrategy, ExitCode> {
-    match &peer.wait {
-        Some(w) => parse_wait(w),
+/// The wait asked for: `--wait` if given, else the scenario's `[run] wait`; `None` = `auto`,
+/// for the caller to resolve from the processes, CPUs and pacing
+/// ([`WaitStrategy::adaptive`]). A bad `--wait` is reported on stderr.
+pub fn requested_wait(cli: Option<&str>, s: &Scenario) -> Result<Option<WaitStrategy>, ExitCode> {
+    match cli {
+        Some("auto") => Ok(None),
+        Some(w) => parse_wait(w).map(Some),
         None => Ok(scenario_wait(s)),
     }
 }
@@ -169,15 +176,21 @@ pub fn parse_wait(w: &str) -> Result<WaitStrategy, ExitCode> {
     })
 }
 
-/// The wait strategy of the scenario's `[run] wait` (and `hybrid_spin_us`).
-pub fn scenario_wait(s: &Scenario) -> WaitStrategy {
+/// The wait strategy of the scenario's `[run] wait` (and `hybrid_spin_us`); `None` = `auto`.
+pub fn scenario_wait(s: &Scenario) -> Option<WaitStrategy> {
+    use ptswarm_scenario::WaitSetting;
     match s.run.wait {
-        ptswarm_scenario::WaitSetting::Spin => WaitStrategy::Spin,
-        ptswarm_scenario::WaitSetting::Yield => WaitStrategy::Yield,
-        ptswarm_scenario::WaitSetting::Block => WaitStrategy::Block,
-        ptswarm_scenario::WaitSetting::Hybrid => WaitStrategy::Hybrid {
+        WaitSetting::Spin => Some(WaitStrategy::Spin),
+        WaitSetting::Yield => Some(WaitStrategy::Yield),
+        WaitSetting::Block => Some(WaitStrategy::Block),
+        WaitSetting::Hybrid => Some(WaitStrategy::Hybrid {
             spin: Duration::from_micros(s.run.hybrid_spin_us),
-        },
+        }),
+        WaitSetting::Timed => Some(WaitStrategy::Timed {
+            lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+            period: None,
+        }),
+        WaitSetting::Auto => None,
     }
 }
 

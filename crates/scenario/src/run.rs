@@ -14,9 +14,14 @@ pub enum WaitSetting {
     Yield,
     /// Block on an event notification until woken: cheapest, adds a wake-up latency per tick.
     Block,
-    /// Spin for `hybrid_spin_us` microseconds, then block (the default).
-    #[default]
+    /// Yield for `hybrid_spin_us` microseconds, then block.
     Hybrid,
+    /// Time-triggered (paced runs): sleep until just before the input is due, then poll.
+    Timed,
+    /// Chosen per run from the pacing and the processes per CPU (the default): `yield` in
+    /// lock-step, `timed` for a small paced swarm, `hybrid` for a larger one.
+    #[default]
+    Auto,
 }
 
 /// What the plant applies to a follower it has declared hung (no command within
@@ -69,7 +74,7 @@ pub enum LeaderLoss {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSettings {
-    /// How every process waits at the tick barrier (default [`WaitSetting::Hybrid`]).
+    /// How every process waits at the tick barrier (default [`WaitSetting::Auto`]).
     pub wait: WaitSetting,
     /// Spin time before blocking with [`WaitSetting::Hybrid`], in microseconds (default 50).
     pub hybrid_spin_us: u64,
@@ -101,7 +106,7 @@ pub struct RunSettings {
 impl Default for RunSettings {
     fn default() -> Self {
         Self {
-            wait: WaitSetting::Hybrid,
+            wait: WaitSetting::Auto,
             hybrid_spin_us: 50,
             record_every: 1,
             trace: true,

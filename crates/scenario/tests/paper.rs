@@ -145,7 +145,7 @@ fn paper_toml_has_the_spec_numbers_works() {
     assert_eq!(
         sut.run,
         RunSettings {
-            wait: WaitSetting::Hybrid,
+            wait: WaitSetting::Auto,
             hybrid_spin_us: 50,
             record_every: 1,
             trace: true,

@@ -62,19 +62,20 @@
 //!
 //! # Choosing a wait strategy
 //!
-//! The default is `hybrid:50` ([`WaitStrategy::default`]): it yields for 50 µs and then sleeps
-//! on the process's wake-up, so an idle or paced run costs almost no CPU while a lock-step
-//! round that answers within the yield phase never pays a kernel wake-up. `yield` is faster
-//! in lock-step (every hop is a poll away) but keeps every waiting process on a core, which
-//! burns both cores of a small host when the run is paced; `spin` is the floor of a
-//! two-process ping-pong and unusable once a run has more processes than cores; `block` pays
-//! a kernel wake-up on every hop. `timed` is for paced runs (the CLI gives it the run's
+//! `yield` polls and hands the core over between polls: in lock-step every hop is a poll
+//! away, and `sched_yield` hands a shared core to the next process for less than a kernel
+//! wake-up costs, so it is the fastest lock-step wait even with many processes per core.
+//! `hybrid:<µs>` ([`WaitStrategy::default`]) yields for that long and then sleeps on the
+//! process's wake-up, so an idle or paced run costs almost no CPU; `block` pays a kernel
+//! wake-up on every hop; `spin` is the floor of a two-process ping-pong and unusable once a
+//! run has more processes than cores. `timed` is for paced runs (the CLI gives it the run's
 //! period): every process sleeps between ticks without waiting for a sender's wake-up and
 //! polls from just before its input is due, so the chain of kernel wake-ups of a paced round
 //! (state, share, command) becomes a chain of polls; in lock-step it behaves as a `hybrid`
 //! with a [`TIMED_POLL_WINDOW`] yield phase. [`WaitStrategy::adaptive`] (the CLI's
-//! `--wait auto`) picks one from the number of processes, of cores and the pacing. Figures: `ptswarm bench` (its report says when
-//! and where it ran); this crate quotes none.
+//! `--wait auto`, its default) picks one from the pacing and the number of processes per
+//! core: `yield` in lock-step, `timed` for a small paced swarm, `hybrid` for a larger one.
+//! Figures: `ptswarm bench` (its report says when and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners
 //!
@@ -113,8 +114,8 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, AUTO_HYBRID_PROCESSES_PER_CORE, BLOCK_SLICE,
-    LIVENESS_PERIOD, ON_TIME_STREAK, PHASE_WINDOW, REFRESH_PERIOD, TIMED_POLL_WINDOW,
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, ON_TIME_STREAK,
+    PHASE_WINDOW, REFRESH_PERIOD, SMALL_SWARM_PROCESSES_PER_CORE, TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.

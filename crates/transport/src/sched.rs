@@ -1,10 +1,10 @@
 //! The scheduling policy of a paced swarm: the SCHED_FIFO priority `launch` gives its
-//! processes, and whether this process may have it. Applying a policy is the caller's (the
+//! processes, whether this process may have it, and the CPUs it may run on. Applying a policy is the caller's (the
 //! role processes' command line); this module only says which one and whether it is allowed,
 //! so that the launcher and the benchmark ask the same question the same way.
 
 /// The SCHED_FIFO priority `launch` gives every process of a paced swarm of at most
-/// [`AUTO_HYBRID_PROCESSES_PER_CORE`](crate::AUTO_HYBRID_PROCESSES_PER_CORE) processes per
+/// [`SMALL_SWARM_PROCESSES_PER_CORE`](crate::SMALL_SWARM_PROCESSES_PER_CORE) processes per
 /// CPU whose wait sleeps (not `spin` or `yield`), when permitted (`--rt-priority 0`:
 /// SCHED_OTHER). Above the kernel's threads of SCHED_OTHER: on the 2-vCPU VM of the
 /// measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s, and woken followers
@@ -25,6 +25,26 @@ pub fn fifo_permitted(prio: i32) -> bool {
     })
     .join()
     .unwrap_or(false)
+}
+
+/// The CPUs this process may run on (sched_getaffinity), in increasing order; `[0]` when
+/// unknown.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is a valid empty set.
+    let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+    // SAFETY: sched_getaffinity(2) on the calling process with the set's own size.
+    let ok =
+        unsafe { libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+            == 0;
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: CPU_ISSET reads bit `c` < CPU_SETSIZE of a valid set.
+        .filter(|&c| ok && unsafe { libc::CPU_ISSET(c, &set) })
+        .collect();
+    if cpus.is_empty() {
+        vec![0]
+    } else {
+        cpus
+    }
 }
 
 #[cfg(test)]

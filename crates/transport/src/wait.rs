@@ -61,9 +61,11 @@ pub enum WaitStrategy {
 /// the wait if later) before it blocks; at most a quarter of the period.
 pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
 
-/// [`WaitStrategy::adaptive`] in lock-step: up to this many processes per core it yields
-/// before blocking ([`WaitStrategy::Hybrid`]), beyond it blocks at once.
-pub const AUTO_HYBRID_PROCESSES_PER_CORE: usize = 4;
+/// A swarm of at most this many processes per core is small: paced, it sleeps between ticks
+/// ([`WaitStrategy::adaptive`] picks [`WaitStrategy::Timed`] for it; `launch` runs it under
+/// SCHED_FIFO and pins it round robin). The paper scenario (6 processes) on 2 cores is small,
+/// a tree of 8 followers (10 processes) is not.
+pub const SMALL_SWARM_PROCESSES_PER_CORE: usize = 4;
 
 /// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
 /// arrivals (the earliest phase of the current and the previous window).
@@ -79,28 +81,41 @@ impl WaitStrategy {
     /// The default `lead` of [`WaitStrategy::Timed`] when parsed from `"timed"`.
     pub const DEFAULT_TIMED_LEAD: Duration = Duration::from_micros(100);
 
-    /// The wait strategy that adapts to the run (`--wait auto`): `processes` processes (plant,
-    /// leader and followers) on `cores` CPUs, paced (`period` given) or lock-step.
+    /// The wait strategy that adapts to the run (`--wait auto`, the default): `processes`
+    /// processes (plant, leader and followers) on `cores` CPUs, paced (`period` given) or
+    /// lock-step. Chosen by measurement (`ptswarm bench`, README "Choosing the wait"):
     ///
-    /// * Lock-step, at most one process per core: [`WaitStrategy::Yield`] (nobody needs the
-    ///   core a poller holds, and a wake-up costs tens of µs on a VM).
-    /// * Lock-step, up to [`AUTO_HYBRID_PROCESSES_PER_CORE`] processes per core: the default
-    ///   [`WaitStrategy::Hybrid`] (yield briefly, then block).
-    /// * Lock-step, more: [`WaitStrategy::Block`] (a poller only takes the core from the process
-    ///   it waits for).
-    /// * Paced: [`WaitStrategy::Hybrid`] at every size (a poller would burn the idle part of
-    ///   every period).
+    /// * Lock-step, at every size: [`WaitStrategy::Yield`]. A lock-step run takes every core
+    ///   anyway, and handing the core over with `sched_yield` costs less than a kernel
+    ///   wake-up, even with 33 processes per core (a tree of 64 followers ran 11-25 % more
+    ///   ticks per second than with `hybrid` or `block`).
+    /// * Paced, a small swarm (at most [`SMALL_SWARM_PROCESSES_PER_CORE`] per core):
+    ///   [`WaitStrategy::Timed`] with the default lead and the run's period: every process
+    ///   sleeps until just before its input is due and polls then, so a round is a chain of
+    ///   polls instead of kernel wake-ups.
+    /// * Paced, larger: the default [`WaitStrategy::Hybrid`]: the pollers of a time-triggered
+    ///   wait crowd the cores the late processes need.
     pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
         let cores = cores.max(1);
-        if period.is_some() {
-            return WaitStrategy::default();
+        match period {
+            None => WaitStrategy::Yield,
+            Some(p) if processes <= SMALL_SWARM_PROCESSES_PER_CORE * cores => WaitStrategy::Timed {
+                lead: Self::DEFAULT_TIMED_LEAD,
+                period: Some(p),
+            },
+            Some(_) => WaitStrategy::default(),
         }
-        if processes <= cores {
-            WaitStrategy::Yield
-        } else if processes <= AUTO_HYBRID_PROCESSES_PER_CORE * cores {
-            WaitStrategy::default()
-        } else {
-            WaitStrategy::Block
+    }
+
+    /// The name of this kind of wait, without its parameters: `spin`, `yield`, `block`,
+    /// `hybrid` or `timed` (what `--wait` accepts for the defaults).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            WaitStrategy::Spin => "spin",
+            WaitStrategy::Yield => "yield",
+            WaitStrategy::Block => "block",
+            WaitStrategy::Hybrid { .. } => "hybrid",
+            WaitStrategy::Timed { .. } => "timed",
         }
     }
 
@@ -619,15 +634,46 @@ mod tests {
     }
 
     #[test]
-    fn adaptive_wait_follows_processes_per_core_works() {
-        let hybrid = WaitStrategy::default();
-        assert_eq!(WaitStrategy::adaptive(2, 2, None), WaitStrategy::Yield);
-        assert_eq!(WaitStrategy::adaptive(6, 2, None), hybrid);
-        assert_eq!(WaitStrategy::adaptive(8, 2, None), hybrid);
-        assert_eq!(WaitStrategy::adaptive(66, 2, None), WaitStrategy::Block);
-        assert_eq!(WaitStrategy::adaptive(66, 0, None), WaitStrategy::Block);
-        assert_eq!(WaitStrategy::adaptive(2, 8, Some(P)), hybrid);
-        assert_eq!(WaitStrategy::adaptive(66, 2, Some(P)), hybrid);
+    fn adaptive_wait_follows_pacing_and_processes_per_core_works() {
+        let timed = WaitStrategy::Timed {
+            lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+            period: Some(P),
+        };
+        for (processes, cores) in [(2, 2), (6, 2), (66, 2), (66, 0)] {
+            assert_eq!(
+                WaitStrategy::adaptive(processes, cores, None),
+                WaitStrategy::Yield
+            );
+        }
+        assert_eq!(WaitStrategy::adaptive(2, 8, Some(P)), timed);
+        assert_eq!(WaitStrategy::adaptive(6, 2, Some(P)), timed);
+        assert_eq!(WaitStrategy::adaptive(8, 2, Some(P)), timed);
+        assert_eq!(
+            WaitStrategy::adaptive(9, 2, Some(P)),
+            WaitStrategy::default()
+        );
+        assert_eq!(
+            WaitStrategy::adaptive(66, 2, Some(P)),
+            WaitStrategy::default()
+        );
+        assert_eq!(
+            WaitStrategy::adaptive(5, 1, Some(P)),
+            WaitStrategy::default()
+        );
+    }
+
+    #[test]
+    fn wait_kind_names_parse_to_the_same_kind_works() {
+        for sut in [
+            WaitStrategy::Spin,
+            WaitStrategy::Yield,
+            WaitStrategy::Block,
+            WaitStrategy::default(),
+            WaitStrategy::adaptive(6, 2, Some(P)),
+        ] {
+            let parsed: WaitStrategy = sut.kind().parse().unwrap();
+            assert_eq!(parsed.kind(), sut.kind());
+        }
     }
 
     #[test]
