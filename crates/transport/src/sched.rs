@@ -1,7 +1,8 @@
 //! The scheduling policy of a paced swarm: the SCHED_FIFO priority `launch` gives its
-//! processes, whether this process may have it, and the CPUs it may run on. Applying a policy is the caller's (the
-//! role processes' command line); this module only says which one and whether it is allowed,
-//! so that the launcher and the benchmark ask the same question the same way.
+//! processes, whether this process may have it, and the CPUs it may run on. Applying a
+//! policy is the caller's (the role processes' command line); this module only says which
+//! one and whether it is allowed, so that the launcher and the benchmark ask the same
+//! question the same way.
 
 /// The SCHED_FIFO priority `launch` gives every process of a paced swarm of at most
 /// [`SMALL_SWARM_PROCESSES_PER_CORE`](crate::SMALL_SWARM_PROCESSES_PER_CORE) processes per

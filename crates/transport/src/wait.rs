@@ -83,12 +83,12 @@ impl WaitStrategy {
 
     /// The wait strategy that adapts to the run (`--wait auto`, the default): `processes`
     /// processes (plant, leader and followers) on `cores` CPUs, paced (`period` given) or
-    /// lock-step. Chosen by measurement (`ptswarm bench`, README "Choosing the wait"):
+    /// lock-step. Chosen by measurement (alternated launches and `ptswarm bench`; the
+    /// README's "Choosing the wait" has the figures):
     ///
     /// * Lock-step, at every size: [`WaitStrategy::Yield`]. A lock-step run takes every core
     ///   anyway, and handing the core over with `sched_yield` costs less than a kernel
-    ///   wake-up, even with 33 processes per core (a tree of 64 followers ran 11-25 % more
-    ///   ticks per second than with `hybrid` or `block`).
+    ///   wake-up, even with 33 processes per core.
     /// * Paced, a small swarm (at most [`SMALL_SWARM_PROCESSES_PER_CORE`] per core):
     ///   [`WaitStrategy::Timed`] with the default lead and the run's period: every process
     ///   sleeps until just before its input is due and polls then, so a round is a chain of
