@@ -115,6 +115,21 @@ struct QueueState {
     waits: u64,
 }
 
+impl QueueState {
+    /// The plant waits for the recorder: raises it to SCHED_OTHER at the plant's nice value
+    /// (once its thread runs lowered), until it has caught up.
+    ///
+    /// Without this, the end of a run waited for a SCHED_IDLE recorder to write `trace.csv`
+    /// and `trace.mcap`: with two other busy processes on the 2 CPUs, Ctrl-C to a paced paper
+    /// run took 1.3-4.7 s to stop, against 0.09-0.31 s on an idle host.
+    fn boost(&mut self) {
+        if !self.boosted && self.recorder_tid != 0 {
+            set_priority(self.recorder_tid, Priority::Normal(self.plant_nice));
+            self.boosted = true;
+        }
+    }
+}
+
 impl Queue {
     fn lock(&self) -> MutexGuard<'_, QueueState> {
         // A panic while holding the lock leaves only a queue of jobs behind: still usable.
@@ -137,10 +152,7 @@ impl Queue {
             st.waits += 1;
         }
         while st.jobs.len() >= QUEUE_TICKS && !st.stopped {
-            if !st.boosted && st.recorder_tid != 0 {
-                set_priority(st.recorder_tid, Priority::Normal(st.plant_nice));
-                st.boosted = true;
-            }
+            st.boost();
             if st.recorder_waiting {
                 self.ready.notify_one();
             }
@@ -151,6 +163,11 @@ impl Queue {
         if st.stopped {
             return false;
         }
+        if job.urgent() {
+            // The plant waits for the answer (a flush, the run's end): the recorder works at
+            // the plant's priority until it has caught up.
+            st.boost();
+        }
         let wake = job.urgent() || st.jobs.len() + 1 >= WAKE_AT;
         st.jobs.push_back(job);
         if wake && st.recorder_waiting {
@@ -159,10 +176,12 @@ impl Queue {
         true
     }
 
-    /// The plant's side: nothing more comes (again: no change).
+    /// The plant's side: nothing more comes (again: no change). The plant then waits for the
+    /// recorder to end, so the recorder is raised to the plant's priority.
     fn close(&self) {
         let mut st = self.lock();
         st.closed = true;
+        st.boost();
         if st.recorder_waiting {
             self.ready.notify_one();
         }
@@ -170,10 +189,11 @@ impl Queue {
 
     /// The recorder's side: moves every queued job into `batch` (empty on entry), sleeping
     /// until there is one; `false` when the queue is closed and empty. Caught up (the queue
-    /// empty) after the plant raised it, it goes back to `lowered`.
+    /// empty) after the plant raised it, it goes back to `lowered`, unless the queue is closed
+    /// (the plant waits for its last flush).
     fn take(&self, batch: &mut VecDeque<Job>, lowered: Priority) -> bool {
         let mut st = self.lock();
-        if st.boosted && st.jobs.is_empty() {
+        if st.boosted && st.jobs.is_empty() && !st.closed {
             set_priority(st.recorder_tid, lowered);
             st.boosted = false;
         }
@@ -237,7 +257,7 @@ pub struct Recorder {
 impl Recorder {
     /// Starts the recorder thread on `outputs` (`scenario` describes the faults), under
     /// SCHED_IDLE when `idle`, else SCHED_OTHER at nice [`RECORDER_NICE`]; raised to the
-    /// plant's nice value while the plant waits for it on a full queue.
+    /// plant's nice value while the plant waits for it (a full queue, a flush, the run's end).
     pub fn start(outputs: RunOutputs, scenario: &Scenario, idle: bool) -> Result<Self, RunError> {
         let queue = Arc::new(Queue::default());
         // SAFETY: getpriority(2) of the calling thread (it cannot fail for the caller itself).
@@ -495,8 +515,21 @@ mod tests {
         unsafe { libc::sched_getscheduler(0) }
     }
 
+    /// Waits until the recorder sleeps on an empty queue (past its check to lower itself).
+    fn recorder_idle(q: &Queue) {
+        loop {
+            {
+                let st = q.lock();
+                if st.recorder_waiting && st.jobs.is_empty() {
+                    return;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
     #[test]
-    fn a_full_queue_raises_an_idle_recorder_until_it_caught_up_works() {
+    fn the_plant_waiting_raises_an_idle_recorder_until_it_caught_up_works() {
         // SAFETY: geteuid(2) has no preconditions.
         if unsafe { libc::geteuid() } != 0 {
             eprintln!(
@@ -519,31 +552,58 @@ mod tests {
                 }
                 let raised = policy();
                 let mut batch = VecDeque::new();
-                let mut taken = 0;
-                let mut after = Vec::new();
+                let mut taken = Vec::new();
                 while q.take(&mut batch, Priority::Idle) {
-                    taken += batch.len();
+                    taken.push((ticks_of(&batch), policy()));
                     batch.clear();
-                    after.push(policy());
                 }
-                // The closed, empty queue's last take lowered it again.
-                (idle, raised, taken, after, policy())
+                (idle, raised, taken, policy())
             })
         };
         while q.lock().recorder_tid == 0 {
             std::thread::sleep(Duration::from_millis(1));
         }
+        // A full queue: the plant waits, and raises the recorder.
         for k in 0..=QUEUE_TICKS as u64 {
             assert!(q.push(tick(k)));
         }
+        recorder_idle(&q);
+        // Caught up: lowered again, so the next tick is taken under SCHED_IDLE.
+        let late = QUEUE_TICKS as u64 + 1;
+        assert!(q.push(tick(late)));
+        recorder_idle(&q);
+        // A flush (the plant waits for its answer) raises it.
+        let (ack, done) = sync_channel(1);
+        assert!(q.push(Job::Flush(ack)));
+        drop(done);
+        recorder_idle(&q);
+        // The end of the run (the plant joins it) raises it for good.
         q.close();
-        let (idle, raised, taken, after, end) = recorder.join().unwrap();
+        let (idle, raised, taken, end) = recorder.join().unwrap();
         assert_eq!(idle, libc::SCHED_IDLE);
         assert_eq!(raised, libc::SCHED_OTHER, "raised while the plant waits");
-        assert_eq!(taken, QUEUE_TICKS + 1);
-        assert_eq!(after.first(), Some(&libc::SCHED_OTHER), "{after:?}");
-        assert_eq!(end, libc::SCHED_IDLE, "lowered once caught up");
         assert_eq!(q.waits(), 1);
+        let policy_of = |tick: u64| {
+            taken
+                .iter()
+                .find(|(ticks, _)| ticks.contains(&tick))
+                .map(|(_, p)| *p)
+        };
+        assert_eq!(policy_of(0), Some(libc::SCHED_OTHER), "{taken:?}");
+        assert_eq!(
+            policy_of(late),
+            Some(libc::SCHED_IDLE),
+            "lowered once caught up"
+        );
+        assert_eq!(
+            policy_of(u64::MAX),
+            Some(libc::SCHED_OTHER),
+            "raised for a flush"
+        );
+        assert_eq!(end, libc::SCHED_OTHER, "raised for the run's end");
+        let all: Vec<u64> = taken.iter().flat_map(|(t, _)| t.clone()).collect();
+        let expected: Vec<u64> = (0..=late).chain([u64::MAX]).collect();
+        assert_eq!(all, expected);
     }
 
     #[test]
