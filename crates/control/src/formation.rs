@@ -37,10 +37,14 @@ impl FormationSpacing {
         // g(t) = exp(-sig t) h(t)^l with h = (T - t)/T; g' and g'' by the product rule.
         let e = (-sigma * t).exp();
         let h = (t_f - t) / t_f;
-        let hl = h.powf(l);
-        let hl1 = if l >= 1.0 { l * h.powf(l - 1.0) } else { 0.0 };
+        let hl = powf_01(h, l);
+        let hl1 = if l >= 1.0 {
+            l * powf_01(h, l - 1.0)
+        } else {
+            0.0
+        };
         let hl2 = if l >= 2.0 {
-            l * (l - 1.0) * h.powf(l - 2.0)
+            l * (l - 1.0) * powf_01(h, l - 2.0)
         } else {
             0.0
         };
@@ -58,6 +62,21 @@ impl FormationSpacing {
             ddd[i] = a * ddg;
         }
         (d, dd, ddd)
+    }
+}
+
+/// `x.powf(y)`, without the call for the exponents 0 and 1 (the paper's `l = 2` makes the
+/// exponents of Eq. 15's derivatives `l - 1 = 1` and `l - 2 = 0`): `pow(x, 0)` is 1 for every
+/// `x`, and `pow(x, 1)` is `x` (the only double within the libm's error bound of the exact
+/// result), so the bits are those of the call; `powf_01_is_powf_works` checks them.
+#[inline]
+fn powf_01(x: f64, y: f64) -> f64 {
+    if y == 0.0 {
+        1.0
+    } else if y == 1.0 {
+        x
+    } else {
+        x.powf(y)
     }
 }
 
@@ -120,6 +139,20 @@ mod tests {
                 let fd2 = (sut.at(t + h).1[i] - sut.at(t - h).1[i]) / (2.0 * h);
                 assert!((fd1 - d1[i]).abs() < 1e-6, "Delta' at {t}");
                 assert!((fd2 - d2[i]).abs() < 1e-5, "Delta'' at {t}");
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+        #[test]
+        fn powf_01_is_powf_works(x in proptest::num::f64::ANY, y in 0u8..4) {
+            let y = f64::from(y) * 0.5;
+            let (ours, libm) = (powf_01(x, y), x.powf(std::hint::black_box(y)));
+            if libm.is_nan() {
+                proptest::prop_assert!(ours.is_nan());
+            } else {
+                proptest::prop_assert_eq!(ours.to_bits(), libm.to_bits());
             }
         }
     }
