@@ -233,7 +233,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // Pinned (`--pin`, or by default a swarm of at most 4 processes per CPU without `--cpu`):
     // the k-th process (plant, leader, followers in order) on CPU k modulo the CPUs. Unpinned,
     // the kernel put every woken follower of a paced tick on the CPU it last ran on, one after
-    // the other, while the plant held the other (README, "One CPU per process").
+    // the other, while the plant held the other ("One CPU per process" in
+    // docs/performance-log.md).
     let pinned = args.pin || (small && !args.no_pin && args.rt.cpu.is_none());
     if pinned && !args.pin && cpus.len() > 1 {
         println!(

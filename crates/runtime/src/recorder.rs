@@ -121,7 +121,8 @@ impl QueueState {
     ///
     /// Without this, the end of a run waited for a SCHED_IDLE recorder to write `trace.csv`
     /// and `trace.mcap`: with two other busy processes on the 2 CPUs, Ctrl-C to a paced paper
-    /// run took 1.3-4.7 s to stop, against 0.09-0.31 s on an idle host.
+    /// run took 0.2-4.7 s to stop (9 runs of 10 over 1.3 s), against 0.09-0.31 s on an idle
+    /// host; 0.12-0.74 s with the recorder raised.
     fn boost(&mut self) {
         if !self.boosted && self.recorder_tid != 0 {
             set_priority(self.recorder_tid, Priority::Normal(self.plant_nice));

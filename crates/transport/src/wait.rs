@@ -84,7 +84,7 @@ impl WaitStrategy {
     /// The wait strategy that adapts to the run (`--wait auto`, the default): `processes`
     /// processes (plant, leader and followers) on `cores` CPUs, paced (`period` given) or
     /// lock-step. Chosen by measurement (alternated launches and `ptswarm bench`; the
-    /// README's "Choosing the wait" has the figures):
+    /// "Choosing the wait" in docs/performance-log.md has the figures):
     ///
     /// * Lock-step, at every size: [`WaitStrategy::Yield`]. A lock-step run takes every core
     ///   anyway, and handing the core over with `sched_yield` costs less than a kernel
