@@ -191,7 +191,7 @@ fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
     }
 }
 
-/// Proves clean shutdown: SIGTERM to the launcher mid-run stops every process within 1 s,
+/// Proves clean shutdown: SIGTERM to the launcher mid-run stops every process within 1.5 s,
 /// the trace stays readable, and nothing of the run remains in iceoryx2's shared memory.
 #[test]
 fn launch_sigterm_stops_everything_within_a_second_works() {
