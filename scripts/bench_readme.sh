@@ -8,10 +8,13 @@
 #                                                   its commit is read from <bench-dir>/commit)
 #
 # Environment:
-#   PTSWARM_BIN   the ptswarm binary (default: target/release/ptswarm, built if missing)
+#   PTSWARM_BIN            the ptswarm binary (default: target/release/ptswarm, built if missing)
+#   PTSWARM_BENCH_REPEAT   runs of each lock-step and paced configuration, in rounds; each row
+#                          is the run of median figure (`ptswarm bench --repeat`; default 3)
 #
-# The full bench takes about 7 minutes on 2 vCPUs and needs root for the multi-host rows
-# (skipped otherwise, and the README then says so). Nothing else should run meanwhile.
+# The full bench takes about 7 minutes on 2 vCPUs with one run per configuration, about 15 with
+# three, and needs root for the multi-host rows (skipped otherwise, and the README then says
+# so). Nothing else should run meanwhile.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 readme=$here/README.md
@@ -29,7 +32,8 @@ else
     (cd "$here" && cargo build --release --quiet --bin ptswarm)
   fi
   rev=$(git -C "$here" describe --always --dirty 2>/dev/null || echo unknown)
-  "$bin" bench --out "$out" --topology "$here/topologies/paper.toml" "$@"
+  "$bin" bench --repeat "${PTSWARM_BENCH_REPEAT:-3}" --out "$out" \
+    --topology "$here/topologies/paper.toml" "$@"
   echo "$rev" >"$out/commit"
 fi
 

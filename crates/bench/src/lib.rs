@@ -334,6 +334,12 @@ pub struct BenchOptions {
     /// cannot be read keeps them, for the post-mortem): the runs still record them, as
     /// `ptswarm launch` does, so the recording's cost stays in the figures.
     pub keep_traces: bool,
+    /// Runs of each lock-step and paced configuration of (b), (c) and (d), in rounds: every
+    /// configuration once per round, in table order, so that the runs of one configuration
+    /// are spread over the benchmark instead of back to back (the host's noise comes and goes
+    /// by the minute). Each row is the run of median key figure ([`median_run`]). 1 (the
+    /// default) runs each once.
+    pub repeat: usize,
 }
 
 /// The files of a run directory that `ptswarm bench` removes after reading the run's figures,
@@ -362,6 +368,7 @@ impl BenchOptions {
             testhosts: None,
             stop: None,
             keep_traces: false,
+            repeat: 1,
         }
     }
 
@@ -529,11 +536,12 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     }
     let s = &opts.sizes;
     let p = opts.parts;
+    let k = opts.repeat.max(1);
     // The paced levers: every wait but the headline's, then the other dma latency setting.
     let variants = PACED_WAITS.len();
-    let steps = (p.latency as usize) * (2 * WAITS.len() * 2 + 1)
-        + (p.scaling as usize) * (2 * s.scaling_n.len() + 2 * SCALING_WAITS.len())
-        + (p.jitter as usize) * (2 + variants + 1)
+    let steps = (p.latency as usize) * (2 * WAITS.len() * (1 + k) + 1)
+        + (p.scaling as usize) * (s.scaling_n.len() * (1 + k) + (2 * SCALING_WAITS.len() - 1) * k)
+        + (p.jitter as usize) * ((variants + 1) * k + 2)
         + ((p.jitter || p.paced64) as usize) * 3
         + (p.levers as usize) * (EVENT_ROWS + 1 + 2 * LEVER_LOCKSTEP.len() + LEVER_PACED.len())
         + (p.multihost as usize) * multihost::STEPS;
@@ -548,75 +556,103 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 progress.done();
             }
         }
-        for transport in transports() {
-            for wait in WAITS {
-                progress.step(&format!("lock-step paper {transport} {wait}"));
-                let secs = if wait == "spin" {
-                    s.lockstep_spin_s
-                } else {
-                    s.lockstep_s
-                };
-                let run = ctx.lockstep(
-                    &opts.topology,
-                    transport,
-                    wait,
-                    secs,
-                    &format!("paper-{transport}-{wait}"),
-                )?;
-                progress.note(&format!(
-                    "lock-step {transport} {wait}: round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
-                    run.round.p50_us,
-                    run.round.p99_us,
-                    run.ticks_per_s,
-                    run.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.1}"))
-                ));
-                report.lockstep.push(run);
-                progress.done();
-            }
-        }
+        let configs: Vec<(&str, &str)> = transports()
+            .flat_map(|t| WAITS.iter().map(move |w| (t, *w)))
+            .collect();
+        let runs = in_rounds(k, configs.len(), |c, round| {
+            let (transport, wait) = configs[c];
+            progress.step(&round_label(
+                &format!("lock-step paper {transport} {wait}"),
+                round,
+                k,
+            ));
+            let secs = if wait == "spin" {
+                s.lockstep_spin_s
+            } else {
+                s.lockstep_s
+            };
+            let run = ctx.lockstep(
+                &opts.topology,
+                transport,
+                wait,
+                secs,
+                &round_name(&format!("paper-{transport}-{wait}"), round, k),
+            )?;
+            progress.note(&format!(
+                "lock-step {transport} {wait}: round p50 {:.1} us, p99 {:.1} us, {:.0} ticks/s, CPU {} us/tick",
+                run.round.p50_us,
+                run.round.p99_us,
+                run.ticks_per_s,
+                run.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.1}"))
+            ));
+            progress.done();
+            Ok(run)
+        })?;
+        report.lockstep.extend(runs);
         progress.step("controller step");
         report.controller_step_us = Some(step::controller_step_us(s.step_iterations));
         progress.done();
     }
     if p.scaling {
-        let mut largest = None;
+        let mut topologies = Vec::with_capacity(s.scaling_n.len());
         for &n in &s.scaling_n {
             progress.step(&format!("scaling N={n}: topology"));
-            let topo = ctx.generate_tree(n)?;
+            topologies.push(ctx.generate_tree(n)?);
             progress.done();
-            progress.step(&format!("scaling N={n}: lock-step"));
+        }
+        let series = in_rounds(k, s.scaling_n.len(), |c, round| {
+            let n = s.scaling_n[c];
+            progress.step(&round_label(&format!("scaling N={n}: lock-step"), round, k));
             let run = ctx.lockstep(
-                &topo,
+                &topologies[c],
                 "iceoryx2",
                 DEFAULT_WAIT,
                 s.scaling_s,
-                &format!("scaling-{n}"),
+                &round_name(&format!("scaling-{n}"), round, k),
             )?;
-            report.scaling.push(ScalingPoint::from_run(n, &run));
-            largest = Some((n, topo, run));
             progress.done();
+            Ok(run)
+        })?;
+        for (n, run) in s.scaling_n.iter().zip(&series) {
+            report.scaling.push(ScalingPoint::from_run(*n, run));
         }
-        if let Some((n, topo, default_run)) = largest {
+        if let (Some(&n), Some(topo), Some(default_run)) =
+            (s.scaling_n.last(), topologies.last(), series.last())
+        {
+            // Every transport and wait at the largest N; the default's row is the series' own.
+            let configs: Vec<(&str, &str)> = transports()
+                .flat_map(|t| SCALING_WAITS.iter().map(move |w| (t, *w)))
+                .filter(|(t, w)| !(*t == "iceoryx2" && *w == default_run.wait))
+                .collect();
+            let mut others = in_rounds(k, configs.len(), |c, round| {
+                let (transport, wait) = configs[c];
+                progress.step(&round_label(
+                    &format!("scaling N={n}: {transport} {wait}"),
+                    round,
+                    k,
+                ));
+                let run = ctx.lockstep(
+                    topo,
+                    transport,
+                    wait,
+                    s.scaling_s,
+                    &round_name(&format!("scaling-{n}-{transport}-{wait}"), round, k),
+                )?;
+                progress.note(&format!(
+                    "lock-step N={n} {transport} {wait}: round p50 {:.1} us, {:.0} ticks/s",
+                    run.round.p50_us, run.ticks_per_s
+                ));
+                progress.done();
+                Ok(run)
+            })?
+            .into_iter();
             for transport in transports() {
                 for wait in SCALING_WAITS {
-                    progress.step(&format!("scaling N={n}: {transport} {wait}"));
-                    let run = if transport == "iceoryx2" && wait == default_run.wait {
-                        default_run.clone()
-                    } else {
-                        ctx.lockstep(
-                            &topo,
-                            transport,
-                            wait,
-                            s.scaling_s,
-                            &format!("scaling-{n}-{transport}-{wait}"),
-                        )?
-                    };
-                    progress.note(&format!(
-                        "lock-step N={n} {transport} {wait}: round p50 {:.1} us, {:.0} ticks/s",
-                        run.round.p50_us, run.ticks_per_s
-                    ));
-                    report.scaling_waits.push(run);
-                    progress.done();
+                    if transport == "iceoryx2" && wait == default_run.wait {
+                        report.scaling_waits.push(default_run.clone());
+                    } else if let Some(run) = others.next() {
+                        report.scaling_waits.push(run);
+                    }
                 }
             }
         }
@@ -641,20 +677,55 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         ))
     };
     if p.jitter {
-        progress.step("paced 1 kHz jitter");
-        let paced = ctx.paced(
-            "paced-1khz",
-            &opts.topology,
-            s.jitter_s,
-            rate,
-            DEFAULT_WAIT,
-            dma,
-        )?;
-        let paced_wait = paced.wait.clone();
-        note_paced(&paced);
-        let paced_sched = paced.sched.clone();
-        report.jitter.paced = Some(paced);
-        progress.done();
+        // The headline (the default wait), every other wait, then the other dma latency
+        // setting: (run name, wait, dma latency held).
+        let followers = ptswarm_scenario::Scenario::load(&opts.topology)
+            .map_err(|e| BenchError::Parse {
+                path: opts.topology.clone(),
+                reason: e.to_string(),
+            })?
+            .followers
+            .len();
+        let headline_wait = resolved_wait(DEFAULT_WAIT, followers, Some(rate));
+        let other_dma = if dma {
+            "paced-1khz-no-dma-latency"
+        } else {
+            "paced-1khz-dma-latency"
+        };
+        let mut configs: Vec<(String, &str, bool)> = vec![("paced-1khz".into(), DEFAULT_WAIT, dma)];
+        configs.extend(
+            PACED_WAITS
+                .iter()
+                .filter(|w| **w != headline_wait)
+                .map(|w| (format!("paced-1khz-{w}"), *w, dma)),
+        );
+        configs.push((other_dma.into(), DEFAULT_WAIT, !dma));
+        let mut runs = in_rounds(k, configs.len(), |c, round| {
+            let (name, wait, held) = &configs[c];
+            let what = match c {
+                0 => "paced 1 kHz jitter".to_string(),
+                _ if c + 1 == configs.len() => "paced 1 kHz, the other dma latency setting".into(),
+                _ => format!("paced 1 kHz, wait {wait}"),
+            };
+            progress.step(&round_label(&what, round, k));
+            let v = ctx.paced(
+                &round_name(name, round, k),
+                &opts.topology,
+                s.jitter_s,
+                rate,
+                wait,
+                *held,
+            )?;
+            note_paced(&v);
+            progress.done();
+            Ok(v)
+        })?;
+        let other = runs.pop();
+        let mut runs = runs.into_iter();
+        let paced = runs.next();
+        report.jitter.variants.extend(runs);
+        let paced_sched = paced.as_ref().map(|p| p.sched.clone()).unwrap_or_default();
+        report.jitter.paced = paced;
         progress.step("cyclictest");
         report.jitter.cyclictest =
             ctx.cyclictest("cyclictest", s.jitter_s, rate, dma, &paced_sched)?;
@@ -664,26 +735,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             );
         }
         progress.done();
-        // The levers, back to back: every other wait strategy, then no dma latency.
-        for wait in PACED_WAITS.iter().filter(|w| **w != paced_wait) {
-            progress.step(&format!("paced 1 kHz, wait {wait}"));
-            let name = format!("paced-1khz-{wait}");
-            let v = ctx.paced(&name, &opts.topology, s.jitter_s, rate, wait, dma)?;
-            note_paced(&v);
-            report.jitter.variants.push(v);
-            progress.done();
-        }
-        progress.step("paced 1 kHz, the other dma latency setting");
-        let name = if dma {
-            "paced-1khz-no-dma-latency"
-        } else {
-            "paced-1khz-dma-latency"
-        };
-        let v = ctx.paced(name, &opts.topology, s.jitter_s, rate, DEFAULT_WAIT, !dma)?;
-        note_paced(&v);
-        let v_sched = v.sched.clone();
-        report.jitter.variants.push(v);
-        progress.done();
+        let v_sched = other.as_ref().map(|v| v.sched.clone()).unwrap_or_default();
+        report.jitter.variants.extend(other);
         progress.step("cyclictest, the other dma latency setting");
         let c = ctx.cyclictest("cyclictest-other-dma", s.jitter_s, rate, !dma, &v_sched)?;
         if dma {
@@ -721,6 +774,85 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     report.compute_targets();
     report.write(&opts.out)?;
     Ok(report)
+}
+
+/// A row that [`BenchOptions::repeat`] repeats: the figure its median is taken by.
+pub trait Repeated: Clone {
+    /// The key figure: ticks per second (lock-step), round p99 in µs (paced).
+    fn key(&self) -> f64;
+    /// Records the key figures of every run of the configuration, in run order.
+    fn set_repeats(&mut self, keys: Vec<f64>);
+}
+
+impl Repeated for LockstepRun {
+    fn key(&self) -> f64 {
+        self.ticks_per_s
+    }
+
+    fn set_repeats(&mut self, keys: Vec<f64>) {
+        self.repeats = keys;
+    }
+}
+
+impl Repeated for PacedFigures {
+    fn key(&self) -> f64 {
+        self.round.p99_us
+    }
+
+    fn set_repeats(&mut self, keys: Vec<f64>) {
+        self.repeats = keys;
+    }
+}
+
+/// The run of median key among `runs` of one configuration (for an even count the lower of
+/// the two middle keys), carrying the keys of all of them in run order; `None` when `runs` is
+/// empty. A run, not a per-figure median, so that a row's figures all come from one run.
+pub fn median_run<T: Repeated>(runs: Vec<T>) -> Option<T> {
+    let keys: Vec<f64> = runs.iter().map(Repeated::key).collect();
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by(|a, b| keys[*a].total_cmp(&keys[*b]));
+    let mut chosen = runs
+        .get(*order.get(order.len().checked_sub(1)? / 2)?)?
+        .clone();
+    chosen.set_repeats(keys);
+    Some(chosen)
+}
+
+/// Runs configurations `0..configs` `repeat` times in rounds (`run(configuration, round)`,
+/// every configuration once per round, in order) and returns each configuration's
+/// [`median_run`], in configuration order.
+fn in_rounds<T: Repeated>(
+    repeat: usize,
+    configs: usize,
+    mut run: impl FnMut(usize, usize) -> Result<T, BenchError>,
+) -> Result<Vec<T>, BenchError> {
+    let repeat = repeat.max(1);
+    let mut all: Vec<Vec<T>> = (0..configs).map(|_| Vec::with_capacity(repeat)).collect();
+    for round in 0..repeat {
+        for (c, runs) in all.iter_mut().enumerate() {
+            runs.push(run(c, round)?);
+        }
+    }
+    Ok(all.into_iter().filter_map(median_run).collect())
+}
+
+/// The run directory name of `base` in `round` (0-based) of `repeat` rounds: `base` itself
+/// when the configuration runs once, else `base-r<round + 1>`.
+fn round_name(base: &str, round: usize, repeat: usize) -> String {
+    if repeat > 1 {
+        format!("{base}-r{}", round + 1)
+    } else {
+        base.to_string()
+    }
+}
+
+/// The progress label of `what` in `round` of `repeat` rounds.
+fn round_label(what: &str, round: usize, repeat: usize) -> String {
+    if repeat > 1 {
+        format!("{what} (round {}/{repeat})", round + 1)
+    } else {
+        what.to_string()
+    }
 }
 
 /// (e) The levers of issue 12, back to back.
@@ -838,5 +970,62 @@ mod tests {
             lever_run("paced", "auto", &[]),
             ("lever-paced-auto".to_string(), "--wait auto".to_string())
         );
+    }
+
+    /// A stand-in row: its name and key.
+    #[derive(Debug, Clone, PartialEq)]
+    struct Row(&'static str, f64, Vec<f64>);
+
+    impl Repeated for Row {
+        fn key(&self) -> f64 {
+            self.1
+        }
+
+        fn set_repeats(&mut self, keys: Vec<f64>) {
+            self.2 = keys;
+        }
+    }
+
+    #[test]
+    fn median_run_keeps_the_middle_run_and_every_key_works() {
+        let runs = vec![
+            Row("a", 30.0, vec![]),
+            Row("b", 10.0, vec![]),
+            Row("c", 20.0, vec![]),
+        ];
+        assert_eq!(
+            median_run(runs),
+            Some(Row("c", 20.0, vec![30.0, 10.0, 20.0]))
+        );
+        // An even count: the lower of the two middle keys.
+        let runs = vec![
+            Row("a", 4.0, vec![]),
+            Row("b", 1.0, vec![]),
+            Row("c", 3.0, vec![]),
+            Row("d", 2.0, vec![]),
+        ];
+        assert_eq!(median_run(runs).unwrap().0, "d");
+        assert_eq!(
+            median_run(vec![Row("a", 1.0, vec![])]).unwrap().2,
+            vec![1.0]
+        );
+        assert_eq!(median_run(Vec::<Row>::new()), None);
+    }
+
+    #[test]
+    fn in_rounds_runs_each_configuration_once_per_round_works() {
+        let mut order = Vec::new();
+        let keys = [[5.0, 1.0, 3.0], [2.0, 6.0, 4.0]];
+        let rows = in_rounds(3, 2, |c, round| {
+            order.push((c, round));
+            Ok(Row("x", keys[c][round], vec![]))
+        })
+        .unwrap();
+        assert_eq!(order, [(0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2)]);
+        assert_eq!(rows[0].1, 3.0);
+        assert_eq!(rows[0].2, vec![5.0, 1.0, 3.0]);
+        assert_eq!(rows[1].1, 4.0);
+        assert_eq!(round_name("paper-uds-yield", 1, 3), "paper-uds-yield-r2");
+        assert_eq!(round_name("paper-uds-yield", 0, 1), "paper-uds-yield");
     }
 }

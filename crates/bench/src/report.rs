@@ -155,6 +155,10 @@ pub struct LockstepRun {
     /// `summary.json` `trace_digest` (the same for every transport and placement of a
     /// scenario and duration); `None` when the run did not report it.
     pub trace_digest: Option<String>,
+    /// The ticks per second of every run of this configuration, in run order
+    /// ([`BenchOptions::repeat`](crate::BenchOptions::repeat)); this row is the run of their
+    /// median. One value when the configuration ran once; empty for rows never repeated.
+    pub repeats: Vec<f64>,
     /// The run directory.
     pub dir: PathBuf,
 }
@@ -248,6 +252,8 @@ pub struct ScalingPoint {
     pub ticks: u64,
     /// CPU time of every process per tick.
     pub cpu_per_tick_us: Option<f64>,
+    /// The ticks per second of every run of this N ([`LockstepRun::repeats`]).
+    pub repeats: Vec<f64>,
 }
 
 impl ScalingPoint {
@@ -262,6 +268,7 @@ impl ScalingPoint {
             ticks_per_s: run.ticks_per_s,
             ticks: run.ticks,
             cpu_per_tick_us: run.cpu_per_tick_us,
+            repeats: run.repeats.clone(),
         }
     }
 }
@@ -303,6 +310,10 @@ pub struct PacedFigures {
     /// Scheduling policy the swarm ran under (`summary.json` `scheduling`: `SCHED_OTHER` or
     /// `SCHED_FIFO <prio>`, with a note when a priority was not permitted).
     pub sched: String,
+    /// The round p99 (µs) of every run of this configuration, in run order
+    /// ([`BenchOptions::repeat`](crate::BenchOptions::repeat)); this row is the run of their
+    /// median. One value when the configuration ran once; empty for rows never repeated.
+    pub repeats: Vec<f64>,
     /// The run directory.
     pub dir: PathBuf,
 }
@@ -435,6 +446,24 @@ pub struct Host {
     pub loadavg_start: String,
     /// `/proc/loadavg` when the report was written.
     pub loadavg_end: String,
+    /// Runs of each lock-step and paced configuration of (b), (c) and (d)
+    /// ([`BenchOptions::repeat`](crate::BenchOptions::repeat)).
+    pub repeat: usize,
+}
+
+/// `x` with `digits` decimals, followed by the range of `repeats` when the configuration ran
+/// more than once (`17301 (15022-23472)`): the row is the run of their median.
+fn with_range(x: f64, repeats: &[f64], digits: usize) -> String {
+    let (lo, hi) = repeats
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        });
+    if repeats.len() > 1 {
+        format!("{x:.digits$} ({lo:.digits$}-{hi:.digits$})")
+    } else {
+        format!("{x:.digits$}")
+    }
 }
 
 /// `x` with `digits` decimals, or `-`.
@@ -532,6 +561,7 @@ impl BenchReport {
                     .map_or(0, |d| d.as_secs()),
                 loadavg_start: loadavg(),
                 loadavg_end: String::new(),
+                repeat: opts.repeat.max(1),
             },
             pingpong: Vec::new(),
             lockstep: Vec::new(),
@@ -861,6 +891,13 @@ impl BenchReport {
             h.scenario.display(),
             if h.quick { "; **quick mode**" } else { "" }
         );
+        if h.repeat > 1 {
+            let _ = writeln!(
+                m,
+                "Every configuration of (b), (c) and (d) ran {} times, in rounds (each configuration once per round, in the order of its table), and each row is the run of median ticks/s (lock-step) or median round p99 (paced), with the range of the runs in brackets; `repeats` in bench.json has every run's figure. The ping-pong floors, the controller step, the paced tree of 64, the levers and the hosts ran once.\n",
+                h.repeat
+            );
+        }
         if !self.pingpong.is_empty() {
             let _ = writeln!(m, "## (a) Raw two-process ping-pong (round trip)\n");
             ping_table(&mut m, &self.pingpong);
@@ -884,8 +921,8 @@ impl BenchReport {
                     });
                     let _ = writeln!(
                         m,
-                        "| {transport} | {wait} | {} | {:.1} | {:.1} | {} | {} | {} | {:.0} | {:.1} | {rtt} | {} | {} |",
-                        r.duration_s, r.round.p50_us, r.round.p99_us, st("state_hop"), st("share_wait"), st("cmd_hop"), r.ticks_per_s, r.real_time_factor,
+                        "| {transport} | {wait} | {} | {:.1} | {:.1} | {} | {} | {} | {} | {:.1} | {rtt} | {} | {} |",
+                        r.duration_s, r.round.p50_us, r.round.p99_us, st("state_hop"), st("share_wait"), st("cmd_hop"), with_range(r.ticks_per_s, &r.repeats, 0), r.real_time_factor,
                         opt(r.cpu_per_tick_us, 1), opt(r.cpu_cores, 2)
                     );
                 }
@@ -911,12 +948,12 @@ impl BenchReport {
             for s in &self.scaling {
                 let _ = writeln!(
                     m,
-                    "| {} | {:.1} | {:.1} | {:.2} | {:.0} | {} |",
+                    "| {} | {:.1} | {:.1} | {:.2} | {} | {} |",
                     s.n,
                     s.round_p50_us,
                     s.round_p99_us,
                     s.per_follower_us,
-                    s.ticks_per_s,
+                    with_range(s.ticks_per_s, &s.repeats, 0),
                     opt(s.cpu_per_tick_us, 0)
                 );
             }
@@ -932,12 +969,12 @@ impl BenchReport {
             for r in &self.scaling_waits {
                 let _ = writeln!(
                     m,
-                    "| {} | {} | {:.1} | {:.1} | {:.0} | {} | {} |",
+                    "| {} | {} | {:.1} | {:.1} | {} | {} | {} |",
                     r.transport,
                     r.wait,
                     r.round.p50_us,
                     r.round.p99_us,
-                    r.ticks_per_s,
+                    with_range(r.ticks_per_s, &r.repeats, 0),
                     opt(r.cpu_per_tick_us, 0),
                     opt(r.cpu_cores, 2)
                 );
@@ -958,8 +995,8 @@ impl BenchReport {
             for p in paced_rows {
                 let _ = writeln!(
                     m,
-                    "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
-                    p.name, p.n_followers, p.wait, p.dma_latency, p.ticks, p.round.p50_us, p.round.p99_us,
+                    "| {} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
+                    p.name, p.n_followers, p.wait, p.dma_latency, p.ticks, p.round.p50_us, with_range(p.round.p99_us, &p.repeats, 1),
                     p.start_late.p50_us, p.start_late.p99_us, p.deadline_misses, p.miss_pct,
                     opt(p.cpu_per_tick_us, 0), opt(p.cpu_cores, 2)
                 );

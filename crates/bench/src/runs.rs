@@ -29,7 +29,11 @@ use crate::{io_err, BenchError, BenchOptions, Progress};
 /// One running child: what it is, the process, its log.
 type Running = (String, Child, PathBuf);
 
-/// What the benchmark's children share: the binary, the output directory and the run-id counter.
+/// The sequence number of the next run id, over every [`Ctx`] of this process: two benches in
+/// one process (the tests) never share an id.
+static RUN_SEQ: AtomicUsize = AtomicUsize::new(0);
+
+/// What the benchmark's children share: the binary, the output directory and the settings.
 pub(crate) struct Ctx<'a> {
     exe: PathBuf,
     out: PathBuf,
@@ -39,7 +43,6 @@ pub(crate) struct Ctx<'a> {
     rt_priority: Option<i32>,
     stop: Option<Arc<AtomicBool>>,
     keep_traces: bool,
-    seq: AtomicUsize,
     _progress: std::marker::PhantomData<&'a Progress>,
 }
 
@@ -132,7 +135,6 @@ impl<'a> Ctx<'a> {
             rt_priority: opts.jitter_rt_priority,
             stop: opts.stop.clone(),
             keep_traces: opts.keep_traces,
-            seq: AtomicUsize::new(0),
             _progress: std::marker::PhantomData,
         })
     }
@@ -148,7 +150,7 @@ impl<'a> Ctx<'a> {
     }
 
     fn run_id(&self, what: &str) -> String {
-        let n = self.seq.fetch_add(1, Ordering::Relaxed);
+        let n = RUN_SEQ.fetch_add(1, Ordering::Relaxed);
         let mut id = format!("b{}-{n}-{what}", std::process::id());
         id.truncate(ptswarm_msgs::MAX_RUN_ID_LEN);
         id
@@ -604,6 +606,8 @@ impl<'a> Ctx<'a> {
         self.prune(&dir);
         let p = pacing(&lat, &path)?;
         let (ticks, deadline_misses) = (p.ticks, p.deadline_misses);
+        let round = stats(&p.round, "pacing.round", &path)?;
+        let round_p99 = round.p99_us;
         Ok(PacedFigures {
             name: name.to_string(),
             wait: crate::resolved_wait(wait, lat.follower_order.len(), Some(rate_hz)),
@@ -622,13 +626,14 @@ impl<'a> Ctx<'a> {
             ticks,
             start_late: stats(&p.start_late, "pacing.start_late", &path)?,
             early_starts: p.early_starts,
-            round: stats(&p.round, "pacing.round", &path)?,
+            round,
             deadline_misses,
             // What the swarm ran under (`launch` picks SCHED_FIFO for a small paced swarm
             // when permitted), else what was asked for.
             sched: sum["scheduling"]
                 .as_str()
                 .map_or_else(|| sched_name(self.rt_priority), str::to_owned),
+            repeats: vec![round_p99],
             dir,
         })
     }
@@ -832,6 +837,7 @@ pub fn read_lockstep(
         round,
         stages,
         cdf,
+        repeats: vec![ticks_per_s],
         dir: dir.to_path_buf(),
     })
 }

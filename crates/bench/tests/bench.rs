@@ -58,8 +58,16 @@ fn finite(v: &Value, path: &str) -> f64 {
     x
 }
 
+/// One bench at a time: two would share 2 CPUs.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[test]
 fn bench_quick_writes_every_section_works() {
+    let _guard = serial();
     let out = std::env::temp_dir().join(format!("ptswarm-bench-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mut opts = BenchOptions::new(
@@ -276,5 +284,60 @@ fn bench_quick_writes_every_section_works() {
             }
         }
     }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `--repeat 3`: every lock-step configuration of the latency part runs three times, in rounds
+/// (each configuration once per round), and its row is the run of median ticks/s, carrying the
+/// ticks/s of all three.
+#[test]
+fn bench_repeat_keeps_the_median_of_runs_in_rounds_works() {
+    let _guard = serial();
+    let out = std::env::temp_dir().join(format!("ptswarm-bench-repeat-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut opts = BenchOptions::new(
+        ptswarm_binary(),
+        workspace().join("topologies/paper.toml"),
+        &out,
+    )
+    .quick();
+    opts.progress = false;
+    opts.parts = ptswarm_bench::Parts::only("latency").unwrap();
+    opts.sizes.lockstep_s = 0.3;
+    opts.sizes.lockstep_spin_s = 0.05;
+    opts.repeat = 3;
+    run_bench(&opts).expect("bench --repeat 3 failed");
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(json["host"]["repeat"], 3);
+    let rows = json["lockstep"].as_array().expect("lockstep section");
+    assert_eq!(rows.len(), 10, "2 transports x 5 waits, one row each");
+    for row in rows {
+        let mut keys: Vec<f64> = row["repeats"]
+            .as_array()
+            .expect("repeats")
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(keys.len(), 3, "{row}");
+        keys.sort_by(f64::total_cmp);
+        assert_eq!(row["ticks_per_s"].as_f64().unwrap(), keys[1], "{row}");
+        let name = row["name"].as_str().unwrap();
+        assert!(
+            ["-r1", "-r2", "-r3"].iter().any(|r| name.ends_with(r)),
+            "{name}"
+        );
+    }
+    // In rounds: the last configuration's first run ended before the first configuration's
+    // second run began (its summary.json was written before the other's).
+    let written = |name: &str| {
+        std::fs::metadata(out.join("runs").join(name).join("summary.json"))
+            .and_then(|m| m.modified())
+            .unwrap_or_else(|e| panic!("runs/{name}/summary.json: {e}"))
+    };
+    assert!(written("paper-uds-timed-r1") < written("paper-iceoryx2-spin-r2"));
+    assert!(written("paper-uds-timed-r2") < written("paper-iceoryx2-spin-r3"));
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert!(md.contains("ran 3 times, in rounds"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
 }

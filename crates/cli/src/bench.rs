@@ -57,6 +57,14 @@ pub struct BenchArgs {
     /// about 9 GB of traces.
     #[arg(long)]
     pub keep_traces: bool,
+    /// Run every lock-step and paced configuration of the latency, scaling and jitter parts
+    /// K times, in rounds (each configuration once per round, so its runs are spread over the
+    /// bench, not back to back), and report for each the run of median ticks/s (lock-step)
+    /// or median round p99 (paced); bench.json `repeats` has every run's figure. An odd K
+    /// gives a true median. The ping-pong floors, the paced tree of 64, the levers and the
+    /// hosts run once.
+    #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u16).range(1..=99))]
+    pub repeat: u16,
 }
 
 /// `ptswarm bench`.
@@ -80,6 +88,7 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     opts.dma_latency = !args.no_dma_latency;
     opts.testhosts = args.testhosts.clone();
     opts.keep_traces = args.keep_traces;
+    opts.repeat = usize::from(args.repeat);
     // Ctrl-C / SIGTERM: stop the children by PID and remove the test hosts, then fail.
     opts.stop = Some(crate::shutdown_flag());
     if let Some(secs) = args.paced_64_s {
