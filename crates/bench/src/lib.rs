@@ -539,7 +539,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let k = opts.repeat.max(1);
     // The paced levers: every wait but the headline's, then the other dma latency setting.
     let variants = PACED_WAITS.len();
-    let steps = (p.latency as usize) * (2 * WAITS.len() * (1 + k) + 1)
+    let steps = (p.latency as usize) * (2 * WAITS.len() * (1 + k) + k)
         + (p.scaling as usize) * (s.scaling_n.len() * (1 + k) + (2 * SCALING_WAITS.len() - 1) * k)
         + (p.jitter as usize) * ((variants + 1) * k + 2)
         + ((p.jitter || p.paced64) as usize) * 3
@@ -559,6 +559,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         let configs: Vec<(&str, &str)> = transports()
             .flat_map(|t| WAITS.iter().map(move |w| (t, *w)))
             .collect();
+        // The controller step is timed after each round (the host's noise comes and goes).
+        let mut steps_us = Vec::with_capacity(k);
         let runs = in_rounds(k, configs.len(), |c, round| {
             let (transport, wait) = configs[c];
             progress.step(&round_label(
@@ -586,12 +588,18 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 run.cpu_per_tick_us.map_or("-".into(), |c| format!("{c:.1}"))
             ));
             progress.done();
+            if c + 1 == configs.len() {
+                progress.step(&round_label("controller step", round, k));
+                steps_us.push(step::controller_step_us(s.step_iterations));
+                progress.done();
+            }
             Ok(run)
         })?;
         report.lockstep.extend(runs);
-        progress.step("controller step");
-        report.controller_step_us = Some(step::controller_step_us(s.step_iterations));
-        progress.done();
+        let mut sorted = steps_us.clone();
+        sorted.sort_by(f64::total_cmp);
+        report.controller_step_us = sorted.get(sorted.len().saturating_sub(1) / 2).copied();
+        report.controller_step_repeats = steps_us;
     }
     if p.scaling {
         let mut topologies = Vec::with_capacity(s.scaling_n.len());

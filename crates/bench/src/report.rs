@@ -511,8 +511,12 @@ pub struct BenchReport {
     /// One follower's controller step, µs: the loop of the criterion bench
     /// `follower_controller_step_30s` (`cargo bench -p ptswarm-control --bench follower`: the
     /// fixture restarted every 30 s of simulated time) timed in this process, median of
-    /// batches.
+    /// batches; with [`BenchOptions::repeat`](crate::BenchOptions::repeat), the median of
+    /// one such figure per round of (b).
     pub controller_step_us: Option<f64>,
+    /// Every figure [`controller_step_us`](Self::controller_step_us) is the median of, in run
+    /// order.
+    pub controller_step_repeats: Vec<f64>,
     /// (d) paced jitter and cyclictest.
     pub jitter: JitterFigures,
     /// (e) the levers, back to back.
@@ -568,6 +572,7 @@ impl BenchReport {
             scaling: Vec::new(),
             scaling_waits: Vec::new(),
             controller_step_us: None,
+            controller_step_repeats: Vec::new(),
             jitter: JitterFigures::default(),
             levers: LeverFigures::default(),
             multihost: MultihostFigures::default(),
@@ -894,7 +899,7 @@ impl BenchReport {
         if h.repeat > 1 {
             let _ = writeln!(
                 m,
-                "Every configuration of (b), (c) and (d) ran {} times, in rounds (each configuration once per round, in the order of its table), and each row is the run of median ticks/s (lock-step) or median round p99 (paced), with the range of the runs in brackets; `repeats` in bench.json has every run's figure. The ping-pong floors, the controller step, the paced tree of 64, the levers and the hosts ran once.\n",
+                "Every configuration of (b), (c) and (d) ran {} times, in rounds (each configuration once per round, in the order of its table), and each row is the run of median ticks/s (lock-step) or median round p99 (paced), with the range of the runs in brackets; `repeats` in bench.json has every run's figure. The ping-pong floors, the paced tree of 64, the levers and the hosts ran once; the controller step was timed after each round of (b).\n",
                 h.repeat
             );
         }
@@ -1004,7 +1009,13 @@ impl BenchReport {
             let _ = writeln!(m);
         }
         if let Some(us) = self.controller_step_us {
-            let _ = writeln!(m, "## Controller step\n\nOne follower's controller step over the phases of the paper's 30 s run (the loop of the criterion bench `follower_controller_step_30s`, timed in this process, median of batches): {us:.3} µs.\n");
+            let us = with_range(us, &self.controller_step_repeats, 3);
+            let rounds = if self.controller_step_repeats.len() > 1 {
+                "; the median of one such figure after each round of (b)"
+            } else {
+                ""
+            };
+            let _ = writeln!(m, "## Controller step\n\nOne follower's controller step over the phases of the paper's 30 s run (the loop of the criterion bench `follower_controller_step_30s`, timed in this process, median of batches{rounds}): {us} µs.\n");
         }
         if self.jitter.paced.is_some()
             || self.jitter.cyclictest.is_some()

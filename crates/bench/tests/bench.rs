@@ -337,6 +337,16 @@ fn bench_repeat_keeps_the_median_of_runs_in_rounds_works() {
     };
     assert!(written("paper-uds-timed-r1") < written("paper-iceoryx2-spin-r2"));
     assert!(written("paper-uds-timed-r2") < written("paper-iceoryx2-spin-r3"));
+    // The controller step: timed after each round, the median of the three.
+    let mut steps: Vec<f64> = json["controller_step_repeats"]
+        .as_array()
+        .expect("controller_step_repeats")
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(steps.len(), 3);
+    steps.sort_by(f64::total_cmp);
+    assert_eq!(json["controller_step_us"].as_f64().unwrap(), steps[1]);
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     assert!(md.contains("ran 3 times, in rounds"), "{md}");
     let _ = std::fs::remove_dir_all(&out);

@@ -61,8 +61,9 @@ pub struct BenchArgs {
     /// K times, in rounds (each configuration once per round, so its runs are spread over the
     /// bench, not back to back), and report for each the run of median ticks/s (lock-step)
     /// or median round p99 (paced); bench.json `repeats` has every run's figure. An odd K
-    /// gives a true median. The ping-pong floors, the paced tree of 64, the levers and the
-    /// hosts run once.
+    /// gives a true median. The controller step is timed after each round of the lock-step
+    /// runs (the median is reported); the ping-pong floors, the paced tree of 64, the levers
+    /// and the hosts run once.
     #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u16).range(1..=99))]
     pub repeat: u16,
 }
