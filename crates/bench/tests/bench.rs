@@ -65,10 +65,9 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-#[test]
-fn bench_quick_writes_every_section_works() {
-    let _guard = serial();
-    let out = std::env::temp_dir().join(format!("ptswarm-bench-test-{}", std::process::id()));
+/// Quick options of the paper scenario into a fresh temporary directory `name-<pid>`.
+fn quick_opts(name: &str) -> (PathBuf, BenchOptions) {
+    let out = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mut opts = BenchOptions::new(
         ptswarm_binary(),
@@ -77,6 +76,18 @@ fn bench_quick_writes_every_section_works() {
     )
     .quick();
     opts.progress = false;
+    (out, opts)
+}
+
+/// The bench.json of a bench into `out`.
+fn bench_json(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn bench_quick_writes_every_section_works() {
+    let _guard = serial();
+    let (out, opts) = quick_opts("ptswarm-bench-test");
     let report = run_bench(&opts).expect("quick bench failed");
     for file in [
         "bench.json",
@@ -93,8 +104,7 @@ fn bench_quick_writes_every_section_works() {
             path.display()
         );
     }
-    let json: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let json = bench_json(&out);
     let pingpong = json["pingpong"].as_array().expect("pingpong section");
     assert_eq!(pingpong.len(), 10, "2 transports x 5 waits");
     for i in 0..pingpong.len() {
@@ -293,22 +303,13 @@ fn bench_quick_writes_every_section_works() {
 #[test]
 fn bench_repeat_keeps_the_median_of_runs_in_rounds_works() {
     let _guard = serial();
-    let out = std::env::temp_dir().join(format!("ptswarm-bench-repeat-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut opts = BenchOptions::new(
-        ptswarm_binary(),
-        workspace().join("topologies/paper.toml"),
-        &out,
-    )
-    .quick();
-    opts.progress = false;
+    let (out, mut opts) = quick_opts("ptswarm-bench-repeat");
     opts.parts = ptswarm_bench::Parts::only("latency").unwrap();
     opts.sizes.lockstep_s = 0.3;
     opts.sizes.lockstep_spin_s = 0.05;
     opts.repeat = 3;
     run_bench(&opts).expect("bench --repeat 3 failed");
-    let json: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let json = bench_json(&out);
     assert_eq!(json["host"]["repeat"], 3);
     let rows = json["lockstep"].as_array().expect("lockstep section");
     assert_eq!(rows.len(), 10, "2 transports x 5 waits, one row each");
