@@ -596,9 +596,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             Ok(run)
         })?;
         report.lockstep.extend(runs);
-        let mut sorted = steps_us.clone();
-        sorted.sort_by(f64::total_cmp);
-        report.controller_step_us = sorted.get(sorted.len().saturating_sub(1) / 2).copied();
+        report.controller_step_us = median_index(&steps_us).map(|i| steps_us[i]);
         report.controller_step_repeats = steps_us;
     }
     if p.scaling {
@@ -628,10 +626,12 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             (s.scaling_n.last(), topologies.last(), series.last())
         {
             // Every transport and wait at the largest N; the default's row is the series' own.
-            let configs: Vec<(&str, &str)> = transports()
+            let all: Vec<(&str, &str)> = transports()
                 .flat_map(|t| SCALING_WAITS.iter().map(move |w| (t, *w)))
-                .filter(|(t, w)| !(*t == "iceoryx2" && *w == default_run.wait))
                 .collect();
+            let is_default = |(t, w): &(&str, &str)| *t == "iceoryx2" && *w == default_run.wait;
+            let configs: Vec<(&str, &str)> =
+                all.iter().copied().filter(|c| !is_default(c)).collect();
             let mut others = in_rounds(k, configs.len(), |c, round| {
                 let (transport, wait) = configs[c];
                 progress.step(&round_label(
@@ -654,13 +654,11 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 Ok(run)
             })?
             .into_iter();
-            for transport in transports() {
-                for wait in SCALING_WAITS {
-                    if transport == "iceoryx2" && wait == default_run.wait {
-                        report.scaling_waits.push(default_run.clone());
-                    } else if let Some(run) = others.next() {
-                        report.scaling_waits.push(run);
-                    }
+            for c in &all {
+                if is_default(c) {
+                    report.scaling_waits.push(default_run.clone());
+                } else if let Some(run) = others.next() {
+                    report.scaling_waits.push(run);
                 }
             }
         }
@@ -817,13 +815,17 @@ impl Repeated for PacedFigures {
 /// empty. A run, not a per-figure median, so that a row's figures all come from one run.
 pub fn median_run<T: Repeated>(runs: Vec<T>) -> Option<T> {
     let keys: Vec<f64> = runs.iter().map(Repeated::key).collect();
-    let mut order: Vec<usize> = (0..runs.len()).collect();
-    order.sort_by(|a, b| keys[*a].total_cmp(&keys[*b]));
-    let mut chosen = runs
-        .get(*order.get(order.len().checked_sub(1)? / 2)?)?
-        .clone();
+    let mut chosen = runs.get(median_index(&keys)?)?.clone();
     chosen.set_repeats(keys);
     Some(chosen)
+}
+
+/// The index of the median of `keys` (for an even count the lower of the two middle ones);
+/// `None` when empty.
+fn median_index(keys: &[f64]) -> Option<usize> {
+    let mut order: Vec<usize> = (0..keys.len()).collect();
+    order.sort_by(|a, b| keys[*a].total_cmp(&keys[*b]));
+    order.get(order.len().checked_sub(1)? / 2).copied()
 }
 
 /// Runs configurations `0..configs` `repeat` times in rounds (`run(configuration, round)`,
