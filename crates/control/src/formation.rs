@@ -76,7 +76,7 @@ fn powf_01(x: f64, y: f64) -> f64 {
     } else if y == 1.0 {
         x
     } else {
-        x.powf(y)
+        crate::libm::pow(x, y)
     }
 }
 

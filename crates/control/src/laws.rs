@@ -1,8 +1,10 @@
 //! Scalar building blocks of the laws.
 
+use crate::libm::pow;
+
 /// `sig(x)^a = |x|^a sgn(x)`.
 pub fn sig(x: f64, a: f64) -> f64 {
-    x.abs().powf(a) * sgn(x)
+    pow(x.abs(), a) * sgn(x)
 }
 
 /// Sign with `sgn(0) = 0`.
@@ -21,7 +23,7 @@ pub fn fal(x: f64, a: f64, d: f64) -> f64 {
     if x.abs() > d {
         sig(x, a)
     } else {
-        x / d.powf(1.0 - a)
+        x / pow(d, 1.0 - a)
     }
 }
 
@@ -42,7 +44,7 @@ impl Fal {
         Self {
             a,
             d,
-            d_pow: d.powf(1.0 - a),
+            d_pow: pow(d, 1.0 - a),
         }
     }
 
@@ -85,7 +87,7 @@ pub fn sat_c1_derivative(y: f64, m: f64) -> f64 {
 /// sigma(e) of Eq. 21: `lambda sgn(e)` for `|e| >= z`, `sig(e)^gam` below, `lambda = z^gam`.
 pub fn sigma(e: f64, z: f64, gam: f64) -> f64 {
     if e.abs() >= z {
-        z.powf(gam) * sgn(e)
+        pow(z, gam) * sgn(e)
     } else {
         sig(e, gam)
     }

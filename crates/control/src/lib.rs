@@ -21,6 +21,7 @@
 //!
 //! # Layout
 //! - [`params`]: parameter sets (paper values as defaults) and the printed-vs-working switches.
+//! - [`libm`]: `pow` through glibc's routine without its `errno` wrapper (same bits).
 //! - [`laws`]: scalar functions: `sig`, `fal`, satC1 (Eq. 19), sigma (Eq. 21), tanh saturation (Eq. 26).
 //! - [`formation`]: formation spacing Delta(t) (Eq. 15) and the virtual leader (Sec. 4.1).
 //! - [`consensus`]: the bounded consensus law (Eqs. 16-21) and the fixed-time comparison law.
@@ -43,6 +44,7 @@ pub mod fixture;
 pub mod follower;
 pub mod formation;
 pub mod laws;
+pub mod libm;
 pub mod params;
 pub mod pteso;
 pub mod ptsmac;

@@ -135,7 +135,7 @@ impl Default for PositionGains {
 impl PositionGains {
     /// lambda = z^gamma of Eq. 21.
     pub fn lambda(&self) -> f64 {
-        self.z.powf(self.gam)
+        crate::libm::pow(self.z, self.gam)
     }
 }
 

@@ -85,7 +85,7 @@ impl Pteso {
             g,
             tf,
             inertia,
-            gam_pow: [g.gam.cbrt(), g.gam.powf(2.0 / 3.0)],
+            gam_pow: [g.gam.cbrt(), crate::libm::pow(g.gam, 2.0 / 3.0)],
             l: [3.0 * w, 3.0 * w * w, w * w * w],
             x,
         }
@@ -124,19 +124,27 @@ impl Pteso {
         let gains = [this.at(t), this.at(t + h2), this.at(t + dt)];
         for a in 0..3 {
             let b = tau[a] / self.inertia[a];
-            self.x[a] = rk4_step_staged(t, dt, &self.x[a], |stage, _, x| {
-                let c = &gains[RK4_STAGE_TIME[stage]];
-                let e1 = y[a] - x[0];
-                [
-                    x[1] + c.lin[0] * e1 + c.pow[0] * sig_scaled(c.pow[0], e1, 2.0 / 3.0),
-                    f_phi[a]
-                        + b
-                        + x[2]
-                        + c.lin[1] * e1
-                        + c.pow[1] * sig_scaled(c.pow[1], e1, 1.0 / 3.0),
-                    c.lin[2] * e1 + c.pow[2] * sgn(e1),
-                ]
-            });
+            // Inlined into the RK4: since `sig` calls `libm::pow` through a pointer, LLVM no
+            // longer did so on its own, and the four calls per axis cost what the pointer saved.
+            self.x[a] = rk4_step_staged(
+                t,
+                dt,
+                &self.x[a],
+                #[inline(always)]
+                |stage, _, x| {
+                    let c = &gains[RK4_STAGE_TIME[stage]];
+                    let e1 = y[a] - x[0];
+                    [
+                        x[1] + c.lin[0] * e1 + c.pow[0] * sig_scaled(c.pow[0], e1, 2.0 / 3.0),
+                        f_phi[a]
+                            + b
+                            + x[2]
+                            + c.lin[1] * e1
+                            + c.pow[1] * sig_scaled(c.pow[1], e1, 1.0 / 3.0),
+                        c.lin[2] * e1 + c.pow[2] * sgn(e1),
+                    ]
+                },
+            );
         }
     }
 }
