@@ -52,8 +52,7 @@ fn resolve() -> Option<PowFn> {
 }
 
 /// The routine [`pow`] calls: [`pow_first`] until the first call resolved it. One load and an
-/// indirect call on the hot path, no branch (a `LazyLock`, or a null check, there kept the
-/// PTESO's RK4 closure from being inlined).
+/// indirect call on the hot path, no branch.
 static POW: AtomicPtr<()> = AtomicPtr::new(pow_first as *mut ());
 
 /// 0: not resolved yet, 1: glibc's routine, 2: the fallback.

@@ -13,7 +13,7 @@
 //! | refresh | each subscriber declares a token `ptswarm/<run-id>/zsub/<channel>/<zid>-<n>`; a publisher re-sends its last sample when that set changes (late subscribers get history); a subscriber that already has that sample (same publisher, sequence not newer) drops the re-send silently |
 //! | sender proof | none ([`Sender::Unknown`]): the core checks the payload's own fields |
 //! | notifier / listener | the subscriber callback is the wake-up: the notifier does nothing, the listener `poll(2)`s an `eventfd` the callbacks write ([`Wake`]) |
-//! | liveness | the role's token: present = alive, else absent (the core reports a peer seen alive, then absent, as lost). A killed process's TCP links close at once; a stopped or unreachable one is dropped when its lease (100 ms) expires |
+//! | liveness | the role's token: present = alive, else absent; in the plant's poll of its peers, a role whose token vanished (and none came back) is dead, however seldom the plant polls. A killed process's TCP links close at once; a stopped or unreachable one is dropped when its lease (100 ms) expires |
 //! | cleanup | nothing persists on the host: a process's tokens and ports go with it |
 //!
 //! Tokens of nodes of the same process are kept in a process-wide table (Zenoh's own view of
@@ -549,19 +549,42 @@ impl ZenohNode {
 
     /// The live roles of the run (alive tokens), with their hosts.
     pub fn alive_roles(&self) -> Vec<(String, Role, bool)> {
-        let start = format!("{}alive/", self.tokens.prefix);
         self.tokens
-            .under(&start)
+            .under(&self.alive_prefix())
             .into_iter()
             .filter_map(|key| {
-                let (host, rest) = key.strip_prefix(&start)?.split_once('/')?;
-                let (_zid, role) = rest.split_once('/')?;
-                let role = self
-                    .names
-                    .role_of_node(&format!("{}{role}", self.tokens.prefix))?;
-                Some((host.to_owned(), role, key == self.alive_key))
+                let (host, role) = self.role_of_token(&key)?;
+                Some((host, role, key == self.alive_key))
             })
             .collect()
+    }
+
+    /// The roles of other processes whose alive token vanished since this node opened, and
+    /// have none now: dead or cut off.
+    fn gone_roles(&self) -> BTreeSet<Role> {
+        let alive: BTreeSet<Role> = self.alive_roles().into_iter().map(|(_, r, _)| r).collect();
+        let start = self.alive_prefix();
+        lock(&self.tokens.gone)
+            .keys()
+            .filter(|k| k.starts_with(&start))
+            .filter_map(|k| self.role_of_token(k).map(|(_, role)| role))
+            .filter(|role| !alive.contains(role))
+            .collect()
+    }
+
+    /// `ptswarm/<run-id>/alive/`.
+    fn alive_prefix(&self) -> String {
+        format!("{}alive/", self.tokens.prefix)
+    }
+
+    /// The host and role of an alive token's key `.../alive/<host>/<zid>/<role>`.
+    fn role_of_token(&self, key: &str) -> Option<(String, Role)> {
+        let (host, rest) = key.strip_prefix(&self.alive_prefix())?.split_once('/')?;
+        let (_zid, role) = rest.split_once('/')?;
+        let role = self
+            .names
+            .role_of_node(&format!("{}{role}", self.tokens.prefix))?;
+        Some((host.to_owned(), role))
     }
 
     /// When the last token of `role` that another process declared vanished, if `role` has
@@ -571,7 +594,7 @@ impl ZenohNode {
             return None;
         }
         let suffix = format!("/{role}");
-        let start = format!("{}alive/", self.tokens.prefix);
+        let start = self.alive_prefix();
         lock(&self.tokens.gone)
             .iter()
             .filter(|(k, _)| k.starts_with(&start) && k.ends_with(&suffix))
@@ -684,13 +707,20 @@ impl BackendNode for ZenohNode {
         })
     }
 
+    /// Other processes' roles with a live token, `Alive`, and those whose tokens all vanished
+    /// since this node opened, `Dead`. The node remembers every vanishing its liveliness
+    /// subscriber saw, so a caller that polls seldom (the plant: only when a command is late)
+    /// still learns of a process that was alive and died between two of its polls; reported
+    /// `Absent`, it was lost only if some poll had caught it alive.
     fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {
-        Ok(self
+        let mut peers: Vec<(Role, Liveness)> = self
             .alive_roles()
             .into_iter()
             .filter(|(_, _, own)| !own)
             .map(|(_, role, _)| (role, Liveness::Alive))
-            .collect())
+            .collect();
+        peers.extend(self.gone_roles().into_iter().map(|r| (r, Liveness::Dead)));
+        Ok(peers)
     }
 
     fn liveness(&self, role: Role) -> Liveness {

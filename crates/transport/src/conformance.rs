@@ -13,7 +13,7 @@
 //! The functions are public so the macro can call them; they panic on failure, as tests do.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, RwLock, RwLockWriteGuard};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -133,6 +133,10 @@ macro_rules! conformance_suite {
             __c::dead_peers_reports_killed_follower::<$backend>(&$doomed);
         }
         #[test]
+        fn dead_peers_reports_follower_killed_between_polls_works() {
+            __c::dead_peers_reports_follower_killed_between_polls::<$backend>(&$doomed);
+        }
+        #[test]
         fn cleanup_stale_removes_killed_node_works() {
             __c::cleanup_stale_removes_killed_node::<$backend>(&$doomed);
         }
@@ -212,8 +216,29 @@ impl<B: Backend> TestRun<B> {
 
 impl<B: Backend> Drop for TestRun<B> {
     fn drop(&mut self) {
-        B::cleanup_stale();
+        clean_up::<B>();
     }
+}
+
+/// Held for writing by a test that waits for the plant to report a killed follower, for
+/// reading by every clean-up of the suite: a clean-up ([`Backend::cleanup_stale`]) removes every
+/// dead process's resources on the host, a killed follower's among them, and a test's plant that
+/// polled only after another test's clean-up found nothing dead (iceoryx2's dead node, a Unix
+/// socket with no listener) to report.
+fn cleanup_lock() -> &'static RwLock<()> {
+    static LOCK: RwLock<()> = RwLock::new(());
+    &LOCK
+}
+
+/// [`Backend::cleanup_stale`], unless a test is waiting for a killed follower to be reported.
+fn clean_up<B: Backend>() -> usize {
+    let _g = cleanup_lock().read().unwrap_or_else(|e| e.into_inner());
+    B::cleanup_stale()
+}
+
+/// Keeps the suite's clean-ups away while a killed follower waits to be reported.
+fn no_clean_up() -> RwLockWriteGuard<'static, ()> {
+    cleanup_lock().write().unwrap_or_else(|e| e.into_inner())
 }
 
 /// A raw node: publishes whatever a test wants on any channel.
@@ -1138,6 +1163,58 @@ pub fn recv_state_reports_lost_plant<B: Backend>() {
     run.assert_no_resources_left();
 }
 
+/// The plant learns that a follower died even when it never polled the peers while that
+/// follower was alive: in a run the plant polls them only when a command is late, so a follower
+/// that came up and answered in time, and died seconds later, was never seen alive by a poll
+/// (a Zenoh plant then missed the death and called the follower hung at the tick timeout).
+pub fn dead_peers_reports_follower_killed_between_polls<B: Backend>(
+    doomed: &dyn Fn(&str, usize, usize) -> Doomed,
+) {
+    let run = TestRun::<B>::new("between");
+    {
+        let _alone = no_clean_up();
+        let mut sut = Plant::<B>::new(&run.id, 2, WaitStrategy::Block).expect("plant");
+        // The last poll before the follower exists.
+        assert!(sut.dead_peers().is_empty());
+        let kill = doomed(&run.id, 2, 1);
+        let give_up = Instant::now() + Duration::from_secs(5);
+        while !sut.follower_connected(1) && Instant::now() < give_up {
+            thread::sleep(Duration::from_millis(5));
+        }
+        assert!(sut.follower_connected(1));
+        // Alive for a while, unpolled.
+        thread::sleep(Duration::from_millis(300));
+        let killed = Instant::now();
+        kill();
+        // The plant polls only once a command is late: by then the death is known to the
+        // backend (a vanished Zenoh token) and, with no poll since, the plant never saw it.
+        thread::sleep(Duration::from_millis(500));
+        let mut lost = Vec::new();
+        while lost.is_empty() && killed.elapsed() < Duration::from_secs(5) {
+            lost = sut.dead_peers();
+            thread::sleep(Duration::from_millis(1));
+        }
+        println!(
+            "{}: follower killed between polls reported after {:?}",
+            B::NAME,
+            killed.elapsed()
+        );
+        assert_eq!(lost, vec![Role::Follower(1)]);
+        assert!(sut.dead_peers().is_empty(), "reported once only");
+        // Its subscriber went with its resources.
+        let give_up = Instant::now() + Duration::from_secs(2);
+        while sut.follower_connected(1) && Instant::now() < give_up {
+            thread::sleep(Duration::from_millis(5));
+        }
+        assert!(!sut.follower_connected(1));
+    }
+    // What a killed process held open stays counted (iceoryx2's wake-up table): the launcher's
+    // clean-up at the end of a run removes it, as here. Without it this test passed only when
+    // a test beside it ran the clean-up first.
+    clean_up::<B>();
+    run.assert_no_resources_left();
+}
+
 /// The plant learns that a follower died (SIGKILL for a process backend), once, and its
 /// resources are removed so that nothing of the run remains.
 pub fn dead_peers_reports_killed_follower<B: Backend>(
@@ -1145,6 +1222,7 @@ pub fn dead_peers_reports_killed_follower<B: Backend>(
 ) {
     let run = TestRun::<B>::new("killed");
     {
+        let _alone = no_clean_up();
         let mut sut = Plant::<B>::new(&run.id, 2, WaitStrategy::Block).expect("plant");
         let kill = doomed(&run.id, 2, 1);
         assert!(sut.dead_peers().is_empty());
@@ -1175,6 +1253,10 @@ pub fn dead_peers_reports_killed_follower<B: Backend>(
         }
         assert!(!sut.follower_connected(1));
     }
+    // What a killed process held open stays counted (iceoryx2's wake-up table): the launcher's
+    // clean-up at the end of a run removes it, as here. Without it this test passed only when
+    // a test beside it ran the clean-up first.
+    clean_up::<B>();
     run.assert_no_resources_left();
 }
 
@@ -1191,7 +1273,7 @@ pub fn cleanup_stale_removes_killed_node<B: Backend>(
     );
     kill();
     // Another process on the host may clean it up first; either way it must go.
-    let _ = B::cleanup_stale();
+    clean_up::<B>();
     run.assert_no_resources_left();
 }
 
