@@ -251,26 +251,36 @@ fn launch_refuses_a_bad_file_and_starts_nothing_works() {
     assert_started_nothing(&out_dir, &run_id);
 }
 
-/// Proves `ptswarm launch` refuses a bad `--wait` or `--rate` itself, before it starts a
-/// process: exit code 2, one line naming the option, no process started (no "plant pid" line,
-/// no output directory, no node or service of its run id). Before, a bad `--wait` started the
-/// whole swarm, every role printed the error and the launcher exited 1.
+/// Proves `ptswarm launch` refuses a bad `--wait`, `--rate` or `--duration` itself, before it
+/// starts a process: exit code 2, one line naming the option, no process started (no "plant
+/// pid" line, no output directory, no node or service of its run id). Before, a bad `--wait`
+/// (and until 2026-12-23 a bad `--duration`) started the whole swarm, every role printed the
+/// error and the launcher exited 1.
 #[test]
-fn launch_refuses_a_bad_wait_or_rate_and_starts_nothing_works() {
+fn launch_refuses_a_bad_wait_rate_or_duration_and_starts_nothing_works() {
     let _guard = serial();
     let dir = RunDir::new("launch-bad-option");
-    for (option, value) in [("--wait", "bogus"), ("--wait", "hybrid:x"), ("--rate", "0")] {
+    for (option, value) in [
+        ("--wait", "bogus"),
+        ("--wait", "hybrid:x"),
+        ("--rate", "0"),
+        ("--duration", "-1"),
+        ("--duration", "0.0005"),
+    ] {
         let run_id = unique_run_id("badopt");
         let out_dir = dir.join("run");
-        let out = ptswarm()
+        let mut launch = ptswarm();
+        launch
             .arg("launch")
             .arg(topology("paper.toml"))
             .arg("--out")
             .arg(&out_dir)
-            .args(["--run-id", &run_id, "--no-report", "--duration", "1"])
-            .args([option, value])
-            .output()
-            .unwrap();
+            .args(["--run-id", &run_id, "--no-report"])
+            .arg(format!("{option}={value}"));
+        if option != "--duration" {
+            launch.args(["--duration", "1"]);
+        }
+        let out = launch.output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert_eq!(out.status.code(), Some(2), "{option} {value}: {stderr}");
@@ -281,6 +291,30 @@ fn launch_refuses_a_bad_wait_or_rate_and_starts_nothing_works() {
         );
         assert!(!stdout.contains("plant pid"), "{option} {value}: {stdout}");
         assert_started_nothing(&out_dir, &run_id);
+    }
+}
+
+/// Proves `ptswarm bench` refuses a `--paced-64-s` that is not a positive number of seconds
+/// before it measures anything: exit code 2, the option named, no output directory. Before,
+/// the bench's own check exited 1.
+#[test]
+fn bench_refuses_a_bad_paced_64_duration_and_writes_nothing_works() {
+    let dir = RunDir::new("bench-bad-option");
+    for value in ["-3", "0", "inf", "ten"] {
+        let out_dir = dir.join("bench");
+        let out = ptswarm()
+            .args(["bench", "--quick", "--out"])
+            .arg(&out_dir)
+            .arg(format!("--paced-64-s={value}"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{value}: {stderr}");
+        assert!(stderr.contains("--paced-64-s"), "{value}: {stderr}");
+        assert!(
+            !out_dir.exists(),
+            "{value}: the refused bench wrote {out_dir:?}"
+        );
     }
 }
 

@@ -46,7 +46,7 @@ pub struct BenchArgs {
     pub no_dma_latency: bool,
     /// Simulated seconds of the paced tree of 64 followers (`jitter.paced_64`; default 10, 1
     /// with --quick). `scripts/bench_paced_64.sh` runs 60.
-    #[arg(long)]
+    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
     pub paced_64_s: Option<f64>,
     /// The test-host script of the multihost part (default: scripts/lib/testhosts.sh of the
     /// repository, found from the current directory, the binary or the scenario).
@@ -66,6 +66,15 @@ pub struct BenchArgs {
     /// and the hosts run once.
     #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u16).range(1..=99))]
     pub repeat: u16,
+}
+
+/// A positive, finite number of seconds (clap refuses anything else with exit code 2, before
+/// the bench starts).
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
+    }
 }
 
 /// `ptswarm bench`.
@@ -93,10 +102,6 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     // Ctrl-C / SIGTERM: stop the children by PID and remove the test hosts, then fail.
     opts.stop = Some(crate::shutdown_flag());
     if let Some(secs) = args.paced_64_s {
-        anyhow::ensure!(
-            secs.is_finite() && secs > 0.0,
-            "--paced-64-s {secs}: expected a positive number of seconds"
-        );
         opts.sizes.paced_64_s = secs;
     }
     if !args.only.is_empty() {

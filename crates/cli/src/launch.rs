@@ -118,6 +118,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(s) => s,
         Err(c) => return c,
     };
+    // Checked here: every child would refuse it, after all of them started.
+    if let Err(c) = crate::apply_duration(&mut scenario, args.duration) {
+        return c;
+    }
     if let Err(c) = args.mcap.apply(&mut scenario) {
         return c;
     }

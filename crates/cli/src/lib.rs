@@ -244,9 +244,16 @@ pub fn load_scenario(path: &Path) -> Result<Scenario, ExitCode> {
     })
 }
 
-/// Applies `--duration`.
+/// Applies `--duration` and the `trace.mcap` options.
 pub fn apply_common(scenario: &mut Scenario, common: &CommonRun) -> Result<(), ExitCode> {
-    if let Some(d) = common.duration {
+    apply_duration(scenario, common.duration)?;
+    common.mcap.apply(scenario)
+}
+
+/// Applies `--duration` (when given): a positive multiple of the scenario's `dt`, else the
+/// error is printed and exit code 2 returned.
+pub fn apply_duration(scenario: &mut Scenario, duration: Option<f64>) -> Result<(), ExitCode> {
+    if let Some(d) = duration {
         let ticks = d / scenario.dt;
         if !(d > 0.0 && d.is_finite()) || (ticks - ticks.round()).abs() > 1e-6 {
             eprintln!(
@@ -257,7 +264,7 @@ pub fn apply_common(scenario: &mut Scenario, common: &CommonRun) -> Result<(), E
         }
         scenario.duration = d;
     }
-    common.mcap.apply(scenario)
+    Ok(())
 }
 
 /// A flag set by Ctrl-C or SIGTERM (ctrlc with the `termination` feature).
