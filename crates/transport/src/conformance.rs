@@ -1170,49 +1170,7 @@ pub fn recv_state_reports_lost_plant<B: Backend>() {
 pub fn dead_peers_reports_follower_killed_between_polls<B: Backend>(
     doomed: &dyn Fn(&str, usize, usize) -> Doomed,
 ) {
-    let run = TestRun::<B>::new("between");
-    {
-        let _alone = no_clean_up();
-        let mut sut = Plant::<B>::new(&run.id, 2, WaitStrategy::Block).expect("plant");
-        // The last poll before the follower exists.
-        assert!(sut.dead_peers().is_empty());
-        let kill = doomed(&run.id, 2, 1);
-        let give_up = Instant::now() + Duration::from_secs(5);
-        while !sut.follower_connected(1) && Instant::now() < give_up {
-            thread::sleep(Duration::from_millis(5));
-        }
-        assert!(sut.follower_connected(1));
-        // Alive for a while, unpolled.
-        thread::sleep(Duration::from_millis(300));
-        let killed = Instant::now();
-        kill();
-        // The plant polls only once a command is late: by then the death is known to the
-        // backend (a vanished Zenoh token) and, with no poll since, the plant never saw it.
-        thread::sleep(Duration::from_millis(500));
-        let mut lost = Vec::new();
-        while lost.is_empty() && killed.elapsed() < Duration::from_secs(5) {
-            lost = sut.dead_peers();
-            thread::sleep(Duration::from_millis(1));
-        }
-        println!(
-            "{}: follower killed between polls reported after {:?}",
-            B::NAME,
-            killed.elapsed()
-        );
-        assert_eq!(lost, vec![Role::Follower(1)]);
-        assert!(sut.dead_peers().is_empty(), "reported once only");
-        // Its subscriber went with its resources.
-        let give_up = Instant::now() + Duration::from_secs(2);
-        while sut.follower_connected(1) && Instant::now() < give_up {
-            thread::sleep(Duration::from_millis(5));
-        }
-        assert!(!sut.follower_connected(1));
-    }
-    // What a killed process held open stays counted (iceoryx2's wake-up table): the launcher's
-    // clean-up at the end of a run removes it, as here. Without it this test passed only when
-    // a test beside it ran the clean-up first.
-    clean_up::<B>();
-    run.assert_no_resources_left();
+    killed_follower_is_reported::<B>("between", doomed, true);
 }
 
 /// The plant learns that a follower died (SIGKILL for a process backend), once, and its
@@ -1220,32 +1178,58 @@ pub fn dead_peers_reports_follower_killed_between_polls<B: Backend>(
 pub fn dead_peers_reports_killed_follower<B: Backend>(
     doomed: &dyn Fn(&str, usize, usize) -> Doomed,
 ) {
-    let run = TestRun::<B>::new("killed");
+    killed_follower_is_reported::<B>("killed", doomed, false);
+}
+
+/// Kills follower 1 of a 2-follower run and asserts the plant reports it once, then that
+/// nothing of the run remains. `between_polls`: the plant's last poll of its peers before the
+/// death is from before the follower started (else right after it started), and its next
+/// one comes 500 ms after the death.
+fn killed_follower_is_reported<B: Backend>(
+    name: &str,
+    doomed: &dyn Fn(&str, usize, usize) -> Doomed,
+    between_polls: bool,
+) {
+    let run = TestRun::<B>::new(name);
     {
         let _alone = no_clean_up();
         let mut sut = Plant::<B>::new(&run.id, 2, WaitStrategy::Block).expect("plant");
+        if between_polls {
+            assert!(sut.dead_peers().is_empty());
+        }
         let kill = doomed(&run.id, 2, 1);
-        assert!(sut.dead_peers().is_empty());
+        if !between_polls {
+            assert!(sut.dead_peers().is_empty());
+        }
         let give_up = Instant::now() + Duration::from_secs(5);
         while !sut.follower_connected(1) && Instant::now() < give_up {
             thread::sleep(Duration::from_millis(5));
         }
         assert!(sut.follower_connected(1));
+        if between_polls {
+            // Alive for a while, unpolled.
+            thread::sleep(Duration::from_millis(300));
+        }
         let killed = Instant::now();
         kill();
+        if between_polls {
+            // The plant polls only once a command is late: by then the death is known to
+            // the backend (a vanished Zenoh token) and, with no poll since, the plant never
+            // saw the follower alive.
+            thread::sleep(Duration::from_millis(500));
+        }
         let mut lost = Vec::new();
         while lost.is_empty() && killed.elapsed() < Duration::from_secs(5) {
             lost = sut.dead_peers();
             thread::sleep(Duration::from_millis(1));
         }
         println!(
-            "{}: killed follower reported after {:?}",
+            "{}: killed follower reported after {:?} (between polls: {between_polls})",
             B::NAME,
             killed.elapsed()
         );
         assert_eq!(lost, vec![Role::Follower(1)]);
-        // Reported once only.
-        assert!(sut.dead_peers().is_empty());
+        assert!(sut.dead_peers().is_empty(), "reported once only");
         // Its subscriber went with its resources.
         let give_up = Instant::now() + Duration::from_secs(2);
         while sut.follower_connected(1) && Instant::now() < give_up {
