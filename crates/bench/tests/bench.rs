@@ -61,6 +61,18 @@ fn finite(v: &Value, path: &str) -> f64 {
 /// One bench at a time: two would share 2 CPUs.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// The numbers of the JSON array `v` (named `what` in the panic if it is none), sorted.
+fn sorted_numbers(v: &Value, what: &str) -> Vec<f64> {
+    let mut n: Vec<f64> = v
+        .as_array()
+        .unwrap_or_else(|| panic!("{what}: not an array"))
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    n.sort_by(f64::total_cmp);
+    n
+}
+
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -314,14 +326,8 @@ fn bench_repeat_keeps_the_median_of_runs_in_rounds_works() {
     let rows = json["lockstep"].as_array().expect("lockstep section");
     assert_eq!(rows.len(), 10, "2 transports x 5 waits, one row each");
     for row in rows {
-        let mut keys: Vec<f64> = row["repeats"]
-            .as_array()
-            .expect("repeats")
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let keys = sorted_numbers(&row["repeats"], "repeats");
         assert_eq!(keys.len(), 3, "{row}");
-        keys.sort_by(f64::total_cmp);
         assert_eq!(row["ticks_per_s"].as_f64().unwrap(), keys[1], "{row}");
         let name = row["name"].as_str().unwrap();
         assert!(
@@ -339,14 +345,8 @@ fn bench_repeat_keeps_the_median_of_runs_in_rounds_works() {
     assert!(written("paper-uds-timed-r1") < written("paper-iceoryx2-spin-r2"));
     assert!(written("paper-uds-timed-r2") < written("paper-iceoryx2-spin-r3"));
     // The controller step: timed after each round, the median of the three.
-    let mut steps: Vec<f64> = json["controller_step_repeats"]
-        .as_array()
-        .expect("controller_step_repeats")
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let steps = sorted_numbers(&json["controller_step_repeats"], "controller_step_repeats");
     assert_eq!(steps.len(), 3);
-    steps.sort_by(f64::total_cmp);
     assert_eq!(json["controller_step_us"].as_f64().unwrap(), steps[1]);
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     assert!(md.contains("ran 3 times, in rounds"), "{md}");

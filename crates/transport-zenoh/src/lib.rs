@@ -560,9 +560,8 @@ impl ZenohNode {
     }
 
     /// The roles of other processes whose alive token vanished since this node opened, and
-    /// have none now: dead or cut off.
-    fn gone_roles(&self) -> BTreeSet<Role> {
-        let alive: BTreeSet<Role> = self.alive_roles().into_iter().map(|(_, r, _)| r).collect();
+    /// that are not in `alive` (the roles with a live token now): dead or cut off.
+    fn gone_roles(&self, alive: &BTreeSet<Role>) -> BTreeSet<Role> {
         let start = self.alive_prefix();
         lock(&self.tokens.gone)
             .keys()
@@ -713,13 +712,18 @@ impl BackendNode for ZenohNode {
     /// still learns of a process that was alive and died between two of its polls; reported
     /// `Absent`, it was lost only if some poll had caught it alive.
     fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {
-        let mut peers: Vec<(Role, Liveness)> = self
-            .alive_roles()
+        let alive = self.alive_roles();
+        let live: BTreeSet<Role> = alive.iter().map(|(_, r, _)| *r).collect();
+        let mut peers: Vec<(Role, Liveness)> = alive
             .into_iter()
             .filter(|(_, _, own)| !own)
             .map(|(_, role, _)| (role, Liveness::Alive))
             .collect();
-        peers.extend(self.gone_roles().into_iter().map(|r| (r, Liveness::Dead)));
+        peers.extend(
+            self.gone_roles(&live)
+                .into_iter()
+                .map(|r| (r, Liveness::Dead)),
+        );
         Ok(peers)
     }
 
