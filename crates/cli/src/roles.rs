@@ -464,6 +464,8 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         );
         return ExitCode::from(2);
     };
+    // Paced with `timed`: wake after the in-neighbours this follower waits for.
+    let wait = wait.for_depth(s.depths()[index].unwrap_or(1));
     let shutdown = shutdown_flag();
     let ins: Vec<Option<usize>> = s.followers[index]
         .neighbours

@@ -71,7 +71,10 @@
 //! run has more processes than cores. `timed` is for paced runs (the CLI gives it the run's
 //! period): every process sleeps between ticks without waiting for a sender's wake-up and
 //! polls from just before its input is due, so the chain of kernel wake-ups of a paced round
-//! (state, share, command) becomes a chain of polls; in lock-step it behaves as a `hybrid`
+//! (state, share, command) becomes a chain of polls. The CLI staggers it by depth
+//! ([`WaitStrategy::for_depth`]): a follower further from the leader wakes later, so the
+//! processes of one CPU queue for it in the order the tick's data flows. In lock-step it
+//! behaves as a `hybrid`
 //! with a [`TIMED_POLL_WINDOW`] yield phase. [`WaitStrategy::adaptive`] (the CLI's
 //! `--wait auto`, its default) picks one from the pacing and the number of processes per
 //! core: `yield` in lock-step, `timed` for a small paced swarm, `hybrid` for a larger one.
@@ -114,8 +117,9 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, LIVENESS_PERIOD, ON_TIME_STREAK,
-    PHASE_WINDOW, REFRESH_PERIOD, SMALL_SWARM_PROCESSES_PER_CORE, TIMED_POLL_WINDOW,
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, DEPTH_STAGGER, LIVENESS_PERIOD,
+    ON_TIME_STREAK, PHASE_WINDOW, REFRESH_PERIOD, SMALL_SWARM_PROCESSES_PER_CORE,
+    TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.

@@ -14,7 +14,9 @@
 //! `lead` before the next arrival is due, and then polls with yields for
 //! [`TIMED_POLL_WINDOW`] before falling back to blocking. Until [`ON_TIME_STREAK`] arrivals in
 //! a row came on time (at start-up, or after the run fell behind and sends back to back), the
-//! waiter does not sleep for an input: it polls and blocks as `hybrid`.
+//! waiter does not sleep for an input: it polls and blocks as `hybrid`. A follower further
+//! from the leader than one hop waits with a shorter lead ([`WaitStrategy::for_depth`]), so
+//! that it wakes after the in-neighbours it depends on.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -60,6 +62,10 @@ pub enum WaitStrategy {
 /// How long [`WaitStrategy::Timed`] polls (from when the input is due, or from the start of
 /// the wait if later) before it blocks; at most a quarter of the period.
 pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
+
+/// How much later a [`WaitStrategy::Timed`] wait wakes for each hop it is further from the
+/// leader ([`WaitStrategy::for_depth`]).
+pub const DEPTH_STAGGER: Duration = Duration::from_micros(25);
 
 /// A swarm of at most this many processes per core is small: paced, it sleeps between ticks
 /// ([`WaitStrategy::adaptive`] picks [`WaitStrategy::Timed`] for it; `launch` runs it under
@@ -124,6 +130,28 @@ impl WaitStrategy {
     /// a SCHED_IDLE thread.
     pub fn polls(&self) -> bool {
         matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
+    }
+
+    /// The strategy of a process `depth` hops from the leader (the leader is 0): a
+    /// [`WaitStrategy::Timed`] wait wakes [`DEPTH_STAGGER`] later for every hop beyond the
+    /// first (its lead never below [`DEPTH_STAGGER`], nor above the one given); every other
+    /// strategy is returned unchanged.
+    ///
+    /// Processes that share a CPU then wake, and queue for it, in the order the tick's data
+    /// flows. Without it, the queue followed the learned arrival phases, and those reinforce
+    /// whatever order came first: in the paper scenario F3 (which needs F1's share) ran
+    /// before F1 in every tick, found the share missing and had to run twice.
+    pub fn for_depth(self, depth: usize) -> Self {
+        match self {
+            WaitStrategy::Timed { lead, period } => {
+                let later = DEPTH_STAGGER * depth.saturating_sub(1).min(u32::MAX as usize) as u32;
+                WaitStrategy::Timed {
+                    lead: lead.saturating_sub(later).max(lead.min(DEPTH_STAGGER)),
+                    period,
+                }
+            }
+            other => other,
+        }
     }
 
     /// The strategy for a run of tick period `period` (`None`: lock-step): sets the period of
@@ -707,5 +735,34 @@ mod tests {
             |_| Ok(false),
         );
         assert!(matches!(err, Err(RecvError::Timeout)));
+    }
+
+    #[test]
+    fn for_depth_staggers_only_timed_waits_works() {
+        let timed = |lead_us: u64| WaitStrategy::Timed {
+            lead: Duration::from_micros(lead_us),
+            period: Some(P),
+        };
+        let leads: Vec<u64> = (0..7)
+            .map(|d| match timed(100).for_depth(d) {
+                WaitStrategy::Timed { lead, period } => {
+                    assert_eq!(period, Some(P));
+                    lead.as_micros() as u64
+                }
+                other => panic!("{other}"),
+            })
+            .collect();
+        // The leader and its out-neighbours keep the lead; 25 us later per hop, at least 25.
+        assert_eq!(leads, [100, 100, 75, 50, 25, 25, 25]);
+        // A lead below the stagger is kept, never raised.
+        assert_eq!(timed(10).for_depth(3), timed(10));
+        for w in [
+            WaitStrategy::Spin,
+            WaitStrategy::Yield,
+            WaitStrategy::Block,
+            WaitStrategy::default(),
+        ] {
+            assert_eq!(w.for_depth(3), w);
+        }
     }
 }
