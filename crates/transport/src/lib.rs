@@ -74,10 +74,10 @@
 //! (state, share, command) becomes a chain of polls. The CLI staggers it by depth
 //! ([`WaitStrategy::for_depth`]): a follower further from the leader wakes later, so the
 //! processes of one CPU queue for it in the order the tick's data flows. In lock-step it
-//! behaves as a `hybrid`
-//! with a [`TIMED_POLL_WINDOW`] yield phase. [`WaitStrategy::adaptive`] (the CLI's
-//! `--wait auto`, its default) picks one from the pacing and the number of processes per
-//! core: `yield` in lock-step, `timed` for a small paced swarm, `hybrid` for a larger one.
+//! behaves as a `hybrid` with a [`TIMED_POLL_WINDOW`] yield phase.
+//! [`WaitStrategy::adaptive`] (the CLI's `--wait auto`, its default) picks one from the
+//! pacing and the number of processes per core: `yield` in lock-step, `timed` for a small
+//! paced swarm, `hybrid` for a larger one.
 //! Figures: `ptswarm bench` (its report says when and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners

@@ -139,8 +139,9 @@ impl WaitStrategy {
     ///
     /// Processes that share a CPU then wake, and queue for it, in the order the tick's data
     /// flows. Without it, the queue followed the learned arrival phases, and those reinforce
-    /// whatever order came first: in the paper scenario F3 (which needs F1's share) ran
-    /// before F1 in every tick, found the share missing and had to run twice.
+    /// whatever order came first: in most runs of the paper scenario F3 (which needs F1's
+    /// share) ran before F1 in nearly every tick, found the share missing and had to run
+    /// twice.
     pub fn for_depth(self, depth: usize) -> Self {
         match self {
             WaitStrategy::Timed { lead, period } => {
