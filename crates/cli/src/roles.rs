@@ -9,7 +9,7 @@ use clap::Args;
 use ptswarm_runtime::roles::{run_follower, run_leader, run_plant, PeerOptions, PlantOptions};
 use ptswarm_runtime::RunError;
 use ptswarm_scenario::{Neighbour, Scenario};
-use ptswarm_transport::WaitStrategy;
+use ptswarm_transport::{Swarm, WaitStrategy};
 
 use crate::rt::TransportKind;
 
@@ -407,7 +407,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         args.rt.transport,
         &args.run_id,
         &outs,
-        s.followers.len(),
+        Swarm::new(s.followers.len(), s.share_readers()),
         wait,
     );
     let mut tp = match made {
@@ -482,7 +482,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         index,
         &ins,
         &outs,
-        s.followers.len(),
+        Swarm::new(s.followers.len(), s.share_readers()),
         wait,
     )
     .map(|mut t| {

@@ -36,7 +36,8 @@
 //!
 //! All services are publish-subscribe without a user header. A foreign client should `open`
 //! them (the run creates them); a client that may create them must request exactly the
-//! capacities of `ptswarm_transport_iceoryx2::SwarmServiceSettings::for_swarm(n)`. A process
+//! capacities of `ptswarm_transport_iceoryx2::SwarmServiceSettings::for_swarm` for the run's
+//! followers and the most readers of its shares (the graph's largest out-degree). A process
 //! of a one-host run is woken through the futex table of `ptswarm_transport_iceoryx2::wake`,
 //! not through an iceoryx2 event; the event services `<role>/wake` (no payload) exist only
 //! in a run over several hosts (the routed backend), so a foreign reader polls.

@@ -232,6 +232,17 @@ impl Scenario {
             .collect()
     }
 
+    /// The most readers any share has: the largest out-degree of the graph, the leader's
+    /// included (at least 1). Transports size their share channels by it.
+    pub fn share_readers(&self) -> usize {
+        (0..self.followers.len())
+            .map(|i| self.out_neighbours(i).len())
+            .chain([self.leader_out_neighbours().len()])
+            .max()
+            .unwrap_or(0)
+            .max(1)
+    }
+
     /// Vehicle index of the follower called `name`.
     pub fn follower_index(&self, name: &str) -> Option<usize> {
         self.followers.iter().position(|f| f.name == name)

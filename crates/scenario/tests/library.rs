@@ -81,6 +81,11 @@ fn library_graph_shapes_works() {
     assert!(has_cycle(&ring));
     assert_eq!(load("star-32").leader_out_neighbours().len(), 32);
     assert_eq!(load("tree-64").followers.len(), 64);
+    // The most readers of a share: the leader's 32 in the star, 2 children in the binary tree,
+    // 1 successor in the chain.
+    assert_eq!(load("star-32").share_readers(), 32);
+    assert_eq!(load("tree-64").share_readers(), 2);
+    assert_eq!(chain.share_readers(), 1);
     assert!(!has_cycle(&chain));
 
     let mixed = load("mixed-6");

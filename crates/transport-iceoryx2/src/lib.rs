@@ -79,6 +79,7 @@ use iceoryx2::service::Service;
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
     Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Sender, Subscribe,
+    Swarm,
 };
 use ptswarm_transport::BackendError;
 
@@ -387,9 +388,9 @@ impl Backend for Iceoryx2 {
     fn open_node(
         names: &ServiceNames,
         role: Role,
-        n_followers: usize,
+        swarm: Swarm,
     ) -> Result<Iceoryx2Node, BackendError> {
-        Self::open_node_with(names, role, n_followers, WakeKind::Futex)
+        Self::open_node_with(names, role, swarm, WakeKind::Futex)
     }
 
     /// Removes the stale resources of every dead iceoryx2 node on the host (of any run, or of
@@ -462,7 +463,7 @@ impl Iceoryx2 {
     pub fn open_node_with(
         names: &ServiceNames,
         role: Role,
-        n_followers: usize,
+        swarm: Swarm,
         wake: WakeKind,
     ) -> Result<Iceoryx2Node, BackendError> {
         let name = names.node_name(role);
@@ -488,7 +489,7 @@ impl Iceoryx2 {
         Ok(Iceoryx2Node {
             names: names.clone(),
             role,
-            settings: SwarmServiceSettings::for_swarm(n_followers),
+            settings: SwarmServiceSettings::for_swarm(swarm),
             table,
             node,
         })

@@ -16,6 +16,7 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::Iceoryx2Error;
+use ptswarm_transport::Swarm;
 
 /// Capacities of one publish-subscribe service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,15 +66,18 @@ pub struct SwarmServiceSettings {
 }
 
 impl SwarmServiceSettings {
-    /// The settings of a run with `n_followers` followers.
+    /// The settings of a run of `swarm` (a number of followers converts into the shape of any
+    /// graph: [`Swarm`]).
     ///
     /// * `max_publishers = 4` everywhere: the owner, a restarted owner whose dead predecessor
     ///   is not yet cleaned up, and room for a foreign publisher to be *detected and dropped*
     ///   (counted in `ptswarm_transport::DropCounters`) instead of refused with an open
     ///   error that would hide it.
     /// * point-to-point services (state, cmd, clock) admit 4 subscribers (owner, restarted
-    ///   owner, 2 monitors); a share has up to `n - 1` follower out-neighbours, so it admits
-    ///   `n + 3`; telemetry admits 16 readers.
+    ///   owner, 2 monitors); a share admits its most readers, [`Swarm::share_readers`] (the
+    ///   graph's largest out-degree; `n` in any graph), plus 3; telemetry admits 16 readers.
+    ///   A process that opens a share service of a run later must not ask for more: a tool
+    ///   that knows only the number of followers opens the share services first or not at all.
     /// * `max_nodes = n + 4` everywhere: every follower, the leader, the plant and two more.
     /// * `subscriber_buffer_size = 4` (safe overflow): lock-step needs 1; the slack absorbs a
     ///   late reader and a few rogue samples without overwriting the valid one.
@@ -83,8 +87,9 @@ impl SwarmServiceSettings {
     ///   is needed.
     /// * wake events admit `n + 4` notifiers (every possible sender), 4 listeners, `n + 4`
     ///   nodes.
-    pub fn for_swarm(n_followers: usize) -> Self {
-        let n = n_followers.max(1);
+    pub fn for_swarm(swarm: impl Into<Swarm>) -> Self {
+        let swarm = swarm.into();
+        let n = swarm.followers().max(1);
         let point_to_point = PubSubSettings {
             max_publishers: 4,
             max_subscribers: 4,
@@ -97,7 +102,7 @@ impl SwarmServiceSettings {
             state: point_to_point,
             cmd: point_to_point,
             share: PubSubSettings {
-                max_subscribers: n + 3,
+                max_subscribers: swarm.share_readers() + 3,
                 ..point_to_point
             },
             clock: point_to_point,
@@ -211,5 +216,22 @@ mod tests {
         assert!(sut.wake.max_nodes >= 64 + 4);
         assert_eq!(sut, SwarmServiceSettings::for_swarm(64));
         assert_eq!(SwarmServiceSettings::for_swarm(0).state.max_nodes, 5);
+    }
+
+    #[test]
+    fn for_swarm_sizes_shares_by_their_most_readers_works() {
+        // A binary tree of 64: at most 2 readers per share.
+        let sut = SwarmServiceSettings::for_swarm(Swarm::new(64, 2));
+        assert_eq!(sut.share.max_subscribers, 2 + 3);
+        // Everything else is sized by the followers, as for any graph.
+        let any = SwarmServiceSettings::for_swarm(64);
+        assert_eq!(any.share.max_subscribers, 64 + 3);
+        assert_eq!(
+            SwarmServiceSettings {
+                share: any.share,
+                ..sut
+            },
+            any
+        );
     }
 }

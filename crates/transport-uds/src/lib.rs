@@ -28,6 +28,7 @@ use std::time::Duration;
 use ptswarm_msgs::{Message, Role, ServiceNames, TelemetryMsg};
 use ptswarm_transport::backend::{
     Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Sender, Subscribe,
+    Swarm,
 };
 use ptswarm_transport::{BackendError, DropReason};
 use rustix::event::{poll, PollFd, PollFlags};
@@ -207,11 +208,7 @@ impl Backend for Uds {
     const NAME: &'static str = "uds";
     const PROVES_SENDER: bool = true;
 
-    fn open_node(
-        names: &ServiceNames,
-        role: Role,
-        _n_followers: usize,
-    ) -> Result<UdsNode, BackendError> {
+    fn open_node(names: &ServiceNames, role: Role, _swarm: Swarm) -> Result<UdsNode, BackendError> {
         let dir = run_dir(names);
         let presence = Presence::claim(&dir, role)?;
         let path = presence.socket_path().to_path_buf();

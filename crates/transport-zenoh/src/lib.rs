@@ -30,6 +30,7 @@ use std::time::{Duration, Instant};
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
     Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Sender, Subscribe,
+    Swarm,
 };
 use ptswarm_transport::{BackendError, DropReason};
 use zenoh::qos::{CongestionControl, Priority};
@@ -428,7 +429,7 @@ impl Backend for Zenoh {
     fn open_node(
         names: &ServiceNames,
         role: Role,
-        _n_followers: usize,
+        _swarm: Swarm,
     ) -> Result<ZenohNode, BackendError> {
         ZenohNode::open(names, role, Arc::new(Wake::new()?))
     }

@@ -20,7 +20,7 @@ fn doomed_follower_child() {
         return;
     };
     let a: Vec<&str> = args.split(' ').collect();
-    let (run_id, n, index) = (a[0], a[1].parse().unwrap(), a[2].parse().unwrap());
+    let (run_id, n, index) = (a[0], a[1].parse::<usize>().unwrap(), a[2].parse().unwrap());
     let _f = Follower::<Zenoh>::new(run_id, index, &[None], &[], n, WaitStrategy::Block)
         .expect("doomed follower");
     println!("ready");

@@ -141,6 +141,51 @@ pub enum Incoming<M> {
     Rejected(DropReason),
 }
 
+/// The shape of a run's swarm that a backend may size its capacities by: how many followers,
+/// and how many readers a share can have. Every process of a run must pass the same (they
+/// derive it from the same scenario), since the first process to open a channel fixes its
+/// capacity. A number of followers alone converts into the shape that admits any graph.
+///
+/// Why the readers count: an iceoryx2 publisher keeps one connection slot per subscriber the
+/// service admits and scans every slot on each send. Sized for any graph (`n` readers), a
+/// share of a tree of 64 followers scanned 67 slots for its 2 readers. Sized by the graph, the
+/// send path of iceoryx2 (`loan_uninit`, `send_sample`, `deliver_offset`,
+/// `retrieve_returned_chunks`, `reclaim`) fell from 6.5-7.0 % to 1.9-3.9 % of the CPU samples
+/// of a lock-step tree of 64 (`perf record -a`, two pairs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Swarm {
+    followers: usize,
+    share_readers: usize,
+}
+
+impl Swarm {
+    /// `followers` followers whose shares (the leader's included) have at most
+    /// `share_readers` readers each: the largest out-degree of the graph (at least 1).
+    pub fn new(followers: usize, share_readers: usize) -> Self {
+        Self {
+            followers,
+            share_readers: share_readers.max(1),
+        }
+    }
+
+    /// Followers of the run.
+    pub fn followers(&self) -> usize {
+        self.followers
+    }
+
+    /// The most readers any share of the run has.
+    pub fn share_readers(&self) -> usize {
+        self.share_readers
+    }
+}
+
+impl From<usize> for Swarm {
+    /// `n` followers in any graph: a share may have every follower as a reader.
+    fn from(n: usize) -> Self {
+        Self::new(n, n)
+    }
+}
+
 /// A transport backend: a marker type whose [`Node`](Backend::Node) does the work, plus the
 /// host-wide resource chores.
 pub trait Backend: 'static {
@@ -152,12 +197,12 @@ pub trait Backend: 'static {
     /// bound path, the in-process hub, the iceoryx2 publisher's node), so that a forged
     /// sample is dropped as `untrusted_publisher`; false when it reports [`Sender::Unknown`].
     const PROVES_SENDER: bool = false;
-    /// Creates the node of `role` in the run `names` of a swarm of `n_followers` (capacities
-    /// may depend on it; every process of a run passes the same number).
+    /// Creates the node of `role` in the run `names` of `swarm` (capacities may depend on it;
+    /// every process of a run passes the same).
     fn open_node(
         names: &ServiceNames,
         role: Role,
-        n_followers: usize,
+        swarm: Swarm,
     ) -> Result<Self::Node, BackendError>;
     /// Removes what dead processes left behind, for every run on the host; returns how many
     /// nodes (or files) were removed.

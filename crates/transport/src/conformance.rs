@@ -209,7 +209,7 @@ impl<B: Backend> TestRun<B> {
     pub fn raw(&self, role: Role, n: usize) -> Raw<B> {
         Raw {
             ports: Vec::new(),
-            node: B::open_node(&self.names(), role, n).expect("open raw node"),
+            node: B::open_node(&self.names(), role, n.into()).expect("open raw node"),
         }
     }
 }
@@ -1275,6 +1275,26 @@ pub fn constructors_refuse_bad_arguments<B: Backend>() {
     assert!(Follower::<B>::new(&run.id, 0, &[Some(1), Some(1)], &[], 2, w).is_err());
     assert!(Follower::<B>::new(&run.id, 0, &[None], &[5], 2, w).is_err());
     assert!(Leader::<B>::new(&run.id, &[1, 1], 2, w).is_err());
+    // More out-neighbours than the run's shares admit readers.
+    let one_reader = Swarm::new(3, 1);
+    let too_many = |e: Result<_, TransportError>| {
+        matches!(
+            e,
+            Err(TransportError::InvalidArgument(
+                ArgumentError::TooManyReaders {
+                    readers: 2,
+                    admitted: 1,
+                    ..
+                }
+            ))
+        )
+    };
+    assert!(too_many(
+        Follower::<B>::new(&run.id, 0, &[None], &[1, 2], one_reader, w).map(|_| ())
+    ));
+    assert!(too_many(
+        Leader::<B>::new(&run.id, &[0, 1], one_reader, w).map(|_| ())
+    ));
     run.assert_no_resources_left();
 }
 

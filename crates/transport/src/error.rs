@@ -76,6 +76,16 @@ pub enum ArgumentError {
         /// Swarm size.
         n: usize,
     },
+    /// More out-neighbours than the run's shares admit ([`Swarm::share_readers`](crate::Swarm)).
+    #[error("{of} has {readers} out-neighbours; the run's shares admit {admitted} readers")]
+    TooManyReaders {
+        /// Whose share it is.
+        of: Role,
+        /// Its out-neighbours.
+        readers: usize,
+        /// Readers a share of the run admits.
+        admitted: usize,
+    },
     /// A neighbour listed twice (`None` = the leader).
     #[error("neighbour {neighbour:?} of {of} listed twice")]
     RepeatedNeighbour {

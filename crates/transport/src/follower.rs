@@ -26,7 +26,7 @@ use std::time::Instant;
 
 use ptswarm_msgs::{state_flags, CmdMsg, Role, ServiceNames, ShareMsg, StateMsg};
 
-use crate::backend::{Backend, Channel};
+use crate::backend::{Backend, Channel, Swarm};
 use crate::error::{ArgumentError, RecvError, TransportError};
 use crate::protocol::{DropReason, Endpoint, Inbox, Outbox, PlantLiveness, Trust};
 use crate::wait::{Input, Missing};
@@ -83,20 +83,35 @@ pub(crate) fn check_neighbours(
     Ok(())
 }
 
+/// Checks that `of`'s share has no more readers than the run's shares admit.
+pub(crate) fn check_readers(of: Role, readers: usize, swarm: Swarm) -> Result<(), ArgumentError> {
+    if readers > swarm.share_readers() {
+        return Err(ArgumentError::TooManyReaders {
+            of,
+            readers,
+            admitted: swarm.share_readers(),
+        });
+    }
+    Ok(())
+}
+
 impl<B: Backend> Follower<B> {
-    /// Creates follower `index`'s node and opens its channels.
+    /// Creates follower `index`'s node and opens its channels in a run of `swarm` (a number
+    /// of followers converts into the shape of any graph).
     ///
     /// `in_neighbours` lists whose shares this follower needs (`None` = the leader), in the slot
     /// order [`FollowerTransport::collect_shares`] uses; `out_neighbours` lists the followers
-    /// that need this follower's share.
+    /// that need this follower's share (at most [`Swarm::share_readers`]).
     pub fn new(
         run_id: &str,
         index: usize,
         in_neighbours: &[Option<usize>],
         out_neighbours: &[usize],
-        n_followers: usize,
+        swarm: impl Into<Swarm>,
         wait: WaitStrategy,
     ) -> Result<Self, TransportError> {
+        let swarm = swarm.into();
+        let n_followers = swarm.followers();
         if index >= n_followers {
             return Err(ArgumentError::VehicleOutOfRange {
                 index,
@@ -107,7 +122,8 @@ impl<B: Backend> Follower<B> {
         let me = Role::Follower(index);
         check_neighbours(me, n_followers, in_neighbours.iter().copied())?;
         check_neighbours(me, n_followers, out_neighbours.iter().map(|k| Some(*k)))?;
-        let mut ep = Endpoint::<B>::new(run_id, me, n_followers, wait)?;
+        check_readers(me, out_neighbours.len(), swarm)?;
+        let mut ep = Endpoint::<B>::new(run_id, me, swarm, wait)?;
         let state = ep.inbox(Channel::State(index))?;
         let slots = in_neighbours
             .iter()

@@ -43,6 +43,7 @@ use ptswarm_msgs::{Message, Role, ServiceNames};
 
 use crate::backend::{
     Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Sender, Subscribe,
+    Swarm,
 };
 use crate::error::BackendError;
 
@@ -255,7 +256,7 @@ impl Backend for InProcess {
     fn open_node(
         names: &ServiceNames,
         role: Role,
-        _n_followers: usize,
+        _swarm: Swarm,
     ) -> Result<Self::Node, BackendError> {
         let mut hub = lock(&HUB);
         let run = hub

@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use ptswarm_msgs::{ClockMsg, Role, ServiceNames, ShareMsg};
 
-use crate::backend::{Backend, Channel};
+use crate::backend::{Backend, Channel, Swarm};
 use crate::error::{RecvError, TransportError};
 use crate::protocol::{Endpoint, Inbox, Outbox, PlantLiveness, Trust};
 use crate::wait::Input;
@@ -43,20 +43,23 @@ pub struct Leader<B: Backend> {
 }
 
 impl<B: Backend> Leader<B> {
-    /// Creates the leader's node and opens its channels; `out_neighbours` are the followers
+    /// Creates the leader's node and opens its channels in a run of `swarm` (a number of
+    /// followers converts into the shape of any graph); `out_neighbours` are the followers
     /// that receive the leader's share.
     pub fn new(
         run_id: &str,
         out_neighbours: &[usize],
-        n_followers: usize,
+        swarm: impl Into<Swarm>,
         wait: WaitStrategy,
     ) -> Result<Self, TransportError> {
+        let swarm = swarm.into();
         crate::follower::check_neighbours(
             Role::Leader,
-            n_followers,
+            swarm.followers(),
             out_neighbours.iter().map(|k| Some(*k)),
         )?;
-        let mut ep = Endpoint::<B>::new(run_id, Role::Leader, n_followers, wait)?;
+        crate::follower::check_readers(Role::Leader, out_neighbours.len(), swarm)?;
+        let mut ep = Endpoint::<B>::new(run_id, Role::Leader, swarm, wait)?;
         let clock = ep.inbox(Channel::Clock)?;
         let readers: Vec<Role> = out_neighbours.iter().map(|k| Role::Follower(*k)).collect();
         let share = ep.outbox(Channel::Share(None), &readers, true)?;

@@ -108,7 +108,7 @@ pub mod sched;
 pub mod telemetry;
 mod wait;
 
-pub use crate::backend::{Backend, BackendNode, Channel, Liveness, Sender};
+pub use crate::backend::{Backend, BackendNode, Channel, Liveness, Sender, Swarm};
 pub use crate::error::{ArgumentError, BackendError, Operation, RecvError, TransportError};
 pub use crate::protocol::{check, trust, DropReason, Trust};
 pub use follower::{Follower, HELD_PER_SLOT};

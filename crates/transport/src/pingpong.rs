@@ -58,7 +58,7 @@ impl<B: Backend> Side<B> {
             Role::BenchServer => (Role::BenchClient, Channel::BenchPing, Channel::BenchPong),
             _ => (Role::BenchServer, Channel::BenchPong, Channel::BenchPing),
         };
-        let mut ep = Endpoint::<B>::new(run_id, me, 1, wait)?;
+        let mut ep = Endpoint::<B>::new(run_id, me, 1.into(), wait)?;
         Ok(Self {
             inbox: ep.inbox(inbox)?,
             outbox: ep.outbox(outbox, &[peer], true)?,

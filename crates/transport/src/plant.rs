@@ -50,7 +50,7 @@ impl<B: Backend> Plant<B> {
         if n_followers == 0 {
             return Err(ArgumentError::NoFollowers.into());
         }
-        let mut ep = Endpoint::<B>::new(run_id, Role::Plant, n_followers, wait)?;
+        let mut ep = Endpoint::<B>::new(run_id, Role::Plant, n_followers.into(), wait)?;
         let members: Vec<Role> = (0..n_followers)
             .map(Role::Follower)
             .chain([Role::Leader])

@@ -7,7 +7,7 @@ use std::collections::BTreeSet;
 use ptswarm_msgs::{Message, Role, ServiceNames, LAYOUT_VERSION};
 
 use crate::backend::{
-    Backend, BackendNode, Channel, Incoming, Liveness, Notify, Publish, Sender, Subscribe,
+    Backend, BackendNode, Channel, Incoming, Liveness, Notify, Publish, Sender, Subscribe, Swarm,
 };
 use crate::error::{Operation, RecvError, TransportError};
 use crate::wait::Waiter;
@@ -153,11 +153,11 @@ impl<B: Backend> Endpoint<B> {
     pub(crate) fn new(
         run_id: &str,
         role: Role,
-        n_followers: usize,
+        swarm: Swarm,
         wait: WaitStrategy,
     ) -> Result<Self, TransportError> {
         let names = ServiceNames::new(run_id)?;
-        let mut node = B::open_node(&names, role, n_followers)
+        let mut node = B::open_node(&names, role, swarm)
             .map_err(backend_err::<B>(Operation::OpenNode(role)))?;
         // The listener first: every sample that arrives after a subscriber exists is then
         // followed by a wake-up this listener sees.

@@ -37,7 +37,12 @@ pub struct TelemetryReader<B: Backend> {
 impl<B: Backend> TelemetryReader<B> {
     /// Opens the telemetry of run `run_id` (a swarm of `n_followers`).
     pub fn new(run_id: &str, n_followers: usize) -> Result<Self, TransportError> {
-        let mut ep = Endpoint::<B>::new(run_id, TELEMETRY_READER, n_followers, WaitStrategy::Spin)?;
+        let mut ep = Endpoint::<B>::new(
+            run_id,
+            TELEMETRY_READER,
+            n_followers.into(),
+            WaitStrategy::Spin,
+        )?;
         let inbox = ep.inbox(Channel::Telemetry)?;
         Ok(Self {
             inbox,

@@ -19,7 +19,7 @@ use ptswarm_transport::inproc::InProcess;
 use ptswarm_transport::pingpong::{self, PingPongError};
 use ptswarm_transport::{
     Backend, Follower, FollowerTransport, Leader, LeaderTransport, Operation, Plant,
-    PlantTransport, TelemetryReader, TelemetrySource, TransportError, WaitStrategy,
+    PlantTransport, Swarm, TelemetryReader, TelemetrySource, TransportError, WaitStrategy,
 };
 use ptswarm_transport_iceoryx2::Iceoryx2;
 use ptswarm_transport_uds::Uds;
@@ -136,25 +136,26 @@ pub fn plant(
     with_backend!(kind, B => Ok(Box::new(Plant::<B>::new(run_id, n_followers, wait)?)))
 }
 
-/// The leader's endpoint; `out_neighbours` receive its share.
+/// The leader's endpoint in a run of `swarm`; `out_neighbours` receive its share (see
+/// [`Leader::new`]).
 pub fn leader(
     kind: TransportKind,
     run_id: &str,
     out_neighbours: &[usize],
-    n_followers: usize,
+    swarm: Swarm,
     wait: WaitStrategy,
 ) -> Result<Box<dyn LeaderTransport>, TransportError> {
-    with_backend!(kind, B => Ok(Box::new(Leader::<B>::new(run_id, out_neighbours, n_followers, wait)?)))
+    with_backend!(kind, B => Ok(Box::new(Leader::<B>::new(run_id, out_neighbours, swarm, wait)?)))
 }
 
-/// Follower `index`'s endpoint (see [`Follower::new`]).
+/// Follower `index`'s endpoint in a run of `swarm` (see [`Follower::new`]).
 pub fn follower(
     kind: TransportKind,
     run_id: &str,
     index: usize,
     in_neighbours: &[Option<usize>],
     out_neighbours: &[usize],
-    n_followers: usize,
+    swarm: Swarm,
     wait: WaitStrategy,
 ) -> Result<Box<dyn FollowerTransport>, TransportError> {
     with_backend!(kind, B => Ok(Box::new(Follower::<B>::new(
@@ -162,7 +163,7 @@ pub fn follower(
         index,
         in_neighbours,
         out_neighbours,
-        n_followers,
+        swarm,
         wait,
     )?)))
 }

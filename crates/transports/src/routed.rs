@@ -29,7 +29,7 @@ use std::time::Duration;
 
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
-    Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Subscribe,
+    Backend, BackendNode, Channel, Incoming, Listen, Liveness, Notify, Publish, Subscribe, Swarm,
 };
 use ptswarm_transport::BackendError;
 use ptswarm_transport_iceoryx2::{
@@ -75,7 +75,7 @@ impl Backend for Routed {
     fn open_node(
         names: &ServiceNames,
         role: Role,
-        n_followers: usize,
+        swarm: Swarm,
     ) -> Result<RoutedNode, BackendError> {
         let remote = remote_roles(names)?;
         Ok(RoutedNode {
@@ -83,7 +83,7 @@ impl Backend for Routed {
             role,
             // The listener polls the iceoryx2 wake-up with the Zenoh eventfd: an event service
             // has a descriptor, a futex slot has none.
-            local: Iceoryx2::open_node_with(names, role, n_followers, WakeKind::Event)?,
+            local: Iceoryx2::open_node_with(names, role, swarm, WakeKind::Event)?,
             remote,
             zenoh: None,
             wake: Arc::new(Wake::new()?),

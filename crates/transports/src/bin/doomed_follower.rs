@@ -34,7 +34,7 @@ fn main() -> ExitCode {
         index,
         &[None],
         &[],
-        n,
+        n.into(),
         WaitStrategy::Block,
     ) {
         Ok(f) => f,
