@@ -50,6 +50,12 @@ pub struct PeerArgs {
 }
 
 /// Writes `drops` to `--drops-dir`, if given, as `drops-<process>.json` (a failure only warns).
+/// The shape of `s`'s swarm that the transport sizes its channels by: the leader and every
+/// follower of a run derive it from the same scenario.
+fn swarm_shape(s: &Scenario) -> Swarm {
+    Swarm::new(s.followers.len(), s.share_readers())
+}
+
 fn report_drops(peer: &PeerArgs, process: &str, drops: ptswarm_transport::DropCounters) {
     if let Some(dir) = &peer.drops_dir {
         if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, process, &drops) {
@@ -407,7 +413,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
         args.rt.transport,
         &args.run_id,
         &outs,
-        Swarm::new(s.followers.len(), s.share_readers()),
+        swarm_shape(&s),
         wait,
     );
     let mut tp = match made {
@@ -482,7 +488,7 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
         index,
         &ins,
         &outs,
-        Swarm::new(s.followers.len(), s.share_readers()),
+        swarm_shape(&s),
         wait,
     )
     .map(|mut t| {
