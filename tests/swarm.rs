@@ -248,6 +248,37 @@ fn launch_ring_of_16_runs_to_completion_works() {
     assert_clean(&run_id);
 }
 
+/// Proves the paced default beyond 4 processes per CPU: a generated ring of 16 followers (18
+/// processes) paced at 1 kHz by default waits with `block` (what `launch` prints for `auto`),
+/// runs SCHED_FIFO 20 where permitted, and stays bit-identical to sim.
+#[test]
+fn launch_paced_large_swarm_blocks_under_sched_fifo_works() {
+    let _guard = serial();
+    let topo = topology("ring-16.toml");
+    let dir = RunDir::new("launch-paced-ring");
+    let run_id = unique_run_id("paced-ring");
+    let out = launch(&topo, &dir, &run_id, &["--duration", "1", "--rate", "1000"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let expected = if 18 > 4 * cpus { "block" } else { "timed" };
+    assert!(
+        stdout.contains(&format!("launch: wait auto: {expected}")),
+        "{stdout}"
+    );
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    let fifo = ptswarm_cli::rt::fifo_permitted(20);
+    assert_eq!(
+        s["scheduling"].as_str().unwrap(),
+        if fifo { "SCHED_FIFO 20" } else { "SCHED_OTHER" }
+    );
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("1"))
+    );
+    assert_clean(&run_id);
+}
+
 /// Proves the swarm scales to 64 follower processes (66 OS processes on 2 cores): a generated
 /// tree of 64 runs to completion, stays bit-identical to sim, and leaves nothing behind.
 #[test]

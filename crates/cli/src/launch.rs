@@ -28,7 +28,7 @@ pub struct LaunchArgs {
     pub run_id: Option<String>,
     /// Wait strategy of every process: spin, yield, block, hybrid[:µs], timed[:µs] or auto
     /// (default: the scenario's `[run] wait`, itself `auto` unless set). auto = yield in
-    /// lock-step; paced, timed for a swarm of at most 4 processes per CPU, hybrid beyond.
+    /// lock-step; paced, timed for a swarm of at most 4 processes per CPU, block beyond.
     #[arg(long)]
     pub wait: Option<String>,
     /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
@@ -201,14 +201,17 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         drops_dir: None,
     };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
-    // Paced and small enough to sleep between ticks: SCHED_FIFO, so that no SCHED_OTHER
-    // thread of the host holds a CPU a woken role needs (see `rt::PACED_RT_PRIORITY`). Never
-    // in lock-step, nor above 4 processes per CPU, nor with a polling wait: a swarm that does
-    // not sleep would hold the CPUs under SCHED_FIFO (a paced `yield` swarm missed 86 % of
-    // its deadlines so, and starved the host).
+    // Paced with a wait that sleeps: SCHED_FIFO, so that no SCHED_OTHER thread of the host
+    // holds a CPU a woken role needs (see `rt::PACED_RT_PRIORITY`), at every size (beyond 4
+    // processes per CPU since 2026-12-24: fewer misses there too). Never in lock-step, nor
+    // with a polling wait: a swarm that does not sleep would hold the CPUs under SCHED_FIFO
+    // (a paced `yield` swarm missed 86 % of its deadlines so, and starved the host). A
+    // paced swarm that needs more than the CPUs still sleeps at the end of each tick's round,
+    // and the kernel keeps 5 % of every second for SCHED_OTHER (`sched_rt_runtime_us`). The
+    // plant's SCHED_IDLE recorder thread runs in those gaps; when its queue fills, the plant
+    // waits for it (and the swarm with it), see `ptswarm_runtime::recorder`.
     let processes = placement.local.len();
-    let small = processes <= ptswarm_transport::SMALL_SWARM_PROCESSES_PER_CORE * cpus.len();
-    if rt.rt_priority.is_none() && rate.is_some() && small && !polling {
+    if rt.rt_priority.is_none() && rate.is_some() && !polling {
         let prio = crate::rt::PACED_RT_PRIORITY;
         if crate::rt::fifo_permitted(prio) {
             rt.rt_priority = Some(prio);
@@ -239,6 +242,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // the kernel put every woken follower of a paced tick on the CPU it last ran on, one after
     // the other, while the plant held the other ("One CPU per process" in
     // docs/performance-log.md).
+    let small = processes <= ptswarm_transport::SMALL_SWARM_PROCESSES_PER_CORE * cpus.len();
     let pinned = args.pin || (small && !args.no_pin && args.rt.cpu.is_none());
     if pinned && !args.pin && cpus.len() > 1 {
         println!(

@@ -24,8 +24,8 @@ pub struct RtArgs {
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
     /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it
-    /// `launch` runs a paced swarm of at most 4 processes per CPU whose wait sleeps (not spin
-    /// or yield) under SCHED_FIFO 20 when permitted, every other run SCHED_OTHER. Without permission (CAP_SYS_NICE or
+    /// `launch` runs a paced swarm whose wait sleeps (not spin or yield) under SCHED_FIFO 20
+    /// when permitted, every other run SCHED_OTHER. Without permission (CAP_SYS_NICE or
     /// RLIMIT_RTPRIO) a warning is printed and the process stays SCHED_OTHER. Beware: spinning
     /// SCHED_FIFO processes on fewer cores than processes starve everything else.
     #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]

@@ -19,7 +19,7 @@ pub enum WaitSetting {
     /// Time-triggered (paced runs): sleep until just before the input is due, then poll.
     Timed,
     /// Chosen per run from the pacing and the processes per CPU (the default): `yield` in
-    /// lock-step, `timed` for a small paced swarm, `hybrid` for a larger one.
+    /// lock-step, `timed` for a small paced swarm, `block` for a larger one.
     #[default]
     Auto,
 }

@@ -77,7 +77,8 @@
 //! behaves as a `hybrid` with a [`TIMED_POLL_WINDOW`] yield phase.
 //! [`WaitStrategy::adaptive`] (the CLI's `--wait auto`, its default) picks one from the
 //! pacing and the number of processes per core: `yield` in lock-step, `timed` for a small
-//! paced swarm, `hybrid` for a larger one.
+//! paced swarm, `block` for a larger one (whose polls would crowd the cores the late
+//! processes need).
 //! Figures: `ptswarm bench` (its report says when and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners

@@ -4,9 +4,12 @@
 //! one and whether it is allowed, so that the launcher and the benchmark ask the same
 //! question the same way.
 
-/// The SCHED_FIFO priority `launch` gives every process of a paced swarm of at most
+/// The SCHED_FIFO priority `launch` gives every process of a paced swarm whose wait sleeps
+/// (not `spin` or `yield`), when permitted (`--rt-priority 0`: SCHED_OTHER). Until
+/// 2026-12-24 only a swarm of at most
 /// [`SMALL_SWARM_PROCESSES_PER_CORE`](crate::SMALL_SWARM_PROCESSES_PER_CORE) processes per
-/// CPU whose wait sleeps (not `spin` or `yield`), when permitted (`--rt-priority 0`:
+/// CPU; a larger one with [`WaitStrategy::Block`](crate::WaitStrategy::Block) missed fewer
+/// deadlines under it too (1-15 of 4 999 with 8 to 32 followers, against 13-122 under
 /// SCHED_OTHER). Above the kernel's threads of SCHED_OTHER: on the 2-vCPU VM of the
 /// measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s, and woken followers
 /// queued behind it on its CPU for 1.8 ms while the other CPU idled (`perf sched`): a run of

@@ -68,8 +68,8 @@ pub const TIMED_POLL_WINDOW: Duration = Duration::from_micros(200);
 pub const DEPTH_STAGGER: Duration = Duration::from_micros(25);
 
 /// A swarm of at most this many processes per core is small: paced, it sleeps between ticks
-/// ([`WaitStrategy::adaptive`] picks [`WaitStrategy::Timed`] for it; `launch` runs it under
-/// SCHED_FIFO and pins it round robin). The paper scenario (6 processes) on 2 cores is small,
+/// ([`WaitStrategy::adaptive`] picks [`WaitStrategy::Timed`] for it, [`WaitStrategy::Block`]
+/// for a larger one; `launch` pins it round robin, and not a larger one). The paper scenario (6 processes) on 2 cores is small,
 /// a tree of 8 followers (10 processes) is not.
 pub const SMALL_SWARM_PROCESSES_PER_CORE: usize = 4;
 
@@ -99,8 +99,11 @@ impl WaitStrategy {
     ///   [`WaitStrategy::Timed`] with the default lead and the run's period: every process
     ///   sleeps until just before its input is due and polls then, so a round is a chain of
     ///   polls instead of kernel wake-ups.
-    /// * Paced, larger: the default [`WaitStrategy::Hybrid`]: the pollers of a time-triggered
-    ///   wait crowd the cores the late processes need.
+    /// * Paced, larger: [`WaitStrategy::Block`]: the pollers of a time-triggered wait crowd
+    ///   the cores the late processes need, and so do the yields of [`WaitStrategy::Hybrid`]
+    ///   (the choice before 2026-12-24). Under the SCHED_FIFO that `launch` gives a paced
+    ///   swarm, `block` missed 1-15 of 4 999 deadlines with 8 to 32 followers where `hybrid`
+    ///   under SCHED_OTHER missed 13-122 (11 of 12 alternated pairs), and took the least CPU.
     pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
         let cores = cores.max(1);
         match period {
@@ -109,7 +112,7 @@ impl WaitStrategy {
                 lead: Self::DEFAULT_TIMED_LEAD,
                 period: Some(p),
             },
-            Some(_) => WaitStrategy::default(),
+            Some(_) => WaitStrategy::Block,
         }
     }
 
@@ -677,18 +680,12 @@ mod tests {
         assert_eq!(WaitStrategy::adaptive(2, 8, Some(P)), timed);
         assert_eq!(WaitStrategy::adaptive(6, 2, Some(P)), timed);
         assert_eq!(WaitStrategy::adaptive(8, 2, Some(P)), timed);
-        assert_eq!(
-            WaitStrategy::adaptive(9, 2, Some(P)),
-            WaitStrategy::default()
-        );
-        assert_eq!(
-            WaitStrategy::adaptive(66, 2, Some(P)),
-            WaitStrategy::default()
-        );
-        assert_eq!(
-            WaitStrategy::adaptive(5, 1, Some(P)),
-            WaitStrategy::default()
-        );
+        for (processes, cores) in [(9, 2), (66, 2), (5, 1)] {
+            assert_eq!(
+                WaitStrategy::adaptive(processes, cores, Some(P)),
+                WaitStrategy::Block
+            );
+        }
     }
 
     #[test]
