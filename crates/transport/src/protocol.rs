@@ -396,17 +396,28 @@ pub(crate) struct PlantLiveness {
 impl PlantLiveness {
     pub(crate) fn alive(&mut self, node: &impl BackendNode) -> bool {
         let alive = node.liveness(Role::Plant) == Liveness::Alive;
-        self.seen_alive |= alive;
+        if alive {
+            self.seen_alive = true;
+        }
         alive
     }
 
     /// `Err(PeerLost)` when the plant was seen alive before and is not any more; a plant that
     /// has not started yet is not lost.
+    ///
+    /// Written with the earlier sighting read first, on purpose: as `self.seen_alive |= alive`
+    /// in [`Self::alive`] and `!self.alive(node) && self.seen_alive` here, rustc 1.95's MIR
+    /// GVN pass (release builds, opt-level 2 and 3; not the tests' debug build) compiled
+    /// `seen_alive` as always true once inlined into a wait loop, and a follower waiting for
+    /// a plant not yet started got `PeerLost(Plant)` at its first liveness check (the
+    /// conformance test `impersonation` failed in release on every backend). rustc 1.100
+    /// compiles both forms correctly; `.ci/run` runs this crate's tests in release too.
     pub(crate) fn check(&mut self, node: &impl BackendNode) -> Result<(), RecvError> {
-        if !self.alive(node) && self.seen_alive {
-            Err(RecvError::PeerLost(Role::Plant))
-        } else {
+        let seen_before = self.seen_alive;
+        if self.alive(node) || !seen_before {
             Ok(())
+        } else {
+            Err(RecvError::PeerLost(Role::Plant))
         }
     }
 }
