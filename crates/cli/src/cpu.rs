@@ -109,6 +109,25 @@ impl CpuSample {
     }
 }
 
+/// A paced run keeps the host's CPUs this busy (a fraction of them) or more: it cannot sleep
+/// between ticks, and its ticks run late whatever the wait or the scheduling.
+pub const SATURATED: f64 = 0.9;
+
+/// The warning for a paced run at `rate_hz` whose processes kept `cores` of the host's `cpus`
+/// CPUs busy ([`SATURATED`] or more of them), from the plant's `cpu` report; `None` when it
+/// left them room.
+pub fn saturation_warning(cores: f64, cpus: usize, rate_hz: f64) -> Option<String> {
+    let cpus = cpus.max(1);
+    (cores >= SATURATED * cpus as f64).then(|| {
+        format!(
+            "the paced swarm kept {cores:.2} of the host's {cpus} CPUs busy: at {rate_hz} Hz it \
+             needs about all the CPU this host has, so its ticks run late whatever the wait \
+             (deadline misses in latency.json `pacing`); a lower --rate, fewer followers, or \
+             some followers on other hosts (launch --host) give it room"
+        )
+    })
+}
+
 /// Adds `entries` (key, value) to the top-level object of `dir/summary.json`.
 pub fn add_to_summary(dir: &Path, entries: &[(&str, serde_json::Value)]) -> Result<(), String> {
     let path = dir.join("summary.json");
@@ -128,6 +147,17 @@ pub fn add_to_summary(dir: &Path, entries: &[(&str, serde_json::Value)]) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn saturation_warning_only_for_a_busy_host_works() {
+        assert_eq!(saturation_warning(1.79, 2, 1000.0), None);
+        assert_eq!(saturation_warning(0.33, 2, 1000.0), None);
+        let w = saturation_warning(1.87, 2, 1000.0).expect("1.87 of 2 CPUs is saturated");
+        assert!(w.contains("1.87 of the host's 2 CPUs"), "{w}");
+        assert!(w.contains("1000 Hz"), "{w}");
+        // No CPU count (0) is one CPU.
+        assert!(saturation_warning(0.95, 0, 500.0).is_some());
+    }
 
     #[test]
     fn own_cpu_time_grows_works() {

@@ -353,7 +353,15 @@ pub fn plant(args: PlantArgs) -> ExitCode {
         ),
     ];
     if let (Some(start), Ok(_)) = (&cpu_start, &result) {
-        entries.push(("cpu", start.report(&cpu_end, s.ticks().saturating_sub(1))));
+        let cpu = start.report(&cpu_end, s.ticks().saturating_sub(1));
+        // A paced swarm that needs all the host's CPUs is told so: its misses are the CPU's.
+        // SAFETY: sysconf(3) has no preconditions.
+        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+        let cores = cpu["cores"].as_f64().unwrap_or(0.0);
+        if let Some(w) = rate_hz.and_then(|r| crate::cpu::saturation_warning(cores, online, r)) {
+            eprintln!("plant: warning: {w}");
+        }
+        entries.push(("cpu", cpu));
     }
     if args.out.join("summary.json").exists() {
         if let Err(e) = crate::cpu::add_to_summary(&args.out, &entries) {
