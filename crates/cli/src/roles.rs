@@ -152,15 +152,19 @@ pub fn wait_strategy(
             // `launch` resolves `auto` for all its children (and passes `--wait`); a role
             // started alone does the same from the online CPUs (not its own affinity, which
             // `--cpu` may narrow).
-            // SAFETY: sysconf(3) has no preconditions.
-            let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
             Ok(WaitStrategy::adaptive(
                 s.followers.len() + 2,
-                online,
+                online_cpus(),
                 period,
             ))
         }
     }
+}
+
+/// The CPUs online on this host (at least 1), whatever this process's affinity.
+fn online_cpus() -> usize {
+    // SAFETY: sysconf(3) has no preconditions.
+    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
 }
 
 /// The wait asked for: `--wait` if given, else the scenario's `[run] wait`; `None` = `auto`,
@@ -355,10 +359,9 @@ pub fn plant(args: PlantArgs) -> ExitCode {
     if let (Some(start), Ok(_)) = (&cpu_start, &result) {
         let cpu = start.report(&cpu_end, s.ticks().saturating_sub(1));
         // A paced swarm that needs all the host's CPUs is told so: its misses are the CPU's.
-        // SAFETY: sysconf(3) has no preconditions.
-        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
         let cores = cpu["cores"].as_f64().unwrap_or(0.0);
-        if let Some(w) = rate_hz.and_then(|r| crate::cpu::saturation_warning(cores, online, r)) {
+        let cpus = online_cpus();
+        if let Some(w) = rate_hz.and_then(|r| crate::cpu::saturation_warning(cores, cpus, r)) {
             eprintln!("plant: warning: {w}");
         }
         entries.push(("cpu", cpu));

@@ -9,11 +9,11 @@
 /// 2026-12-24 only a swarm of at most
 /// [`SMALL_SWARM_PROCESSES_PER_CORE`](crate::SMALL_SWARM_PROCESSES_PER_CORE) processes per
 /// CPU; a larger one with [`WaitStrategy::Block`](crate::WaitStrategy::Block) missed fewer
-/// deadlines under it too (1-15 of 4 999 with 8 to 32 followers, against 13-122 under
-/// SCHED_OTHER). Above the kernel's threads of SCHED_OTHER: on the 2-vCPU VM of the
-/// measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s, and woken followers
-/// queued behind it on its CPU for 1.8 ms while the other CPU idled (`perf sched`): a run of
-/// deadline misses each time.
+/// deadlines under it too (trees of 8 to 32 followers: median 6.5 against 40.5 of 4 999 under
+/// SCHED_OTHER with `hybrid`, the default before). Above the kernel's threads of SCHED_OTHER:
+/// on the 2-vCPU VM of the measurements, `kdamond` (DAMON's reclaim) runs 1.5 ms every 0.5 s,
+/// and woken followers queued behind it on its CPU for 1.8 ms while the other CPU idled
+/// (`perf sched`): a run of deadline misses each time.
 pub const PACED_RT_PRIORITY: i32 = 20;
 
 /// Whether this process may run a thread under SCHED_FIFO at `prio`: a short-lived thread

@@ -69,8 +69,8 @@ pub const DEPTH_STAGGER: Duration = Duration::from_micros(25);
 
 /// A swarm of at most this many processes per core is small: paced, it sleeps between ticks
 /// ([`WaitStrategy::adaptive`] picks [`WaitStrategy::Timed`] for it, [`WaitStrategy::Block`]
-/// for a larger one; `launch` pins it round robin, and not a larger one). The paper scenario (6 processes) on 2 cores is small,
-/// a tree of 8 followers (10 processes) is not.
+/// for a larger one; `launch` pins it round robin, and not a larger one). The paper scenario
+/// (6 processes) on 2 cores is small, a tree of 8 followers (10 processes) is not.
 pub const SMALL_SWARM_PROCESSES_PER_CORE: usize = 4;
 
 /// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
@@ -102,8 +102,9 @@ impl WaitStrategy {
     /// * Paced, larger: [`WaitStrategy::Block`]: the pollers of a time-triggered wait crowd
     ///   the cores the late processes need, and so do the yields of [`WaitStrategy::Hybrid`]
     ///   (the choice before 2026-12-24). Under the SCHED_FIFO that `launch` gives a paced
-    ///   swarm, `block` missed 1-15 of 4 999 deadlines with 8 to 32 followers where `hybrid`
-    ///   under SCHED_OTHER missed 13-122 (11 of 12 alternated pairs), and took the least CPU.
+    ///   swarm, `block` missed fewer deadlines than `hybrid` under SCHED_OTHER in 12 of 14
+    ///   alternated pairs of trees of 8 to 32 followers (median 6.5 against 40.5 of 4 999),
+    ///   and took less CPU in all of them; a star of 32 missed more in 4 of 6 pairs.
     pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
         let cores = cores.max(1);
         match period {
