@@ -104,7 +104,7 @@ impl WaitStrategy {
     ///   (the choice before 2026-12-24). Under the SCHED_FIFO that `launch` gives a paced
     ///   swarm, `block` missed fewer deadlines than `hybrid` under SCHED_OTHER in 12 of 14
     ///   alternated pairs of trees of 8 to 32 followers (median 6.5 against 40.5 of 4 999),
-    ///   and took less CPU in all of them; a star of 32 missed more in 4 of 6 pairs.
+    ///   and took less CPU in all of them; a star of 32 was mixed (ahead in 5 of 9 pairs).
     pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
         let cores = cores.max(1);
         match period {
