@@ -49,13 +49,13 @@ pub struct PeerArgs {
     pub drops_dir: Option<PathBuf>,
 }
 
-/// Writes `drops` to `--drops-dir`, if given, as `drops-<process>.json` (a failure only warns).
 /// The shape of `s`'s swarm that the transport sizes its channels by: the leader and every
 /// follower of a run derive it from the same scenario.
 fn swarm_shape(s: &Scenario) -> Swarm {
     Swarm::new(s.followers.len(), s.share_readers())
 }
 
+/// Writes `drops` to `--drops-dir`, if given, as `drops-<process>.json` (a failure only warns).
 fn report_drops(peer: &PeerArgs, process: &str, drops: ptswarm_transport::DropCounters) {
     if let Some(dir) = &peer.drops_dir {
         if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, process, &drops) {
