@@ -22,7 +22,9 @@
 # NaN, minimum separation, open fds and RSS of the plant at start and end, and the iceoryx2
 # files created on the host during the run that are left after it (any run's). Exits 1 when the
 # plant failed, a fault is not told one for one, or a value is NaN.
-set -euo pipefail
+set -Eeuo pipefail
+# A step that fails says which, instead of a silent exit.
+trap 'echo "chaos.sh: line $LINENO: \"$BASH_COMMAND\" failed (exit $?)" >&2' ERR
 topo=${1:?usage: scripts/chaos.sh <scenario> <minutes> <seed> [out-dir]}
 minutes=${2:?minutes}
 seed=${3:?seed}
@@ -70,10 +72,10 @@ for f in "${followers[@]}"; do start_role "$f" follower --id "$f"; done
 plant=$!
 all_pids+=($plant)
 
-sample() { # fds rss_kb of the plant
+sample() { # fds rss_kb of the plant; "0 0" once it has gone (it may exit between two lines)
   local fds rss
-  fds=$(ls "/proc/$plant/fd" 2>/dev/null | wc -l)
-  rss=$(awk '/VmRSS/ {print $2}' "/proc/$plant/status" 2>/dev/null || echo 0)
+  fds=$({ ls "/proc/$plant/fd" 2>/dev/null || true; } | wc -l)
+  rss=$(awk '/VmRSS/ {print $2}' "/proc/$plant/status" 2>/dev/null || true)
   echo "$fds ${rss:-0}"
 }
 sleep 3
@@ -118,7 +120,7 @@ for _ in $(seq 1 60); do
 done
 cleanup
 trap - INT TERM
-left=$(find /dev/shm /tmp/iceoryx2 -newer "$marker" \( -name "*${run_id}*" -o -name 'iox2_*' \) 2>/dev/null | wc -l)
+left=$({ find /dev/shm /tmp/iceoryx2 -newer "$marker" \( -name "*${run_id}*" -o -name 'iox2_*' \) 2>/dev/null || true; } | wc -l)
 python3 - "$out" "$status" "$fds0" "$rss0" "$fds1" "$rss1" "$left" <<'EOF'
 import collections, json, sys
 out, status, fds0, rss0, fds1, rss1, left = sys.argv[1:]

@@ -7,8 +7,10 @@
 # Environment:
 #   PTSWARM_BIN      the ptswarm binary (default: target/release/ptswarm, built if missing)
 #   PTSWARM_RUN_ID   run id (default: spawn-<pid>-<time>)
-#   PTSWARM_ARGS     extra arguments for every role, e.g. "--wait yield --duration 10"
-#   PTSWARM_PLANT_ARGS  extra arguments for the plant only, e.g. "--rate 1000"
+#   PTSWARM_ARGS     extra arguments for every role, e.g. "--rate 1000 --duration 10": a paced
+#                    run whose roles all know the rate gets what `ptswarm launch` gives it (a
+#                    wait by the period, SCHED_FIFO 20 where permitted; each role's log says)
+#   PTSWARM_PLANT_ARGS  extra arguments for the plant only, e.g. "--no-mcap"
 #
 # Writes <out-dir>/pids (role pid per line) so scripts/fault_kill_neighbour.sh can find the
 # processes; waits for the plant; stops whatever is left by PID; prints where the results are.

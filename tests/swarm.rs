@@ -279,6 +279,111 @@ fn launch_paced_large_swarm_blocks_under_sched_fifo_works() {
     assert_clean(&run_id);
 }
 
+/// Proves a paced swarm started role by role (as `scripts/spawn_swarm.sh` does, without the
+/// launcher) is scheduled by the launcher's rule: each role given `--rate 1000` and no
+/// `--rt-priority` says it runs SCHED_FIFO 20 (or, where that is not permitted, warns), the
+/// plant's summary reports the policy it got, `--rt-priority 0` keeps a role SCHED_OTHER
+/// without a word, and the run stays bit-identical to sim.
+#[test]
+fn paced_roles_started_by_hand_get_the_launch_scheduling_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("paced-by-hand");
+    let run_id = unique_run_id("paced-hand");
+    let role = |args: &[&str]| {
+        ptswarm()
+            .args(args)
+            .arg(&topo)
+            .args(["--run-id", &run_id, "--duration", "1", "--rate", "1000"])
+            .args(["--tick-timeout-ms", "10000"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // F4 is told SCHED_OTHER; the others decide by the rule.
+    let mut children = [
+        ("leader", role(&["leader"])),
+        ("F1", role(&["follower", "--id", "F1"])),
+        ("F2", role(&["follower", "--id", "F2"])),
+        ("F3", role(&["follower", "--id", "F3"])),
+        (
+            "F4",
+            role(&["follower", "--id", "F4", "--rt-priority", "0"]),
+        ),
+    ];
+    let plant = ptswarm()
+        .arg("plant")
+        .arg(&topo)
+        .args(["--run-id", &run_id, "--duration", "1", "--rate", "1000"])
+        .args(["--tick-timeout-ms", "10000", "--out"])
+        .arg(&dir.0)
+        .output()
+        .unwrap();
+    let plant_err = String::from_utf8_lossy(&plant.stderr).to_string();
+    assert!(plant.status.success(), "plant failed: {plant_err}");
+    let fifo = ptswarm_cli::rt::fifo_permitted(20);
+    let said = |who: &str, err: &str| {
+        if fifo {
+            assert!(
+                err.contains(&format!(
+                    "{who}: paced with a wait that sleeps: SCHED_FIFO 20"
+                )),
+                "{who}: {err}"
+            );
+        } else {
+            assert!(
+                err.contains(&format!("{who}: warning: SCHED_FIFO 20 not permitted")),
+                "{who}: {err}"
+            );
+        }
+    };
+    said("ptswarm plant", &plant_err);
+    for (name, child) in children.iter_mut() {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if child.try_wait().unwrap().is_none() {
+            // SAFETY: kill(2) on the PID of a child this test spawned.
+            unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+            let _ = child.wait();
+            panic!("{name} did not exit after the plant ended");
+        }
+        let mut err = String::new();
+        use std::io::Read;
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
+        match *name {
+            "leader" => said("ptswarm leader", &err),
+            "F4" => assert!(
+                !err.contains("SCHED_FIFO"),
+                "F4 was told SCHED_OTHER: {err}"
+            ),
+            f => said(&format!("ptswarm follower {f}"), &err),
+        }
+    }
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(
+        s["scheduling"].as_str().unwrap(),
+        if fifo {
+            "SCHED_FIFO 20"
+        } else {
+            "SCHED_OTHER (SCHED_FIFO 20 not permitted)"
+        }
+    );
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("1"))
+    );
+    assert_clean(&run_id);
+}
+
 /// Proves the swarm scales to 64 follower processes (66 OS processes on 2 cores): a generated
 /// tree of 64 runs to completion, stays bit-identical to sim, and leaves nothing behind.
 #[test]

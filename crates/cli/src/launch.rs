@@ -201,28 +201,31 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         drops_dir: None,
     };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
-    // Paced with a wait that sleeps: SCHED_FIFO, so that no SCHED_OTHER thread of the host
-    // holds a CPU a woken role needs (see `rt::PACED_RT_PRIORITY`), at every size (beyond 4
-    // processes per CPU since 2026-12-24: fewer misses there too). Never in lock-step, nor
-    // with a polling wait: a swarm that does not sleep would hold the CPUs under SCHED_FIFO
-    // (a paced `yield` swarm missed 86 % of its deadlines so, and starved the host). A
-    // paced swarm that needs more than the CPUs still sleeps at the end of each tick's round,
-    // and the kernel keeps 5 % of every second for SCHED_OTHER (`sched_rt_runtime_us`). The
-    // plant's SCHED_IDLE recorder thread runs in those gaps; when its queue fills, the plant
-    // waits for it (and the swarm with it), see `ptswarm_runtime::recorder`.
+    // Paced with a wait that sleeps: SCHED_FIFO where permitted (`rt::default_scheduling`, the
+    // rule a role started by hand follows too), at every size (beyond 4 processes per CPU
+    // since 2026-12-24: fewer misses there too). A paced swarm that needs more than the CPUs
+    // still sleeps at the end of each tick's round, and the kernel keeps 5 % of every second
+    // for SCHED_OTHER (`sched_rt_runtime_us`). The plant's SCHED_IDLE recorder thread runs in
+    // those gaps; when its queue fills, the plant waits for it (and the swarm with it), see
+    // `ptswarm_runtime::recorder`. The roles are told the outcome (`--rt-priority`, 0 when
+    // refused), so they neither decide again nor warn 66 times.
     let processes = placement.local.len();
-    if rt.rt_priority.is_none() && rate.is_some() && !polling {
-        let prio = crate::rt::PACED_RT_PRIORITY;
-        if crate::rt::fifo_permitted(prio) {
-            rt.rt_priority = Some(prio);
-            println!(
-                "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio} (--rt-priority 0 for SCHED_OTHER)",
-                cpus.len()
-            );
-        } else {
-            eprintln!(
-                "launch: warning: SCHED_FIFO {prio} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); the paced swarm runs SCHED_OTHER and may miss deadlines while kernel threads hold a CPU"
-            );
+    if rt.rt_priority.is_none() {
+        match crate::rt::default_scheduling(rate, polling) {
+            crate::rt::DefaultScheduling::Other => {}
+            crate::rt::DefaultScheduling::Fifo(prio) => {
+                rt.rt_priority = Some(prio);
+                println!(
+                    "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio} (--rt-priority 0 for SCHED_OTHER)",
+                    cpus.len()
+                );
+            }
+            crate::rt::DefaultScheduling::Refused(prio) => {
+                rt.rt_priority = Some(0);
+                eprintln!(
+                    "launch: warning: SCHED_FIFO {prio} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); the paced swarm runs SCHED_OTHER and may miss deadlines while kernel threads hold a CPU"
+                );
+            }
         }
     }
     common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);

@@ -232,7 +232,7 @@ fn exit_for(role: &str, e: &RunError) -> ExitCode {
 }
 
 /// `ptswarm plant`.
-pub fn plant(args: PlantArgs) -> ExitCode {
+pub fn plant(mut args: PlantArgs) -> ExitCode {
     let mut s = match role_scenario(&args.peer) {
         Ok(s) => s,
         Err(c) => return c,
@@ -301,6 +301,9 @@ pub fn plant(args: PlantArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    args.peer
+        .rt
+        .resolve_default(rate_hz, wait.polls(), "ptswarm plant");
     if let Err(c) = args.peer.rt.apply("ptswarm plant") {
         return c;
     }
@@ -397,7 +400,7 @@ pub fn plant(args: PlantArgs) -> ExitCode {
 }
 
 /// `ptswarm leader`.
-pub fn leader(args: PeerArgs) -> ExitCode {
+pub fn leader(mut args: PeerArgs) -> ExitCode {
     let s = match role_scenario(&args) {
         Ok(s) => s,
         Err(c) => return c,
@@ -434,6 +437,8 @@ pub fn leader(args: PeerArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    args.rt
+        .resolve_default(rate_hz, wait.polls(), "ptswarm leader");
     if let Err(c) = args.rt.apply("ptswarm leader") {
         return c;
     }
@@ -455,7 +460,7 @@ pub fn leader(args: PeerArgs) -> ExitCode {
 }
 
 /// `ptswarm follower`.
-pub fn follower(args: FollowerArgs) -> ExitCode {
+pub fn follower(mut args: FollowerArgs) -> ExitCode {
     let s = match role_scenario(&args.peer) {
         Ok(s) => s,
         Err(c) => return c,
@@ -514,7 +519,9 @@ pub fn follower(args: FollowerArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    if let Err(c) = args.peer.rt.apply(&format!("ptswarm follower {}", args.id)) {
+    let who = format!("ptswarm follower {}", args.id);
+    args.peer.rt.resolve_default(rate_hz, wait.polls(), &who);
+    if let Err(c) = args.peer.rt.apply(&who) {
         return c;
     }
     tp.set_shutdown_flag(shutdown.clone());

@@ -23,11 +23,12 @@ pub struct RtArgs {
     /// `launch --host` runs: iceoryx2 inside a host, Zenoh between hosts).
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
-    /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it
-    /// `launch` runs a paced swarm whose wait sleeps (not spin or yield) under SCHED_FIFO 20
-    /// when permitted, every other run SCHED_OTHER. Without permission (CAP_SYS_NICE or
-    /// RLIMIT_RTPRIO) a warning is printed and the process stays SCHED_OTHER. Beware: spinning
-    /// SCHED_FIFO processes on fewer cores than processes starve everything else.
+    /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it a
+    /// paced run whose wait sleeps (not spin or yield) runs under SCHED_FIFO 20 when
+    /// permitted, every other run SCHED_OTHER: the same rule for `launch` and for a role
+    /// started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO) a warning is
+    /// printed and the process stays SCHED_OTHER. Beware: spinning SCHED_FIFO processes on
+    /// fewer cores than processes starve everything else.
     #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: Option<i32>,
     /// Pin the process to these CPUs (`0`, `0,1`, `0-3,6`); on failure a warning is printed
@@ -98,6 +99,57 @@ impl RtArgs {
 }
 
 pub use ptswarm_transport::sched::{fifo_permitted, PACED_RT_PRIORITY};
+
+/// The scheduling a run gets when `--rt-priority` is left out ([`default_scheduling`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DefaultScheduling {
+    /// Lock-step, or a wait that polls (`spin`, `yield`): SCHED_OTHER.
+    Other,
+    /// Paced with a wait that sleeps, and permitted: SCHED_FIFO at this priority.
+    Fifo(i32),
+    /// Paced with a wait that sleeps, but SCHED_FIFO at this priority is not permitted
+    /// (needs CAP_SYS_NICE or RLIMIT_RTPRIO): SCHED_OTHER.
+    Refused(i32),
+}
+
+/// The one rule for the scheduling of a run without `--rt-priority`, the same for `launch`
+/// and for a role started by hand (`scripts/spawn_swarm.sh`): a paced run (`rate_hz` given)
+/// whose wait sleeps gets SCHED_FIFO [`PACED_RT_PRIORITY`] where permitted, so that no
+/// SCHED_OTHER thread of the host holds a CPU a woken role needs. Never in lock-step, nor
+/// with a polling wait: a swarm that does not sleep would hold the CPUs under SCHED_FIFO (a
+/// paced `yield` swarm missed 86 % of its deadlines so, and starved the host).
+pub fn default_scheduling(rate_hz: Option<f64>, wait_polls: bool) -> DefaultScheduling {
+    if rate_hz.is_none() || wait_polls {
+        return DefaultScheduling::Other;
+    }
+    if fifo_permitted(PACED_RT_PRIORITY) {
+        DefaultScheduling::Fifo(PACED_RT_PRIORITY)
+    } else {
+        DefaultScheduling::Refused(PACED_RT_PRIORITY)
+    }
+}
+
+impl RtArgs {
+    /// A role's `--rt-priority` when it was left out: [`default_scheduling`]'s rule, said on
+    /// stderr (prefixed with `who`) when it gives SCHED_FIFO or cannot. `launch` always
+    /// passes `--rt-priority` to its roles, so this only decides for roles started by hand.
+    pub fn resolve_default(&mut self, rate_hz: Option<f64>, wait_polls: bool, who: &str) {
+        if self.rt_priority.is_some() {
+            return;
+        }
+        match default_scheduling(rate_hz, wait_polls) {
+            DefaultScheduling::Other => {}
+            DefaultScheduling::Fifo(p) => {
+                eprintln!("{who}: paced with a wait that sleeps: SCHED_FIFO {p} (--rt-priority 0 for SCHED_OTHER)");
+                self.rt_priority = Some(p);
+            }
+            DefaultScheduling::Refused(p) => {
+                eprintln!("{who}: warning: SCHED_FIFO {p} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {p}); running SCHED_OTHER, and the paced run may miss deadlines while other threads hold a CPU");
+                self.rt_priority = Some(0);
+            }
+        }
+    }
+}
 
 /// The calling process's scheduling policy as `summary.json` tells it (`scheduling`):
 /// `SCHED_FIFO <priority>`, `SCHED_RR <priority>` or `SCHED_OTHER`, with ` (SCHED_FIFO <p>
@@ -266,6 +318,35 @@ mod tests {
         assert!(parse_cpu_list("3-1").is_err());
         assert!(parse_cpu_list("x").is_err());
         assert!(parse_cpu_list("").is_err());
+    }
+
+    #[test]
+    fn default_scheduling_is_fifo_only_paced_with_a_sleeping_wait_works() {
+        use DefaultScheduling::*;
+        assert_eq!(default_scheduling(None, false), Other, "lock-step");
+        assert_eq!(default_scheduling(None, true), Other);
+        assert_eq!(default_scheduling(Some(1000.0), true), Other, "polling");
+        let paced = default_scheduling(Some(1000.0), false);
+        if fifo_permitted(PACED_RT_PRIORITY) {
+            assert_eq!(paced, Fifo(PACED_RT_PRIORITY));
+        } else {
+            assert_eq!(paced, Refused(PACED_RT_PRIORITY));
+        }
+        // An explicit --rt-priority is kept, whatever the rule says.
+        let mut sut = RtArgs {
+            transport: TransportKind::Iceoryx2,
+            rt_priority: Some(0),
+            cpu: None,
+            mlock: false,
+            no_dma_latency: false,
+        };
+        sut.resolve_default(Some(1000.0), false, "test");
+        assert_eq!(sut.rt_priority, Some(0));
+        sut.rt_priority = None;
+        sut.resolve_default(None, false, "test");
+        assert_eq!(sut.rt_priority, None, "lock-step: left to SCHED_OTHER");
+        sut.resolve_default(Some(1000.0), false, "test");
+        assert!(sut.rt_priority.is_some(), "paced: decided");
     }
 
     #[test]
