@@ -128,6 +128,34 @@ pub fn saturation_warning(cores: f64, cpus: usize, rate_hz: f64) -> Option<Strin
     })
 }
 
+/// The warning for a paced run whose ticks missed their deadline (`misses` of `ticks`) while
+/// the VM's host ran something else on this machine's CPUs (`steal_ms` summed over them, from
+/// the plant's `cpu` report); `None` without misses or without steal. On the 2-vCPU VM
+/// ptswarm is developed on, 36 paced paper runs of 5 s: 6 of the 8 with steal (10-260 ms)
+/// missed (3-648 ticks), 23 of the 28 without it missed none (the others 3-12 ticks; see
+/// docs/performance-log.md). A vCPU the host takes away holds a tick that long, whatever the
+/// wait or the scheduling; steal is counted in steps of 10 ms, so a shorter theft reads as
+/// none.
+pub fn steal_warning(steal_ms: u64, misses: u64, ticks: u64) -> Option<String> {
+    (steal_ms > 0 && misses > 0).then(|| {
+        format!(
+            "{misses} of {ticks} ticks missed their deadline while the VM's host took \
+             {steal_ms} ms of this machine's CPU time (steal, /proc/stat): a tick whose vCPU \
+             the host takes runs late whatever the swarm does; a quieter host, or a machine \
+             of its own, tells the swarm's misses from the host's (summary.json \
+             `cpu.host_steal_ms`, latency.json `pacing`)"
+        )
+    })
+}
+
+/// The deadline misses of a paced run from `dir/latency.json` (`pacing.deadline_misses`);
+/// `None` for a lock-step run, or when the file is missing or unreadable.
+pub fn paced_misses(dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join("latency.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v["pacing"]["deadline_misses"].as_u64()
+}
+
 /// Adds `entries` (key, value) to the top-level object of `dir/summary.json`.
 pub fn add_to_summary(dir: &Path, entries: &[(&str, serde_json::Value)]) -> Result<(), String> {
     let path = dir.join("summary.json");
@@ -157,6 +185,28 @@ mod tests {
         assert!(w.contains("1000 Hz"), "{w}");
         // No CPU count (0) is one CPU.
         assert!(saturation_warning(0.95, 0, 500.0).is_some());
+    }
+
+    #[test]
+    fn steal_warning_only_with_misses_and_steal_works() {
+        assert_eq!(steal_warning(0, 12, 4999), None, "misses without steal");
+        assert_eq!(steal_warning(20, 0, 4999), None, "steal without misses");
+        let w = steal_warning(260, 648, 4999).expect("both");
+        assert!(w.starts_with("648 of 4999 ticks"), "{w}");
+        assert!(w.contains("took 260 ms"), "{w}");
+    }
+
+    #[test]
+    fn paced_misses_read_from_latency_json_works() {
+        let dir = std::env::temp_dir().join(format!("ptswarm-misses-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(paced_misses(&dir), None, "no file");
+        std::fs::write(dir.join("latency.json"), r#"{"overall": {}}"#).unwrap();
+        assert_eq!(paced_misses(&dir), None, "lock-step: no pacing");
+        let paced = r#"{"pacing": {"deadline_misses": 15, "ticks": 4999}}"#;
+        std::fs::write(dir.join("latency.json"), paced).unwrap();
+        assert_eq!(paced_misses(&dir), Some(15));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

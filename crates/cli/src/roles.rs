@@ -367,6 +367,13 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
         if let Some(w) = rate_hz.and_then(|r| crate::cpu::saturation_warning(cores, cpus, r)) {
             eprintln!("plant: warning: {w}");
         }
+        // And one whose misses came with the VM's host taking the CPUs away is told that.
+        let misses = crate::cpu::paced_misses(&args.out);
+        if let (Some(steal), Some(misses)) = (cpu["host_steal_ms"].as_u64(), misses) {
+            if let Some(w) = crate::cpu::steal_warning(steal, misses, s.ticks().saturating_sub(1)) {
+                eprintln!("plant: warning: {w}");
+            }
+        }
         entries.push(("cpu", cpu));
     }
     if args.out.join("summary.json").exists() {
