@@ -10,8 +10,11 @@
 //! each kind of input ([`Input`]: a follower's state and shares, the leader's clock, the
 //! plant's commands) arrives at about the same phase of every period. The waiter learns that
 //! phase from the arrivals it sees (the earliest arrival phase of the last windows of
-//! [`PHASE_WINDOW`] arrivals), sleeps (a plain timed sleep, no wake-up by a sender) until
-//! `lead` before the next arrival is due, and then polls with yields for
+//! [`PHASE_WINDOW`] arrivals), sleeps on its listener until `lead` before the next arrival is
+//! due (a timed block, so that an input that comes earlier than learned, after a stall taught
+//! a late phase, wakes the waiter instead of waiting for it until then; a sender that finds
+//! the waiter's timer fired but the waiter not yet running pays a wake-up call), and then
+//! polls with yields for
 //! [`TIMED_POLL_WINDOW`] before falling back to blocking. Until [`ON_TIME_STREAK`] arrivals in
 //! a row came on time (at start-up, or after the run fell behind and sends back to back), the
 //! waiter does not sleep for an input: it polls and blocks as `hybrid`. A follower further
@@ -48,9 +51,10 @@ pub enum WaitStrategy {
         /// How long to poll before blocking.
         spin: Duration,
     },
-    /// Time-triggered (paced runs): sleep until `lead` before the input is due, poll with
-    /// yields for [`TIMED_POLL_WINDOW`], then block. Without a period (lock-step) or before the
-    /// phase of an input is learned: poll with yields for [`TIMED_POLL_WINDOW`], then block.
+    /// Time-triggered (paced runs): sleep on the listener (a sender can wake it) until `lead`
+    /// before the input is due, poll with yields for [`TIMED_POLL_WINDOW`], then block.
+    /// Without a period (lock-step) or before the phase of an input is learned: poll with
+    /// yields for [`TIMED_POLL_WINDOW`], then block.
     Timed {
         /// How long before an input is due the sleep ends.
         lead: Duration,
@@ -548,9 +552,13 @@ impl<L: Listen> Waiter<L> {
                     let Plan { wake, poll_until } =
                         *plan.get_or_insert_with(|| self.plan(input, lead, period, start));
                     match wake {
-                        // A plain sleep (no sender wakes it), in slices, never past the deadline.
+                        // Asleep on the listener until `w`, never past the deadline: in the
+                        // normal case nothing comes before `w` (no sender's wake-up, no
+                        // syscall of a sender); an input that comes earlier than learned (the
+                        // phase learned late, after a stall) wakes it instead of waiting for it
+                        // until `w`, and its arrival then teaches the phase again.
                         Some(w) if now < w => {
-                            std::thread::sleep((w.min(deadline) - now).min(BLOCK_SLICE))
+                            self.block(w.min(deadline) - now, polled.missing())?
                         }
                         _ if now < poll_until => std::thread::yield_now(),
                         _ => self.block(deadline - now, polled.missing())?,
@@ -596,7 +604,7 @@ mod tests {
     }
 
     /// Arrivals of ticks `0..n` at `t0 + k P + 30 µs + jitter(k)` (jitter 0..20 µs).
-    fn learn(sut: &mut Waiter<NoListener>, t0: Instant, n: u32) {
+    fn learn<L>(sut: &mut Waiter<L>, t0: Instant, n: u32) {
         for k in 0..n {
             let jitter = Duration::from_micros(u64::from(k * 7 % 20));
             let at = t0 + P * k + Duration::from_micros(30) + jitter;
@@ -619,6 +627,51 @@ mod tests {
         let due = t0 + P * n + Duration::from_micros(30);
         assert_eq!(plan.wake, Some(due - LEAD));
         assert_eq!(plan.poll_until, due + TIMED_POLL_WINDOW);
+    }
+
+    /// Records the timeout of each block and returns at once.
+    #[derive(Default)]
+    struct Recording(Vec<Duration>);
+
+    impl Listen for Recording {
+        fn block(&mut self, timeout: Duration) -> Result<(), crate::error::BackendError> {
+            self.0.push(timeout);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn timed_sleep_is_a_block_a_sender_can_cut_short_works() {
+        let strategy = WaitStrategy::Timed {
+            lead: LEAD,
+            period: Some(P),
+        };
+        let mut sut = Waiter::new(strategy, Recording::default(), "test");
+        let n = 3 * PHASE_WINDOW;
+        // The last arrival 170 µs ago; the next one is due in about 830 µs.
+        let now = Instant::now();
+        let t0 = now - P * (n - 1) - Duration::from_micros(200);
+        learn(&mut sut, t0, n);
+        let mut blocked = 0;
+        sut.wait_for(Input::State, now + Duration::from_millis(50), |_| {
+            Ok(!first_poll(&mut blocked))
+        })
+        .unwrap();
+        // The sleep until `lead` before the due arrival went to the listener (where a sender
+        // wakes it), not to a plain sleep: its timeout is the time left until then.
+        let first = sut.listener.0[0];
+        assert!(
+            first > Duration::from_micros(300) && first < P,
+            "first block {first:?}, blocks {:?}",
+            sut.listener.0
+        );
+    }
+
+    /// The poll of the test above: "not done" the first time, then done (the block returned,
+    /// as when a sender woke it).
+    fn first_poll(calls: &mut u32) -> bool {
+        *calls += 1;
+        *calls == 1
     }
 
     #[test]
