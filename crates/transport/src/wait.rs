@@ -552,11 +552,13 @@ impl<L: Listen> Waiter<L> {
                     let Plan { wake, poll_until } =
                         *plan.get_or_insert_with(|| self.plan(input, lead, period, start));
                     match wake {
-                        // Asleep on the listener until `w`, never past the deadline: in the
-                        // normal case nothing comes before `w` (no sender's wake-up, no
-                        // syscall of a sender); an input that comes earlier than learned (the
-                        // phase learned late, after a stall) wakes it instead of waiting for it
-                        // until `w`, and its arrival then teaches the phase again.
+                        // Asleep on the listener until `w`, never past the deadline: an input
+                        // that comes earlier than learned (the phase learned late, after a
+                        // stall) wakes it instead of waiting for it until `w`, and its arrival
+                        // then teaches the phase again. In the normal case nothing comes
+                        // before `w`; a sender still pays a wake-up call when the timer has
+                        // fired but this process has not run yet (about 2.6 calls a tick in the
+                        // paced paper scenario, see docs/performance-log.md).
                         Some(w) if now < w => {
                             self.block(w.min(deadline) - now, polled.missing())?
                         }
