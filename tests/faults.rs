@@ -4,7 +4,9 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+use crate::support::{
+    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+};
 
 fn faults(s: &serde_json::Value) -> Vec<serde_json::Value> {
     s["faults"].as_array().cloned().unwrap_or_default()
@@ -391,15 +393,10 @@ fn restarted_follower_rejoins_and_converges_works() {
     let status = plant.wait().unwrap();
     assert!(status.success());
     for c in followers.iter_mut().chain([&mut leader, &mut rejoined]) {
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while c.try_wait().unwrap().is_none() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if c.try_wait().unwrap().is_none() {
-            kill(c, libc::SIGKILL);
-            let _ = c.wait();
-            panic!("a role process did not exit after the plant ended");
-        }
+        assert!(
+            exits_within(c, Duration::from_secs(3)),
+            "a role process did not exit after the plant ended"
+        );
     }
     let s = summary(&dir.0);
     let fs = faults(&s);

@@ -4,9 +4,11 @@
 
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+use crate::support::{
+    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+};
 
 /// Every category the rogue sends, as named in `summary.json`.
 const CATEGORIES: [&str; 7] = [
@@ -37,14 +39,7 @@ fn start_rogue(run_id: &str, n: usize) -> Child {
 
 /// Waits up to `limit` for `child` (started by this test) to exit; kills it by PID after that.
 fn reap(child: &mut Child, limit: Duration) -> String {
-    let give_up = Instant::now() + limit;
-    while child.try_wait().unwrap().is_none() {
-        if Instant::now() >= give_up {
-            let _ = child.kill();
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    exits_within(child, limit);
     let status = child.wait().unwrap();
     let mut out = String::new();
     child

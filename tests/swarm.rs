@@ -4,7 +4,9 @@
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+use crate::support::{
+    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+};
 
 fn sim_digest(topo: &std::path::Path, duration: Option<&str>) -> String {
     let dir = RunDir::new("sim");
@@ -340,16 +342,10 @@ fn paced_roles_started_by_hand_get_the_launch_scheduling_works() {
     };
     said("ptswarm plant", &plant_err);
     for (name, child) in children.iter_mut() {
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if child.try_wait().unwrap().is_none() {
-            // SAFETY: kill(2) on the PID of a child this test spawned.
-            unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
-            let _ = child.wait();
-            panic!("{name} did not exit after the plant ended");
-        }
+        assert!(
+            exits_within(child, Duration::from_secs(5)),
+            "{name} did not exit after the plant ended"
+        );
         let mut err = String::new();
         use std::io::Read;
         child

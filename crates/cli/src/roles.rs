@@ -360,7 +360,9 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
         ),
     ];
     if let (Some(start), Ok(_)) = (&cpu_start, &result) {
-        let cpu = start.report(&cpu_end, s.ticks().saturating_sub(1));
+        // The ticks after tick 0, the window of the CPU figures and of the pacing.
+        let ticks = s.ticks().saturating_sub(1);
+        let cpu = start.report(&cpu_end, ticks);
         // A paced swarm that needs all the host's CPUs is told so: its misses are the CPU's.
         let cores = cpu["cores"].as_f64().unwrap_or(0.0);
         let cpus = online_cpus();
@@ -370,7 +372,7 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
         // And one whose misses came with the VM's host taking the CPUs away is told that.
         let misses = crate::cpu::paced_misses(&args.out);
         if let (Some(steal), Some(misses)) = (cpu["host_steal_ms"].as_u64(), misses) {
-            if let Some(w) = crate::cpu::steal_warning(steal, misses, s.ticks().saturating_sub(1)) {
+            if let Some(w) = crate::cpu::steal_warning(steal, misses, ticks) {
                 eprintln!("plant: warning: {w}");
             }
         }

@@ -14,12 +14,11 @@
 //! due (a timed block, so that an input that comes earlier than learned, after a stall taught
 //! a late phase, wakes the waiter instead of waiting for it until then; a sender that finds
 //! the waiter's timer fired but the waiter not yet running pays a wake-up call), and then
-//! polls with yields for
-//! [`TIMED_POLL_WINDOW`] before falling back to blocking. Until [`ON_TIME_STREAK`] arrivals in
-//! a row came on time (at start-up, or after the run fell behind and sends back to back), the
-//! waiter does not sleep for an input: it polls and blocks as `hybrid`. A follower further
-//! from the leader than one hop waits with a shorter lead ([`WaitStrategy::for_depth`]), so
-//! that it wakes after the in-neighbours it depends on.
+//! polls with yields for [`TIMED_POLL_WINDOW`] before falling back to blocking. Until
+//! [`ON_TIME_STREAK`] arrivals in a row came on time (at start-up, or after the run fell
+//! behind and sends back to back), the waiter does not sleep for an input: it polls and blocks
+//! as `hybrid`. A follower further from the leader than one hop waits with a shorter lead
+//! ([`WaitStrategy::for_depth`]), so that it wakes after the in-neighbours it depends on.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
