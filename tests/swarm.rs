@@ -281,6 +281,95 @@ fn launch_paced_large_swarm_blocks_under_sched_fifo_works() {
     assert_clean(&run_id);
 }
 
+/// Proves that in a paced swarm whose followers wait with `block`, each follower runs
+/// SCHED_FIFO at the run's priority minus its depth (`rt::follower_priority`), read from
+/// `/proc/<pid>/stat` while the chain of 8 runs (F1 19, F2 18, ..., F8 12; plant and leader
+/// 20), and that the run stays bit-identical to sim. Skipped, saying so, where SCHED_FIFO is
+/// not permitted (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= 20).
+#[test]
+fn paced_block_followers_run_at_the_priority_of_their_depth_works() {
+    if !ptswarm_cli::rt::fifo_permitted(20) {
+        eprintln!("skipped: SCHED_FIFO 20 is not permitted here (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= 20)");
+        return;
+    }
+    let _guard = serial();
+    let topo = topology("chain-8.toml");
+    let dir = RunDir::new("depth-priority");
+    let run_id = unique_run_id("depth-prio");
+    let mut launch = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .args(["--run-id", &run_id, "--duration", "3", "--rate", "1000"])
+        .args(["--wait", "block", "--no-mcap", "--no-report", "--out"])
+        .arg(&dir.0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The launcher's children by role: (role, --id) -> (policy, rt_priority), fields 41 and
+    // 40 of /proc/<pid>/stat (after the command name's closing parenthesis: 39 and 38).
+    let parent = launch.id().to_string();
+    let sample = || {
+        let mut seen = std::collections::BTreeMap::new();
+        for entry in std::fs::read_dir("/proc").unwrap().filter_map(Result::ok) {
+            let path = entry.path();
+            let Ok(stat) = std::fs::read_to_string(path.join("stat")) else {
+                continue;
+            };
+            let Some((_, rest)) = stat.rsplit_once(") ") else {
+                continue;
+            };
+            let fields: Vec<&str> = rest.split_whitespace().collect();
+            if fields.get(1) != Some(&parent.as_str()) || fields.len() < 40 {
+                continue;
+            }
+            let Ok(cmdline) = std::fs::read(path.join("cmdline")) else {
+                continue;
+            };
+            let args: Vec<String> = cmdline
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let name = match args.get(1).map(String::as_str) {
+                Some("follower") => args
+                    .iter()
+                    .position(|a| a == "--id")
+                    .and_then(|i| args.get(i + 1))
+                    .cloned()
+                    .unwrap_or_default(),
+                Some(role) => role.to_owned(),
+                None => continue,
+            };
+            let (prio, policy) = (fields[37], fields[38]);
+            seen.insert(name, (policy.to_owned(), prio.to_owned()));
+        }
+        seen
+    };
+    let expected: std::collections::BTreeMap<String, (String, String)> = (1..=8)
+        .map(|i| (format!("F{i}"), ("1".to_owned(), (20 - i).to_string())))
+        .chain(["plant", "leader"].map(|r| (r.to_owned(), ("1".to_owned(), "20".to_owned()))))
+        .collect();
+    let start = Instant::now();
+    let mut last = sample();
+    while last != expected && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+        last = sample();
+    }
+    let ended = exits_within(&mut launch, Duration::from_secs(60));
+    assert_eq!(
+        last, expected,
+        "(policy 1 = SCHED_FIFO, priority) of each role"
+    );
+    assert!(ended, "launch did not end");
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("3"))
+    );
+    assert_clean(&run_id);
+}
+
 /// Proves a paced swarm started role by role (as `scripts/spawn_swarm.sh` does, without the
 /// launcher) is scheduled by the launcher's rule: each role given `--rate 1000` and no
 /// `--rt-priority` says it runs SCHED_FIFO 20 (or, where that is not permitted, warns), the

@@ -215,8 +215,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             crate::rt::DefaultScheduling::Other => {}
             crate::rt::DefaultScheduling::Fifo(prio) => {
                 rt.rt_priority = Some(prio);
+                let by_depth = if wait == WaitStrategy::Block {
+                    " (a follower: minus its depth, nearest the leader first)"
+                } else {
+                    ""
+                };
                 println!(
-                    "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio} (--rt-priority 0 for SCHED_OTHER)",
+                    "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio}{by_depth} (--rt-priority 0 for SCHED_OTHER)",
                     cpus.len()
                 );
             }

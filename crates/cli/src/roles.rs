@@ -496,7 +496,8 @@ pub fn follower(mut args: FollowerArgs) -> ExitCode {
         return ExitCode::from(2);
     };
     // Paced with `timed`: wake after the in-neighbours this follower waits for.
-    let wait = wait.for_depth(s.depths()[index].unwrap_or(1));
+    let depth = s.depths()[index].unwrap_or(1);
+    let wait = wait.for_depth(depth);
     let shutdown = shutdown_flag();
     let ins: Vec<Option<usize>> = s.followers[index]
         .neighbours
@@ -530,6 +531,12 @@ pub fn follower(mut args: FollowerArgs) -> ExitCode {
     };
     let who = format!("ptswarm follower {}", args.id);
     args.peer.rt.resolve_default(rate_hz, wait.polls(), &who);
+    // With `block`, nearer the leader runs first (`rt::follower_priority`).
+    args.peer.rt.rt_priority = args
+        .peer
+        .rt
+        .rt_priority
+        .map(|p| crate::rt::follower_priority(p, depth, wait));
     if let Err(c) = args.peer.rt.apply(&who) {
         return c;
     }

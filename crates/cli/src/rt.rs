@@ -10,6 +10,7 @@
 //! when asked.
 
 use clap::Args;
+use ptswarm_transport::WaitStrategy;
 
 /// Which transport carries the lock-step messages (the mapping to endpoints lives in
 /// `ptswarm-transports`).
@@ -27,8 +28,10 @@ pub struct RtArgs {
     /// paced run whose wait sleeps (not spin or yield) runs under SCHED_FIFO 20 when
     /// permitted, every other run SCHED_OTHER: the same rule for `launch` and for a role
     /// started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO) a warning is
-    /// printed and the process stays SCHED_OTHER. Beware: spinning SCHED_FIFO processes on
-    /// fewer cores than processes starve everything else.
+    /// printed and the process stays SCHED_OTHER. A follower whose wait is `block` runs at
+    /// this priority minus its depth in the graph (at least 1), so that the one nearest the
+    /// leader runs first. Beware: spinning SCHED_FIFO processes on fewer cores than processes
+    /// starve everything else.
     #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: Option<i32>,
     /// Pin the process to these CPUs (`0`, `0,1`, `0-3,6`); on failure a warning is printed
@@ -127,6 +130,28 @@ pub fn default_scheduling(rate_hz: Option<f64>, wait_polls: bool) -> DefaultSche
     } else {
         DefaultScheduling::Refused(PACED_RT_PRIORITY)
     }
+}
+
+/// The SCHED_FIFO priority of a follower `depth` hops from the leader, in a run whose plant
+/// and leader run at `priority`, when the follower waits with `wait`: `block` (what a paced
+/// swarm of more than 4 processes per CPU waits with) gives `priority - depth`, at least 1;
+/// every other wait, or SCHED_OTHER (`priority` 0), the priority unchanged.
+///
+/// A tick is a chain down the graph: a follower computes once the followers nearer the leader
+/// have shared. The plant wakes every follower at once; under one priority they then run in
+/// the order they woke, and a follower that runs before its in-neighbours finds their shares
+/// missing and sleeps again. By depth, each CPU runs the waiting follower nearest the leader
+/// first, and no follower that blocks holds a CPU a nearer one needs. Waits that poll with
+/// yields (`timed`, `hybrid`) keep one priority: a `sched_yield` never lets a lower priority
+/// run, so a poller above would hold its CPU until its poll ends. Measured in
+/// docs/performance-log.md (2026-12-24, 11:10 UTC): the paced tree of 64, 8 alternated
+/// pairs, misses of 4 999 ticks 373-4 627 against 3 671-4 999, CPU per tick lower in 7.
+pub fn follower_priority(priority: i32, depth: usize, wait: WaitStrategy) -> i32 {
+    if priority <= 0 || wait != WaitStrategy::Block {
+        return priority;
+    }
+    let depth = i32::try_from(depth).unwrap_or(i32::MAX);
+    priority.saturating_sub(depth).max(1)
 }
 
 impl RtArgs {
@@ -309,6 +334,23 @@ fn pin_to(cpus: &[usize]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn follower_priority_goes_down_by_depth_only_for_block_works() {
+        let timed = WaitStrategy::Timed {
+            lead: WaitStrategy::DEFAULT_TIMED_LEAD,
+            period: Some(std::time::Duration::from_millis(1)),
+        };
+        assert_eq!(follower_priority(20, 1, WaitStrategy::Block), 19);
+        assert_eq!(follower_priority(20, 7, WaitStrategy::Block), 13);
+        // Never below 1 (a chain deeper than the priority), never SCHED_OTHER.
+        assert_eq!(follower_priority(20, 64, WaitStrategy::Block), 1);
+        assert_eq!(follower_priority(3, usize::MAX, WaitStrategy::Block), 1);
+        // SCHED_OTHER stays so; a wait that polls with yields keeps the one priority.
+        assert_eq!(follower_priority(0, 3, WaitStrategy::Block), 0);
+        assert_eq!(follower_priority(20, 3, timed), 20);
+        assert_eq!(follower_priority(20, 3, WaitStrategy::default()), 20);
+    }
 
     #[test]
     fn parse_cpu_list_works() {
