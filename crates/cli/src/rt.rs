@@ -144,7 +144,7 @@ pub fn default_scheduling(rate_hz: Option<f64>, wait_polls: bool) -> DefaultSche
 /// first, and no follower that blocks holds a CPU a nearer one needs. Waits that poll with
 /// yields (`timed`, `hybrid`) keep one priority: a `sched_yield` never lets a lower priority
 /// run, so a poller above would hold its CPU until its poll ends. Measured in
-/// docs/performance-log.md (2026-12-24, 11:10 UTC): the paced tree of 64, 8 alternated
+/// docs/performance-log.md (2026-12-24, 10:04 UTC): the paced tree of 64, 8 alternated
 /// pairs, misses of 4 999 ticks 373-4 627 against 3 671-4 999, CPU per tick lower in 7.
 pub fn follower_priority(priority: i32, depth: usize, wait: WaitStrategy) -> i32 {
     if priority <= 0 || wait != WaitStrategy::Block {
