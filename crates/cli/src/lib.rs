@@ -12,7 +12,7 @@
 //! Logs go through `tracing` to stderr ([`init_logging`]: level `info` unless `RUST_LOG` says
 //! otherwise, e.g. `RUST_LOG=debug` or `RUST_LOG=ptswarm_runtime=warn`). Refusals of bad input
 //! (exit code 2) are plain `error: ...` lines, not logs.
-//! - [`bench`]: `ptswarm bench` (the ptswarm-bench crate).
+//! - [`bench`](mod@bench): `ptswarm bench` (the ptswarm-bench crate).
 //! - [`monitor`]: live telemetry.
 //! - [`sweep`]: `ptswarm sweep`, parameter studies over any scenario key.
 #![warn(missing_docs)]
