@@ -5,7 +5,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::support::{
-    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+    assert_clean, exits_within, ptswarm, serial, summary, topology, unique_run_id, RunDir,
 };
 
 fn faults(s: &serde_json::Value) -> Vec<serde_json::Value> {
@@ -37,11 +37,6 @@ fn launch_with(dir: &RunDir, run_id: &str, args: &[&str]) -> std::process::Outpu
         .args(args)
         .output()
         .unwrap()
-}
-
-fn assert_clean(run_id: &str) {
-    let left = leftovers(run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
 
 fn kill(child: &Child, sig: i32) {

@@ -7,35 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use crate::support::{leftovers, ptswarm, repo, serial, summary, topology, unique_run_id, RunDir};
-
-fn sim_digest(topo: &Path) -> String {
-    sim_digest_for(topo, None)
-}
-
-/// The trace digest of `ptswarm sim`, for `duration` simulated seconds when given.
-fn sim_digest_for(topo: &Path, duration: Option<f64>) -> String {
-    let dir = RunDir::new("mh-sim");
-    let mut sim = ptswarm();
-    sim.arg("sim")
-        .arg(topo)
-        .arg("--out")
-        .arg(&dir.0)
-        .arg("--no-report");
-    if let Some(d) = duration {
-        sim.args(["--duration", &d.to_string()]);
-    }
-    let out = sim.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    summary(&dir.0)["trace_digest"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
+use crate::support::{
+    leftovers, ptswarm, repo, serial, sim_digest, summary, topology, unique_run_id, RunDir,
+};
 
 fn text(out: &Output) -> String {
     format!(
@@ -163,7 +137,7 @@ fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 30_000);
-    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo));
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
     assert_processes_gone(&s);
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "run {run_id} left {left:?}");
@@ -206,7 +180,7 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     let s = summary(&dir_a.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 30_000);
-    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo));
+    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
     let procs = &s["processes"];
     for (role, host) in [
         ("plant", "a"),
@@ -636,8 +610,8 @@ fn bench_multihost_quick_has_every_row_works() {
         })
         .collect();
     assert_eq!(got, want);
-    let paper = sim_digest_for(&topology("paper.toml"), Some(1.0));
-    let tree = sim_digest_for(&dir.join("topologies/tree-16.toml"), Some(0.5));
+    let paper = sim_digest(&topology("paper.toml"), Some("1"));
+    let tree = sim_digest(&dir.join("topologies/tree-16.toml"), Some("0.5"));
     for (i, r) in runs.iter().enumerate() {
         let f = &r["figures"];
         for k in ["round/p50_us", "round/p99_us", "ticks_per_s", "wall_time_s"] {

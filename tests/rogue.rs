@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use crate::support::{
-    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+    exits_within, leftovers, ptswarm, serial, sim_digest, summary, topology, unique_run_id, RunDir,
 };
 
 /// Every category the rogue sends, as named in `summary.json`.
@@ -50,27 +50,6 @@ fn reap(child: &mut Child, limit: Duration) -> String {
         .unwrap();
     assert!(status.success(), "rogue_publisher: {status}, {out}");
     out
-}
-
-fn sim_digest(duration: &str) -> String {
-    let dir = RunDir::new("rogue-sim");
-    let out = ptswarm()
-        .arg("sim")
-        .arg(topology("paper.toml"))
-        .arg("--out")
-        .arg(&dir.0)
-        .args(["--no-report", "--duration", duration])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "sim: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    summary(&dir.0)["trace_digest"]
-        .as_str()
-        .unwrap()
-        .to_string()
 }
 
 fn count(counters: &serde_json::Value, category: &str) -> u64 {
@@ -139,7 +118,10 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
         "faults: {}",
         s["faults"]
     );
-    assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest("5"));
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topology("paper.toml"), Some("5"))
+    );
 
     let drops = &s["dropped_samples"];
     assert_eq!(drops["unreported"], serde_json::json!([]), "{drops}");

@@ -5,31 +5,9 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use crate::support::{
-    exits_within, leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir,
+    assert_clean, exits_within, ptswarm, serial, sim_digest, summary, topology, unique_run_id,
+    RunDir,
 };
-
-fn sim_digest(topo: &std::path::Path, duration: Option<&str>) -> String {
-    let dir = RunDir::new("sim");
-    let mut cmd = ptswarm();
-    cmd.arg("sim")
-        .arg(topo)
-        .arg("--out")
-        .arg(&dir.0)
-        .arg("--no-report");
-    if let Some(d) = duration {
-        cmd.args(["--duration", d]);
-    }
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "sim failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    summary(&dir.0)["trace_digest"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
 
 fn launch(
     topo: &std::path::Path,
@@ -56,11 +34,6 @@ fn launch(
         String::from_utf8_lossy(&out.stderr)
     );
     out
-}
-
-fn assert_clean(run_id: &str) {
-    let left = leftovers(run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
 }
 
 /// Proves the central invariant: the paper scenario run as 6 OS processes over iceoryx2

@@ -74,6 +74,37 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
+/// The trace digest of `ptswarm sim` of `topo`, for `duration` simulated seconds when given
+/// (the reference every multi-process run's digest is compared with).
+pub fn sim_digest(topo: &Path, duration: Option<&str>) -> String {
+    let dir = RunDir::new("sim");
+    let mut cmd = ptswarm();
+    cmd.arg("sim")
+        .arg(topo)
+        .arg("--out")
+        .arg(&dir.0)
+        .arg("--no-report");
+    if let Some(d) = duration {
+        cmd.args(["--duration", d]);
+    }
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "sim failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    summary(&dir.0)["trace_digest"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Asserts run `run_id` left nothing on any process backend ([`leftovers`]).
+pub fn assert_clean(run_id: &str) {
+    let left = leftovers(run_id);
+    assert!(left.is_empty(), "run {run_id} left {left:?}");
+}
+
 /// Writes a copy of a library topology with `edits` applied (TOML text replacements).
 pub fn edited_topology(dir: &RunDir, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     let mut text = std::fs::read_to_string(topology(name)).unwrap();
