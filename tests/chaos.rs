@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use crate::support::{leftovers, repo, serial, topology, unique_run_id, RunDir};
+use crate::support::{assert_clean, repo, serial, topology, unique_run_id, RunDir};
 
 /// Proves a minute of random follower kills and restarts, follower hangs and leader hangs is
 /// told one for one in `summary.json` (kill -> dead, restart -> rejoined, follower stop -> hung,
@@ -63,6 +63,5 @@ fn chaos_minute_of_faults_is_told_one_for_one_works() {
     );
     // The script's `iceoryx2_left` counts every iceoryx2 file of the host created during the
     // soak (other runs included); what this run left is checked exactly here.
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert_clean(&run_id);
 }

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::support::{leftovers, ptswarm, serial, topology, unique_run_id, RunDir};
+use crate::support::{assert_clean, ptswarm, serial, topology, unique_run_id, RunDir};
 
 /// One bad file: `paper.toml` with `from` replaced by `to`; the message must name the line of
 /// the edited file that contains `at` (or, with `in_header`, the header of that line's table:
@@ -326,6 +326,5 @@ fn assert_started_nothing(out_dir: &Path, run_id: &str) {
         "a refused launch created {}",
         out_dir.display()
     );
-    let left = leftovers(run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_clean(run_id);
 }

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use foxglove::messages::{FrameTransforms, Log, SceneUpdate};
 use prost::Message as _;
 
-use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+use crate::support::{assert_clean, ptswarm, serial, summary, topology, unique_run_id, RunDir};
 
 /// topic -> (schema name, log times and payloads)
 type Topics = BTreeMap<String, (String, Vec<(u64, Vec<u8>)>)>;
@@ -241,8 +241,7 @@ fn launch_with_a_fault_records_latency_and_faults_works() {
         logs.iter().any(|l| l == "F2: lost (failsafe applied)"),
         "{logs:?}"
     );
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert_clean(&run_id);
 }
 
 /// Proves `ptswarm monitor --foxglove` serves a live swarm over the Foxglove WebSocket
@@ -319,8 +318,7 @@ fn monitor_foxglove_serves_tf_of_a_live_swarm_works() {
         let p = t.translation.as_ref().unwrap();
         assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
     }
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert_clean(&run_id);
 }
 
 /// Proves `monitor --foxglove` on a taken port exits at once with a clear error naming it.
@@ -346,8 +344,7 @@ fn monitor_foxglove_on_a_taken_port_is_a_clear_error_works() {
         err.contains(&addr) && err.contains("already in use"),
         "{err}"
     );
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert_clean(&run_id);
 }
 
 fn receive_tf(addr: &str) -> FrameTransforms {

@@ -8,7 +8,8 @@ use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use crate::support::{
-    leftovers, ptswarm, repo, serial, sim_digest, summary, topology, unique_run_id, RunDir,
+    assert_clean, children_of, ptswarm, repo, serial, sim_digest, summary, topology, unique_run_id,
+    RunDir,
 };
 
 fn text(out: &Output) -> String {
@@ -139,8 +140,7 @@ fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
     assert_eq!(s["ticks"], 30_000);
     assert_eq!(s["trace_digest"].as_str().unwrap(), sim_digest(&topo, None));
     assert_processes_gone(&s);
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_clean(&run_id);
 }
 
 /// Every process `summary.json` lists has exited, and with it every Zenoh port it listened on.
@@ -242,31 +242,7 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     for n in ns {
         assert!(!list.contains(&n), "namespace {n} left: {list}");
     }
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
-}
-
-/// The processes a launcher started, by their `--id` (followers) or subcommand.
-fn children_of(pid: u32) -> Vec<(u32, String)> {
-    let list =
-        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
-    list.split_whitespace()
-        .filter_map(|p| p.parse::<u32>().ok())
-        .map(|p| {
-            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-            let args: Vec<String> = cmd
-                .split(|b| *b == 0)
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect();
-            let id = args
-                .iter()
-                .position(|a| a == "--id")
-                .and_then(|i| args.get(i + 1).cloned())
-                .or_else(|| args.get(1).cloned())
-                .unwrap_or_default();
-            (p, id)
-        })
-        .collect()
+    assert_clean(&run_id);
 }
 
 fn pid_of(launcher: &std::process::Child, id: &str) -> u32 {
@@ -418,8 +394,7 @@ fn partition_is_detected_and_followers_rejoin_works() {
         );
     }
     drop(hosts);
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_clean(&run_id);
 }
 
 /// Proves that when the plant's host is lost (every process on it SIGKILLed), the followers
@@ -517,8 +492,7 @@ fn single_host_run_opens_no_zenoh_session_works() {
             "a Zenoh session was opened: {said}"
         );
     }
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_clean(&run_id);
 }
 
 /// A number of bench.json at `path` under `v`: present, finite, and positive.
@@ -628,8 +602,7 @@ fn bench_multihost_quick_has_every_row_works() {
         assert_eq!(f["trace_digest"].as_str(), Some(digest.as_str()), "run {i}");
         assert_eq!(r["digest_matches"], true, "run {i}");
         let run_id = f["run_id"].as_str().unwrap();
-        let left = leftovers(run_id);
-        assert!(left.is_empty(), "run {run_id} left {left:?}");
+        assert_clean(run_id);
     }
     let targets = json["targets"].as_array().unwrap();
     for name in [

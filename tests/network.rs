@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use ptswarm_trace::record::SHARE_AGE_NONE;
 
-use crate::support::{leftovers, ptswarm, serial, summary, topology, unique_run_id, RunDir};
+use crate::support::{assert_clean, ptswarm, serial, summary, topology, unique_run_id, RunDir};
 
 /// The paper scenario's digest (30 s, no impairment).
 const PAPER_DIGEST: &str = "fa4392a5fb281e2178286587ba8d983894fe19509d160293cdf24fc137e9a8c1";
@@ -112,8 +112,7 @@ fn launch(topo: &Path, out: &Path, transport: &str) -> (serde_json::Value, Strin
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "left behind: {left:?}");
+    assert_clean(&run_id);
     (
         summary(out),
         String::from_utf8_lossy(&o.stderr).into_owned(),

@@ -7,7 +7,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use crate::support::{
-    exits_within, leftovers, ptswarm, serial, sim_digest, summary, topology, unique_run_id, RunDir,
+    assert_clean, exits_within, ptswarm, serial, sim_digest, summary, topology, unique_run_id,
+    RunDir,
 };
 
 /// Every category the rogue sends, as named in `summary.json`.
@@ -149,6 +150,5 @@ fn rogue_publisher_cannot_corrupt_a_running_swarm_works() {
     ] {
         assert!(count(&by[p], c) > 0, "{p}: no {c} drop: {drops}");
     }
-    let left = leftovers(&run_id);
-    assert!(left.is_empty(), "run {run_id} left {left:?}");
+    assert_clean(&run_id);
 }

@@ -5,8 +5,8 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use crate::support::{
-    assert_clean, exits_within, ptswarm, serial, sim_digest, summary, topology, unique_run_id,
-    RunDir,
+    assert_clean, children_of, exits_within, ptswarm, serial, sim_digest, summary, topology,
+    unique_run_id, RunDir,
 };
 
 fn launch(
@@ -279,42 +279,21 @@ fn paced_block_followers_run_at_the_priority_of_their_depth_works() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // The launcher's children by role: (role, --id) -> (policy, rt_priority), fields 41 and
-    // 40 of /proc/<pid>/stat (after the command name's closing parenthesis: 39 and 38).
-    let parent = launch.id().to_string();
+    // The launcher's children by role (`--id` or subcommand) -> (policy, rt_priority), fields
+    // 41 and 40 of /proc/<pid>/stat (after the command name's closing parenthesis: 39 and 38).
     let sample = || {
         let mut seen = std::collections::BTreeMap::new();
-        for entry in std::fs::read_dir("/proc").unwrap().filter_map(Result::ok) {
-            let path = entry.path();
-            let Ok(stat) = std::fs::read_to_string(path.join("stat")) else {
+        for (pid, name) in children_of(launch.id()) {
+            let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
                 continue;
             };
             let Some((_, rest)) = stat.rsplit_once(") ") else {
                 continue;
             };
             let fields: Vec<&str> = rest.split_whitespace().collect();
-            if fields.get(1) != Some(&parent.as_str()) || fields.len() < 40 {
-                continue;
+            if fields.len() >= 40 {
+                seen.insert(name, (fields[38].to_owned(), fields[37].to_owned()));
             }
-            let Ok(cmdline) = std::fs::read(path.join("cmdline")) else {
-                continue;
-            };
-            let args: Vec<String> = cmdline
-                .split(|b| *b == 0)
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect();
-            let name = match args.get(1).map(String::as_str) {
-                Some("follower") => args
-                    .iter()
-                    .position(|a| a == "--id")
-                    .and_then(|i| args.get(i + 1))
-                    .cloned()
-                    .unwrap_or_default(),
-                Some(role) => role.to_owned(),
-                None => continue,
-            };
-            let (prio, policy) = (fields[37], fields[38]);
-            seen.insert(name, (policy.to_owned(), prio.to_owned()));
         }
         seen
     };

@@ -150,6 +150,29 @@ pub fn fixture(name: &str) -> PathBuf {
     path
 }
 
+/// The processes a launcher started, by their `--id` (followers) or subcommand.
+pub fn children_of(pid: u32) -> Vec<(u32, String)> {
+    let list =
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    list.split_whitespace()
+        .filter_map(|p| p.parse::<u32>().ok())
+        .map(|p| {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            let args: Vec<String> = cmd
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let id = args
+                .iter()
+                .position(|a| a == "--id")
+                .and_then(|i| args.get(i + 1).cloned())
+                .or_else(|| args.get(1).cloned())
+                .unwrap_or_default();
+            (p, id)
+        })
+        .collect()
+}
+
 /// Waits up to `limit` for `child` (started by the test) to exit: `true` if it did; else
 /// SIGKILLs it by PID, reaps it and returns `false`.
 pub fn exits_within(child: &mut Child, limit: Duration) -> bool {
