@@ -254,6 +254,50 @@ fn launch_paced_large_swarm_blocks_under_sched_fifo_works() {
     assert_clean(&run_id);
 }
 
+/// Proves a lock-step swarm of more than 8 processes per CPU (a ring of 16 followers, 18
+/// processes) by default waits with `block` under SCHED_FIFO 20 where permitted (what
+/// `launch` prints for `auto`; `yield`, SCHED_OTHER, where not, or on more CPUs), that
+/// `--rt-priority 0` keeps it on `yield`, and that both stay bit-identical to sim.
+#[test]
+fn launch_lockstep_large_swarm_blocks_under_sched_fifo_works() {
+    let _guard = serial();
+    let topo = topology("ring-16.toml");
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let fifo = ptswarm_cli::rt::fifo_permitted(20);
+    let blocks = fifo && 18 > 8 * cpus;
+    for (extra, expected, scheduling) in [
+        (
+            &[][..],
+            if blocks { "block" } else { "yield" },
+            if blocks {
+                "SCHED_FIFO 20"
+            } else {
+                "SCHED_OTHER"
+            },
+        ),
+        (&["--rt-priority", "0"][..], "yield", "SCHED_OTHER"),
+    ] {
+        let dir = RunDir::new("launch-lockstep-ring");
+        let run_id = unique_run_id("lockstep-ring");
+        let mut args = vec!["--duration", "1"];
+        args.extend_from_slice(extra);
+        let out = launch(&topo, &dir, &run_id, &args);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            stdout.contains(&format!("launch: wait auto: {expected}")),
+            "{extra:?}: {stdout}"
+        );
+        let s = summary(&dir.0);
+        assert_eq!(s["completed"], true);
+        assert_eq!(s["scheduling"].as_str().unwrap(), scheduling, "{extra:?}");
+        assert_eq!(
+            s["trace_digest"].as_str().unwrap(),
+            sim_digest(&topo, Some("1"))
+        );
+        assert_clean(&run_id);
+    }
+}
+
 /// Proves that in a paced swarm whose followers wait with `block`, each follower runs
 /// SCHED_FIFO at the run's priority minus its depth (`rt::follower_priority`), read from
 /// `/proc/<pid>/stat` while the chain of 8 runs (F1 19, F2 18, ..., F8 12; plant and leader
@@ -261,6 +305,20 @@ fn launch_paced_large_swarm_blocks_under_sched_fifo_works() {
 /// not permitted (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= 20).
 #[test]
 fn paced_block_followers_run_at_the_priority_of_their_depth_works() {
+    block_followers_run_at_the_priority_of_their_depth(&["--rate", "1000"], "3");
+}
+
+/// Proves the same in lock-step: `--wait block` without `--rt-priority` runs SCHED_FIFO 20
+/// where permitted (`rt::default_scheduling`), the followers by depth, bit-identical to sim.
+/// Skipped, saying so, where SCHED_FIFO is not permitted.
+#[test]
+fn lockstep_block_followers_run_at_the_priority_of_their_depth_works() {
+    block_followers_run_at_the_priority_of_their_depth(&[], "60");
+}
+
+/// Launches the chain of 8 with `--wait block` and `args`, for `duration` simulated seconds,
+/// and checks each role's policy and priority while it runs, then the digest.
+fn block_followers_run_at_the_priority_of_their_depth(args: &[&str], duration: &str) {
     if !ptswarm_cli::rt::fifo_permitted(20) {
         eprintln!("skipped: SCHED_FIFO 20 is not permitted here (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= 20)");
         return;
@@ -272,7 +330,8 @@ fn paced_block_followers_run_at_the_priority_of_their_depth_works() {
     let mut launch = ptswarm()
         .arg("launch")
         .arg(&topo)
-        .args(["--run-id", &run_id, "--duration", "3", "--rate", "1000"])
+        .args(["--run-id", &run_id, "--duration", duration])
+        .args(args)
         .args(["--wait", "block", "--no-mcap", "--no-report", "--out"])
         .arg(&dir.0)
         .stdout(Stdio::null())
@@ -317,7 +376,7 @@ fn paced_block_followers_run_at_the_priority_of_their_depth_works() {
     assert_eq!(s["completed"], true);
     assert_eq!(
         s["trace_digest"].as_str().unwrap(),
-        sim_digest(&topo, Some("3"))
+        sim_digest(&topo, Some(duration))
     );
     assert_clean(&run_id);
 }

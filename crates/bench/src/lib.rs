@@ -99,14 +99,18 @@ pub const PACED_WAITS: [&str; 4] = ["timed", "hybrid", "block", "yield"];
 
 /// `wait` as `ptswarm launch` runs it for `followers` followers, lock-step (`rate_hz` `None`)
 /// or paced: `auto` resolved as `launch` resolves it (from the processes and the CPUs this
-/// process may use, which its children inherit) to one of [`WAITS`]; any other name unchanged.
+/// process may use, which its children inherit, and whether SCHED_FIFO is permitted: the
+/// bench's lock-step runs leave `--rt-priority` to `launch`) to one of [`WAITS`]; any other
+/// name unchanged.
 pub fn resolved_wait(wait: &str, followers: usize, rate_hz: Option<f64>) -> String {
+    use ptswarm_transport::sched;
     if wait != "auto" {
         return wait.to_string();
     }
     let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
-    let cpus = ptswarm_transport::sched::allowed_cpus().len();
-    ptswarm_transport::WaitStrategy::adaptive(followers + 2, cpus, period)
+    let cpus = sched::allowed_cpus().len();
+    let fifo = sched::fifo_permitted(sched::PACED_RT_PRIORITY);
+    ptswarm_transport::WaitStrategy::adaptive(followers + 2, cpus, period, fifo)
         .kind()
         .to_string()
 }

@@ -725,7 +725,10 @@ impl BenchReport {
         let (first, last) = (self.scaling.first(), self.scaling.last());
         t.push(Target::new(
             "lock-step N=64 ticks/s",
-            &format!("lock-step tree of the largest N, iceoryx2 {w}: ticks per wall second"),
+            &format!(
+                "lock-step tree of the largest N, iceoryx2 {}: ticks per wall second",
+                last.map_or(w, |p| p.wait.as_str())
+            ),
             last.map(|p| p.ticks_per_s),
             "ticks/s",
             ">=",
@@ -949,12 +952,13 @@ impl BenchReport {
                 "## (c) Scaling (generated trees, iceoryx2, the default wait `{DEFAULT_WAIT}`: {})\n",
                 self.scaling_waits_named()
             );
-            let _ = writeln!(m, "| N | round p50 | round p99 | per follower (p50 / N) | ticks/s | CPU µs/tick |\n|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "| N | wait | round p50 | round p99 | per follower (p50 / N) | ticks/s | CPU µs/tick |\n|---:|---|---:|---:|---:|---:|---:|");
             for s in &self.scaling {
                 let _ = writeln!(
                     m,
-                    "| {} | {:.1} | {:.1} | {:.2} | {} | {} |",
+                    "| {} | {} | {:.1} | {:.1} | {:.2} | {} | {} |",
                     s.n,
+                    s.wait,
                     s.round_p50_us,
                     s.round_p99_us,
                     s.per_follower_us,

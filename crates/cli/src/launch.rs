@@ -27,8 +27,9 @@ pub struct LaunchArgs {
     #[arg(long)]
     pub run_id: Option<String>,
     /// Wait strategy of every process: spin, yield, block, hybrid[:µs], timed[:µs] or auto
-    /// (default: the scenario's `[run] wait`, itself `auto` unless set). auto = yield in
-    /// lock-step; paced, timed for a swarm of at most 4 processes per CPU, block beyond.
+    /// (default: the scenario's `[run] wait`, itself `auto` unless set). auto = in lock-step
+    /// yield, or block under SCHED_FIFO beyond 8 processes per CPU where permitted; paced,
+    /// timed for a swarm of at most 4 processes per CPU, block beyond.
     #[arg(long)]
     pub wait: Option<String>,
     /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
@@ -149,7 +150,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(None) => {
             let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
             let processes = placement.local.len();
-            let chosen = WaitStrategy::adaptive(processes, cpus.len(), period);
+            let fifo = crate::rt::fifo_available(args.rt.rt_priority);
+            let chosen = WaitStrategy::adaptive(processes, cpus.len(), period, fifo);
             println!(
                 "launch: wait auto: {chosen} ({processes} processes on {} CPUs, {}; --wait to choose)",
                 cpus.len(),
@@ -201,9 +203,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         drops_dir: None,
     };
     let timeout_ms = crate::roles::tick_timeout(&peer, &scenario, rate).as_secs_f64() * 1e3;
-    // Paced with a wait that sleeps: SCHED_FIFO where permitted (`rt::default_scheduling`, the
-    // rule a role started by hand follows too), at every size (beyond 4 processes per CPU
-    // since 2026-12-24: fewer misses there too). A paced swarm that needs more than the CPUs
+    // Paced with a wait that sleeps, or lock-step with `block` (the lock-step `auto` beyond 8
+    // processes per CPU where permitted): SCHED_FIFO where permitted (`rt::default_scheduling`,
+    // the rule a role started by hand follows too), at every size (paced beyond 4 processes
+    // per CPU since 2026-12-24: fewer misses there too). A swarm that needs more than the CPUs
     // still sleeps at the end of each tick's round, and the kernel keeps 5 % of every second
     // for SCHED_OTHER (`sched_rt_runtime_us`). The plant's SCHED_IDLE recorder thread runs in
     // those gaps; when its queue fills, the plant waits for it (and the swarm with it), see
@@ -211,7 +214,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // refused), so they neither decide again nor warn 66 times.
     let processes = placement.local.len();
     if rt.rt_priority.is_none() {
-        match crate::rt::default_scheduling(rate, polling) {
+        match crate::rt::default_scheduling(rate, wait) {
             crate::rt::DefaultScheduling::Other => {}
             crate::rt::DefaultScheduling::Fifo(prio) => {
                 rt.rt_priority = Some(prio);
@@ -221,7 +224,8 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                     ""
                 };
                 println!(
-                    "launch: paced, {processes} processes on {} CPUs: SCHED_FIFO {prio}{by_depth} (--rt-priority 0 for SCHED_OTHER)",
+                    "launch: {}, {processes} processes on {} CPUs: SCHED_FIFO {prio}{by_depth} (--rt-priority 0 for SCHED_OTHER)",
+                    if rate.is_some() { "paced" } else { "lock-step" },
                     cpus.len()
                 );
             }
@@ -263,7 +267,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let pin = |k: usize| -> Vec<String> {
         cpu_of(k).map_or_else(Vec::new, |c| vec!["--cpu".into(), c.to_string()])
     };
-    if args.rt.rt_priority.is_some() && polling {
+    if args.rt.rt_priority.is_some_and(|p| p > 0) && polling {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
     common.extend(rt.forward());

@@ -151,11 +151,12 @@ pub fn wait_strategy(
         None => {
             // `launch` resolves `auto` for all its children (and passes `--wait`); a role
             // started alone does the same from the online CPUs (not its own affinity, which
-            // `--cpu` may narrow).
+            // `--cpu` may narrow) and whether it may run under SCHED_FIFO.
             Ok(WaitStrategy::adaptive(
                 s.followers.len() + 2,
                 online_cpus(),
                 period,
+                crate::rt::fifo_available(peer.rt.rt_priority),
             ))
         }
     }
@@ -301,9 +302,7 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    args.peer
-        .rt
-        .resolve_default(rate_hz, wait.polls(), "ptswarm plant");
+    args.peer.rt.resolve_default(rate_hz, wait, "ptswarm plant");
     if let Err(c) = args.peer.rt.apply("ptswarm plant") {
         return c;
     }
@@ -446,8 +445,7 @@ pub fn leader(mut args: PeerArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    args.rt
-        .resolve_default(rate_hz, wait.polls(), "ptswarm leader");
+    args.rt.resolve_default(rate_hz, wait, "ptswarm leader");
     if let Err(c) = args.rt.apply("ptswarm leader") {
         return c;
     }
@@ -530,7 +528,7 @@ pub fn follower(mut args: FollowerArgs) -> ExitCode {
         }
     };
     let who = format!("ptswarm follower {}", args.id);
-    args.peer.rt.resolve_default(rate_hz, wait.polls(), &who);
+    args.peer.rt.resolve_default(rate_hz, wait, &who);
     // With `block`, nearer the leader runs first (`rt::follower_priority`).
     args.peer.rt.rt_priority = args
         .peer

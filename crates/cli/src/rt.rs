@@ -25,9 +25,10 @@ pub struct RtArgs {
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
     /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it a
-    /// paced run whose wait sleeps (not spin or yield) runs under SCHED_FIFO 20 when
-    /// permitted, every other run SCHED_OTHER: the same rule for `launch` and for a role
-    /// started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO) a warning is
+    /// paced run whose wait sleeps (not spin or yield), and a lock-step run with `block`
+    /// (the lock-step default beyond 8 processes per CPU where permitted), run under
+    /// SCHED_FIFO 20 when permitted, every other run SCHED_OTHER: the same rule for `launch`
+    /// and for a role started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO) a warning is
     /// printed and the process stays SCHED_OTHER. A follower whose wait is `block` runs at
     /// this priority minus its depth in the graph (at least 1), so that the one nearest the
     /// leader runs first. Beware: spinning SCHED_FIFO processes on fewer cores than processes
@@ -106,9 +107,12 @@ pub use ptswarm_transport::sched::{fifo_permitted, PACED_RT_PRIORITY};
 /// The scheduling a run gets when `--rt-priority` is left out ([`default_scheduling`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DefaultScheduling {
-    /// Lock-step, or a wait that polls (`spin`, `yield`): SCHED_OTHER.
+    /// A wait that polls (`spin`, `yield`), lock-step with a wait that polls for a while
+    /// (`hybrid`, `timed`), or lock-step `block` where SCHED_FIFO is not permitted:
+    /// SCHED_OTHER.
     Other,
-    /// Paced with a wait that sleeps, and permitted: SCHED_FIFO at this priority.
+    /// Paced with a wait that sleeps, or lock-step with `block`, and permitted: SCHED_FIFO at
+    /// this priority.
     Fifo(i32),
     /// Paced with a wait that sleeps, but SCHED_FIFO at this priority is not permitted
     /// (needs CAP_SYS_NICE or RLIMIT_RTPRIO): SCHED_OTHER.
@@ -116,20 +120,41 @@ pub enum DefaultScheduling {
 }
 
 /// The one rule for the scheduling of a run without `--rt-priority`, the same for `launch`
-/// and for a role started by hand (`scripts/spawn_swarm.sh`): a paced run (`rate_hz` given)
-/// whose wait sleeps gets SCHED_FIFO [`PACED_RT_PRIORITY`] where permitted, so that no
-/// SCHED_OTHER thread of the host holds a CPU a woken role needs. Never in lock-step, nor
-/// with a polling wait: a swarm that does not sleep would hold the CPUs under SCHED_FIFO (a
-/// paced `yield` swarm missed 86 % of its deadlines so, and starved the host).
-pub fn default_scheduling(rate_hz: Option<f64>, wait_polls: bool) -> DefaultScheduling {
-    if rate_hz.is_none() || wait_polls {
+/// and for a role started by hand (`scripts/spawn_swarm.sh`):
+///
+/// * A paced run (`rate_hz` given) whose wait sleeps gets SCHED_FIFO [`PACED_RT_PRIORITY`]
+///   where permitted, so that no SCHED_OTHER thread of the host holds a CPU a woken role
+///   needs ([`DefaultScheduling::Refused`], with a warning, where not).
+/// * A lock-step run whose wait is `block` gets it too where permitted, its followers by
+///   depth ([`follower_priority`]): that is what makes `block` pay in lock-step (the default
+///   for more than [`ptswarm_transport::LARGE_LOCKSTEP_PROCESSES_PER_CORE`] processes per
+///   CPU). Where not permitted it runs SCHED_OTHER without a warning: lock-step has no
+///   deadlines, and `auto` then chooses `yield`.
+/// * Never with a wait that polls (`spin`, `yield`), nor in lock-step with one that polls
+///   for a while (`hybrid`, `timed`): a swarm that does not sleep would hold the CPUs under
+///   SCHED_FIFO (a paced `yield` swarm missed 86 % of its deadlines so, and starved the
+///   host; a lock-step `yield` tree of 64 under SCHED_FIFO starved its own start-up).
+pub fn default_scheduling(rate_hz: Option<f64>, wait: WaitStrategy) -> DefaultScheduling {
+    let sleeps = match rate_hz {
+        Some(_) => !wait.polls(),
+        None => wait == WaitStrategy::Block,
+    };
+    if !sleeps {
         return DefaultScheduling::Other;
     }
-    if fifo_permitted(PACED_RT_PRIORITY) {
-        DefaultScheduling::Fifo(PACED_RT_PRIORITY)
-    } else {
-        DefaultScheduling::Refused(PACED_RT_PRIORITY)
+    match (fifo_permitted(PACED_RT_PRIORITY), rate_hz) {
+        (true, _) => DefaultScheduling::Fifo(PACED_RT_PRIORITY),
+        (false, Some(_)) => DefaultScheduling::Refused(PACED_RT_PRIORITY),
+        (false, None) => DefaultScheduling::Other,
     }
+}
+
+/// Whether a run whose `--rt-priority` is `asked` (`None`: left out) may run under
+/// SCHED_FIFO: an explicit priority above 0, or, left out, SCHED_FIFO
+/// [`PACED_RT_PRIORITY`] permitted ([`default_scheduling`]). What `--wait auto` needs to know
+/// in lock-step ([`WaitStrategy::adaptive`]).
+pub fn fifo_available(asked: Option<i32>) -> bool {
+    asked.map_or_else(|| fifo_permitted(PACED_RT_PRIORITY), |p| p > 0)
 }
 
 /// The SCHED_FIFO priority of a follower `depth` hops from the leader, in a run whose plant
@@ -158,14 +183,19 @@ impl RtArgs {
     /// A role's `--rt-priority` when it was left out: [`default_scheduling`]'s rule, said on
     /// stderr (prefixed with `who`) when it gives SCHED_FIFO or cannot. `launch` always
     /// passes `--rt-priority` to its roles, so this only decides for roles started by hand.
-    pub fn resolve_default(&mut self, rate_hz: Option<f64>, wait_polls: bool, who: &str) {
+    pub fn resolve_default(&mut self, rate_hz: Option<f64>, wait: WaitStrategy, who: &str) {
         if self.rt_priority.is_some() {
             return;
         }
-        match default_scheduling(rate_hz, wait_polls) {
+        match default_scheduling(rate_hz, wait) {
             DefaultScheduling::Other => {}
             DefaultScheduling::Fifo(p) => {
-                eprintln!("{who}: paced with a wait that sleeps: SCHED_FIFO {p} (--rt-priority 0 for SCHED_OTHER)");
+                let how = if rate_hz.is_some() {
+                    "paced with a wait that sleeps"
+                } else {
+                    "lock-step with block"
+                };
+                eprintln!("{who}: {how}: SCHED_FIFO {p} (--rt-priority 0 for SCHED_OTHER)");
                 self.rt_priority = Some(p);
             }
             DefaultScheduling::Refused(p) => {
@@ -363,17 +393,39 @@ mod tests {
     }
 
     #[test]
-    fn default_scheduling_is_fifo_only_paced_with_a_sleeping_wait_works() {
+    fn default_scheduling_is_fifo_only_for_waits_that_sleep_works() {
         use DefaultScheduling::*;
-        assert_eq!(default_scheduling(None, false), Other, "lock-step");
-        assert_eq!(default_scheduling(None, true), Other);
-        assert_eq!(default_scheduling(Some(1000.0), true), Other, "polling");
-        let paced = default_scheduling(Some(1000.0), false);
-        if fifo_permitted(PACED_RT_PRIORITY) {
-            assert_eq!(paced, Fifo(PACED_RT_PRIORITY));
-        } else {
-            assert_eq!(paced, Refused(PACED_RT_PRIORITY));
+        use WaitStrategy::{Block, Spin, Yield};
+        let hybrid: WaitStrategy = "hybrid".parse().unwrap();
+        let timed: WaitStrategy = "timed".parse().unwrap();
+        let fifo = fifo_permitted(PACED_RT_PRIORITY);
+        for w in [Spin, Yield, hybrid, timed] {
+            assert_eq!(default_scheduling(None, w), Other, "lock-step {w}");
         }
+        for w in [Spin, Yield] {
+            assert_eq!(
+                default_scheduling(Some(1000.0), w),
+                Other,
+                "paced {w}: polls"
+            );
+        }
+        let lockstep_block = default_scheduling(None, Block);
+        assert_eq!(
+            lockstep_block,
+            if fifo { Fifo(PACED_RT_PRIORITY) } else { Other },
+            "lock-step block: SCHED_FIFO where permitted, never a warning"
+        );
+        for w in [Block, hybrid, timed] {
+            let paced = default_scheduling(Some(1000.0), w);
+            if fifo {
+                assert_eq!(paced, Fifo(PACED_RT_PRIORITY), "paced {w}");
+            } else {
+                assert_eq!(paced, Refused(PACED_RT_PRIORITY), "paced {w}");
+            }
+        }
+        assert!(!fifo_available(Some(0)));
+        assert!(fifo_available(Some(5)));
+        assert_eq!(fifo_available(None), fifo);
         // An explicit --rt-priority is kept, whatever the rule says.
         let mut sut = RtArgs {
             transport: TransportKind::Iceoryx2,
@@ -382,12 +434,22 @@ mod tests {
             mlock: false,
             no_dma_latency: false,
         };
-        sut.resolve_default(Some(1000.0), false, "test");
+        sut.resolve_default(Some(1000.0), Block, "test");
         assert_eq!(sut.rt_priority, Some(0));
         sut.rt_priority = None;
-        sut.resolve_default(None, false, "test");
-        assert_eq!(sut.rt_priority, None, "lock-step: left to SCHED_OTHER");
-        sut.resolve_default(Some(1000.0), false, "test");
+        sut.resolve_default(None, Yield, "test");
+        assert_eq!(
+            sut.rt_priority, None,
+            "lock-step yield: left to SCHED_OTHER"
+        );
+        sut.resolve_default(None, Block, "test");
+        assert_eq!(
+            sut.rt_priority.is_some(),
+            fifo,
+            "lock-step block: FIFO if permitted"
+        );
+        sut.rt_priority = None;
+        sut.resolve_default(Some(1000.0), Block, "test");
         assert!(sut.rt_priority.is_some(), "paced: decided");
     }
 

@@ -18,8 +18,9 @@ pub enum WaitSetting {
     Hybrid,
     /// Time-triggered (paced runs): sleep until just before the input is due, then poll.
     Timed,
-    /// Chosen per run from the pacing and the processes per CPU (the default): `yield` in
-    /// lock-step, `timed` for a small paced swarm, `block` for a larger one.
+    /// Chosen per run from the pacing and the processes per CPU (the default): in lock-step
+    /// `yield`, or `block` under SCHED_FIFO beyond 8 processes per CPU where permitted;
+    /// `timed` for a small paced swarm, `block` for a larger one.
     #[default]
     Auto,
 }

@@ -76,9 +76,12 @@
 //! processes of one CPU queue for it in the order the tick's data flows. In lock-step it
 //! behaves as a `hybrid` with a [`TIMED_POLL_WINDOW`] yield phase.
 //! [`WaitStrategy::adaptive`] (the CLI's `--wait auto`, its default) picks one from the
-//! pacing and the number of processes per core: `yield` in lock-step, `timed` for a small
-//! paced swarm, `block` for a larger one (whose polls would crowd the cores the late
-//! processes need).
+//! pacing, the number of processes per core and whether SCHED_FIFO is permitted: `yield` in
+//! lock-step, `block` for a lock-step swarm of more than
+//! [`LARGE_LOCKSTEP_PROCESSES_PER_CORE`] per core under SCHED_FIFO (most of its yields would
+//! hand the core to a follower whose input is not there yet), `timed` for a small paced
+//! swarm, `block` for a larger one (whose polls would crowd the cores the late processes
+//! need).
 //! Figures: `ptswarm bench` (its report says when and where it ran); this crate quotes none.
 //!
 //! # Start-up and late joiners
@@ -118,9 +121,9 @@ pub use plant::Plant;
 pub use ptswarm_msgs::Message;
 pub use telemetry::{TelemetryReader, TelemetrySource, TELEMETRY_READER};
 pub use wait::{
-    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, DEPTH_STAGGER, LIVENESS_PERIOD,
-    ON_TIME_STREAK, PHASE_WINDOW, REFRESH_PERIOD, SMALL_SWARM_PROCESSES_PER_CORE,
-    TIMED_POLL_WINDOW,
+    ParseWaitStrategyError, WaitStrategy, BLOCK_SLICE, DEPTH_STAGGER,
+    LARGE_LOCKSTEP_PROCESSES_PER_CORE, LIVENESS_PERIOD, ON_TIME_STREAK, PHASE_WINDOW,
+    REFRESH_PERIOD, SMALL_SWARM_PROCESSES_PER_CORE, TIMED_POLL_WINDOW,
 };
 
 /// Samples a receiver dropped, by reason. Counted since the endpoint was created.

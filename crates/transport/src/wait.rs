@@ -76,6 +76,11 @@ pub const DEPTH_STAGGER: Duration = Duration::from_micros(25);
 /// (6 processes) on 2 cores is small, a tree of 8 followers (10 processes) is not.
 pub const SMALL_SWARM_PROCESSES_PER_CORE: usize = 4;
 
+/// A lock-step swarm of more than this many processes per core blocks under SCHED_FIFO
+/// where permitted ([`WaitStrategy::adaptive`]); the tree of 16 followers (18 processes) on 2
+/// cores is large, the tree of 8 (10 processes) is not.
+pub const LARGE_LOCKSTEP_PROCESSES_PER_CORE: usize = 8;
+
 /// [`WaitStrategy::Timed`] learns the arrival phase of an input over windows of this many
 /// arrivals (the earliest phase of the current and the previous window).
 pub const PHASE_WINDOW: u32 = 64;
@@ -92,12 +97,22 @@ impl WaitStrategy {
 
     /// The wait strategy that adapts to the run (`--wait auto`, the default): `processes`
     /// processes (plant, leader and followers) on `cores` CPUs, paced (`period` given) or
-    /// lock-step. Chosen by measurement (alternated launches and `ptswarm bench`; the
-    /// "Choosing the wait" in docs/performance-log.md has the figures):
+    /// lock-step, `fifo` whether the run's processes may run under SCHED_FIFO (a lock-step
+    /// `block` does where permitted, see `ptswarm_cli::rt::default_scheduling`). Chosen by
+    /// measurement (alternated launches and `ptswarm bench`; the "Choosing the wait" in
+    /// docs/performance-log.md has the figures):
     ///
-    /// * Lock-step, at every size: [`WaitStrategy::Yield`]. A lock-step run takes every core
-    ///   anyway, and handing the core over with `sched_yield` costs less than a kernel
-    ///   wake-up, even with 33 processes per core.
+    /// * Lock-step, up to [`LARGE_LOCKSTEP_PROCESSES_PER_CORE`] per core, or without
+    ///   SCHED_FIFO: [`WaitStrategy::Yield`]. A lock-step run takes every core anyway, and
+    ///   handing the core over with `sched_yield` costs less than a kernel wake-up.
+    /// * Lock-step, more processes per core, under SCHED_FIFO: [`WaitStrategy::Block`], its
+    ///   followers by depth (each CPU runs the waiting follower nearest the leader first).
+    ///   With 33 processes per core most yields hand the core to a follower whose input is
+    ///   not there yet. Alternated pairs (docs/performance-log.md, 2026-12-24, 12:20 UTC):
+    ///   the tree of 64 ran more ticks/s in 13 of 15 pairs (median 1 234 against 1 086),
+    ///   with less CPU per tick and about half the round p99; the tree of 32 ahead in 5 of
+    ///   6; the tree of 16 even (4 of 8); the tree of 8 behind in 5 of 6. Without
+    ///   SCHED_FIFO, `block` gave the tree of 64 no more ticks than `yield`.
     /// * Paced, a small swarm (at most [`SMALL_SWARM_PROCESSES_PER_CORE`] per core):
     ///   [`WaitStrategy::Timed`] with the default lead and the run's period: every process
     ///   sleeps until just before its input is due and polls then, so a round is a chain of
@@ -108,9 +123,12 @@ impl WaitStrategy {
     ///   swarm, `block` missed fewer deadlines than `hybrid` under SCHED_OTHER in 12 of 14
     ///   alternated pairs of trees of 8 to 32 followers (median 6.5 against 40.5 of 4 999),
     ///   and took less CPU in all of them; a star of 32 was mixed (ahead in 5 of 9 pairs).
-    pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>) -> Self {
+    pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>, fifo: bool) -> Self {
         let cores = cores.max(1);
         match period {
+            None if fifo && processes > LARGE_LOCKSTEP_PROCESSES_PER_CORE * cores => {
+                WaitStrategy::Block
+            }
             None => WaitStrategy::Yield,
             Some(p) if processes <= SMALL_SWARM_PROCESSES_PER_CORE * cores => WaitStrategy::Timed {
                 lead: Self::DEFAULT_TIMED_LEAD,
@@ -726,19 +744,34 @@ mod tests {
             lead: WaitStrategy::DEFAULT_TIMED_LEAD,
             period: Some(P),
         };
-        for (processes, cores) in [(2, 2), (6, 2), (66, 2), (66, 0)] {
-            assert_eq!(
-                WaitStrategy::adaptive(processes, cores, None),
-                WaitStrategy::Yield
-            );
+        for fifo in [false, true] {
+            for (processes, cores) in [(2, 2), (6, 2), (10, 2), (16, 2), (8, 1), (0, 0)] {
+                assert_eq!(
+                    WaitStrategy::adaptive(processes, cores, None, fifo),
+                    WaitStrategy::Yield,
+                    "lock-step, {processes} on {cores}, fifo {fifo}"
+                );
+            }
+            assert_eq!(WaitStrategy::adaptive(2, 8, Some(P), fifo), timed);
+            assert_eq!(WaitStrategy::adaptive(6, 2, Some(P), fifo), timed);
+            assert_eq!(WaitStrategy::adaptive(8, 2, Some(P), fifo), timed);
+            for (processes, cores) in [(9, 2), (66, 2), (5, 1)] {
+                assert_eq!(
+                    WaitStrategy::adaptive(processes, cores, Some(P), fifo),
+                    WaitStrategy::Block
+                );
+            }
         }
-        assert_eq!(WaitStrategy::adaptive(2, 8, Some(P)), timed);
-        assert_eq!(WaitStrategy::adaptive(6, 2, Some(P)), timed);
-        assert_eq!(WaitStrategy::adaptive(8, 2, Some(P)), timed);
-        for (processes, cores) in [(9, 2), (66, 2), (5, 1)] {
+        for (processes, cores) in [(17, 2), (66, 2), (9, 1), (9, 0)] {
             assert_eq!(
-                WaitStrategy::adaptive(processes, cores, Some(P)),
-                WaitStrategy::Block
+                WaitStrategy::adaptive(processes, cores, None, true),
+                WaitStrategy::Block,
+                "large lock-step under SCHED_FIFO"
+            );
+            assert_eq!(
+                WaitStrategy::adaptive(processes, cores, None, false),
+                WaitStrategy::Yield,
+                "large lock-step without SCHED_FIFO"
             );
         }
     }
@@ -750,7 +783,7 @@ mod tests {
             WaitStrategy::Yield,
             WaitStrategy::Block,
             WaitStrategy::default(),
-            WaitStrategy::adaptive(6, 2, Some(P)),
+            WaitStrategy::adaptive(6, 2, Some(P), true),
         ] {
             let parsed: WaitStrategy = sut.kind().parse().unwrap();
             assert_eq!(parsed.kind(), sut.kind());
