@@ -332,7 +332,7 @@ impl<'a> Plant<'a> {
         if !waiting_for_live {
             return Ok(Barrier::Complete);
         }
-        let slice = (self.clock.now() + RETRANSMIT).min(self.cur.deadline);
+        let slice = (self.clock.now() + RETRANSMIT).min(self.next_decision());
         match self
             .tp
             .collect_cmds(self.cur.tick, &mut self.pending, &mut self.cmds, slice)
@@ -355,6 +355,29 @@ impl<'a> Plant<'a> {
         }
         self.offer()?;
         Ok(Barrier::Waiting)
+    }
+
+    /// When the barrier can next declare a pending follower lost ([`Plant::detect_hung`]):
+    /// the tick's deadline for one that has answered before, the start-up deadline for one
+    /// still starting. [`Plant::collect`] waits no later than this.
+    ///
+    /// Capped by the tick's deadline alone, the wait for tick 0 timed out at once from
+    /// 100 ms (a paced run's tick timeout) until the last follower had started, and the plant
+    /// re-offered the tick in a hot loop: 137 000 times in the 7 s start-up of a paced tree of
+    /// 64, at SCHED_FIFO 20 on a whole CPU, which the starting followers needed.
+    fn next_decision(&self) -> Instant {
+        let startup = self.wall0 + self.opts.startup_timeout;
+        (0..self.followers.len())
+            .filter(|&i| self.pending[i] && !self.followers[i].lost)
+            .map(|i| {
+                if self.followers[i].answered {
+                    self.cur.deadline
+                } else {
+                    startup
+                }
+            })
+            .min()
+            .unwrap_or(self.cur.deadline)
     }
 
     /// Polls the peers' liveness: marks dead followers (a follower already lost as hung is

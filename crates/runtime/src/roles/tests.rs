@@ -783,6 +783,60 @@ fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
     assert_eq!(plant.trace_digest, sim.trace_digest);
 }
 
+/// A follower that starts 400 ms after the plant, with a tick timeout of 10 ms (a paced run's
+/// is 100 ms): the plant waits for it with the start-up timeout and re-offers tick 0 every
+/// [`super::RETRANSMIT`], about 20 times. Before, the wait for tick 0 timed out at once from
+/// the tick timeout on, and the plant re-offered the tick in a hot loop (137 000 times in the
+/// 7 s start-up of a paced tree of 64). The run stays sim's.
+#[test]
+fn plant_waiting_for_a_late_follower_re_offers_tick_0_at_the_retransmit_period_works() {
+    let s = paper(0.05);
+    let run = TestRun::new("late-start");
+    let n = s.followers.len();
+    let clocks = Arc::new(AtomicU64::new(0));
+    let mut tp = LaggingLiveness {
+        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
+        until: 0,
+        tick: 0,
+        held: Vec::new(),
+        clocks_of: Some((0, clocks.clone())),
+    };
+    let leader = spawn_leader(&s, &run.id);
+    let early: Vec<_> = (1..n)
+        .map(|i| spawn_follower(&s, &run.id, i, false))
+        .collect();
+    let late = {
+        let (s, id) = (s.clone(), run.id.clone());
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(400));
+            spawn_follower(&s, &id, 0, false).join().unwrap()
+        })
+    };
+    let opts = plant_opts(&run, Duration::from_millis(10));
+    let plant = run_plant(
+        &s,
+        &run.dir,
+        &opts,
+        &mut tp,
+        &mut crate::faults::NoInjector,
+        &mut |_| {},
+    )
+    .unwrap();
+    drop(tp);
+    leader.join().unwrap().unwrap();
+    for f in early {
+        assert_eq!(f.join().unwrap().ok(), Some(s.ticks()));
+    }
+    assert_eq!(late.join().unwrap().ok(), Some(s.ticks()));
+    let offers = clocks.load(Ordering::SeqCst);
+    assert!(
+        (5..=60).contains(&offers),
+        "tick 0 offered {offers} times in a 400 ms start-up (every 20 ms: about 20)"
+    );
+    let sim = crate::sim::run_sim(&s, &run.dir.join("sim"), |_| {}).unwrap();
+    assert_eq!(plant.trace_digest, sim.trace_digest);
+}
+
 /// A clock that jumps instead of sleeping: paced runs take no wall time, and every pacing
 /// deadline the plant asks for is recorded.
 #[derive(Debug, Default)]
