@@ -207,6 +207,35 @@ struct LaggingLiveness {
     clocks_of: Option<(u64, Arc<AtomicU64>)>,
 }
 
+impl LaggingLiveness {
+    /// The in-process plant of `run` for `n` followers, its liveness lagging until tick
+    /// `until`, counting in `clocks_of` the clocks it publishes of that tick.
+    fn new(run: &TestRun, n: usize, until: u64, clocks_of: Option<(u64, Arc<AtomicU64>)>) -> Self {
+        Self {
+            inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
+            until,
+            tick: 0,
+            held: Vec::new(),
+            clocks_of,
+        }
+    }
+
+    /// Runs the plant of `s` with `opts` to the end, without fault injection.
+    fn run(mut self, s: &Scenario, run: &TestRun, opts: &PlantOptions) -> ptswarm_eval::RunSummary {
+        let plant = run_plant(
+            s,
+            &run.dir,
+            opts,
+            &mut self,
+            &mut crate::faults::NoInjector,
+            &mut |_| {},
+        )
+        .unwrap();
+        drop(self);
+        plant
+    }
+}
+
 impl PlantTransport for LaggingLiveness {
     fn publish_clock(&mut self, msg: &ClockMsg) -> Result<(), TransportError> {
         if let Some((tick, n)) = &self.clocks_of {
@@ -279,13 +308,7 @@ fn run_swarm_lagging(
     let t0 = Instant::now();
     let n = s.followers.len();
     let faults: Vec<FaultSpec> = faults.iter().map(|f| parse_fault(f, s).unwrap()).collect();
-    let mut tp = LaggingLiveness {
-        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
-        until: lag_until,
-        tick: 0,
-        held: Vec::new(),
-        clocks_of: None,
-    };
+    let mut tp = LaggingLiveness::new(run, n, lag_until, None);
     let leader = spawn_leader(s, &run.id);
     let followers: Vec<_> = (0..n)
         .map(|i| spawn_follower(s, &run.id, i, false))
@@ -722,13 +745,7 @@ fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
     let tick_timeout = Duration::from_secs(2);
     let published = Arc::new(AtomicU64::new(0));
     let taken = Arc::new(AtomicU64::new(u64::MAX));
-    let mut tp = LaggingLiveness {
-        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
-        until: 0,
-        tick: 0,
-        held: Vec::new(),
-        clocks_of: Some((k + 2, published.clone())),
-    };
+    let tp = LaggingLiveness::new(&run, n, 0, Some((k + 2, published.clone())));
     let leader = {
         let mut ltp = PausedLeader {
             inner: Leader::<InProcess>::new(
@@ -758,17 +775,7 @@ fn leader_behind_a_plant_waiting_ahead_takes_the_re_offer_works() {
             )
         })
         .collect();
-    let opts = plant_opts(&run, tick_timeout);
-    let plant = run_plant(
-        &s,
-        &run.dir,
-        &opts,
-        &mut tp,
-        &mut crate::faults::NoInjector,
-        &mut |_| {},
-    )
-    .unwrap();
-    drop(tp);
+    let plant = tp.run(&s, &run, &plant_opts(&run, tick_timeout));
     let answered = leader.join().unwrap().expect("the leader ends at END");
     assert!(answered < s.ticks(), "{answered}: k + 1 was skipped");
     for f in followers {
@@ -794,13 +801,7 @@ fn plant_waiting_for_a_late_follower_re_offers_tick_0_at_the_retransmit_period_w
     let run = TestRun::new("late-start");
     let n = s.followers.len();
     let clocks = Arc::new(AtomicU64::new(0));
-    let mut tp = LaggingLiveness {
-        inner: Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap(),
-        until: 0,
-        tick: 0,
-        held: Vec::new(),
-        clocks_of: Some((0, clocks.clone())),
-    };
+    let tp = LaggingLiveness::new(&run, n, 0, Some((0, clocks.clone())));
     let leader = spawn_leader(&s, &run.id);
     let early: Vec<_> = (1..n)
         .map(|i| spawn_follower(&s, &run.id, i, false))
@@ -812,17 +813,7 @@ fn plant_waiting_for_a_late_follower_re_offers_tick_0_at_the_retransmit_period_w
             spawn_follower(&s, &id, 0, false).join().unwrap()
         })
     };
-    let opts = plant_opts(&run, Duration::from_millis(10));
-    let plant = run_plant(
-        &s,
-        &run.dir,
-        &opts,
-        &mut tp,
-        &mut crate::faults::NoInjector,
-        &mut |_| {},
-    )
-    .unwrap();
-    drop(tp);
+    let plant = tp.run(&s, &run, &plant_opts(&run, Duration::from_millis(10)));
     leader.join().unwrap().unwrap();
     for f in early {
         assert_eq!(f.join().unwrap().ok(), Some(s.ticks()));
