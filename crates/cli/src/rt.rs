@@ -28,11 +28,11 @@ pub struct RtArgs {
     /// paced run whose wait sleeps (not spin or yield), and a lock-step run with `block`
     /// (the lock-step default beyond 8 processes per CPU where permitted), run under
     /// SCHED_FIFO 20 when permitted, every other run SCHED_OTHER: the same rule for `launch`
-    /// and for a role started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO) a warning is
-    /// printed and the process stays SCHED_OTHER. A follower whose wait is `block` runs at
-    /// this priority minus its depth in the graph (at least 1), so that the one nearest the
-    /// leader runs first. Beware: spinning SCHED_FIFO processes on fewer cores than processes
-    /// starve everything else.
+    /// and for a role started by hand. Without permission (CAP_SYS_NICE or RLIMIT_RTPRIO)
+    /// the process stays SCHED_OTHER, with a warning when paced. A follower whose wait is
+    /// `block` runs at this priority minus its depth in the graph (at least 1), so that the
+    /// one nearest the leader runs first. Beware: spinning SCHED_FIFO processes on fewer
+    /// cores than processes starve everything else.
     #[arg(long, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: Option<i32>,
     /// Pin the process to these CPUs (`0`, `0,1`, `0-3,6`); on failure a warning is printed
