@@ -15,10 +15,20 @@ pub const FLUSH_EVERY_TICKS: u32 = 100;
 /// Pending bytes above which the writer flushes early, whatever the tick count (8 MiB).
 const FLUSH_ABOVE_BYTES: usize = 8 << 20;
 
+/// The most a flush hands the OS in one `write` call (64 KiB).
+///
+/// The kernel does not preempt a `write` while it copies into the page cache (this VM's
+/// kernel preempts voluntarily), and returns to user space only when the call is done. 100
+/// ticks of a swarm of 64 are about 3 MiB: written at once, the call held its CPU for about
+/// 3 ms, a SCHED_IDLE recorder thread included, and every 100 ticks the followers woken on
+/// that CPU waited for it (docs/performance-log.md, 2026-12-24, 14:00 UTC). In 64 KiB calls a
+/// waiting follower gets the CPU back within one chunk's copy.
+pub const WRITE_CHUNK: usize = 64 << 10;
+
 /// Writes one trace file: magic, header, then tick and fault frames, then the end frame.
 ///
-/// Frames are encoded into an in-process buffer and written to the file with one `write` call
-/// per flush. The header and every fault are flushed at once; ticks at least every
+/// Frames are encoded into an in-process buffer and written to the file at each flush, in
+/// calls of at most [`WRITE_CHUNK`] bytes. The header and every fault are flushed at once; ticks at least every
 /// [`FLUSH_EVERY_TICKS`]; [`TraceWriter::finish`] also calls `fsync`. A writer dropped without
 /// `finish` flushes what it holds (best effort) and leaves a trace without an end frame.
 #[derive(Debug)]
@@ -86,8 +96,8 @@ impl TraceWriter {
     /// Hands every pending frame to the OS (no `fsync`).
     pub fn flush(&mut self) -> Result<(), TraceError> {
         if let Some(file) = self.file.as_mut() {
-            if !self.pending.is_empty() {
-                file.write_all(&self.pending)
+            for chunk in self.pending.chunks(WRITE_CHUNK) {
+                file.write_all(chunk)
                     .map_err(TraceError::io("write", &self.path))?;
             }
         }
@@ -113,5 +123,39 @@ impl Drop for TraceWriter {
     fn drop(&mut self) {
         // Best effort: a writer dropped on an error path still leaves every complete frame.
         let _ = self.flush();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::{sample_header, sample_tick, temp_dir};
+
+    /// Proves a flush larger than [`WRITE_CHUNK`] (99 ticks of 64 vehicles, a few MiB, held
+    /// until `finish`, then written in many `write` calls) leaves the same frames, in order,
+    /// as were written.
+    #[test]
+    fn a_flush_of_many_chunks_writes_every_frame_in_order_works() {
+        let dir = temp_dir("chunks");
+        let path = dir.path().join("trace.bin");
+        let ticks: Vec<TickRecord> = (0..u64::from(FLUSH_EVERY_TICKS - 1))
+            .map(|k| sample_tick(k, 64))
+            .collect();
+        let mut sut = TraceWriter::create(&path, &sample_header(64)).unwrap();
+        for t in &ticks {
+            sut.write_tick(t).unwrap();
+        }
+        let before = std::fs::metadata(&path).unwrap().len();
+        sut.finish(ticks.len() as u64, "00").unwrap();
+        let after = std::fs::metadata(&path).unwrap().len();
+        assert!(
+            after - before > 8 * WRITE_CHUNK as u64,
+            "one flush of {} bytes",
+            after - before
+        );
+        let read = crate::reader::read_all(&path).unwrap();
+        assert!(!read.truncated);
+        assert_eq!(read.ticks, ticks);
+        assert_eq!(read.end.map(|e| e.ticks), Some(ticks.len() as u64));
     }
 }
