@@ -17,19 +17,19 @@ const FLUSH_ABOVE_BYTES: usize = 8 << 20;
 
 /// The most a flush hands the OS in one `write` call (64 KiB).
 ///
-/// The kernel does not preempt a `write` while it copies into the page cache (this VM's
-/// kernel preempts voluntarily), and returns to user space only when the call is done. 100
-/// ticks of a swarm of 64 are about 3 MiB: written at once, the call held its CPU for about
-/// 3 ms, a SCHED_IDLE recorder thread included, and every 100 ticks the followers woken on
-/// that CPU waited for it (docs/performance-log.md, 2026-12-24, 14:00 UTC). In 64 KiB calls a
-/// waiting follower gets the CPU back within one chunk's copy.
+/// A thread in a `write` that copies into the page cache keeps its CPU until the call is
+/// done, whatever its policy: on this project's VM a SCHED_IDLE recorder writing 100 ticks
+/// of a swarm of 64 (about 3 MiB) at once held its CPU for about 3 ms while the followers
+/// woken on that CPU waited, every 100 ticks (docs/performance-log.md, 2026-12-24, 14:00
+/// UTC). The return to user space between calls lets them run: in 64 KiB calls a waiting
+/// follower gets the CPU back within one chunk's copy.
 pub const WRITE_CHUNK: usize = 64 << 10;
 
 /// Writes one trace file: magic, header, then tick and fault frames, then the end frame.
 ///
 /// Frames are encoded into an in-process buffer and written to the file at each flush, in
-/// calls of at most [`WRITE_CHUNK`] bytes. The header and every fault are flushed at once; ticks at least every
-/// [`FLUSH_EVERY_TICKS`]; [`TraceWriter::finish`] also calls `fsync`. A writer dropped without
+/// calls of at most [`WRITE_CHUNK`] bytes. The header and every fault are flushed at once;
+/// ticks at least every [`FLUSH_EVERY_TICKS`]; [`TraceWriter::finish`] also calls `fsync`. A writer dropped without
 /// `finish` flushes what it holds (best effort) and leaves a trace without an end frame.
 #[derive(Debug)]
 pub struct TraceWriter {
