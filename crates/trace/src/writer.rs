@@ -29,8 +29,9 @@ pub const WRITE_CHUNK: usize = 64 << 10;
 ///
 /// Frames are encoded into an in-process buffer and written to the file at each flush, in
 /// calls of at most [`WRITE_CHUNK`] bytes. The header and every fault are flushed at once;
-/// ticks at least every [`FLUSH_EVERY_TICKS`]; [`TraceWriter::finish`] also calls `fsync`. A writer dropped without
-/// `finish` flushes what it holds (best effort) and leaves a trace without an end frame.
+/// ticks at least every [`FLUSH_EVERY_TICKS`]; [`TraceWriter::finish`] also calls `fsync`. A
+/// writer dropped without `finish` flushes what it holds (best effort) and leaves a trace
+/// without an end frame.
 #[derive(Debug)]
 pub struct TraceWriter {
     file: Option<File>,
