@@ -552,3 +552,63 @@ fn launch_pinned_and_auto_wait_give_the_same_trace_works() {
     assert_eq!(out.status.code(), Some(2), "{out:?}");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--pin"));
 }
+
+/// Proves every process of a launched swarm maps its code with the address and the file
+/// offset equal modulo 2 MiB, what `build.rs` links the binary for (a large swarm runs about a
+/// fifth faster that way, docs/performance-log.md): read from `/proc/<pid>/maps` of the
+/// plant, the leader and each follower while a paced run lasts.
+#[test]
+fn launched_processes_map_their_code_at_2_mib_boundaries_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("code-2mib");
+    let run_id = unique_run_id("code-2mib");
+    let mut launch = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .args(["--run-id", &run_id, "--duration", "3", "--rate", "1000"])
+        .args(["--no-mcap", "--no-report", "--out"])
+        .arg(&dir.0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    const TWO_MIB: u64 = 2 << 20;
+    // role -> (address - offset) modulo 2 MiB of its executable mapping of the ptswarm file.
+    let sample = || {
+        let mut seen = std::collections::BTreeMap::new();
+        for (pid, name) in children_of(launch.id()) {
+            let exe = std::fs::read_link(format!("/proc/{pid}/exe")).unwrap_or_default();
+            let Ok(maps) = std::fs::read_to_string(format!("/proc/{pid}/maps")) else {
+                continue;
+            };
+            for line in maps.lines() {
+                let f: Vec<&str> = line.split_whitespace().collect();
+                if f.len() < 6 || f[1] != "r-xp" || std::path::Path::new(f[5]) != exe {
+                    continue;
+                }
+                let start = u64::from_str_radix(f[0].split('-').next().unwrap(), 16).unwrap();
+                let offset = u64::from_str_radix(f[2], 16).unwrap();
+                seen.insert(name.clone(), start.wrapping_sub(offset) % TWO_MIB);
+            }
+        }
+        seen
+    };
+    let roles = ["F1", "F2", "F3", "F4", "leader", "plant"];
+    let start = Instant::now();
+    let mut last = sample();
+    while last.len() < roles.len() && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+        last = sample();
+    }
+    let ended = exits_within(&mut launch, Duration::from_secs(60));
+    let expected: std::collections::BTreeMap<String, u64> =
+        roles.iter().map(|r| (r.to_string(), 0)).collect();
+    assert_eq!(
+        last, expected,
+        "(address - file offset) modulo 2 MiB of each role's code"
+    );
+    assert!(ended, "launch did not end");
+    assert_eq!(summary(&dir.0)["completed"], true);
+    assert_clean(&run_id);
+}
