@@ -14,7 +14,7 @@
 #
 # The full bench takes about 7 minutes on 2 vCPUs with one run per configuration, about 15 with
 # three, and needs root for the multi-host rows (skipped otherwise, and the README then says
-# so). Nothing else should run meanwhile.
+# so) and for installing cyclictest when it is missing. Nothing else should run meanwhile.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 readme=$here/README.md
@@ -31,6 +31,8 @@ else
   if [ ! -x "$bin" ]; then
     (cd "$here" && cargo build --release --quiet --bin ptswarm)
   fi
+  # The paced rows compare with cyclictest (Debian package rt-tests): installed if missing.
+  "$here/scripts/ensure_cyclictest.sh"
   rev=$(git -C "$here" describe --always --dirty 2>/dev/null || echo unknown)
   "$bin" bench --repeat "${PTSWARM_BENCH_REPEAT:-3}" --out "$out" \
     --topology "$here/topologies/paper.toml" "$@"
