@@ -6,7 +6,7 @@
 //! times a second, and each process needs its own address translations for the code it runs.
 //! The same objects linked both ways, the lock-step tree of 64 alternated in 5 pairs: 1 748-2 341
 //! ticks/s against 1 534-1 843, ahead in all 5; the paced one, 5 pairs: 1 039-1 083 CPU µs per
-//! tick against 1 231-1 277 (docs/performance-log.md, 2026-12-24, 15:20-15:50 UTC). The page
+//! tick against 1 231-1 277 (docs/performance-log.md, 2026-12-24, 15:30-15:55 UTC). The page
 //! cache holds much of the binary in large folios (16-128 KiB; `/proc/kpageflags`), and with
 //! the file offsets and the addresses aligned the processor can likely cover a folio's pages
 //! with fewer TLB entries; the mechanism is not measured (this VM has no TLB counters), the
