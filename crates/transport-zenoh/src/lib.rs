@@ -14,6 +14,7 @@
 //! | sender proof | none ([`Sender::Unknown`]): the core checks the payload's own fields |
 //! | notifier / listener | the subscriber callback is the wake-up: the notifier does nothing, the listener `poll(2)`s an `eventfd` the callbacks write ([`Wake`]) |
 //! | liveness | the role's token: present = alive, else absent; in the plant's poll of its peers, a role whose token vanished (and none came back) is dead, however seldom the plant polls. A killed process's TCP links close at once; a stopped or unreachable one is dropped when its lease (100 ms) expires |
+//! | links | TCP, each with its linger time turned off when a peer's token appears ([`linger`]: Zenoh sets 10 s, and the close of a cut link then held a Zenoh thread for the whole partition) |
 //! | cleanup | nothing persists on the host: a process's tokens and ports go with it |
 //!
 //! Tokens of nodes of the same process are kept in a process-wide table (Zenoh's own view of
@@ -37,6 +38,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+pub mod linger;
 pub mod wire;
 
 pub use zenoh;
@@ -250,6 +252,8 @@ struct Process {
     ids: AtomicU64,
     /// Base of publisher ids (random per process).
     pub_base: u64,
+    /// Releases the linger time of new TCP links ([`linger`]) when a peer's token appears.
+    _links: zenoh::pubsub::Subscriber<()>,
 }
 
 static PROCESS: Mutex<Option<Arc<Process>>> = Mutex::new(None);
@@ -271,6 +275,18 @@ fn process() -> Result<Arc<Process>, BackendError> {
             connect: plan.connect.clone(),
             source,
         })?;
+    // Every peer's tokens arrive right after its link's handshake (also after a reconnect).
+    let links = session
+        .liveliness()
+        .declare_subscriber("ptswarm/*/alive/**")
+        .callback(|sample| {
+            if sample.kind() == SampleKind::Put {
+                linger::release_lingering_links();
+            }
+        })
+        .wait()
+        .map_err(io_err("liveliness subscriber", "ptswarm/*/alive/**"))?;
+    linger::release_lingering_links();
     let pub_base = {
         use std::hash::{BuildHasher, Hasher};
         let mut h = std::collections::hash_map::RandomState::new().build_hasher();
@@ -283,6 +299,7 @@ fn process() -> Result<Arc<Process>, BackendError> {
         plan,
         ids: AtomicU64::new(0),
         pub_base,
+        _links: links,
     });
     *p = Some(made.clone());
     Ok(made)

@@ -76,3 +76,26 @@ fn doomed(run_id: &str, n: usize, index: usize) -> Doomed {
 }
 
 ptswarm_transport::conformance_suite!(Zenoh, doomed = doomed);
+
+/// Proves that this process's TCP link to a peer process does not linger on close: Zenoh sets
+/// `SO_LINGER` (10 s) on every link, and the session turns it off when the peer's token
+/// arrives (see `ptswarm_transport_zenoh::linger`; with the linger time, closing a cut link
+/// blocked a Zenoh thread until the network came back).
+#[test]
+fn a_peers_tcp_link_does_not_linger_on_close_works() {
+    let kill = doomed("zlinger", 2, 1);
+    let give_up = Instant::now() + Duration::from_secs(5);
+    let sockets = loop {
+        let sockets = ptswarm_transport_zenoh::linger::tcp_sockets_lingering();
+        if (!sockets.is_empty() && sockets.iter().all(|l| !l)) || Instant::now() > give_up {
+            break sockets;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    kill();
+    assert!(!sockets.is_empty(), "no TCP socket in this process");
+    assert!(
+        sockets.iter().all(|l| !l),
+        "TCP sockets with a linger time (true): {sockets:?}"
+    );
+}
