@@ -266,6 +266,32 @@ fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// Asserts that every thread of process `pid` runs SCHED_FIFO, but for the plant's recorder
+/// (SCHED_IDLE): Zenoh's runtime threads deliver what the role's SCHED_FIFO thread polls
+/// for, and left SCHED_OTHER they starved behind it (a paced two-host run missed every
+/// deadline).
+fn assert_threads_fifo(pid: u32, who: &str) {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
+    let mut seen = Vec::new();
+    for tid in tasks.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok()) {
+        let comm = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/comm"))
+            .unwrap_or_default()
+            .trim()
+            .to_owned();
+        // SAFETY: sched_getscheduler(2) on a thread id (-1 if it ended meanwhile).
+        let policy = unsafe { libc::sched_getscheduler(tid) };
+        seen.push(format!("{comm}:{policy}"));
+        assert!(
+            policy == -1 || policy == libc::SCHED_FIFO || policy == libc::SCHED_IDLE,
+            "{who}: thread {tid} ({comm}) runs policy {policy}, not SCHED_FIFO"
+        );
+    }
+    assert!(
+        seen.iter().any(|t| t.starts_with("rx-")),
+        "{who}: no Zenoh RX thread among {seen:?}"
+    );
+}
+
 /// Launchers of a paced run (`--rate 1000`: wall time = simulated time) on both hosts.
 fn paced(
     hosts: &TestHosts,
@@ -349,6 +375,7 @@ fn remote_follower_kill_and_stop_are_detected_works() {
 /// the plant through the expired Zenoh lease (F3 and F4 lost as dead, their failsafe
 /// applied), that the partitioned followers wait for the plant meanwhile instead of exiting,
 /// and that they rejoin when the link returns: both launchers exit 0 and the run completes.
+/// Before the cut, every thread of F3 and of the plant runs SCHED_FIFO ([`assert_threads_fifo`]).
 #[test]
 fn partition_is_detected_and_followers_rejoin_works() {
     let _guard = serial();
@@ -359,9 +386,10 @@ fn partition_is_detected_and_followers_rejoin_works() {
         return;
     };
     let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
-    pid_of(&b, "F3");
-    pid_of(&a, "plant");
+    let (f3, plant) = (pid_of(&b, "F3"), pid_of(&a, "plant"));
     std::thread::sleep(std::time::Duration::from_secs(4));
+    assert_threads_fifo(f3, "F3");
+    assert_threads_fifo(plant, "plant");
     hosts.link("b", false);
     std::thread::sleep(std::time::Duration::from_millis(1500));
     hosts.link("b", true);

@@ -24,7 +24,9 @@ pub struct RtArgs {
     /// `launch --host` runs: iceoryx2 inside a host, Zenoh between hosts).
     #[arg(long, value_enum, default_value_t = TransportKind::Iceoryx2)]
     pub transport: TransportKind,
-    /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER. Without it a
+    /// Run under SCHED_FIFO at this priority (1-99), or 0 for SCHED_OTHER: every thread of
+    /// the process (the transport's too: Zenoh's threads deliver what the role waits for),
+    /// but for a thread that chose its own policy (the plant's recorder). Without it a
     /// paced run whose wait sleeps (not spin or yield), and a lock-step run with `block`
     /// (the lock-step default beyond 8 processes per CPU where permitted), run under
     /// SCHED_FIFO 20 when permitted, every other run SCHED_OTHER: the same rule for `launch`
@@ -89,17 +91,47 @@ impl RtArgs {
             lock_memory(who);
         }
         if let Some(prio) = self.rt_priority.filter(|p| *p > 0) {
-            let param = libc::sched_param {
-                sched_priority: prio,
-            };
-            // SAFETY: sched_setscheduler(2) on the calling process (pid 0) with a valid param.
-            if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
-                let e = std::io::Error::last_os_error();
+            if let Err(e) = fifo_every_thread(prio) {
                 eprintln!("{who}: warning: --rt-priority {prio} not applied ({e}; needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); running SCHED_OTHER");
             }
         }
         Ok(())
     }
+}
+
+/// Puts the calling thread under SCHED_FIFO `prio`, then every other thread of this process
+/// that runs SCHED_OTHER (the transport's: Zenoh's runtime threads; the ctrl-c handler). A
+/// thread that chose its own policy (the plant's recorder, SCHED_IDLE) keeps it, and threads
+/// started later inherit the policy of the thread that starts them. The error is the calling
+/// thread's; the others are best effort.
+///
+/// The transport's threads deliver what the calling thread waits for. Left SCHED_OTHER under
+/// SCHED_FIFO pollers, they ran only when every poller on their CPU slept: over two hosts,
+/// each Zenoh sample then waited for its receiver's poll window to end, and a paced paper
+/// run missed every deadline (6 000 ticks at 441-489 ticks/s instead of 1 000;
+/// docs/performance-log.md, "Zenoh's threads under SCHED_FIFO").
+fn fifo_every_thread(prio: i32) -> std::io::Result<()> {
+    let set = |tid: libc::pid_t| {
+        let param = libc::sched_param {
+            sched_priority: prio,
+        };
+        // SAFETY: sched_setscheduler(2) on a thread id of this process (0: the calling
+        // thread) with a valid param; a thread that ended meanwhile gives ESRCH.
+        unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) == 0 }
+    };
+    if !set(0) {
+        return Err(std::io::Error::last_os_error());
+    }
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return Ok(());
+    };
+    for tid in tasks.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<libc::pid_t>().ok()) {
+        // SAFETY: sched_getscheduler(2) on a thread id of this process.
+        if unsafe { libc::sched_getscheduler(tid) } == libc::SCHED_OTHER {
+            set(tid);
+        }
+    }
+    Ok(())
 }
 
 pub use ptswarm_transport::sched::{fifo_permitted, PACED_RT_PRIORITY};
