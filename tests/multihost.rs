@@ -535,7 +535,8 @@ fn positive(v: &serde_json::Value, path: &str) -> f64 {
 
 /// Proves `ptswarm bench --only multihost --quick` measures, in one run, every row of issue 11
 /// point 7: the raw round trip between two test hosts over plain TCP and Zenoh, the paper
-/// scenario with 0, 2 and 4 followers on the second host, the tree split over two hosts, and
+/// scenario with 0, 2 and 4 followers on the second host (and paced at 1 kHz with 2 there:
+/// round and deadline misses), the tree split over two hosts, and
 /// the one-host iceoryx2 and all-Zenoh rows; each with plausible figures and the trace digest
 /// of `ptswarm sim`; the three issue-11 targets computed; nothing left behind (no namespace of
 /// the bench, no resource of any run). Speed is not asserted. Without root or network
@@ -592,6 +593,16 @@ fn bench_multihost_quick_has_every_row_works() {
                 .map(|p| p["transport"].as_str().unwrap())
                 .collect();
             assert_eq!(kinds, ["tcp", "zenoh"]);
+            let paced = &mh["paced"];
+            for k in ["/round/p50_us", "/round/p99_us", "/ticks"] {
+                positive(paced, k);
+            }
+            assert_eq!(paced["n_followers"], 4, "{paced}");
+            assert!(paced["deadline_misses"].is_u64(), "{paced}");
+            assert!(
+                said.contains("paced at 1000 Hz over the two hosts"),
+                "{said}"
+            );
             for i in 0..rtt.len() {
                 for k in ["p50_us", "p99_us", "max_us"] {
                     positive(mh, &format!("/rtt/{i}/rtt/{k}"));

@@ -6,7 +6,9 @@
 //!   Zenoh backend's own session and publishers: `ptswarm ping-pong-server --transport zenoh`
 //!   on host `b`, the client on host `a`);
 //! * the lock-step round of the paper scenario with 0, 2 and 4 followers on host `b` (one
-//!   `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts);
+//!   `ptswarm launch --host` per host: iceoryx2 inside a host, Zenoh between hosts), and the
+//!   paper scenario paced at [`PACED_RATE_HZ`] with [`PACED_REMOTE`] followers on host `b`
+//!   (round, deadline misses);
 //! * a tree of [`crate::Sizes::multihost_64_n`] followers split over the two hosts (the
 //!   subtree under F2, half of the followers, on `b`: one follower edge, F1 → F2, crosses
 //!   hosts, besides the plant's edges to every follower on `b`), with its ticks/s;
@@ -210,8 +212,14 @@ fn write_two_hosts(
     Ok(path)
 }
 
+/// Followers on host `b` in the paced row (F3, F4: `topologies/paper-two-hosts.toml`).
+pub const PACED_REMOTE: usize = 2;
+
+/// Rate of the paced row, Hz.
+pub const PACED_RATE_HZ: f64 = 1000.0;
+
 /// Steps of the multihost part (for the progress bar).
-pub const STEPS: usize = 2 + 2 + REMOTE_PAPER.len() + 1 + 2;
+pub const STEPS: usize = 2 + 2 + REMOTE_PAPER.len() + 1 + 1 + 2;
 
 fn note_run(progress: &Progress, r: &MultihostRun) {
     let f = &r.figures;
@@ -318,6 +326,7 @@ pub(crate) fn run(
     }
     let paper_text = read(&opts.topology)?;
     let n_paper = followers_in(&paper_text);
+    let mut paced_topology = None;
     for remote in REMOTE_PAPER {
         let remote = remote.min(n_paper);
         progress.step(&format!("multihost: paper, {remote} followers on host b"));
@@ -331,6 +340,25 @@ pub(crate) fn run(
             Some(f) => record(&mut mh.runs, paper("two hosts", remote, f)),
             None => progress.done(),
         }
+        if remote == PACED_REMOTE.min(n_paper) {
+            paced_topology = Some(topo);
+        }
+    }
+    if let Some(topo) = paced_topology {
+        let remote = PACED_REMOTE.min(n_paper);
+        progress.step(&format!(
+            "multihost: paper paced at {PACED_RATE_HZ} Hz, {remote} followers on host b"
+        ));
+        let name = format!("mh-paper-two-hosts-{remote}-paced");
+        let run = ctx.paced_hosts(&hosts, &HOSTS, &topo, secs, PACED_RATE_HZ, &name);
+        if let Some(p) = tolerate(ctx, progress, &mut mh.failed, run)? {
+            progress.note(&format!(
+                "paced: round p50 {:.1} us, p99 {:.1} us, {} misses of {} ticks ({:.2} %)",
+                p.round.p50_us, p.round.p99_us, p.deadline_misses, p.ticks, p.miss_pct
+            ));
+            mh.paced = Some(p);
+        }
+        progress.done();
     }
     progress.step(&format!("multihost: tree of {n}, half on host b"));
     let tree_text = read(&tree)?;

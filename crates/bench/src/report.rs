@@ -217,6 +217,10 @@ pub struct MultihostFigures {
     /// The lock-step rounds: the paper scenario on one host (iceoryx2, all-Zenoh) and over two
     /// hosts with 0, 2 and 4 followers on the second; the tree on one host and split.
     pub runs: Vec<MultihostRun>,
+    /// The paper scenario paced at 1 kHz over the two hosts with
+    /// [`PACED_REMOTE`](crate::multihost::PACED_REMOTE) followers on the second (what
+    /// `launch` gives it: wait `auto`, its scheduling); `None` when not measured.
+    pub paced: Option<PacedFigures>,
 }
 
 impl MultihostFigures {
@@ -1187,6 +1191,22 @@ impl BenchReport {
                 );
             }
             let _ = writeln!(m);
+        }
+        if let Some(p) = &mh.paced {
+            let _ = writeln!(m, "The paper scenario paced at {:.0} Hz over the two hosts, {} followers on host b (wait `{}`, {}, as `launch` gives it): a miss = a round that ended after the next tick was due.\n", p.rate_hz, crate::multihost::PACED_REMOTE, p.wait, p.sched);
+            let _ = writeln!(m, "| sim s | ticks | round p50 | round p99 | start late p99 | misses | miss % | CPU µs/tick (host a) |\n|---:|---:|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(
+                m,
+                "| {} | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} |\n",
+                p.duration_s,
+                p.ticks,
+                p.round.p50_us,
+                p.round.p99_us,
+                p.start_late.p99_us,
+                p.deadline_misses,
+                p.miss_pct,
+                opt(p.cpu_per_tick_us, 0)
+            );
         }
     }
 

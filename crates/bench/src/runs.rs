@@ -600,10 +600,72 @@ impl<'a> Ctx<'a> {
             log,
             Duration::from_secs_f64(120.0 + secs * 10.0),
         )?;
-        let path = dir.join("latency.json");
-        let lat = read_latency(&path)?;
-        let sum = read_json(&dir.join("summary.json"))?;
+        let figures = self.read_paced(name, &dir, &dir, secs, rate_hz, wait)?;
         self.prune(&dir);
+        Ok(figures)
+    }
+
+    /// (f) A scenario paced at `rate_hz` over the test hosts `on` (the first runs the plant),
+    /// each host's `ptswarm launch --host` with the wait `launch` picks (`auto`) and the
+    /// scheduling it gives (or `--rt-priority` of the bench).
+    pub(crate) fn paced_hosts(
+        &self,
+        hosts: &TestHosts,
+        on: &[&str],
+        topology: &Path,
+        secs: f64,
+        rate_hz: f64,
+        name: &str,
+    ) -> Result<PacedFigures, BenchError> {
+        let dir = self.out.join("runs").join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        let run_id = self.run_id(name);
+        let rate = format!("{rate_hz}");
+        let wait = crate::DEFAULT_WAIT;
+        let mut running: Vec<Running> = Vec::new();
+        for host in on.iter().rev() {
+            let host_dir = dir.join(host);
+            std::fs::create_dir_all(&host_dir).map_err(io_err("cannot create", &host_dir))?;
+            let mut args = launch_args(topology, &host_dir, &run_id, wait, &rate, secs, None);
+            args.extend(["--host", host].map(String::from));
+            if let Some(p) = self.rt_priority {
+                args.extend(["--rt-priority".into(), p.to_string()]);
+            }
+            let (program, args) = hosts.exec(host, &self.exe, &args);
+            let what = format!("{name}-{host}");
+            match self.spawn(&what, &program, &args) {
+                Ok((child, log)) => running.push((what, child, log)),
+                Err(e) => {
+                    for (_, child, _) in &mut running {
+                        stop(child);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        self.finish_all(running, Duration::from_secs_f64(120.0 + secs * 10.0))?;
+        let plant_dir = dir.join(on[0]);
+        let figures = self.read_paced(name, &dir, &plant_dir, secs, rate_hz, wait)?;
+        for host in on {
+            self.prune(&dir.join(host));
+        }
+        Ok(figures)
+    }
+
+    /// The figures of paced run `name` (directory `dir`) from the plant's `latency.json` and
+    /// `summary.json` in `plant_dir`.
+    fn read_paced(
+        &self,
+        name: &str,
+        dir: &Path,
+        plant_dir: &Path,
+        secs: f64,
+        rate_hz: f64,
+        wait: &str,
+    ) -> Result<PacedFigures, BenchError> {
+        let path = plant_dir.join("latency.json");
+        let lat = read_latency(&path)?;
+        let sum = read_json(&plant_dir.join("summary.json"))?;
         let p = pacing(&lat, &path)?;
         let (ticks, deadline_misses) = (p.ticks, p.deadline_misses);
         let round = stats(&p.round, "pacing.round", &path)?;
@@ -634,7 +696,7 @@ impl<'a> Ctx<'a> {
                 .as_str()
                 .map_or_else(|| sched_name(self.rt_priority), str::to_owned),
             repeats: vec![round_p99],
-            dir,
+            dir: dir.to_path_buf(),
         })
     }
 
