@@ -529,7 +529,9 @@ pub fn follower(mut args: FollowerArgs) -> ExitCode {
     };
     let who = format!("ptswarm follower {}", args.id);
     args.peer.rt.resolve_default(rate_hz, wait, &who);
-    // With `block`, nearer the leader runs first (`rt::follower_priority`).
+    // With `block`, nearer the leader runs first (`rt::follower_priority`); the transport's
+    // threads keep the run's priority.
+    args.peer.rt.threads_rt_priority = args.peer.rt.rt_priority;
     args.peer.rt.rt_priority = args
         .peer
         .rt

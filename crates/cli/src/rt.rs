@@ -49,6 +49,11 @@ pub struct RtArgs {
     /// permitted: root or write access to the device; else a warning).
     #[arg(long)]
     pub no_dma_latency: bool,
+    /// The SCHED_FIFO priority of the process's other threads (the transport's) when
+    /// `rt_priority` is above 0; `None`: `rt_priority`. A follower sets it to the run's
+    /// priority before taking its depth off (see [`fifo_every_thread`]).
+    #[arg(skip)]
+    pub threads_rt_priority: Option<i32>,
 }
 
 impl RtArgs {
@@ -91,7 +96,8 @@ impl RtArgs {
             lock_memory(who);
         }
         if let Some(prio) = self.rt_priority.filter(|p| *p > 0) {
-            if let Err(e) = fifo_every_thread(prio) {
+            let others = self.threads_rt_priority.unwrap_or(prio).clamp(prio, 99);
+            if let Err(e) = fifo_every_thread(prio, others) {
                 eprintln!("{who}: warning: --rt-priority {prio} not applied ({e}; needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); running SCHED_OTHER");
             }
         }
@@ -100,18 +106,21 @@ impl RtArgs {
 }
 
 /// Puts the calling thread under SCHED_FIFO `prio`, then every other thread of this process
-/// that runs SCHED_OTHER (the transport's: Zenoh's runtime threads; the ctrl-c handler). A
-/// thread that chose its own policy (the plant's recorder, SCHED_IDLE) keeps it, and threads
-/// started later inherit the policy of the thread that starts them. The error is the calling
-/// thread's; the others are best effort.
+/// that runs SCHED_OTHER (the transport's: Zenoh's runtime threads; the ctrl-c handler) under
+/// SCHED_FIFO `others`. A thread that chose its own policy (the plant's recorder,
+/// SCHED_IDLE) keeps it, and threads started later inherit the policy of the thread that
+/// starts them. The error is the calling thread's; the others are best effort.
 ///
 /// The transport's threads deliver what the calling thread waits for. Left SCHED_OTHER under
 /// SCHED_FIFO pollers, they ran only when every poller on their CPU slept: over two hosts,
 /// each Zenoh sample then waited for its receiver's poll window to end, and a paced paper
 /// run missed every deadline (6 000 ticks at 441-489 ticks/s instead of 1 000;
-/// docs/performance-log.md, "Zenoh's threads under SCHED_FIFO").
-fn fifo_every_thread(prio: i32) -> std::io::Result<()> {
-    let set = |tid: libc::pid_t| {
+/// docs/performance-log.md, "Zenoh's threads under SCHED_FIFO"). A follower gives them the
+/// run's priority, not its own lower one: at 20 minus the depth, the deepest followers of a
+/// two-host lock-step tree of 64 sent no keep-alive for 100 ms of start-up and lost their
+/// links.
+fn fifo_every_thread(prio: i32, others: i32) -> std::io::Result<()> {
+    let set = |tid: libc::pid_t, prio: i32| {
         let param = libc::sched_param {
             sched_priority: prio,
         };
@@ -119,7 +128,7 @@ fn fifo_every_thread(prio: i32) -> std::io::Result<()> {
         // thread) with a valid param; a thread that ended meanwhile gives ESRCH.
         unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) == 0 }
     };
-    if !set(0) {
+    if !set(0, prio) {
         return Err(std::io::Error::last_os_error());
     }
     let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
@@ -128,7 +137,7 @@ fn fifo_every_thread(prio: i32) -> std::io::Result<()> {
     for tid in tasks.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<libc::pid_t>().ok()) {
         // SAFETY: sched_getscheduler(2) on a thread id of this process.
         if unsafe { libc::sched_getscheduler(tid) } == libc::SCHED_OTHER {
-            set(tid);
+            set(tid, others);
         }
     }
     Ok(())
@@ -465,6 +474,7 @@ mod tests {
             cpu: None,
             mlock: false,
             no_dma_latency: false,
+            threads_rt_priority: None,
         };
         sut.resolve_default(Some(1000.0), Block, "test");
         assert_eq!(sut.rt_priority, Some(0));
@@ -493,6 +503,7 @@ mod tests {
             cpu: Some("0-1".into()),
             mlock: true,
             no_dma_latency: true,
+            threads_rt_priority: Some(12),
         };
         assert_eq!(
             sut.forward(),
@@ -507,6 +518,90 @@ mod tests {
                 "--no-dma-latency"
             ]
         );
+    }
+
+    /// Env var: set when this test binary runs as the child of
+    /// `every_other_thread_gets_the_transport_priority_works`.
+    const THREADS_CHILD: &str = "PTSWARM_TEST_FIFO_THREADS";
+
+    /// (priority, policy) of thread `tid`.
+    fn sched_of(tid: libc::pid_t) -> (i32, i32) {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: sched_getparam(2)/sched_getscheduler(2) on a thread of this process.
+        unsafe {
+            libc::sched_getparam(tid, &mut param);
+            (param.sched_priority, libc::sched_getscheduler(tid))
+        }
+    }
+
+    /// Not a test of its own: in the child process, a SCHED_OTHER thread and a SCHED_IDLE one
+    /// exist when [`fifo_every_thread`] runs; prints what each thread ends up with.
+    #[test]
+    fn fifo_threads_child() {
+        if std::env::var_os(THREADS_CHILD).is_none() {
+            return;
+        }
+        let tid = |tx: std::sync::mpsc::Sender<(bool, libc::pid_t)>, idle: bool| {
+            move || {
+                if idle {
+                    let p = libc::sched_param { sched_priority: 0 };
+                    // SAFETY: sched_setscheduler(2) on the calling thread, valid param.
+                    unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &p) };
+                }
+                // SAFETY: gettid(2) has no preconditions.
+                tx.send((idle, unsafe { libc::gettid() })).unwrap();
+                std::thread::sleep(std::time::Duration::from_secs(5));
+            }
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(tid(tx.clone(), false));
+        std::thread::spawn(tid(tx, true));
+        let (mut a, mut b) = (rx.recv().unwrap(), rx.recv().unwrap());
+        if a.0 {
+            std::mem::swap(&mut a, &mut b);
+        }
+        let (a, b) = (a.1, b.1);
+        let ok = fifo_every_thread(10, 12).is_ok();
+        // SAFETY: gettid(2) has no preconditions.
+        let me = unsafe { libc::gettid() };
+        let [x, y, z] = [me, a, b].map(sched_of);
+        println!(
+            "RESULT {ok} {} {} {} {} {} {}",
+            x.0, x.1, y.0, y.1, z.0, z.1
+        );
+    }
+
+    /// Proves `--rt-priority` reaches every thread of the process: the calling thread at its
+    /// priority, another SCHED_OTHER thread (the transport's) at the threads' priority, and a
+    /// thread that chose SCHED_IDLE (the recorder) left so. Run in a child process, as it
+    /// changes every thread of the process it runs in. Without permission for SCHED_FIFO it
+    /// says so and checks only that the child ran.
+    #[test]
+    fn every_other_thread_gets_the_transport_priority_works() {
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", "rt::tests::fifo_threads_child", "--nocapture"])
+            .args(["--test-threads", "1"])
+            .env(THREADS_CHILD, "1")
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let line = text
+            .lines()
+            .find_map(|l| l.split_once("RESULT ").map(|(_, r)| r))
+            .unwrap_or_else(|| panic!("no result from the child: {text}"));
+        let f: Vec<&str> = line.split(' ').collect();
+        if f[0] != "true" {
+            println!("SKIPPED: SCHED_FIFO not permitted here (CAP_SYS_NICE or RLIMIT_RTPRIO)");
+            return;
+        }
+        let n = |i: usize| f[i].parse::<i32>().unwrap();
+        assert_eq!(
+            (n(1), n(2)),
+            (10, libc::SCHED_FIFO),
+            "calling thread: {line}"
+        );
+        assert_eq!((n(3), n(4)), (12, libc::SCHED_FIFO), "other thread: {line}");
+        assert_eq!(n(6), libc::SCHED_IDLE, "idle thread: {line}");
     }
 }
 
