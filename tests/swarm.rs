@@ -61,6 +61,46 @@ fn launch_paper_is_bit_identical_to_sim_works() {
     assert_clean(&run_id);
 }
 
+/// Proves a launcher whose stdout and stderr are closed before it writes a word (`ptswarm
+/// launch ... | head -1`) runs the swarm to the end all the same: exit 0, a complete run
+/// bit-identical to sim, nothing left behind. Its messages are dropped; before, the first one
+/// panicked the launcher ("failed printing to stdout: Broken pipe", exit 101, no run).
+#[test]
+fn launch_with_closed_stdout_and_stderr_still_runs_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    let dir = RunDir::new("launch-closed-pipes");
+    let run_id = unique_run_id("closedpipe");
+    let mut child = ptswarm()
+        .arg("launch")
+        .arg(&topo)
+        .args([
+            "--run-id",
+            &run_id,
+            "--duration",
+            "1",
+            "--no-mcap",
+            "--no-report",
+        ])
+        .args(["--tick-timeout-ms", "10000", "--out"])
+        .arg(&dir.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "launch: {status}");
+    let s = summary(&dir.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("1"))
+    );
+    assert_clean(&run_id);
+}
+
 /// Proves the same invariant over the Unix-socket backend: `launch --transport uds` of the
 /// paper scenario is bit-identical to the single-process run, and leaves no socket or lock
 /// file (nor anything in iceoryx2).

@@ -82,7 +82,7 @@ pub fn bench(args: BenchArgs) -> ExitCode {
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            esay!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
@@ -119,15 +119,15 @@ fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     let report =
         run_bench(&opts).with_context(|| format!("bench into {} failed", args.out.display()))?;
-    print!("{}", report.markdown);
-    println!();
-    println!("targets (goals of issues 12 and 11, figures measured in this run, not asserted):");
+    put!("{}", report.markdown);
+    say!();
+    say!("targets (goals of issues 12 and 11, figures measured in this run, not asserted):");
     for line in report.target_lines() {
-        println!("  {line}");
+        say!("  {line}");
     }
-    println!("wrote:");
+    say!("wrote:");
     for f in &report.files {
-        println!("  {}", f.display());
+        say!("  {}", f.display());
     }
     Ok(())
 }

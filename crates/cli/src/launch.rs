@@ -152,7 +152,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             let processes = placement.local.len();
             let fifo = crate::rt::fifo_available(args.rt.rt_priority);
             let chosen = WaitStrategy::adaptive(processes, cpus.len(), period, fifo);
-            println!(
+            say!(
                 "launch: wait auto: {chosen} ({processes} processes on {} CPUs, {}; --wait to choose)",
                 cpus.len(),
                 if period.is_some() {
@@ -168,13 +168,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
         Ok(f) => f,
         Err(e) => {
-            eprintln!("error: --fault: {e}");
+            esay!("error: --fault: {e}");
             return ExitCode::from(2);
         }
     };
     let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
     if let Err(e) = ptswarm_msgs::ServiceNames::new(&run_id) {
-        eprintln!("error: --run-id {run_id:?}: {e}");
+        esay!("error: --run-id {run_id:?}: {e}");
         return ExitCode::from(2);
     }
     let mut rt = args.rt.clone();
@@ -223,7 +223,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 } else {
                     ""
                 };
-                println!(
+                say!(
                     "launch: {}, {processes} processes on {} CPUs: SCHED_FIFO {prio}{by_depth} (--rt-priority 0 for SCHED_OTHER)",
                     if rate.is_some() { "paced" } else { "lock-step" },
                     cpus.len()
@@ -231,7 +231,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             }
             crate::rt::DefaultScheduling::Refused(prio) => {
                 rt.rt_priority = Some(0);
-                eprintln!(
+                esay!(
                     "launch: warning: SCHED_FIFO {prio} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); the paced swarm runs SCHED_OTHER and may miss deadlines while kernel threads hold a CPU"
                 );
             }
@@ -239,14 +239,14 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     }
     common.extend(["--tick-timeout-ms".into(), timeout_ms.to_string()]);
     if let Some(Err(e)) = args.rt.cpu.as_deref().map(crate::rt::parse_cpu_list) {
-        eprintln!(
+        esay!(
             "error: --cpu {}: {e}",
             args.rt.cpu.as_deref().unwrap_or_default()
         );
         return ExitCode::from(2);
     }
     if args.pin && args.rt.cpu.is_some() {
-        eprintln!("error: --pin and --cpu: choose one (--pin pins each process to one CPU, round robin; --cpu pins every process to one list)");
+        esay!("error: --pin and --cpu: choose one (--pin pins each process to one CPU, round robin; --cpu pins every process to one list)");
         return ExitCode::from(2);
     }
     // Pinned (`--pin`, or by default a swarm of at most 4 processes per CPU without `--cpu`):
@@ -257,7 +257,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let small = processes <= ptswarm_transport::SMALL_SWARM_PROCESSES_PER_CORE * cpus.len();
     let pinned = args.pin || (small && !args.no_pin && args.rt.cpu.is_none());
     if pinned && !args.pin && cpus.len() > 1 {
-        println!(
+        say!(
             "launch: {processes} processes on {} CPUs: pinned round robin (plant, leader, followers; --no-pin to let the kernel place them)",
             cpus.len()
         );
@@ -401,14 +401,14 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-        println!(
+        say!(
             "launch: run id {run_id}, plant pid {}, leader + {} followers",
             plant.child.id(),
             scenario.followers.len()
         );
         procs.insert(0, plant);
     } else {
-        println!(
+        say!(
             "launch: run id {run_id}, host {}: {} processes (the plant runs on host {})",
             placement.host_name.as_deref().unwrap_or("-"),
             procs.len(),
@@ -429,7 +429,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 signal(p, libc::SIGTERM);
             }
             if plant_local && plant_status.is_none() {
-                println!("launch: stopping; the plant writes the run's outputs (Ctrl-C again to kill every process now)");
+                say!("launch: stopping; the plant writes the run's outputs (Ctrl-C again to kill every process now)");
             }
         }
         if plant_local && plant_status.is_none() {
@@ -491,14 +491,14 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         );
     }
     let plant_ok = plant_status.map(|s| s.success()).unwrap_or(false);
-    println!(
+    say!(
         "launch: {} processes finished in {:.2} s wall",
         statuses.len(),
         started.elapsed().as_secs_f64()
     );
     for (role, code) in &statuses {
         if *code != Some(0) {
-            println!(
+            say!(
                 "  {role}: exit {}",
                 code.map(|c| c.to_string())
                     .unwrap_or_else(|| "by signal".into())
@@ -542,14 +542,14 @@ impl Placement {
         let Some(name) = &args.host else {
             let env = if args.rt.transport == TransportKind::Zenoh {
                 multihost::single_host_env(scenario).map_err(|e| {
-                    eprintln!("error: --transport zenoh: no free local ports: {e}");
+                    esay!("error: --transport zenoh: no free local ports: {e}");
                     ExitCode::FAILURE
                 })?
             } else {
                 Vec::new()
             };
             if args.rt.transport == TransportKind::Routed {
-                eprintln!("error: --transport routed is what --host NAME runs; give --host");
+                esay!("error: --transport routed is what --host NAME runs; give --host");
                 return Err(ExitCode::from(2));
             }
             return Ok(Placement {
@@ -563,12 +563,12 @@ impl Placement {
         };
         let file = args.topology.display();
         let Some(hosts) = &scenario.hosts else {
-            eprintln!("error: --host {name}: {file} has no [[host]] tables");
+            esay!("error: --host {name}: {file} has no [[host]] tables");
             return Err(ExitCode::from(2));
         };
         let Some(h) = hosts.index(name) else {
             let known: Vec<&str> = hosts.hosts.iter().map(|h| h.name.as_str()).collect();
-            eprintln!(
+            esay!(
                 "error: --host {name}: {file} has no such host (known: {})",
                 known.join(", ")
             );
@@ -578,14 +578,14 @@ impl Placement {
             args.rt.transport,
             TransportKind::Iceoryx2 | TransportKind::Routed
         ) {
-            eprintln!(
+            esay!(
                 "error: --host runs iceoryx2 inside the host and Zenoh between hosts; drop --transport {}",
                 args.rt.transport
             );
             return Err(ExitCode::from(2));
         }
         if args.run_id.is_none() {
-            eprintln!("error: --host {name}: give the same --run-id to the launcher of every host");
+            esay!("error: --host {name}: give the same --run-id to the launcher of every host");
             return Err(ExitCode::from(2));
         }
         let (local, remote): (Vec<Placed>, Vec<Placed>) =

@@ -17,6 +17,34 @@
 //! - [`sweep`]: `ptswarm sweep`, parameter studies over any scenario key.
 #![warn(missing_docs)]
 
+/// `println!` that drops the line instead of panicking when stdout is closed
+/// (`ptswarm launch ... | head -1`): what the command does does not depend on anyone reading
+/// its messages, and a launcher that panicked there left no run behind (exit 101).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `print!` that drops the text instead of panicking when stdout is closed (see `say!`).
+macro_rules! put {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let mut out = std::io::stdout();
+        let _ = write!(out, $($arg)*);
+        let _ = out.flush();
+    }};
+}
+
+/// `eprintln!` that drops the line instead of panicking when stderr is closed (see `say!`).
+macro_rules! esay {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod bench;
 pub mod cpu;
 pub mod inject;
@@ -215,7 +243,7 @@ impl McapArgs {
         }
         if let Some(k) = self.mcap_every {
             if k == 0 {
-                eprintln!("error: --mcap-every 0: must be >= 1 (--no-mcap turns it off)");
+                esay!("error: --mcap-every 0: must be >= 1 (--no-mcap turns it off)");
                 return Err(ExitCode::from(2));
             }
             scenario.run.mcap_every = k;
@@ -239,7 +267,7 @@ impl McapArgs {
 /// Loads a scenario or prints the error (file:line: field: message) and returns exit code 2.
 pub fn load_scenario(path: &Path) -> Result<Scenario, ExitCode> {
     Scenario::load(path).map_err(|e| {
-        eprintln!("error: {e}");
+        esay!("error: {e}");
         ExitCode::from(2)
     })
 }
@@ -256,7 +284,7 @@ pub fn apply_duration(scenario: &mut Scenario, duration: Option<f64>) -> Result<
     if let Some(d) = duration {
         let ticks = d / scenario.dt;
         if !(d > 0.0 && d.is_finite()) || (ticks - ticks.round()).abs() > 1e-6 {
-            eprintln!(
+            esay!(
                 "error: --duration {d}: must be a positive multiple of dt = {}",
                 scenario.dt
             );
@@ -308,12 +336,12 @@ pub fn maybe_report(dir: &Path, disabled: bool) {
         return;
     }
     match write_report(dir) {
-        Ok(files) => println!(
+        Ok(files) => say!(
             "report: {} files, see {}",
             files.len(),
             dir.join("report.md").display()
         ),
-        Err(e) => eprintln!("warning: report not written: {e}"),
+        Err(e) => esay!("warning: report not written: {e}"),
     }
 }
 
@@ -324,17 +352,17 @@ pub fn write_report(dir: &Path) -> Result<Vec<PathBuf>, String> {
 
 /// Prints the summary table of a finished run.
 pub fn print_summary(summary: &ptswarm_eval::RunSummary) {
-    print!("{}", summary.print_table());
+    put!("{}", summary.print_table());
 }
 
 /// `ptswarm export <run-dir> --mcap`.
 fn export(run_dir: &Path, mcap: bool, topology: Option<&Path>, every: u64) -> ExitCode {
     if !mcap {
-        eprintln!("error: export: choose a format (--mcap)");
+        esay!("error: export: choose a format (--mcap)");
         return ExitCode::from(2);
     }
     if every == 0 {
-        eprintln!("error: --mcap-every 0: must be >= 1");
+        esay!("error: --mcap-every 0: must be >= 1");
         return ExitCode::from(2);
     }
     let scenario = match topology.map(load_scenario).transpose() {
@@ -347,11 +375,11 @@ fn export(run_dir: &Path, mcap: bool, topology: Option<&Path>, every: u64) -> Ex
     };
     match ptswarm_foxglove::export_run(run_dir, scenario.as_ref(), options) {
         Ok(path) => {
-            println!("{}", path.display());
+            say!("{}", path.display());
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: export of {}: {e}", run_dir.display());
+            esay!("error: export of {}: {e}", run_dir.display());
             ExitCode::FAILURE
         }
     }
@@ -384,12 +412,12 @@ pub fn main() -> ExitCode {
         } => match load_scenario(&topology) {
             Ok(s) if list_followers => {
                 for f in &s.followers {
-                    println!("{}", f.name);
+                    say!("{}", f.name);
                 }
                 ExitCode::SUCCESS
             }
             Ok(s) => {
-                println!(
+                say!(
                     "{}: ok ({} followers, {} ticks of {} s, protocol {})",
                     topology.display(),
                     s.followers.len(),
@@ -397,7 +425,7 @@ pub fn main() -> ExitCode {
                     s.dt,
                     s.protocol.as_str()
                 );
-                println!("{}", s.graph_summary());
+                say!("{}", s.graph_summary());
                 ExitCode::SUCCESS
             }
             Err(code) => code,
@@ -425,7 +453,7 @@ pub fn main() -> ExitCode {
             match result {
                 Ok(summary) => {
                     print_summary(&summary);
-                    println!(
+                    say!(
                         "sim: {} ticks in {:.2} s wall; results in {}",
                         scenario.ticks(),
                         started.elapsed().as_secs_f64(),
@@ -435,7 +463,7 @@ pub fn main() -> ExitCode {
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
-                    eprintln!("error: sim failed: {e}");
+                    esay!("error: sim failed: {e}");
                     ExitCode::FAILURE
                 }
             }
@@ -453,12 +481,12 @@ pub fn main() -> ExitCode {
         Command::Report { run_dir } => match write_report(&run_dir) {
             Ok(files) => {
                 for f in &files {
-                    println!("{}", f.display());
+                    say!("{}", f.display());
                 }
                 ExitCode::SUCCESS
             }
             Err(e) => {
-                eprintln!("error: report of {}: {e}", run_dir.display());
+                esay!("error: report of {}: {e}", run_dir.display());
                 ExitCode::from(2)
             }
         },
@@ -473,7 +501,7 @@ pub fn main() -> ExitCode {
                 Kind::Random => ptswarm_scenario::GraphKind::Random,
             };
             if n == 0 || n > ptswarm_scenario::MAX_FOLLOWERS {
-                eprintln!(
+                esay!(
                     "error: --n {n}: must be 1..={}",
                     ptswarm_scenario::MAX_FOLLOWERS
                 );
@@ -481,16 +509,16 @@ pub fn main() -> ExitCode {
             }
             let text = ptswarm_scenario::generate(kind, n, seed);
             if let Err(e) = std::fs::write(&out, text) {
-                eprintln!("error: cannot write {}: {e}", out.display());
+                esay!("error: cannot write {}: {e}", out.display());
                 return ExitCode::from(2);
             }
             match Scenario::load(&out) {
                 Ok(_) => {
-                    println!("wrote {}", out.display());
+                    say!("wrote {}", out.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
-                    eprintln!("error: generated file does not validate (a bug): {e}");
+                    esay!("error: generated file does not validate (a bug): {e}");
                     ExitCode::FAILURE
                 }
             }
@@ -500,7 +528,7 @@ pub fn main() -> ExitCode {
         Command::Clean => {
             for kind in rt::TransportKind::PROCESS_BACKENDS {
                 let n = ptswarm_transports::cleanup_stale(kind);
-                println!("clean: {kind}: removed what {n} dead processes left behind");
+                say!("clean: {kind}: removed what {n} dead processes left behind");
             }
             ExitCode::SUCCESS
         }
@@ -509,11 +537,11 @@ pub fn main() -> ExitCode {
             tcp: Some(addr), ..
         }) => match ptswarm_bench::tcp::tcp_ping_pong_server(&addr) {
             Ok(n) => {
-                println!("tcp ping-pong server: {n} pings echoed");
+                say!("tcp ping-pong server: {n} pings echoed");
                 ExitCode::SUCCESS
             }
             Err(e) => {
-                eprintln!("error: tcp ping-pong server: {e}");
+                esay!("error: tcp ping-pong server: {e}");
                 ExitCode::FAILURE
             }
         },
@@ -548,7 +576,7 @@ fn ping_pong_client(side: &PingPongArgs, iterations: usize, out: &std::path::Pat
             Ok(w) => ptswarm_transports::ping_pong_client(transport, run_id, w, iterations)
                 .map_err(|e| e.to_string()),
             Err(e) => {
-                eprintln!("error: --wait {wait}: {e}");
+                esay!("error: --wait {wait}: {e}");
                 return ExitCode::from(2);
             }
         },
@@ -556,7 +584,7 @@ fn ping_pong_client(side: &PingPongArgs, iterations: usize, out: &std::path::Pat
     let rtts = match rtts {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("error: ping-pong client: {e}");
+            esay!("error: ping-pong client: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -568,7 +596,7 @@ fn ping_pong_client(side: &PingPongArgs, iterations: usize, out: &std::path::Pat
     match std::fs::write(out, doc.to_string()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: cannot write {}: {e}", out.display());
+            esay!("error: cannot write {}: {e}", out.display());
             ExitCode::from(2)
         }
     }
@@ -579,17 +607,17 @@ fn event_ping_pong_server(run_id: &str, kind: &str) -> ExitCode {
     let kind: ptswarm_bench::event::EventKind = match kind.parse() {
         Ok(k) => k,
         Err(e) => {
-            eprintln!("error: --kind: {e}");
+            esay!("error: --kind: {e}");
             return ExitCode::from(2);
         }
     };
     match ptswarm_bench::event::event_ping_pong_server(kind, run_id) {
         Ok(n) => {
-            println!("event ping-pong server: {n} pings echoed");
+            say!("event ping-pong server: {n} pings echoed");
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: event ping-pong server: {e}");
+            esay!("error: event ping-pong server: {e}");
             ExitCode::FAILURE
         }
     }

@@ -102,7 +102,7 @@ pub fn raise_open_files(role: LimitRole, n: usize) -> Result<(), LimitError> {
 /// [`raise_open_files`] for a command: prints the refusal and returns exit code 2.
 pub fn ensure_open_files(role: LimitRole, n: usize) -> Result<(), ExitCode> {
     raise_open_files(role, n).map_err(|e| {
-        eprintln!("error: {e}");
+        esay!("error: {e}");
         ExitCode::from(2)
     })
 }

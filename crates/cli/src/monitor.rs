@@ -61,7 +61,7 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
     ) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
+            esay!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
             return ExitCode::FAILURE;
         }
     };
@@ -111,7 +111,7 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
                         m.formation_error[i]
                     ));
                 }
-                print!("{out}");
+                put!("{out}");
                 let _ = std::io::stdout().flush();
                 if args.once {
                     return ExitCode::SUCCESS;
@@ -119,14 +119,15 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
             }
             Ok(None) => {}
             Err(e) => {
-                eprintln!("error: telemetry: {e}");
+                esay!("error: telemetry: {e}");
                 return ExitCode::FAILURE;
             }
         }
         if last.elapsed() > Duration::from_secs_f64(args.timeout_s) {
-            eprintln!(
+            esay!(
                 "monitor: no telemetry on ptswarm/{}/telemetry for {} s; exiting",
-                args.run_id, args.timeout_s
+                args.run_id,
+                args.timeout_s
             );
             return ExitCode::FAILURE;
         }
@@ -165,7 +166,7 @@ fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
     let mut server = match LiveServer::start(args.bind, &desc) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("error: {e}");
+            esay!("error: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -173,12 +174,12 @@ fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
     let mut reader = match ptswarm_transports::telemetry_reader(args.transport, &args.run_id, n) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
+            esay!("error: cannot open ptswarm/{}/telemetry: {e}", args.run_id);
             server.stop();
             return ExitCode::FAILURE;
         }
     };
-    println!(
+    say!(
         "monitor: Foxglove WebSocket server on ws://{} (Foxglove: Open connection -> Foxglove WebSocket); run {}",
         server.local_addr(),
         args.run_id
@@ -211,14 +212,15 @@ fn serve_foxglove(args: &MonitorArgs) -> ExitCode {
             }
             Ok(_) => {}
             Err(e) => {
-                eprintln!("error: telemetry: {e}");
+                esay!("error: telemetry: {e}");
                 return ExitCode::FAILURE;
             }
         }
         if last.elapsed() > Duration::from_secs_f64(args.timeout_s) {
-            eprintln!(
+            esay!(
                 "monitor: no telemetry on ptswarm/{}/telemetry for {} s; exiting",
-                args.run_id, args.timeout_s
+                args.run_id,
+                args.timeout_s
             );
             server.stop();
             return ExitCode::FAILURE;

@@ -127,7 +127,7 @@ pub fn role_scenario(peer: &PeerArgs) -> Result<Scenario, ExitCode> {
         },
     )?;
     if let Err(e) = ptswarm_msgs::ServiceNames::new(&peer.run_id) {
-        eprintln!("error: --run-id {:?}: {e}", peer.run_id);
+        esay!("error: --run-id {:?}: {e}", peer.run_id);
         return Err(ExitCode::from(2));
     }
     Ok(s)
@@ -182,7 +182,7 @@ pub fn requested_wait(cli: Option<&str>, s: &Scenario) -> Result<Option<WaitStra
 /// Parses `--wait` (not `auto`, which the caller resolves), with the error on stderr.
 pub fn parse_wait(w: &str) -> Result<WaitStrategy, ExitCode> {
     w.parse().map_err(|e| {
-        eprintln!("error: --wait {w}: {e}");
+        esay!("error: --wait {w}: {e}");
         ExitCode::from(2)
     })
 }
@@ -213,7 +213,7 @@ pub fn parse_rate(rate: &str) -> Result<Option<f64>, ExitCode> {
     match rate.parse::<f64>() {
         Ok(r) if r.is_finite() && r > 0.0 && r <= 100_000.0 => Ok(Some(r)),
         _ => {
-            eprintln!("error: --rate {rate}: expected `max` or a rate in Hz in (0, 100000]");
+            esay!("error: --rate {rate}: expected `max` or a rate in Hz in (0, 100000]");
             Err(ExitCode::from(2))
         }
     }
@@ -262,14 +262,14 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
         None => serde_json::json!({}),
         Some(Ok(v @ serde_json::Value::Object(_))) => v,
         Some(_) => {
-            eprintln!("error: --extra-json: expected a JSON object");
+            esay!("error: --extra-json: expected a JSON object");
             return ExitCode::from(2);
         }
     };
     let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &s) {
         Ok(f) => f,
         Err(e) => {
-            eprintln!("error: --fault: {e}");
+            esay!("error: --fault: {e}");
             return ExitCode::from(2);
         }
     };
@@ -366,13 +366,13 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
         let cores = cpu["cores"].as_f64().unwrap_or(0.0);
         let cpus = online_cpus();
         if let Some(w) = rate_hz.and_then(|r| crate::cpu::saturation_warning(cores, cpus, r)) {
-            eprintln!("plant: warning: {w}");
+            esay!("plant: warning: {w}");
         }
         // And one whose misses came with the VM's host taking the CPUs away is told that.
         let misses = crate::cpu::paced_misses(&args.out);
         if let (Some(steal), Some(misses)) = (cpu["host_steal_ms"].as_u64(), misses) {
             if let Some(w) = crate::cpu::steal_warning(steal, misses, ticks) {
-                eprintln!("plant: warning: {w}");
+                esay!("plant: warning: {w}");
             }
         }
         entries.push(("cpu", cpu));
@@ -395,7 +395,7 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
                 .get("wall_time_s")
                 .and_then(serde_json::Value::as_f64)
                 .unwrap_or(total);
-            println!(
+            say!(
                 "plant: {} ticks in {run:.2} s wall ({:.0} ticks/s), {total:.2} s with start-up and outputs; results in {}",
                 s.ticks(),
                 s.ticks() as f64 / run,
@@ -485,7 +485,7 @@ pub fn follower(mut args: FollowerArgs) -> ExitCode {
     }
     let Some(index) = s.follower_index(&args.id) else {
         let names: Vec<&str> = s.followers.iter().map(|f| f.name.as_str()).collect();
-        eprintln!(
+        esay!(
             "error: --id {}: no such follower in {} (known: {})",
             args.id,
             args.peer.topology.display(),
@@ -562,7 +562,7 @@ pub fn ping_pong_server(run_id: &str, wait: &str, transport: TransportKind) -> E
     let wait: WaitStrategy = match wait.parse() {
         Ok(w) => w,
         Err(e) => {
-            eprintln!("error: --wait {wait}: {e}");
+            esay!("error: --wait {wait}: {e}");
             return ExitCode::from(2);
         }
     };

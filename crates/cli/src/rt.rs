@@ -85,11 +85,11 @@ impl RtArgs {
     pub fn apply(&self, who: &str) -> Result<(), std::process::ExitCode> {
         if let Some(list) = &self.cpu {
             let cpus = parse_cpu_list(list).map_err(|e| {
-                eprintln!("error: --cpu {list}: {e}");
+                esay!("error: --cpu {list}: {e}");
                 std::process::ExitCode::from(2)
             })?;
             if let Err(e) = pin_to(&cpus) {
-                eprintln!("{who}: warning: --cpu {list} not applied ({e}); running unpinned");
+                esay!("{who}: warning: --cpu {list} not applied ({e}); running unpinned");
             }
         }
         if self.mlock {
@@ -98,7 +98,7 @@ impl RtArgs {
         if let Some(prio) = self.rt_priority.filter(|p| *p > 0) {
             let others = self.threads_rt_priority.unwrap_or(prio).clamp(prio, 99);
             if let Err(e) = fifo_every_thread(prio, others) {
-                eprintln!("{who}: warning: --rt-priority {prio} not applied ({e}; needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); running SCHED_OTHER");
+                esay!("{who}: warning: --rt-priority {prio} not applied ({e}; needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {prio}); running SCHED_OTHER");
             }
         }
         Ok(())
@@ -236,11 +236,11 @@ impl RtArgs {
                 } else {
                     "lock-step with block"
                 };
-                eprintln!("{who}: {how}: SCHED_FIFO {p} (--rt-priority 0 for SCHED_OTHER)");
+                esay!("{who}: {how}: SCHED_FIFO {p} (--rt-priority 0 for SCHED_OTHER)");
                 self.rt_priority = Some(p);
             }
             DefaultScheduling::Refused(p) => {
-                eprintln!("{who}: warning: SCHED_FIFO {p} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {p}); running SCHED_OTHER, and the paced run may miss deadlines while other threads hold a CPU");
+                esay!("{who}: warning: SCHED_FIFO {p} not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {p}); running SCHED_OTHER, and the paced run may miss deadlines while other threads hold a CPU");
                 self.rt_priority = Some(0);
             }
         }
@@ -301,7 +301,7 @@ impl DmaLatency {
         match opened {
             Ok(f) => DmaLatency::Held(f),
             Err(e) => {
-                eprintln!(
+                esay!(
                     "{who}: warning: {} not held at 0 ({e}; needs root or write access to it); \
                      wake-ups from idle CPUs may cost tens of µs more (--no-dma-latency silences this)",
                     Self::DEVICE
@@ -346,7 +346,7 @@ fn lock_memory(who: &str) {
         // SAFETY: geteuid(2) cannot fail.
         && unsafe { libc::geteuid() } != 0;
     let flags = if limited {
-        eprintln!(
+        esay!(
             "{who}: warning: RLIMIT_MEMLOCK is {} KiB: --mlock locks the current memory only (MCL_CURRENT)",
             lim.rlim_cur / 1024
         );
@@ -357,7 +357,7 @@ fn lock_memory(who: &str) {
     // SAFETY: mlockall(2) has no memory-safety preconditions.
     if unsafe { libc::mlockall(flags) } != 0 {
         let e = std::io::Error::last_os_error();
-        eprintln!("{who}: warning: --mlock not applied ({e}; raise RLIMIT_MEMLOCK or grant CAP_IPC_LOCK); running unlocked");
+        esay!("{who}: warning: --mlock not applied ({e}; raise RLIMIT_MEMLOCK or grant CAP_IPC_LOCK); running unlocked");
     }
 }
 
@@ -565,9 +565,14 @@ mod tests {
         // SAFETY: gettid(2) has no preconditions.
         let me = unsafe { libc::gettid() };
         let [x, y, z] = [me, a, b].map(sched_of);
-        println!(
+        say!(
             "RESULT {ok} {} {} {} {} {} {}",
-            x.0, x.1, y.0, y.1, z.0, z.1
+            x.0,
+            x.1,
+            y.0,
+            y.1,
+            z.0,
+            z.1
         );
     }
 
@@ -591,7 +596,7 @@ mod tests {
             .unwrap_or_else(|| panic!("no result from the child: {text}"));
         let f: Vec<&str> = line.split(' ').collect();
         if f[0] != "true" {
-            println!("SKIPPED: SCHED_FIFO not permitted here (CAP_SYS_NICE or RLIMIT_RTPRIO)");
+            say!("SKIPPED: SCHED_FIFO not permitted here (CAP_SYS_NICE or RLIMIT_RTPRIO)");
             return;
         }
         let n = |i: usize| f[i].parse::<i32>().unwrap();

@@ -483,7 +483,7 @@ pub fn sweep(args: SweepArgs) -> ExitCode {
     match run(&args) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: sweep: {e:#}");
+            esay!("error: sweep: {e:#}");
             ExitCode::from(2)
         }
     }
@@ -493,7 +493,7 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.topology)
         .with_context(|| format!("read {}", args.topology.display()))?;
     if let Err(e) = Scenario::from_toml_str(&text, &args.topology) {
-        eprintln!("error: {e}");
+        esay!("error: {e}");
         return Ok(ExitCode::from(2));
     }
     let axes: Vec<Axis> = args
@@ -527,7 +527,7 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
         let dir = args.out.join("runs").join(format!("{n:04}"));
         let file = dir.join("scenario.toml");
         if let Err(e) = Scenario::from_toml_str(&variant, &file) {
-            eprintln!("error: variant {n} ({label}) is refused: {e}");
+            esay!("error: variant {n} ({label}) is refused: {e}");
             return Ok(ExitCode::from(2));
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("create {}", dir.display()))?;
@@ -538,7 +538,7 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    eprintln!(
+    esay!(
         "sweep: {} runs ({}), {jobs} at a time, mode {:?}; results in {}",
         variants.len(),
         axes.iter()
@@ -626,7 +626,7 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
                     }
                     pb.inc(1);
                     if pb.is_hidden() {
-                        eprintln!(
+                        esay!(
                             "sweep: run {} {} {}: final error {}",
                             row.run,
                             row.set
@@ -678,12 +678,12 @@ fn run(args: &SweepArgs) -> Result<ExitCode> {
     let plots = match plots::write_plots(&args.out, &axes, &rows, &args.topology) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("warning: sweep plots not written: {e:#}");
+            esay!("warning: sweep plots not written: {e:#}");
             Vec::new()
         }
     };
-    print!("{}", table(&axes, &rows));
-    println!(
+    put!("{}", table(&axes, &rows));
+    say!(
         "sweep: {} of {} runs in {wall:.1} s wall with {jobs} jobs ({} ok, {} diverged, {} failed{}); {} plots; see {}",
         rows.len(),
         combos.len(),
