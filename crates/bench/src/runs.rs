@@ -419,27 +419,15 @@ impl<'a> Ctx<'a> {
         name: &str,
     ) -> Result<LockstepRun, BenchError> {
         let dir = self.out.join("runs").join(name);
-        let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
-        let mut running: Vec<Running> = Vec::new();
-        for host in on.iter().rev() {
-            let host_dir = dir.join(host);
-            std::fs::create_dir_all(&host_dir).map_err(io_err("cannot create", &host_dir))?;
-            let mut args = launch_args(topology, &host_dir, &run_id, wait, "max", secs, None);
-            args.extend(["--host", host].map(String::from));
-            let (program, args) = hosts.exec(host, &self.exe, &args);
-            let what = format!("{name}-{host}");
-            match self.spawn(&what, &program, &args) {
-                Ok((child, log)) => running.push((what, child, log)),
-                Err(e) => {
-                    for (_, child, _) in &mut running {
-                        stop(child);
-                    }
-                    return Err(e);
-                }
-            }
-        }
-        self.finish_all(running, Duration::from_secs_f64(120.0 + secs * 60.0))?;
+        self.launch_on_hosts(
+            hosts,
+            on,
+            &dir,
+            name,
+            |host_dir| launch_args(topology, host_dir, &run_id, wait, "max", secs, None),
+            Duration::from_secs_f64(120.0 + secs * 60.0),
+        )?;
         let run = read_lockstep(&dir.join(on[0]), name, &run_id, "routed", wait, secs)?;
         for host in on {
             self.prune(&dir.join(host));
@@ -618,19 +606,50 @@ impl<'a> Ctx<'a> {
         name: &str,
     ) -> Result<PacedFigures, BenchError> {
         let dir = self.out.join("runs").join(name);
-        let _ = std::fs::remove_dir_all(&dir);
         let run_id = self.run_id(name);
         let rate = format!("{rate_hz}");
         let wait = crate::DEFAULT_WAIT;
+        self.launch_on_hosts(
+            hosts,
+            on,
+            &dir,
+            name,
+            |host_dir| {
+                let mut args = launch_args(topology, host_dir, &run_id, wait, &rate, secs, None);
+                if let Some(p) = self.rt_priority {
+                    args.extend(["--rt-priority".into(), p.to_string()]);
+                }
+                args
+            },
+            Duration::from_secs_f64(120.0 + secs * 10.0),
+        )?;
+        let plant_dir = dir.join(on[0]);
+        let figures = self.read_paced(name, &dir, &plant_dir, secs, rate_hz, wait)?;
+        for host in on {
+            self.prune(&dir.join(host));
+        }
+        Ok(figures)
+    }
+
+    /// Runs `ptswarm launch --host` on each test host of `on` (the others first: the first
+    /// runs the plant), the arguments of each from `args` of its directory under `dir`, and
+    /// waits for all of them (at most `timeout`).
+    fn launch_on_hosts(
+        &self,
+        hosts: &TestHosts,
+        on: &[&str],
+        dir: &Path,
+        name: &str,
+        args: impl Fn(&Path) -> Vec<String>,
+        timeout: Duration,
+    ) -> Result<(), BenchError> {
+        let _ = std::fs::remove_dir_all(dir);
         let mut running: Vec<Running> = Vec::new();
         for host in on.iter().rev() {
             let host_dir = dir.join(host);
             std::fs::create_dir_all(&host_dir).map_err(io_err("cannot create", &host_dir))?;
-            let mut args = launch_args(topology, &host_dir, &run_id, wait, &rate, secs, None);
+            let mut args = args(&host_dir);
             args.extend(["--host", host].map(String::from));
-            if let Some(p) = self.rt_priority {
-                args.extend(["--rt-priority".into(), p.to_string()]);
-            }
             let (program, args) = hosts.exec(host, &self.exe, &args);
             let what = format!("{name}-{host}");
             match self.spawn(&what, &program, &args) {
@@ -643,13 +662,7 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
-        self.finish_all(running, Duration::from_secs_f64(120.0 + secs * 10.0))?;
-        let plant_dir = dir.join(on[0]);
-        let figures = self.read_paced(name, &dir, &plant_dir, secs, rate_hz, wait)?;
-        for host in on {
-            self.prune(&dir.join(host));
-        }
-        Ok(figures)
+        self.finish_all(running, timeout)
     }
 
     /// The figures of paced run `name` (directory `dir`) from the plant's `latency.json` and
