@@ -114,7 +114,7 @@ impl RtArgs {
 /// The transport's threads deliver what the calling thread waits for. Left SCHED_OTHER under
 /// SCHED_FIFO pollers, they ran only when every poller on their CPU slept: over two hosts,
 /// each Zenoh sample then waited for its receiver's poll window to end, and a paced paper
-/// run missed every deadline (6 000 ticks at 441-489 ticks/s instead of 1 000;
+/// run missed every deadline (6 000 ticks at 446-505 ticks/s instead of 1 000;
 /// docs/performance-log.md, "Zenoh's threads under SCHED_FIFO"). A follower gives them the
 /// run's priority, not its own lower one: at 20 minus the depth, the deepest followers of a
 /// two-host lock-step tree of 64 sent no keep-alive for 100 ms of start-up and lost their

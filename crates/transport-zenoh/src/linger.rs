@@ -27,13 +27,8 @@ use rustix::net::{sockopt, AddressFamily, SocketType};
 /// Turns `SO_LINGER` off on every TCP socket of this process that has it on. Returns how many
 /// it changed. Errors (a descriptor closed meanwhile, no `/proc`) skip that descriptor.
 pub fn release_lingering_links() -> usize {
-    let Ok(dir) = std::fs::read_dir("/proc/self/fd") else {
-        return 0;
-    };
-    let fds: Vec<i32> = dir
-        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
-        .collect();
-    fds.into_iter()
+    own_fds()
+        .into_iter()
         .filter(|&raw| {
             // SAFETY: the borrow lasts only for the socket-option calls below. If another
             // thread closed `raw` since the directory was read, they fail with EBADF; if the
@@ -50,16 +45,25 @@ pub fn release_lingering_links() -> usize {
 /// The TCP sockets of this process and whether each lingers on close (`true`: a linger time is
 /// set). For tests and diagnostics.
 pub fn tcp_sockets_lingering() -> Vec<bool> {
-    let Ok(dir) = std::fs::read_dir("/proc/self/fd") else {
-        return Vec::new();
-    };
-    dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
+    own_fds()
+        .into_iter()
         .filter_map(|raw| {
             // SAFETY: as in `release_lingering_links`; only read here.
             let fd = unsafe { BorrowedFd::borrow_raw(raw) };
             is_tcp(fd).then(|| matches!(sockopt::socket_linger(fd), Ok(Some(_))))
         })
         .collect()
+}
+
+/// The open descriptors of this process (`/proc/self/fd`; none where it cannot be read).
+fn own_fds() -> Vec<i32> {
+    std::fs::read_dir("/proc/self/fd").map_or_else(
+        |_| Vec::new(),
+        |dir| {
+            dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                .collect()
+        },
+    )
 }
 
 fn is_tcp(fd: BorrowedFd<'_>) -> bool {
