@@ -1193,7 +1193,7 @@ impl BenchReport {
             let _ = writeln!(m);
         }
         if let Some(p) = &mh.paced {
-            let _ = writeln!(m, "The paper scenario paced at {:.0} Hz over the two hosts, {} followers on host b (wait `{}`, {}, as `launch` gives it): a miss = a round that ended after the next tick was due.\n", p.rate_hz, crate::multihost::PACED_REMOTE, p.wait, p.sched);
+            let _ = writeln!(m, "The paper scenario paced at {:.0} Hz over the two hosts, {} followers on host b (wait `{}`, {}, as `launch` gives it): a miss = a round that ended after the next tick was due.\n", p.rate_hz, crate::multihost::PACED_REMOTE.min(p.n_followers), p.wait, p.sched);
             let _ = writeln!(m, "| sim s | ticks | round p50 | round p99 | start late p99 | misses | miss % | CPU µs/tick (host a) |\n|---:|---:|---:|---:|---:|---:|---:|---:|");
             let _ = writeln!(
                 m,

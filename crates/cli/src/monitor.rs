@@ -112,7 +112,6 @@ pub fn monitor(args: MonitorArgs) -> ExitCode {
                     ));
                 }
                 put!("{out}");
-                let _ = std::io::stdout().flush();
                 if args.once {
                     return ExitCode::SUCCESS;
                 }
