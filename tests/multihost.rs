@@ -118,7 +118,8 @@ fn launch_on(
 }
 
 /// Proves `launch --transport zenoh` (6 processes, every edge a Zenoh TCP link on
-/// 127.0.0.1) gives the same trace as the single-process run, and leaves nothing behind.
+/// 127.0.0.1) gives the same trace as the single-process run, and leaves nothing behind;
+/// `--zenoh-lease-ms` is taken (the launcher says which lease its links have).
 #[test]
 fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
     let _guard = serial();
@@ -131,10 +132,12 @@ fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
         .arg("--out")
         .arg(&dir.0)
         .args(["--run-id", &run_id, "--no-report", "--transport", "zenoh"])
-        .args(["--tick-timeout-ms", "10000"])
+        .args(["--tick-timeout-ms", "10000", "--zenoh-lease-ms", "250"])
         .output()
         .unwrap();
     assert!(out.status.success(), "launch failed: {}", text(&out));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("lease 250 ms"), "{said}");
     let s = summary(&dir.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 30_000);
@@ -177,6 +180,15 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     assert!(a.status.success(), "host a: {}", text(&a));
     assert!(b.status.success(), "host b: {}", text(&b));
+    // 4 and 2 processes on 2 CPUs: the default lease; `auto` knows the swarm spans hosts.
+    for (host, out) in [("a", &a), ("b", &b)] {
+        let said = String::from_utf8_lossy(&out.stdout);
+        assert!(said.contains("lease 100 ms"), "host {host}: {said}");
+        assert!(
+            said.contains("lock-step, across hosts"),
+            "host {host}: {said}"
+        );
+    }
     let s = summary(&dir_a.0);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], 30_000);
@@ -341,6 +353,14 @@ fn remote_follower_kill_and_stop_are_detected_works() {
     };
     let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
     let (f3, f4) = (pid_of(&b, "F3"), pid_of(&b, "F4"));
+    // The lease the launcher chose (2 processes on 2 CPUs: the default) is F4's.
+    let env = std::fs::read(format!("/proc/{f4}/environ")).unwrap();
+    assert!(
+        env.split(|b| *b == 0)
+            .any(|kv| kv == b"PTSWARM_ZENOH_LEASE_MS=100"),
+        "F4's environment: {}",
+        String::from_utf8_lossy(&env)
+    );
     std::thread::sleep(std::time::Duration::from_secs(4));
     signal(f3, libc::SIGKILL);
     std::thread::sleep(std::time::Duration::from_secs(2));
@@ -478,6 +498,11 @@ fn launch_host_refusals_exit_2_works() {
             "no such host (known: a, b)",
         ),
         ("paper-two-hosts.toml", vec!["--host", "a"], "same --run-id"),
+        (
+            "paper-two-hosts.toml",
+            vec!["--host", "a", "--run-id", "x3", "--zenoh-lease-ms", "5"],
+            "--zenoh-lease-ms",
+        ),
     ] {
         let out = ptswarm()
             .arg("launch")

@@ -100,9 +100,14 @@ pub const PACED_WAITS: [&str; 4] = ["timed", "hybrid", "block", "yield"];
 /// `wait` as `ptswarm launch` runs it for `followers` followers, lock-step (`rate_hz` `None`)
 /// or paced: `auto` resolved as `launch` resolves it (from the processes and the CPUs this
 /// process may use, which its children inherit, and whether SCHED_FIFO is permitted: the
-/// bench's lock-step runs leave `--rt-priority` to `launch`) to one of [`WAITS`]; any other
-/// name unchanged.
-pub fn resolved_wait(wait: &str, followers: usize, rate_hz: Option<f64>) -> String {
+/// bench's lock-step runs leave `--rt-priority` to `launch`, and whether the swarm spans
+/// hosts) to one of [`WAITS`]; any other name unchanged.
+pub fn resolved_wait(
+    wait: &str,
+    followers: usize,
+    rate_hz: Option<f64>,
+    across_hosts: bool,
+) -> String {
     use ptswarm_transport::sched;
     if wait != "auto" {
         return wait.to_string();
@@ -110,7 +115,7 @@ pub fn resolved_wait(wait: &str, followers: usize, rate_hz: Option<f64>) -> Stri
     let period = rate_hz.map(|r| Duration::from_secs_f64(1.0 / r));
     let cpus = sched::allowed_cpus().len();
     let fifo = sched::fifo_permitted(sched::PACED_RT_PRIORITY);
-    ptswarm_transport::WaitStrategy::adaptive(followers + 2, cpus, period, fifo)
+    ptswarm_transport::WaitStrategy::adaptive(followers + 2, cpus, period, fifo, across_hosts)
         .kind()
         .to_string()
 }
@@ -696,7 +701,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             })?
             .followers
             .len();
-        let headline_wait = resolved_wait(DEFAULT_WAIT, followers, Some(rate));
+        let headline_wait = resolved_wait(DEFAULT_WAIT, followers, Some(rate), false);
         let other_dma = if dma {
             "paced-1khz-no-dma-latency"
         } else {

@@ -310,7 +310,7 @@ pub(crate) fn run(
     };
     // The raw round trip is two processes in lock-step: `auto` as `launch` would resolve it
     // (the ping-pong takes no `auto`).
-    let rtt_wait = crate::resolved_wait(w, 0, None);
+    let rtt_wait = crate::resolved_wait(w, 0, None, false);
     for kind in ["tcp", "zenoh"] {
         progress.step(&format!("multihost: raw round trip a <-> b over {kind}"));
         if let Some(p) = tolerate(

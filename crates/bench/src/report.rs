@@ -604,7 +604,7 @@ impl BenchReport {
     /// ([`crate::DEFAULT_WAIT`] resolved for its followers, 4 when it did not run).
     pub fn default_lockstep_wait(&self) -> String {
         let n = self.lockstep.first().map_or(4, |r| r.n_followers);
-        crate::resolved_wait(DEFAULT_WAIT, n, None)
+        crate::resolved_wait(DEFAULT_WAIT, n, None, false)
     }
 
     /// The waits of the scaling points, each once, in order (e.g. `yield`).

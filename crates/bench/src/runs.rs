@@ -685,7 +685,7 @@ impl<'a> Ctx<'a> {
         let round_p99 = round.p99_us;
         Ok(PacedFigures {
             name: name.to_string(),
-            wait: crate::resolved_wait(wait, lat.follower_order.len(), Some(rate_hz)),
+            wait: crate::resolved_wait(wait, lat.follower_order.len(), Some(rate_hz), false),
             n_followers: lat.follower_order.len(),
             dma_latency: sum["dma_latency"].as_str().unwrap_or("unknown").to_string(),
             cpu_per_tick_us: sum["cpu"]["per_tick_us"].as_f64(),
@@ -902,7 +902,7 @@ pub fn read_lockstep(
         name: name.to_string(),
         run_id: run_id.to_string(),
         transport: transport.to_string(),
-        wait: crate::resolved_wait(wait, lat.follower_order.len(), None),
+        wait: crate::resolved_wait(wait, lat.follower_order.len(), None, transport == "routed"),
         n_followers: lat.follower_order.len(),
         duration_s: secs,
         ticks,

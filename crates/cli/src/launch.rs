@@ -28,8 +28,9 @@ pub struct LaunchArgs {
     pub run_id: Option<String>,
     /// Wait strategy of every process: spin, yield, block, hybrid[:µs], timed[:µs] or auto
     /// (default: the scenario's `[run] wait`, itself `auto` unless set). auto = in lock-step
-    /// yield, or block under SCHED_FIFO beyond 8 processes per CPU where permitted; paced,
-    /// timed for a swarm of at most 4 processes per CPU, block beyond.
+    /// yield, or block under SCHED_FIFO beyond 8 processes per CPU where permitted (on one
+    /// host; across hosts yield); paced, timed for a swarm of at most 4 processes per CPU,
+    /// block beyond.
     #[arg(long)]
     pub wait: Option<String>,
     /// Pin each process to one CPU of those the launcher may use, round robin: the plant to the
@@ -68,6 +69,11 @@ pub struct LaunchArgs {
     /// to the others.
     #[arg(long, value_name = "NAME")]
     pub host: Option<String>,
+    /// Zenoh link lease of this host's processes, in ms (with --host, or --transport zenoh): a
+    /// stopped peer or a cut link is seen after about this long. Default: 25 ms per process
+    /// per CPU of this host, at least 100 (a busy host's keep-alives wait for a CPU).
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
+    pub zenoh_lease_ms: Option<u64>,
 }
 
 /// A unique run id: `r<pid>-<ns since epoch, hex>`.
@@ -137,11 +143,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(r) => r.or(scenario.run.rate_hz),
         Err(c) => return c,
     };
-    let placement = match Placement::of(&args, &scenario) {
+    let cpus = ptswarm_transport::sched::allowed_cpus();
+    let placement = match Placement::of(&args, &scenario, cpus.len()) {
         Ok(p) => p,
         Err(c) => return c,
     };
-    let cpus = ptswarm_transport::sched::allowed_cpus();
     // `--wait` or the scenario's, checked before anything starts; `auto` (the default) is
     // resolved here for every child, from the processes of this host only (the others run on
     // other CPUs), and every child is given the result.
@@ -151,15 +157,17 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
             let processes = placement.local.len();
             let fifo = crate::rt::fifo_available(args.rt.rt_priority);
-            let chosen = WaitStrategy::adaptive(processes, cpus.len(), period, fifo);
+            let across_hosts = !placement.remote.is_empty();
+            let chosen = WaitStrategy::adaptive(processes, cpus.len(), period, fifo, across_hosts);
             say!(
-                "launch: wait auto: {chosen} ({processes} processes on {} CPUs, {}; --wait to choose)",
+                "launch: wait auto: {chosen} ({processes} processes on {} CPUs, {}{}; --wait to choose)",
                 cpus.len(),
                 if period.is_some() {
                     "paced"
                 } else {
                     "lock-step"
-                }
+                },
+                if across_hosts { ", across hosts" } else { "" }
             );
             chosen
         }
@@ -415,6 +423,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             placement.plant_host.as_deref().unwrap_or("-")
         );
     }
+    if let Some(ms) = placement.lease_ms {
+        say!("launch: Zenoh links of this host: lease {ms} ms (--zenoh-lease-ms to choose)");
+    }
     let started = Instant::now();
     let mut term_at: Option<Instant> = None;
     let mut plant_done_at: Option<Instant> = None;
@@ -534,14 +545,24 @@ struct Placement {
     plant_host: Option<String>,
     /// The processes of other hosts: name, host.
     remote: Vec<(String, String)>,
+    /// The lease of this host's Zenoh links (ms), when its processes use Zenoh.
+    lease_ms: Option<u64>,
 }
 
 impl Placement {
-    fn of(args: &LaunchArgs, scenario: &Scenario) -> Result<Placement, ExitCode> {
+    /// Which processes start here; `cpus`: how many CPUs this host gives them (the Zenoh
+    /// lease grows with the processes per CPU, `--zenoh-lease-ms`).
+    fn of(args: &LaunchArgs, scenario: &Scenario, cpus: usize) -> Result<Placement, ExitCode> {
         let everyone = multihost::all(scenario);
+        let lease_for = |processes: usize| {
+            args.zenoh_lease_ms
+                .unwrap_or_else(|| ptswarm_transport_zenoh::lease_for_load(processes, cpus))
+        };
         let Some(name) = &args.host else {
-            let env = if args.rt.transport == TransportKind::Zenoh {
-                multihost::single_host_env(scenario).map_err(|e| {
+            let lease_ms =
+                (args.rt.transport == TransportKind::Zenoh).then(|| lease_for(everyone.len()));
+            let env = if let Some(lease_ms) = lease_ms {
+                multihost::single_host_env(scenario, lease_ms).map_err(|e| {
                     esay!("error: --transport zenoh: no free local ports: {e}");
                     ExitCode::FAILURE
                 })?
@@ -559,6 +580,7 @@ impl Placement {
                 host_name: None,
                 plant_host: None,
                 remote: Vec::new(),
+                lease_ms,
             });
         };
         let file = args.topology.display();
@@ -590,11 +612,12 @@ impl Placement {
         }
         let (local, remote): (Vec<Placed>, Vec<Placed>) =
             everyone.into_iter().partition(|p| hosts.host_of(*p) == h);
+        let lease_ms = lease_for(local.len());
         Ok(Placement {
             kind: TransportKind::Routed,
             env: local
                 .iter()
-                .map(|p| (*p, multihost::routed_env(scenario, hosts, *p)))
+                .map(|p| (*p, multihost::routed_env(scenario, hosts, *p, lease_ms)))
                 .collect(),
             local,
             host_name: Some(name.clone()),
@@ -608,6 +631,7 @@ impl Placement {
                     )
                 })
                 .collect(),
+            lease_ms: Some(lease_ms),
         })
     }
 

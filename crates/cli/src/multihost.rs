@@ -77,8 +77,8 @@ pub fn all(scenario: &Scenario) -> Vec<Placed> {
 }
 
 /// The environment of each process of `--transport zenoh` on one host: a free port on
-/// `127.0.0.1` each, connections to earlier partners.
-pub fn single_host_env(scenario: &Scenario) -> std::io::Result<Vec<(Placed, Env)>> {
+/// `127.0.0.1` each, connections to earlier partners, links with a lease of `lease_ms`.
+pub fn single_host_env(scenario: &Scenario, lease_ms: u64) -> std::io::Result<Vec<(Placed, Env)>> {
     let everyone = all(scenario);
     let mut ports = Vec::new();
     // Hold every listener until all ports are chosen, so that no two processes get the same.
@@ -107,7 +107,7 @@ pub fn single_host_env(scenario: &Scenario) -> std::io::Result<Vec<(Placed, Env)
                     .filter(|q| *q < p)
                     .map(endpoint)
                     .collect(),
-                lease_ms: zenoh::DEFAULT_LEASE_MS,
+                lease_ms,
             };
             (p, plan.to_env())
         })
@@ -115,8 +115,9 @@ pub fn single_host_env(scenario: &Scenario) -> std::io::Result<Vec<(Placed, Env)
 }
 
 /// The environment of process `p` on its host in a multi-host run: its host name, the roles
-/// on other hosts (routed over Zenoh) and, when it has a partner there, its Zenoh endpoints.
-pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed) -> Env {
+/// on other hosts (routed over Zenoh) and, when it has a partner there, its Zenoh endpoints
+/// and links with a lease of `lease_ms`.
+pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed, lease_ms: u64) -> Env {
     let h = hosts.host_of(p);
     let remote: Vec<Placed> = all(scenario)
         .into_iter()
@@ -130,7 +131,7 @@ pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed) -> Env {
             .filter(|q| hosts.host_of(*q) != h && *q < p)
             .map(|q| hosts.connect_endpoint(q).to_string())
             .collect(),
-        lease_ms: zenoh::DEFAULT_LEASE_MS,
+        lease_ms,
     };
     let mut env = plan.to_env();
     env.push((

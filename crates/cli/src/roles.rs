@@ -151,12 +151,16 @@ pub fn wait_strategy(
         None => {
             // `launch` resolves `auto` for all its children (and passes `--wait`); a role
             // started alone does the same from the online CPUs (not its own affinity, which
-            // `--cpu` may narrow) and whether it may run under SCHED_FIFO.
+            // `--cpu` may narrow), whether it may run under SCHED_FIFO and whether some
+            // roles run on other hosts (`PTSWARM_REMOTE_ROLES`).
+            let across_hosts = std::env::var(ptswarm_transports::routed::REMOTE_ENV)
+                .is_ok_and(|v| !v.trim().is_empty());
             Ok(WaitStrategy::adaptive(
                 s.followers.len() + 2,
                 online_cpus(),
                 period,
                 crate::rt::fifo_available(peer.rt.rt_priority),
+                across_hosts,
             ))
         }
     }

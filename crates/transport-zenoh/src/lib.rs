@@ -56,7 +56,28 @@ pub const HOST_ENV: &str = "PTSWARM_HOST";
 pub const LEASE_ENV: &str = "PTSWARM_ZENOH_LEASE_MS";
 /// Link lease: a peer that sends nothing (not even a keep-alive) for this long is dropped,
 /// its tokens with it. 100 ms detects a stopped host or a cut link in about 100-170 ms.
+/// The lease of a busy host is longer ([`lease_for_load`]).
 pub const DEFAULT_LEASE_MS: u64 = 100;
+/// The lease [`lease_for_load`] gives each process a CPU of its host is shared by.
+pub const LEASE_MS_PER_PROCESS_PER_CPU: u64 = 25;
+
+/// The link lease of the processes of a host that runs `processes` of the swarm's processes
+/// on `cpus` CPUs: [`LEASE_MS_PER_PROCESS_PER_CPU`] per process per CPU, at least
+/// [`DEFAULT_LEASE_MS`] (so up to 4 processes per CPU, and the paper scenario on any host,
+/// keep 100 ms; 34 processes on 2 CPUs get 425 ms).
+///
+/// A keep-alive goes out every quarter lease, from a Zenoh thread that waits for a CPU behind
+/// the host's other processes. With 34 processes on each of two test hosts sharing 2 CPUs
+/// (a lock-step tree of 64), links expired after 100 ms at start-up and now and then later
+/// (followers reported dead and back, once with a different trace digest): in 4 of 21 runs
+/// with 100 ms, none of 18 with 400-500 ms, which also ran more ticks per second
+/// (docs/performance-log.md, 2026-12-24, 20:50 UTC). The price is detection: a stopped
+/// process or a cut link is seen after about one lease (a killed one at once: its links
+/// close).
+pub fn lease_for_load(processes: usize, cpus: usize) -> u64 {
+    let per_cpu = processes.div_ceil(cpus.max(1)) as u64;
+    (LEASE_MS_PER_PROCESS_PER_CPU * per_cpu).max(DEFAULT_LEASE_MS)
+}
 /// Samples a subscriber's ring holds before the oldest is dropped (counted as stale).
 pub const QUEUE_CAPACITY: usize = 16;
 /// How long [`Zenoh::run_resources`] waits for the tokens of other processes.
@@ -859,5 +880,23 @@ impl Listen for ZenohListener {
         poll_readable(&[self.wake.fd()], timeout)?;
         self.wake.drain();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lease_grows_with_the_processes_per_cpu_works() {
+        // The paper scenario (6 processes) on one host of 2 CPUs, or split over two.
+        assert_eq!(lease_for_load(6, 2), DEFAULT_LEASE_MS);
+        assert_eq!(lease_for_load(3, 2), DEFAULT_LEASE_MS);
+        assert_eq!(lease_for_load(8, 2), DEFAULT_LEASE_MS);
+        // One host's half of the tree of 64 on 2 CPUs.
+        assert_eq!(lease_for_load(34, 2), 425);
+        assert_eq!(lease_for_load(66, 2), 825);
+        assert_eq!(lease_for_load(34, 0), 34 * LEASE_MS_PER_PROCESS_PER_CPU);
+        assert_eq!(lease_for_load(0, 2), DEFAULT_LEASE_MS);
     }
 }

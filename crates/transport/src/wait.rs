@@ -98,7 +98,8 @@ impl WaitStrategy {
     /// The wait strategy that adapts to the run (`--wait auto`, the default): `processes`
     /// processes (plant, leader and followers) on `cores` CPUs, paced (`period` given) or
     /// lock-step, `fifo` whether the run's processes may run under SCHED_FIFO (a lock-step
-    /// `block` does where permitted, see `ptswarm_cli::rt::default_scheduling`). Chosen by
+    /// `block` does where permitted, see `ptswarm_cli::rt::default_scheduling`),
+    /// `across_hosts` whether some of the swarm's processes run on other hosts. Chosen by
     /// measurement (alternated launches and `ptswarm bench`; the "Choosing the wait" in
     /// docs/performance-log.md has the figures):
     ///
@@ -113,6 +114,11 @@ impl WaitStrategy {
     ///   with less CPU per tick and about half the round p99; the tree of 32 ahead in 5 of
     ///   6; the tree of 16 even (4 of 8); the tree of 8 behind in 5 of 6. Without
     ///   SCHED_FIFO, `block` gave the tree of 64 no more ticks than `yield`.
+    /// * Lock-step across hosts: [`WaitStrategy::Yield`] at any size (and so SCHED_OTHER).
+    ///   The tree of 64 over two test hosts (34 processes each, on the same 2 CPUs), 6
+    ///   alternated pairs: 88-190 ticks/s (median 112) with `block` under SCHED_FIFO,
+    ///   155-304 (median 257) with `yield`, at about half the CPU per tick
+    ///   (docs/performance-log.md, 2026-12-24, 20:50 UTC).
     /// * Paced, a small swarm (at most [`SMALL_SWARM_PROCESSES_PER_CORE`] per core):
     ///   [`WaitStrategy::Timed`] with the default lead and the run's period: every process
     ///   sleeps until just before its input is due and polls then, so a round is a chain of
@@ -123,10 +129,19 @@ impl WaitStrategy {
     ///   swarm, `block` missed fewer deadlines than `hybrid` under SCHED_OTHER in 12 of 14
     ///   alternated pairs of trees of 8 to 32 followers (median 6.5 against 40.5 of 4 999),
     ///   and took less CPU in all of them; a star of 32 was mixed (ahead in 5 of 9 pairs).
-    pub fn adaptive(processes: usize, cores: usize, period: Option<Duration>, fifo: bool) -> Self {
+    pub fn adaptive(
+        processes: usize,
+        cores: usize,
+        period: Option<Duration>,
+        fifo: bool,
+        across_hosts: bool,
+    ) -> Self {
         let cores = cores.max(1);
         match period {
-            None if fifo && processes > LARGE_LOCKSTEP_PROCESSES_PER_CORE * cores => {
+            None if fifo
+                && !across_hosts
+                && processes > LARGE_LOCKSTEP_PROCESSES_PER_CORE * cores =>
+            {
                 WaitStrategy::Block
             }
             None => WaitStrategy::Yield,
@@ -747,31 +762,41 @@ mod tests {
         for fifo in [false, true] {
             for (processes, cores) in [(2, 2), (6, 2), (10, 2), (16, 2), (8, 1), (0, 0)] {
                 assert_eq!(
-                    WaitStrategy::adaptive(processes, cores, None, fifo),
+                    WaitStrategy::adaptive(processes, cores, None, fifo, false),
                     WaitStrategy::Yield,
                     "lock-step, {processes} on {cores}, fifo {fifo}"
                 );
             }
-            assert_eq!(WaitStrategy::adaptive(2, 8, Some(P), fifo), timed);
-            assert_eq!(WaitStrategy::adaptive(6, 2, Some(P), fifo), timed);
-            assert_eq!(WaitStrategy::adaptive(8, 2, Some(P), fifo), timed);
+            assert_eq!(WaitStrategy::adaptive(2, 8, Some(P), fifo, false), timed);
+            assert_eq!(WaitStrategy::adaptive(6, 2, Some(P), fifo, false), timed);
+            assert_eq!(WaitStrategy::adaptive(8, 2, Some(P), fifo, false), timed);
             for (processes, cores) in [(9, 2), (66, 2), (5, 1)] {
                 assert_eq!(
-                    WaitStrategy::adaptive(processes, cores, Some(P), fifo),
+                    WaitStrategy::adaptive(processes, cores, Some(P), fifo, false),
                     WaitStrategy::Block
                 );
             }
         }
         for (processes, cores) in [(17, 2), (66, 2), (9, 1), (9, 0)] {
             assert_eq!(
-                WaitStrategy::adaptive(processes, cores, None, true),
+                WaitStrategy::adaptive(processes, cores, None, true, false),
                 WaitStrategy::Block,
                 "large lock-step under SCHED_FIFO"
             );
             assert_eq!(
-                WaitStrategy::adaptive(processes, cores, None, false),
+                WaitStrategy::adaptive(processes, cores, None, false, false),
                 WaitStrategy::Yield,
                 "large lock-step without SCHED_FIFO"
+            );
+            assert_eq!(
+                WaitStrategy::adaptive(processes, cores, None, true, true),
+                WaitStrategy::Yield,
+                "large lock-step across hosts"
+            );
+            assert_eq!(
+                WaitStrategy::adaptive(processes, cores, Some(P), true, true),
+                WaitStrategy::adaptive(processes, cores, Some(P), true, false),
+                "paced: the same wait across hosts"
             );
         }
     }
@@ -783,7 +808,7 @@ mod tests {
             WaitStrategy::Yield,
             WaitStrategy::Block,
             WaitStrategy::default(),
-            WaitStrategy::adaptive(6, 2, Some(P), true),
+            WaitStrategy::adaptive(6, 2, Some(P), true, false),
         ] {
             let parsed: WaitStrategy = sut.kind().parse().unwrap();
             assert_eq!(parsed.kind(), sut.kind());
