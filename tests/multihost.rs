@@ -519,6 +519,46 @@ fn launch_host_refusals_exit_2_works() {
     assert!(!dir.join("summary.json").exists());
 }
 
+/// Proves `ZENOH_RUNTIME` is read by Zenoh's own parser before anything starts: a value Zenoh
+/// cannot parse (empty, or not RON) exits 2 naming the variable, with no process started and
+/// no output written (Zenoh itself would panic in every child); a valid one runs.
+#[test]
+fn zenoh_runtime_env_is_checked_before_anything_starts_works() {
+    let _guard = serial();
+    let topo = topology("paper.toml");
+    for (value, ok) in [
+        ("", false),
+        ("(rx: (worker_threads: many))", false),
+        ("(rx: (worker_threads: 1))", true),
+    ] {
+        let dir = RunDir::new("mh-zrt");
+        let run_id = unique_run_id("zrt");
+        let out = ptswarm()
+            .arg("launch")
+            .arg(&topo)
+            .arg("--out")
+            .arg(&dir.0)
+            .args(["--run-id", &run_id, "--no-report", "--transport", "zenoh"])
+            .args(["--duration", "0.2", "--tick-timeout-ms", "10000"])
+            .env("ZENOH_RUNTIME", value)
+            .output()
+            .unwrap();
+        if ok {
+            assert!(out.status.success(), "{value:?}: {}", text(&out));
+            assert_eq!(summary(&dir.0)["completed"], true);
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{value:?}: {}", text(&out));
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(err.contains("ZENOH_RUNTIME="), "{value:?}: {err}");
+            assert!(!err.contains("panicked"), "{value:?}: {err}");
+            assert!(!dir.join("summary.json").exists());
+            let said = String::from_utf8_lossy(&out.stdout);
+            assert!(!said.contains("plant pid"), "{value:?} started: {said}");
+        }
+        assert_clean(&run_id);
+    }
+}
+
 /// Proves a scenario without `[[host]]` tables opens no Zenoh session at all: the launch of
 /// the paper scenario logs none of the lines every Zenoh session logs when it opens ("Using
 /// ZID", "Zenoh can be reached at").

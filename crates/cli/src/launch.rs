@@ -148,6 +148,13 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(p) => p,
         Err(c) => return c,
     };
+    // Zenoh would panic in every child that opens a session.
+    if placement.lease_ms.is_some() {
+        if let Err(e) = ptswarm_transport_zenoh::check_runtime_env() {
+            esay!("error: {e}");
+            return ExitCode::from(2);
+        }
+    }
     // `--wait` or the scenario's, checked before anything starts; `auto` (the default) is
     // resolved here for every child, from the processes of this host only (the others run on
     // other CPUs), and every child is given the result.

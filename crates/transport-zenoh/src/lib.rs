@@ -58,6 +58,32 @@ pub const LEASE_ENV: &str = "PTSWARM_ZENOH_LEASE_MS";
 /// its tokens with it. 100 ms detects a stopped host or a cut link in about 100-170 ms.
 /// The lease of a busy host is longer ([`lease_for_load`]).
 pub const DEFAULT_LEASE_MS: u64 = 100;
+/// Environment variable: the threads of Zenoh's runtimes, read by Zenoh itself when the
+/// process's first session opens (RON: `(rx: (worker_threads: 1))`; unset: Zenoh's defaults).
+pub const RUNTIME_ENV: &str = zenoh_runtime::ZENOH_RUNTIME_ENV;
+
+/// Checks [`RUNTIME_ENV`] by Zenoh's own parser, before a session opens: Zenoh panics on a
+/// value it cannot parse (an empty one too), deep inside its runtime. `Err` names the variable
+/// and its value. Once parsed, Zenoh keeps the result for the process's life.
+pub fn check_runtime_env() -> Result<(), ZenohError> {
+    let Ok(value) = std::env::var(RUNTIME_ENV) else {
+        return Ok(());
+    };
+    // Zenoh parses the variable once, lazily, and unwraps; its panic message is replaced by
+    // the error returned here.
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let parsed = std::panic::catch_unwind(|| {
+        let _ = &*zenoh_runtime::ZRUNTIME_PARAM;
+    });
+    std::panic::set_hook(hook);
+    parsed.map_err(|_| ZenohError::Env {
+        var: RUNTIME_ENV,
+        value,
+        reason: "not a Zenoh runtime configuration (RON, e.g. \"(rx: (worker_threads: 1))\"); unset it for Zenoh's defaults".into(),
+    })
+}
+
 /// The lease [`lease_for_load`] gives each process a CPU of its host is shared by.
 pub const LEASE_MS_PER_PROCESS_PER_CPU: u64 = 25;
 
@@ -175,8 +201,9 @@ pub fn free_local_port() -> std::io::Result<u16> {
 
 impl Plan {
     /// The plan of this process from [`HOST_ENV`], [`LISTEN_ENV`], [`CONNECT_ENV`] and
-    /// [`LEASE_ENV`].
+    /// [`LEASE_ENV`] ([`RUNTIME_ENV`] checked too).
     pub fn from_env() -> Result<Plan, ZenohError> {
+        check_runtime_env()?;
         let host = std::env::var(HOST_ENV).unwrap_or_else(|_| "local".into());
         if !valid_host_name(&host) {
             return Err(ZenohError::Env {
