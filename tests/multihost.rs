@@ -117,6 +117,20 @@ fn launch_on(
         .unwrap()
 }
 
+/// `ptswarm launch <topo> --transport zenoh` on this host, with a generous tick timeout (the
+/// tests check bit-identity and start-up, not fault detection), and `extra` arguments.
+fn launch_zenoh(topo: &Path, out: &Path, run_id: &str, extra: &[&str]) -> Command {
+    let mut c = ptswarm();
+    c.arg("launch")
+        .arg(topo)
+        .arg("--out")
+        .arg(out)
+        .args(["--run-id", run_id, "--no-report", "--transport", "zenoh"])
+        .args(["--tick-timeout-ms", "10000"])
+        .args(extra);
+    c
+}
+
 /// Proves `launch --transport zenoh` (6 processes, every edge a Zenoh TCP link on
 /// 127.0.0.1) gives the same trace as the single-process run, and leaves nothing behind;
 /// `--zenoh-lease-ms` is taken (the launcher says which lease its links have).
@@ -126,13 +140,7 @@ fn launch_zenoh_paper_is_bit_identical_to_sim_works() {
     let topo = topology("paper.toml");
     let dir = RunDir::new("launch-zenoh");
     let run_id = unique_run_id("zenoh");
-    let out = ptswarm()
-        .arg("launch")
-        .arg(&topo)
-        .arg("--out")
-        .arg(&dir.0)
-        .args(["--run-id", &run_id, "--no-report", "--transport", "zenoh"])
-        .args(["--tick-timeout-ms", "10000", "--zenoh-lease-ms", "250"])
+    let out = launch_zenoh(&topo, &dir.0, &run_id, &["--zenoh-lease-ms", "250"])
         .output()
         .unwrap();
     assert!(out.status.success(), "launch failed: {}", text(&out));
@@ -533,13 +541,7 @@ fn zenoh_runtime_env_is_checked_before_anything_starts_works() {
     ] {
         let dir = RunDir::new("mh-zrt");
         let run_id = unique_run_id("zrt");
-        let out = ptswarm()
-            .arg("launch")
-            .arg(&topo)
-            .arg("--out")
-            .arg(&dir.0)
-            .args(["--run-id", &run_id, "--no-report", "--transport", "zenoh"])
-            .args(["--duration", "0.2", "--tick-timeout-ms", "10000"])
+        let out = launch_zenoh(&topo, &dir.0, &run_id, &["--duration", "0.2"])
             .env("ZENOH_RUNTIME", value)
             .output()
             .unwrap();
