@@ -511,6 +511,11 @@ fn launch_host_refusals_exit_2_works() {
             vec!["--host", "a", "--run-id", "x3", "--zenoh-lease-ms", "5"],
             "--zenoh-lease-ms",
         ),
+        (
+            "paper.toml",
+            vec!["--zenoh-lease-ms", "200"],
+            "--zenoh-lease-ms: no Zenoh link here",
+        ),
     ] {
         let out = ptswarm()
             .arg("launch")

@@ -148,6 +148,10 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(p) => p,
         Err(c) => return c,
     };
+    if args.zenoh_lease_ms.is_some() && placement.lease_ms.is_none() {
+        esay!("error: --zenoh-lease-ms: no Zenoh link here (it needs --host or --transport zenoh)");
+        return ExitCode::from(2);
+    }
     // Zenoh would panic in every child that opens a session.
     if placement.lease_ms.is_some() {
         if let Err(e) = ptswarm_transport_zenoh::check_runtime_env() {
