@@ -147,7 +147,8 @@ fn bench_quick_writes_every_section_works() {
         [4, 8, 16]
     );
     // Every run names the wait it ran with: the default `auto` resolved as `launch` resolves it.
-    let resolved = |n: usize, rate: Option<f64>| ptswarm_bench::resolved_wait("auto", n, rate);
+    let resolved =
+        |n: usize, rate: Option<f64>| ptswarm_bench::resolved_wait("auto", n, rate, false);
     for (i, p) in scaling.iter().enumerate() {
         for k in ["round_p50_us", "round_p99_us", "per_follower_us"] {
             assert!(finite(&json, &format!("/scaling/{i}/{k}")) > 0.0);
