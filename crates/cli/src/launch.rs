@@ -226,8 +226,11 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // processes per CPU where permitted): SCHED_FIFO where permitted (`rt::default_scheduling`,
     // the rule a role started by hand follows too), at every size (paced beyond 4 processes
     // per CPU since 2026-12-24: fewer misses there too). A swarm that needs more than the CPUs
-    // still sleeps at the end of each tick's round, and the kernel keeps 5 % of every second
-    // for SCHED_OTHER (`sched_rt_runtime_us`). The plant's SCHED_IDLE recorder thread runs in
+    // still sleeps at the end of each tick's round, and the kernel keeps about 5 % of every
+    // second for SCHED_OTHER (`sched_rt_runtime_us` of 950 000 on older kernels; on 7.3,
+    // whose limit is off, the fair server: a SCHED_FIFO thread that holds a CPU while a
+    // SCHED_OTHER one waits is stopped for about 50 ms a second, docs/performance-log.md,
+    // 2026-12-24, 20:50 UTC). The plant's SCHED_IDLE recorder thread runs in
     // those gaps; when its queue fills, the plant waits for it (and the swarm with it), see
     // `ptswarm_runtime::recorder`. The roles are told the outcome (`--rt-priority`, 0 when
     // refused), so they neither decide again nor warn 66 times.
