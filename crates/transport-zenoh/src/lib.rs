@@ -61,6 +61,12 @@ pub const DEFAULT_LEASE_MS: u64 = 100;
 /// Environment variable: the threads of Zenoh's runtimes, read by Zenoh itself when the
 /// process's first session opens (RON: `(rx: (worker_threads: 1))`; unset: Zenoh's defaults).
 pub const RUNTIME_ENV: &str = zenoh_runtime::ZENOH_RUNTIME_ENV;
+/// The lease [`lease_for_load`] gives each process a CPU of its host is shared by.
+pub const LEASE_MS_PER_PROCESS_PER_CPU: u64 = 25;
+/// Samples a subscriber's ring holds before the oldest is dropped (counted as stale).
+pub const QUEUE_CAPACITY: usize = 16;
+/// How long [`Zenoh::run_resources`] waits for the tokens of other processes.
+const QUERY_TIMEOUT: Duration = Duration::from_millis(300);
 
 /// Checks [`RUNTIME_ENV`] by Zenoh's own parser, before a session opens: Zenoh panics on a
 /// value it cannot parse (an empty one too), deep inside its runtime. `Err` names the variable
@@ -84,9 +90,6 @@ pub fn check_runtime_env() -> Result<(), ZenohError> {
     })
 }
 
-/// The lease [`lease_for_load`] gives each process a CPU of its host is shared by.
-pub const LEASE_MS_PER_PROCESS_PER_CPU: u64 = 25;
-
 /// The link lease of the processes of a host that runs `processes` of the swarm's processes
 /// on `cpus` CPUs: [`LEASE_MS_PER_PROCESS_PER_CPU`] per process per CPU, at least
 /// [`DEFAULT_LEASE_MS`] (so up to 4 processes per CPU, and the paper scenario on any host,
@@ -104,10 +107,6 @@ pub fn lease_for_load(processes: usize, cpus: usize) -> u64 {
     let per_cpu = processes.div_ceil(cpus.max(1)) as u64;
     (LEASE_MS_PER_PROCESS_PER_CPU * per_cpu).max(DEFAULT_LEASE_MS)
 }
-/// Samples a subscriber's ring holds before the oldest is dropped (counted as stale).
-pub const QUEUE_CAPACITY: usize = 16;
-/// How long [`Zenoh::run_resources`] waits for the tokens of other processes.
-const QUERY_TIMEOUT: Duration = Duration::from_millis(300);
 
 /// What the Zenoh backend reports.
 #[derive(Debug, thiserror::Error)]
