@@ -312,6 +312,67 @@ fn assert_threads_fifo(pid: u32, who: &str) {
     );
 }
 
+/// Proves a swarm across hosts that spins (`--wait spin`) is bit-identical to sim, and that
+/// each launcher whose processes fill its CPUs warns that Zenoh's threads then get a CPU only
+/// when the kernel preempts a spinner (the paper scenario over two test hosts: 59-62 ticks/s,
+/// against 2 300-3 800 with `yield`).
+#[test]
+fn two_hosts_spin_warns_and_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let topo = topology("paper-two-hosts.toml");
+    let run_id = unique_run_id("2hspin");
+    let (dir_a, dir_b) = (RunDir::new("mh-sa"), RunDir::new("mh-sb"));
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    let start = |host: &str, out: &Path| {
+        hosts
+            .ptswarm(host)
+            .arg("launch")
+            .arg(&topo)
+            .args(["--host", host, "--run-id", &run_id, "--no-report"])
+            .arg("--out")
+            .arg(out)
+            .args([
+                "--wait",
+                "spin",
+                "--duration",
+                "0.1",
+                "--tick-timeout-ms",
+                "10000",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let b = start("b", &dir_b.0);
+    let a = start("a", &dir_a.0);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    assert!(b.status.success(), "host b: {}", text(&b));
+    // 4 processes on host a, 2 on host b: both at least one per CPU on 2 CPUs or fewer.
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for (host, out, processes) in [("a", &a, 4), ("b", &b, 2)] {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let warned = err.contains("warning: --wait spin across hosts");
+        assert_eq!(
+            warned,
+            processes >= cpus,
+            "host {host} ({cpus} CPUs): {err}"
+        );
+    }
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true);
+    assert_eq!(
+        s["trace_digest"].as_str().unwrap(),
+        sim_digest(&topo, Some("0.1"))
+    );
+    assert_processes_gone(&s);
+    drop(hosts);
+    assert_clean(&run_id);
+}
+
 /// Launchers of a paced run (`--rate 1000`: wall time = simulated time) on both hosts.
 fn paced(
     hosts: &TestHosts,

@@ -292,6 +292,15 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     if args.rt.rt_priority.is_some_and(|p| p > 0) && polling {
         tracing::warn!("--rt-priority with --wait spin/yield: SCHED_FIFO processes that never sleep starve everything else when there are more processes than cores");
     }
+    // A spinner never gives its CPU to the Zenoh threads that deliver its samples: over two
+    // test hosts, the paper scenario with 4 followers on host b ran 59-62 ticks/s spinning
+    // against 2 318-3 835 with `yield` (docs/performance-log.md, 2026-12-24, 22:35 UTC).
+    if wait == WaitStrategy::Spin && !placement.remote.is_empty() && processes >= cpus.len() {
+        esay!(
+            "launch: warning: --wait spin across hosts with {processes} processes on {} CPUs: Zenoh's threads get a CPU only when the kernel preempts a spinner (yield or block hand it over)",
+            cpus.len()
+        );
+    }
     common.extend(rt.forward());
     let mut procs: Vec<Proc> = Vec::new();
     let kill_all = |procs: &mut Vec<Proc>| {
