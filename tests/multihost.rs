@@ -94,13 +94,15 @@ impl Drop for TestHosts {
     }
 }
 
-/// The launcher of one host of a multi-host run, started in the background.
+/// The launcher of one host of a multi-host run, started in the background, with `extra`
+/// arguments after the common ones.
 fn launch_on(
     hosts: &TestHosts,
     host: &str,
     topo: &Path,
     run_id: &str,
     out: &Path,
+    extra: &[&str],
 ) -> std::process::Child {
     hosts
         .ptswarm(host)
@@ -111,6 +113,7 @@ fn launch_on(
         .arg(out)
         // Bit-identity, not fault detection: a loaded machine must not make anyone look hung.
         .args(["--tick-timeout-ms", "10000"])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -183,8 +186,8 @@ fn two_hosts_paper_is_bit_identical_to_sim_works() {
     let Some(hosts) = TestHosts::up(&["a", "b"]) else {
         return;
     };
-    let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0);
-    let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0);
+    let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0, &[]);
+    let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0, &[]);
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     assert!(a.status.success(), "host a: {}", text(&a));
     assert!(b.status.success(), "host b: {}", text(&b));
@@ -325,29 +328,9 @@ fn two_hosts_spin_warns_and_is_bit_identical_to_sim_works() {
     let Some(hosts) = TestHosts::up(&["a", "b"]) else {
         return;
     };
-    let start = |host: &str, out: &Path| {
-        hosts
-            .ptswarm(host)
-            .arg("launch")
-            .arg(&topo)
-            .args(["--host", host, "--run-id", &run_id, "--no-report"])
-            .arg("--out")
-            .arg(out)
-            .args([
-                "--wait",
-                "spin",
-                "--duration",
-                "0.1",
-                "--tick-timeout-ms",
-                "10000",
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
-    let b = start("b", &dir_b.0);
-    let a = start("a", &dir_a.0);
+    let spin = ["--wait", "spin", "--duration", "0.1"];
+    let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0, &spin);
+    let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0, &spin);
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     assert!(a.status.success(), "host a: {}", text(&a));
     assert!(b.status.success(), "host b: {}", text(&b));
