@@ -317,6 +317,21 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     // (role, arguments, the CPU it is pinned to).
     let mut specs: Vec<(String, Vec<String>, Option<usize>)> = Vec::new();
     let mut spec_env: Vec<multihost::Env> = Vec::new();
+    // The relay first: the host's roles reach the other hosts only through it.
+    if let (Some(env), Some(host)) = (&placement.relay, &placement.host_name) {
+        specs.push((
+            "relay".into(),
+            [
+                vec!["relay".to_string()],
+                common.clone(),
+                drops_dir.clone(),
+                vec!["--host".into(), host.clone()],
+            ]
+            .concat(),
+            None,
+        ));
+        spec_env.push(env.clone());
+    }
     if placement.is_local(Placed::Leader) {
         specs.push((
             "leader".into(),
@@ -447,7 +462,12 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         );
     }
     if let Some(ms) = placement.lease_ms {
-        say!("launch: Zenoh links of this host: lease {ms} ms (--zenoh-lease-ms to choose)");
+        let through = if placement.relay.is_some() {
+            " (one session: the host's relay)"
+        } else {
+            ""
+        };
+        say!("launch: Zenoh links of this host{through}: lease {ms} ms (--zenoh-lease-ms to choose)");
     }
     let started = Instant::now();
     let mut term_at: Option<Instant> = None;
@@ -570,6 +590,8 @@ struct Placement {
     remote: Vec<(String, String)>,
     /// The lease of this host's Zenoh links (ms), when its processes use Zenoh.
     lease_ms: Option<u64>,
+    /// The environment of this host's relay, when it has one (`[[host]] relay = true`).
+    relay: Option<multihost::Env>,
 }
 
 impl Placement {
@@ -604,6 +626,7 @@ impl Placement {
                 plant_host: None,
                 remote: Vec::new(),
                 lease_ms,
+                relay: None,
             });
         };
         let file = args.topology.display();
@@ -635,8 +658,11 @@ impl Placement {
         }
         let (local, remote): (Vec<Placed>, Vec<Placed>) =
             everyone.into_iter().partition(|p| hosts.host_of(*p) == h);
-        let lease_ms = lease_for(local.len());
+        // A relay is one more process of the host.
+        let relayed = hosts.relayed(h);
+        let lease_ms = lease_for(local.len() + usize::from(relayed));
         Ok(Placement {
+            relay: relayed.then(|| multihost::relay_env(scenario, hosts, h, lease_ms)),
             kind: TransportKind::Routed,
             env: local
                 .iter()

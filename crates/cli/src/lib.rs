@@ -52,6 +52,7 @@ pub mod launch;
 pub mod limits;
 pub mod monitor;
 pub mod multihost;
+pub mod relay;
 pub mod roles;
 pub mod rt;
 pub mod sweep;
@@ -100,6 +101,10 @@ enum Command {
     Leader(roles::PeerArgs),
     /// One follower process.
     Follower(roles::FollowerArgs),
+    /// The relay of a host with `relay = true`: carries every edge between its roles and the
+    /// other hosts (`launch --host` starts it).
+    #[command(hide = true)]
+    Relay(relay::RelayArgs),
     /// Convert a finished run directory (trace.bin + summary.json) for other tools.
     Export {
         /// Run directory.
@@ -472,6 +477,7 @@ pub fn main() -> ExitCode {
         Command::Plant(args) => roles::plant(args),
         Command::Leader(args) => roles::leader(args),
         Command::Follower(args) => roles::follower(args),
+        Command::Relay(args) => relay::relay(args),
         Command::Export {
             run_dir,
             mcap,

@@ -10,9 +10,13 @@
 
 use std::collections::BTreeSet;
 
+use ptswarm_msgs::{Role, ServiceNames};
 use ptswarm_scenario::{Hosts, Neighbour, Placed, Scenario};
+use ptswarm_transport::backend::Channel;
+use ptswarm_transport::Swarm;
 use ptswarm_transport_zenoh as zenoh;
-use ptswarm_transports::routed::REMOTE_ENV;
+use ptswarm_transports::relay::RelaySpec;
+use ptswarm_transports::routed::{RELAYED_ENV, REMOTE_ENV};
 
 /// Environment variables of one child process.
 pub type Env = Vec<(&'static str, String)>;
@@ -117,30 +121,99 @@ pub fn single_host_env(scenario: &Scenario, lease_ms: u64) -> std::io::Result<Ve
 /// The environment of process `p` on its host in a multi-host run: its host name, the roles
 /// on other hosts (routed over Zenoh) and, when it has a partner there, its Zenoh endpoints
 /// and links with a lease of `lease_ms`.
+///
+/// On a host with a relay, a process gets its host name and no remote role: the relay is the
+/// other hosts' roles to it. A process of a host without one dials the partners on other hosts
+/// that come before it, unless their host has a relay (the relay dials it).
 pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed, lease_ms: u64) -> Env {
     let h = hosts.host_of(p);
     let remote: Vec<Placed> = all(scenario)
         .into_iter()
         .filter(|q| hosts.host_of(*q) != h)
         .collect();
+    let listed = |roles: Vec<Placed>| roles.into_iter().map(role_path).collect::<Vec<_>>().join(",");
+    if hosts.relayed(h) {
+        return vec![
+            (zenoh::HOST_ENV, hosts.hosts[h].name.clone()),
+            (REMOTE_ENV, String::new()),
+            (RELAYED_ENV, listed(remote)),
+        ];
+    }
     let plan = zenoh::Plan {
         host: hosts.hosts[h].name.clone(),
         listen: vec![hosts.listen_endpoint(p).to_string()],
         connect: partners(scenario, p)
             .into_iter()
-            .filter(|q| hosts.host_of(*q) != h && *q < p)
+            .filter(|q| {
+                let g = hosts.host_of(*q);
+                g != h && !hosts.relayed(g) && *q < p
+            })
             .map(|q| hosts.connect_endpoint(q).to_string())
             .collect(),
         lease_ms,
     };
     let mut env = plan.to_env();
-    env.push((
-        REMOTE_ENV,
-        remote
-            .into_iter()
-            .map(role_path)
-            .collect::<Vec<_>>()
-            .join(","),
-    ));
+    env.push((REMOTE_ENV, listed(remote)));
     env
+}
+
+/// The environment of the relay of host `h`: it listens on the host's base endpoint and dials
+/// every partner of the host's roles on other hosts (a host with a relay: that relay, if its
+/// host comes first in the file; the later relay dials), with links of lease `lease_ms`.
+pub fn relay_env(scenario: &Scenario, hosts: &Hosts, h: usize, lease_ms: u64) -> Env {
+    let mut connect: BTreeSet<String> = BTreeSet::new();
+    for p in hosts.roles_on(h) {
+        for q in partners(scenario, p) {
+            let g = hosts.host_of(q);
+            if g == h {
+                continue;
+            }
+            if !hosts.relayed(g) {
+                connect.insert(hosts.connect_endpoint(q).to_string());
+            } else if g < h {
+                connect.insert(hosts.relay_connect(g).to_string());
+            }
+        }
+    }
+    zenoh::Plan {
+        host: hosts.hosts[h].name.clone(),
+        listen: vec![hosts.relay_listen(h).to_string()],
+        connect: connect.into_iter().collect(),
+        lease_ms,
+    }
+    .to_env()
+}
+
+/// The role a process holds in the transport.
+pub fn role_of(p: Placed) -> Role {
+    match p {
+        Placed::Plant => Role::Plant,
+        Placed::Leader => Role::Leader,
+        Placed::Follower(i) => Role::Follower(i),
+    }
+}
+
+/// What a relay carries: every channel of the run between roles, with its readers (the
+/// telemetry, read by tools of the plant's host, is not among them).
+pub fn relay_spec(scenario: &Scenario, hosts: &Hosts, h: usize, names: ServiceNames) -> RelaySpec {
+    let n = scenario.followers.len();
+    let followers = |v: Vec<usize>| v.into_iter().map(Role::Follower).collect::<Vec<_>>();
+    let mut channels = vec![
+        (Channel::Clock, vec![Role::Leader]),
+        (
+            Channel::Share(None),
+            followers(scenario.leader_out_neighbours()),
+        ),
+    ];
+    for i in 0..n {
+        channels.push((Channel::State(i), vec![Role::Follower(i)]));
+        channels.push((Channel::Cmd(i), vec![Role::Plant]));
+        channels.push((Channel::Share(Some(i)), followers(scenario.out_neighbours(i))));
+    }
+    RelaySpec {
+        names,
+        swarm: Swarm::new(n, scenario.share_readers()),
+        local: hosts.roles_on(h).into_iter().map(role_of).collect(),
+        channels,
+    }
 }

@@ -841,6 +841,17 @@ impl ServiceNames {
         format!("ptswarm/{}/{role}/wake", self.run_id)
     }
 
+    /// `ptswarm/<run-id>/relay`: the iceoryx2 node of a host's relay (no role of the run).
+    pub fn relay_node(&self) -> String {
+        format!("ptswarm/{}/relay", self.run_id)
+    }
+
+    /// `ptswarm/<run-id>/relay/wake`: the event a host's relay waits on; the roles of its host
+    /// signal it when they send to a role of another host.
+    pub fn relay_wake(&self) -> String {
+        format!("ptswarm/{}/relay/wake", self.run_id)
+    }
+
     /// `ptswarm/<run-id>/<role>`: the iceoryx2 node name of a process.
     pub fn node_name(&self, role: Role) -> String {
         format!("ptswarm/{}/{role}", self.run_id)

@@ -59,6 +59,8 @@ pub(crate) struct RawHost {
     pub(crate) listen: Option<String>,
     #[serde(default)]
     pub(crate) connect: Option<String>,
+    #[serde(default)]
+    pub(crate) relay: bool,
 }
 
 /// `[placement]`: where the plant and the leader run (default: the first host).

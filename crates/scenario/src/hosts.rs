@@ -9,6 +9,7 @@
 //! name = "b"
 //! listen = "tcp/0.0.0.0:7447"
 //! connect = "tcp/10.77.0.2:7447"  # how the other hosts reach b (default: listen)
+//! relay = true                    # optional: one process carries every edge of b to the others
 //!
 //! [placement]                     # optional: default the first host
 //! plant = "a"
@@ -24,6 +25,11 @@
 //! leader, then followers in file order), so host *h* needs TCP ports `base ..
 //! base + roles_on(h).len()` open. Edges inside a host stay on iceoryx2. Without `[[host]]`
 //! the whole run is on one host and no Zenoh session is opened at all.
+//!
+//! A host with `relay = true` runs one more process, its relay, which alone opens a Zenoh
+//! session there (on the base port, the only one the host needs): it carries every edge
+//! between the host's roles and the other hosts, and the roles of that host speak iceoryx2
+//! only. See `ptswarm_transports::relay`.
 
 use core::fmt;
 
@@ -84,6 +90,8 @@ pub struct HostSpec {
     pub listen: Endpoint,
     /// The base endpoint the other hosts connect to (default: `listen`).
     pub connect: Endpoint,
+    /// One relay process carries the host's edges to the other hosts (`relay = true`).
+    pub relay: bool,
 }
 
 /// A process of a run, by what it does.
@@ -138,6 +146,30 @@ impl Hosts {
             .into_iter()
             .filter(|p| self.host_of(*p) == h)
             .collect()
+    }
+
+    /// The TCP ports host `h` needs from its base: one per role, or one for its relay.
+    pub fn ports_of(&self, h: usize) -> usize {
+        if self.hosts[h].relay {
+            1
+        } else {
+            self.roles_on(h).len().max(1)
+        }
+    }
+
+    /// True when host `h` runs a relay.
+    pub fn relayed(&self, h: usize) -> bool {
+        self.hosts[h].relay
+    }
+
+    /// The endpoint the relay of host `h` listens on (its base).
+    pub fn relay_listen(&self, h: usize) -> Endpoint {
+        self.hosts[h].listen.clone()
+    }
+
+    /// The endpoint the other hosts reach the relay of host `h` at.
+    pub fn relay_connect(&self, h: usize) -> Endpoint {
+        self.hosts[h].connect.clone()
     }
 
     /// The endpoint process `p` listens on.

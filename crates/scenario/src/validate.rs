@@ -266,6 +266,7 @@ fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
             name: h.name.clone(),
             listen,
             connect,
+            relay: h.relay,
         });
     }
     if hosts.len() != raw.host.len() {
@@ -323,7 +324,7 @@ fn check_hosts(c: &mut Checker<'_>, raw: &RawFile) -> Option<Hosts> {
     let ranges: Vec<(usize, u32, u32)> = (0..placed.hosts.len())
         .map(|h| {
             let base = u32::from(placed.hosts[h].listen.port);
-            (h, base, base + placed.roles_on(h).len().max(1) as u32)
+            (h, base, base + placed.ports_of(h) as u32)
         })
         .collect();
     for &(h, base, end) in &ranges {

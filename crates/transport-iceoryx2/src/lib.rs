@@ -447,6 +447,18 @@ impl Backend for Iceoryx2 {
     }
 }
 
+/// The roles of run `names` whose node on this host is alive (every node of this process
+/// included), from a fresh listing of the host's nodes. A listing opens every node's files
+/// (about 1 ms for 66 nodes on a quiet machine): a relay asks it from a thread of its own, so
+/// that the samples it forwards never wait for it.
+pub fn live_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError> {
+    Ok(list_nodes()?
+        .into_iter()
+        .filter(|n| n.alive)
+        .filter_map(|n| names.role_of_node(n.name.as_deref()?))
+        .collect())
+}
+
 /// How a node's processes wake each other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WakeKind {
@@ -488,7 +500,7 @@ impl Iceoryx2 {
         };
         Ok(Iceoryx2Node {
             names: names.clone(),
-            role,
+            role: Some(role),
             settings: SwarmServiceSettings::for_swarm(swarm),
             table,
             node,
@@ -499,7 +511,8 @@ impl Iceoryx2 {
 /// A process's iceoryx2 node in a run.
 pub struct Iceoryx2Node {
     names: ServiceNames,
-    role: Role,
+    /// The role it holds (`None`: a relay's own node, [`Iceoryx2Node::open_named`]).
+    role: Option<Role>,
     settings: SwarmServiceSettings,
     /// The run's wake-up table ([`WakeKind::Futex`]), `None` for [`WakeKind::Event`].
     table: Option<std::sync::Arc<wake::WakeTable>>,
@@ -522,6 +535,71 @@ impl Iceoryx2Node {
     /// The underlying iceoryx2 node.
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node
+    }
+
+    /// A listener on the iceoryx2 event service `service` (a descriptor to poll), whatever
+    /// this node's [`WakeKind`]: a host's relay listens on [`ServiceNames::relay_wake`].
+    pub fn event_listener_on(&mut self, service: &str) -> Result<Iceoryx2Listener, BackendError> {
+        let name = service.to_owned();
+        let factory = open_event(&self.node, &name, &self.settings.wake)?;
+        let listener = factory
+            .listener_builder()
+            .create()
+            .map_err(Iceoryx2Error::port(&name))?;
+        Ok(Iceoryx2Listener::Event {
+            name,
+            _factory: factory,
+            listener,
+        })
+    }
+
+    /// A notifier on the iceoryx2 event service `service`, whatever this node's
+    /// [`WakeKind`]: the roles of a host with a relay wake it on
+    /// [`ServiceNames::relay_wake`].
+    pub fn event_notifier_on(&mut self, service: &str) -> Result<Iceoryx2Notifier, BackendError> {
+        let name = service.to_owned();
+        let factory = open_event(&self.node, &name, &self.settings.wake)?;
+        let notifier = factory
+            .notifier_builder()
+            .create()
+            .map_err(Iceoryx2Error::port(&name))?;
+        Ok(Iceoryx2Notifier::Event {
+            name,
+            _factory: factory,
+            notifier,
+        })
+    }
+
+    /// Opens the node `name`, which holds no role of the run (a host's relay), with the
+    /// wake-ups `wake`; it has no listener of its own ([`Iceoryx2Node::event_listener_on`]).
+    pub fn open_named(
+        names: &ServiceNames,
+        name: &str,
+        swarm: Swarm,
+        wake: WakeKind,
+    ) -> Result<Iceoryx2Node, BackendError> {
+        let node_name = NodeName::new(name).map_err(Iceoryx2Error::name(name))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| Iceoryx2Error::Node {
+                name: name.to_owned(),
+                source: Box::new(e),
+            })?;
+        let table = match wake {
+            WakeKind::Futex => Some(
+                wake::WakeTable::open(names.run_id()).map_err(|e| Box::new(e) as BackendError)?,
+            ),
+            WakeKind::Event => None,
+        };
+        Ok(Iceoryx2Node {
+            names: names.clone(),
+            role: None,
+            settings: SwarmServiceSettings::for_swarm(swarm),
+            table,
+            node,
+        })
     }
 }
 
@@ -583,16 +661,7 @@ impl BackendNode for Iceoryx2Node {
             ));
         }
         let name = self.names.wake(target);
-        let factory = open_event(&self.node, &name, &self.settings.wake)?;
-        let notifier = factory
-            .notifier_builder()
-            .create()
-            .map_err(Iceoryx2Error::port(&name))?;
-        Ok(Iceoryx2Notifier::Event {
-            name,
-            _factory: factory,
-            notifier,
-        })
+        self.event_notifier_on(&name)
     }
 
     /// The [wake-up table](wake)'s group slot when every target is a follower or the
@@ -609,24 +678,18 @@ impl BackendNode for Iceoryx2Node {
     }
 
     fn listener(&mut self) -> Result<Iceoryx2Listener, BackendError> {
+        let Some(role) = self.role else {
+            return Err("a node that holds no role has no listener of its own".into());
+        };
         if let Some(table) = &self.table {
             return Ok(Iceoryx2Listener::Futex(
                 table
-                    .listener(self.role)
+                    .listener(role)
                     .map_err(|e| Box::new(e) as BackendError)?,
             ));
         }
-        let name = self.names.wake(self.role);
-        let factory = open_event(&self.node, &name, &self.settings.wake)?;
-        let listener = factory
-            .listener_builder()
-            .create()
-            .map_err(Iceoryx2Error::port(&name))?;
-        Ok(Iceoryx2Listener::Event {
-            name,
-            _factory: factory,
-            listener,
-        })
+        let name = self.names.wake(role);
+        self.event_listener_on(&name)
     }
 
     fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {

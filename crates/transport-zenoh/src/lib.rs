@@ -256,7 +256,7 @@ impl Plan {
     /// The Zenoh configuration.
     pub fn config(&self) -> Result<zenoh::Config, BackendError> {
         let mut c = zenoh::Config::default();
-        let settings: [(&str, String); 9] = [
+        let settings: [(&str, String); 10] = [
             ("mode", "\"peer\"".into()),
             ("scouting/multicast/enabled", "false".into()),
             // An explicit clique: every process connects to the ones it was told of.
@@ -271,6 +271,10 @@ impl Plan {
             ),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
             ("transport/link/tx/keep_alive", "4".into()),
+            // Samples written while the link's thread is busy share its next batch, and it
+            // never waits for more (Zenoh's default holds a batch up to 1 ms when it sees
+            // them come).
+            ("transport/link/tx/queue/batching/time_limit", "0".into()),
             ("timestamping/enabled", "false".into()),
         ];
         for (key, value) in settings {
@@ -437,20 +441,50 @@ impl Tokens {
 #[derive(Debug)]
 pub struct Wake {
     fd: OwnedFd,
+    /// Written only while the listener sleeps ([`Wake::lazy`], [`Wake::arm`]).
+    lazy: bool,
+    sleeping: std::sync::atomic::AtomicBool,
 }
 
 impl Wake {
-    /// A fresh, unsignalled wake-up.
+    /// A fresh, unsignalled wake-up that every [`Wake::notify`] writes.
     pub fn new() -> Result<Self, ZenohError> {
+        Self::make(false)
+    }
+
+    /// A wake-up that [`Wake::notify`] writes only after the listener [armed](Wake::arm) it:
+    /// a burst of samples costs one `write(2)`, not one each. The listener arms it, looks at
+    /// its subscribers once more, and sleeps only if they were empty.
+    pub fn lazy() -> Result<Self, ZenohError> {
+        Self::make(true)
+    }
+
+    fn make(lazy: bool) -> Result<Self, ZenohError> {
         use rustix::event::{eventfd, EventfdFlags};
         let fd = eventfd(0, EventfdFlags::NONBLOCK | EventfdFlags::CLOEXEC)
             .map_err(|e| ZenohError::Wake(e.into()))?;
-        Ok(Self { fd })
+        Ok(Self {
+            fd,
+            lazy,
+            sleeping: std::sync::atomic::AtomicBool::new(false),
+        })
     }
 
     /// Signals it (never blocks).
     pub fn notify(&self) {
-        let _ = rustix::io::write(&self.fd, &1u64.to_ne_bytes());
+        if !self.lazy || self.sleeping.swap(false, Ordering::AcqRel) {
+            let _ = rustix::io::write(&self.fd, &1u64.to_ne_bytes());
+        }
+    }
+
+    /// A lazy wake-up: the listener is about to sleep, the next [`Wake::notify`] writes.
+    pub fn arm(&self) {
+        self.sleeping.store(true, Ordering::Release);
+    }
+
+    /// A lazy wake-up: the listener stays awake (nothing needs writing).
+    pub fn disarm(&self) {
+        self.sleeping.store(false, Ordering::Release);
     }
 
     /// Clears it.
@@ -545,6 +579,12 @@ pub struct ZenohNode {
     wake: Arc<Wake>,
     tokens: Arc<Tokens>,
     _watch: zenoh::pubsub::Subscriber<()>,
+    _token: Option<Token>,
+}
+
+/// A role's liveliness token declared by a process that speaks for it ([`ZenohNode::announce`]):
+/// the role is alive for the other hosts while this lives.
+pub struct AliveToken {
     _token: Token,
 }
 
@@ -552,6 +592,19 @@ impl ZenohNode {
     /// Opens the node of `role` in run `names` (and this process's session if needed); its
     /// subscribers signal `wake`.
     pub fn open(names: &ServiceNames, role: Role, wake: Arc<Wake>) -> Result<Self, BackendError> {
+        Self::open_as(names, role, wake, true)
+    }
+
+    /// [`ZenohNode::open`] without the role's token (`announce` false): a process that speaks
+    /// for several roles (a host's relay) opens one such node for its ports and its view of
+    /// the run, and declares each role's token with [`ZenohNode::announce`] while that role
+    /// lives.
+    pub fn open_as(
+        names: &ServiceNames,
+        role: Role,
+        wake: Arc<Wake>,
+        announce: bool,
+    ) -> Result<Self, BackendError> {
         let process = process()?;
         let prefix = names.prefix();
         let tokens = Arc::new(Tokens {
@@ -589,7 +642,11 @@ impl ZenohNode {
             .wait()
             .map_err(io_err("liveliness subscriber", &watched))?;
         let alive_key = format!("{prefix}alive/{}/{}/{role}", process.plan.host, process.zid);
-        let token = declare_token(&process.session, &alive_key)?;
+        let token = if announce {
+            Some(declare_token(&process.session, &alive_key)?)
+        } else {
+            None
+        };
         Ok(Self {
             process,
             names: names.clone(),
@@ -599,6 +656,18 @@ impl ZenohNode {
             tokens,
             _watch: watch,
             _token: token,
+        })
+    }
+
+    /// Declares `role`'s liveliness token from this process (the same key a process of that
+    /// role declares): the other hosts see `role` alive until the token is dropped.
+    pub fn announce(&self, role: Role) -> Result<AliveToken, BackendError> {
+        let key = format!(
+            "{}alive/{}/{}/{role}",
+            self.tokens.prefix, self.process.plan.host, self.process.zid
+        );
+        Ok(AliveToken {
+            _token: declare_token(&self.process.session, &key)?,
         })
     }
 
@@ -691,7 +760,7 @@ impl BackendNode for ZenohNode {
             .process
             .session
             .declare_publisher(key.clone())
-            .express(true)
+            .express(false)
             .priority(Priority::RealTime)
             .congestion_control(CongestionControl::Drop)
             .wait()

@@ -25,6 +25,7 @@ use ptswarm_transport_iceoryx2::Iceoryx2;
 use ptswarm_transport_uds::Uds;
 use ptswarm_transport_zenoh::Zenoh;
 
+pub mod relay;
 pub mod routed;
 
 pub use routed::Routed;

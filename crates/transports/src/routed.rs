@@ -43,6 +43,11 @@ use ptswarm_transport_zenoh::{
 /// Environment variable: the roles of the run that run on other hosts, comma-separated role
 /// paths (`plant`, `leader`, `uav/3`).
 pub const REMOTE_ENV: &str = "PTSWARM_REMOTE_ROLES";
+/// Environment variable: the roles of the run on other hosts that this host's relay stands
+/// for ([`crate::relay`]), in the form of [`REMOTE_ENV`]. A process with such roles speaks
+/// iceoryx2 only, wakes the roles of its host through the run's futex table (as on one host)
+/// and those roles by iceoryx2 events, on which the relay waits.
+pub const RELAYED_ENV: &str = "PTSWARM_RELAYED_ROLES";
 
 /// How long a remote plant counts as alive after its liveliness token vanished (a network
 /// partition may heal within it).
@@ -54,7 +59,16 @@ pub struct Routed;
 
 /// The roles in [`REMOTE_ENV`].
 pub fn remote_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError> {
-    let Ok(list) = std::env::var(REMOTE_ENV) else {
+    roles_in(names, REMOTE_ENV)
+}
+
+/// The roles in [`RELAYED_ENV`].
+pub fn relayed_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError> {
+    roles_in(names, RELAYED_ENV)
+}
+
+fn roles_in(names: &ServiceNames, var: &'static str) -> Result<BTreeSet<Role>, BackendError> {
+    let Ok(list) = std::env::var(var) else {
         return Ok(BTreeSet::new());
     };
     list.split(',')
@@ -63,7 +77,7 @@ pub fn remote_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError
         .map(|s| {
             names
                 .role_of_node(&format!("{}{s}", names.prefix()))
-                .ok_or_else(|| -> BackendError { format!("{REMOTE_ENV}: {s:?} is no role").into() })
+                .ok_or_else(|| -> BackendError { format!("{var}: {s:?} is no role").into() })
         })
         .collect()
 }
@@ -78,13 +92,23 @@ impl Backend for Routed {
         swarm: Swarm,
     ) -> Result<RoutedNode, BackendError> {
         let remote = remote_roles(names)?;
+        let relayed = relayed_roles(names)?;
+        if !remote.is_empty() && !relayed.is_empty() {
+            return Err(format!("{REMOTE_ENV} and {RELAYED_ENV} are both set: a host has a relay or none").into());
+        }
+        // The listener polls the iceoryx2 wake-up with the Zenoh eventfd: an event service
+        // has a descriptor, a futex slot has none. Behind a relay there is no Zenoh here.
+        let wake = if relayed.is_empty() {
+            WakeKind::Event
+        } else {
+            WakeKind::Futex
+        };
         Ok(RoutedNode {
             names: names.clone(),
             role,
-            // The listener polls the iceoryx2 wake-up with the Zenoh eventfd: an event service
-            // has a descriptor, a futex slot has none.
-            local: Iceoryx2::open_node_with(names, role, swarm, WakeKind::Event)?,
+            local: Iceoryx2::open_node_with(names, role, swarm, wake)?,
             remote,
+            relayed,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
         })
@@ -107,6 +131,8 @@ pub struct RoutedNode {
     role: Role,
     local: Iceoryx2Node,
     remote: BTreeSet<Role>,
+    /// The roles on other hosts this host's relay stands for ([`RELAYED_ENV`]).
+    relayed: BTreeSet<Role>,
     zenoh: Option<ZenohNode>,
     wake: Arc<Wake>,
 }
@@ -171,16 +197,47 @@ impl BackendNode for RoutedNode {
 
     fn notifier(&mut self, target: Role) -> Result<RoutedNotifier, BackendError> {
         Ok(RoutedNotifier(if self.is_remote(target) {
-            None
+            Vec::new()
+        } else if self.relayed.contains(&target) {
+            vec![self.local.event_notifier_on(&self.names.relay_wake())?]
         } else {
-            Some(self.local.notifier(target)?)
+            vec![self.local.notifier(target)?]
         }))
     }
 
+    /// Behind a relay: the futex table's group slot for the targets of this host, and the
+    /// relay's event once for all those of other hosts.
+    fn group_notifier(
+        &mut self,
+        targets: &[Role],
+    ) -> Result<Option<RoutedNotifier>, BackendError> {
+        if self.relayed.is_empty() {
+            return Ok(None);
+        }
+        let (far, here): (Vec<Role>, Vec<Role>) =
+            targets.iter().partition(|t| self.relayed.contains(t));
+        let mut all = Vec::new();
+        if !here.is_empty() {
+            match self.local.group_notifier(&here)? {
+                Some(n) => all.push(n),
+                None => return Ok(None),
+            }
+        }
+        if !far.is_empty() {
+            all.push(self.local.event_notifier_on(&self.names.relay_wake())?);
+        }
+        Ok(Some(RoutedNotifier(all)))
+    }
+
     fn listener(&mut self) -> Result<RoutedListener, BackendError> {
-        Ok(RoutedListener {
-            local: self.local.listener()?,
-            wake: self.wake.clone(),
+        let local = self.local.listener()?;
+        Ok(if self.relayed.is_empty() {
+            RoutedListener::Polled {
+                local,
+                wake: self.wake.clone(),
+            }
+        } else {
+            RoutedListener::Local(local)
         })
     }
 
@@ -282,33 +339,59 @@ impl<M: Message> Subscribe<M> for RoutedSubscriber<M> {
     }
 }
 
-/// Wakes a local role (iceoryx2 event); nothing for a remote one.
-pub struct RoutedNotifier(Option<Iceoryx2Notifier>);
+/// Wakes a local role (iceoryx2 event or futex slot), the relay (for a role it stands for),
+/// or nothing (a remote role: the Zenoh sample is the wake-up).
+pub struct RoutedNotifier(Vec<Iceoryx2Notifier>);
 
 impl Notify for RoutedNotifier {
     fn notify(&mut self) -> Result<(), BackendError> {
-        match &mut self.0 {
-            Some(n) => n.notify(),
-            None => Ok(()),
+        for n in &mut self.0 {
+            n.notify()?;
         }
+        Ok(())
     }
 }
 
-/// Waits on the iceoryx2 wake event and the Zenoh subscribers' `eventfd` at once.
-pub struct RoutedListener {
-    local: Iceoryx2Listener,
-    wake: Arc<Wake>,
+/// Waits on the iceoryx2 wake event and the Zenoh subscribers' `eventfd` at once; behind a
+/// relay, on the role's futex slot as on one host.
+pub enum RoutedListener {
+    /// The iceoryx2 event and the Zenoh `eventfd`, polled together.
+    Polled {
+        /// The role's iceoryx2 event listener.
+        local: Iceoryx2Listener,
+        /// What the Zenoh subscribers signal.
+        wake: Arc<Wake>,
+    },
+    /// Behind a relay: the role's own iceoryx2 listener.
+    Local(Iceoryx2Listener),
 }
 
 impl Listen for RoutedListener {
     fn block(&mut self, timeout: Duration) -> Result<(), BackendError> {
-        let local = self
-            .local
-            .fd()
-            .ok_or("the routed backend's iceoryx2 node has no event wake-up")?;
-        poll_readable(&[local, self.wake.fd()], timeout)?;
-        self.local.drain()?;
-        self.wake.drain();
-        Ok(())
+        match self {
+            RoutedListener::Polled { local, wake } => {
+                let fd = local
+                    .fd()
+                    .ok_or("the routed backend's iceoryx2 node has no event wake-up")?;
+                poll_readable(&[fd, wake.fd()], timeout)?;
+                local.drain()?;
+                wake.drain();
+                Ok(())
+            }
+            RoutedListener::Local(l) => l.block(timeout),
+        }
+    }
+
+    fn mark(&mut self) {
+        if let RoutedListener::Local(l) = self {
+            l.mark();
+        }
+    }
+
+    fn block_for(&mut self, timeout: Duration, missing: u32) -> Result<(), BackendError> {
+        match self {
+            RoutedListener::Local(l) => l.block_for(timeout, missing),
+            polled => polled.block(timeout),
+        }
     }
 }
