@@ -533,6 +533,164 @@ fn plant_host_lost_remote_roles_exit_nonzero_works() {
     assert!(said.to_lowercase().contains("plant"), "host b: {said}");
 }
 
+/// `paper-two-hosts.toml` with `relay = true` on `relayed` hosts, written into `dir`.
+fn relayed_paper(dir: &RunDir, relayed: &[&str]) -> PathBuf {
+    let mut text = std::fs::read_to_string(topology("paper-two-hosts.toml")).unwrap();
+    for (host, address) in [("a", "10.77.0.1"), ("b", "10.77.0.2")] {
+        if relayed.contains(&host) {
+            let table = format!("name = \"{host}\"\nlisten = \"tcp/{address}:7447\"\n");
+            assert!(
+                text.contains(&table),
+                "paper-two-hosts.toml changed: {table}"
+            );
+            text = text.replace(&table, &format!("{table}relay = true\n"));
+        }
+    }
+    let path = dir.join("relayed.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The environment of process `pid`, `KEY=VALUE` per entry.
+fn environ(pid: u32) -> Vec<String> {
+    std::fs::read(format!("/proc/{pid}/environ"))
+        .unwrap_or_default()
+        .split(|b| *b == 0)
+        .map(|kv| String::from_utf8_lossy(kv).into_owned())
+        .collect()
+}
+
+/// The names of the threads of process `pid`.
+fn threads(pid: u32) -> Vec<String> {
+    std::fs::read_dir(format!("/proc/{pid}/task"))
+        .map(|tasks| {
+            tasks
+                .filter_map(|t| {
+                    let comm = std::fs::read_to_string(t.ok()?.path().join("comm")).ok()?;
+                    Some(comm.trim().to_owned())
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Proves the paper scenario over two test hosts with a relay on host b, and then on both
+/// hosts, gives the same trace as the single-process run: each launcher says its links are the
+/// relay's, each relay carried samples both ways, the followers behind it have no Zenoh
+/// thread (they speak iceoryx2 only) and know which roles the relay stands for, the summary
+/// lists the relays, and nothing is left behind.
+#[test]
+fn relayed_hosts_paper_is_bit_identical_to_sim_works() {
+    let _guard = serial();
+    let dir = RunDir::new("mh-relay");
+    let digest = sim_digest(&topology("paper-two-hosts.toml"), Some("3"));
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    for relayed in [&["b"][..], &["a", "b"]] {
+        let topo = relayed_paper(&dir, relayed);
+        let run_id = unique_run_id("2hrelay");
+        let (dir_a, dir_b) = (RunDir::new("mh-ra"), RunDir::new("mh-rb"));
+        let short = ["--duration", "3"];
+        let b = launch_on(&hosts, "b", &topo, &run_id, &dir_b.0, &short);
+        let a = launch_on(&hosts, "a", &topo, &run_id, &dir_a.0, &short);
+        // F3 behind host b's relay: iceoryx2 only.
+        let f3 = pid_of(&b, "F3");
+        let env = environ(f3);
+        assert!(
+            env.iter()
+                .any(|kv| kv == "PTSWARM_RELAYED_ROLES=plant,leader,uav/0,uav/1"),
+            "F3's environment: {env:?}"
+        );
+        assert!(
+            !env.iter().any(|kv| kv.starts_with("PTSWARM_ZENOH_LISTEN=")),
+            "F3 was given Zenoh endpoints: {env:?}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let names = threads(f3);
+        assert!(
+            !names
+                .iter()
+                .any(|t| t.starts_with("rx-") || t.starts_with("tx-")),
+            "F3 runs Zenoh threads behind the relay: {names:?}"
+        );
+        let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+        assert!(a.status.success(), "host a ({relayed:?}): {}", text(&a));
+        assert!(b.status.success(), "host b ({relayed:?}): {}", text(&b));
+        for (host, out) in [("a", &a), ("b", &b)] {
+            let said = String::from_utf8_lossy(&out.stdout);
+            let through = said.contains("one session: the host's relay");
+            assert_eq!(through, relayed.contains(&host), "host {host}: {said}");
+            if relayed.contains(&host) {
+                let line = said
+                    .lines()
+                    .find(|l| l.starts_with(&format!("relay {host}: ")))
+                    .unwrap_or_else(|| panic!("host {host}'s relay said nothing: {said}"));
+                // "relay b: N samples carried in, M out", both at least one per tick.
+                let counts: Vec<u64> = line
+                    .split(|c: char| !c.is_ascii_digit())
+                    .filter_map(|w| w.parse().ok())
+                    .collect();
+                assert!(
+                    counts.len() == 2 && counts.iter().all(|n| *n >= 3_000),
+                    "{line}"
+                );
+            }
+        }
+        let s = summary(&dir_a.0);
+        assert_eq!(s["completed"], true);
+        assert_eq!(s["trace_digest"].as_str().unwrap(), digest, "{relayed:?}");
+        if relayed.contains(&"a") {
+            assert_eq!(s["processes"]["relay"]["host"], "a", "{}", s["processes"]);
+        }
+        assert_processes_gone(&s);
+        assert_clean(&run_id);
+    }
+}
+
+/// Proves a follower behind a relay that is SIGKILLed is detected as lost (dead, not hung) by
+/// the plant on the other host: the relay sees its node die and withdraws its token. The run
+/// completes on the plant's host.
+#[test]
+fn relayed_follower_kill_is_detected_works() {
+    let _guard = serial();
+    let dir = RunDir::new("mh-rkill");
+    let topo = relayed_paper(&dir, &["b"]);
+    let run_id = unique_run_id("2hrkill");
+    let (dir_a, dir_b) = (RunDir::new("mh-rka"), RunDir::new("mh-rkb"));
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "8");
+    let f3 = pid_of(&b, "F3");
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    signal(f3, libc::SIGKILL);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    assert!(!b.status.success(), "host b (F3 was killed): {}", text(&b));
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true);
+    let faults = s["faults"].as_array().cloned().unwrap_or_default();
+    let lost = faults
+        .iter()
+        .find(|x| x["target"] == "F3" && x["kind"] == "dead")
+        .unwrap_or_else(|| panic!("F3 not detected as lost: {faults:?}"));
+    println!(
+        "F3 behind the relay (SIGKILL) detected after {} ms",
+        lost["detected_after_ms"]
+    );
+    assert!(
+        !faults.iter().any(|x| x["kind"] == "hung"),
+        "a tick timeout, not the relay, caught it: {faults:?}"
+    );
+    assert!(
+        !faults.iter().any(|x| x["target"] == "F4"),
+        "F4 lives: {faults:?}"
+    );
+    drop(hosts);
+    assert_clean(&run_id);
+}
+
 /// Proves `launch --host` refuses what it cannot run with exit code 2 and starts nothing: a
 /// file without `[[host]]`, an unknown host, a missing `--run-id`.
 #[test]
@@ -652,7 +810,8 @@ fn positive(v: &serde_json::Value, path: &str) -> f64 {
 /// Proves `ptswarm bench --only multihost --quick` measures, in one run, every row of issue 11
 /// point 7: the raw round trip between two test hosts over plain TCP and Zenoh, the paper
 /// scenario with 0, 2 and 4 followers on the second host (and paced at 1 kHz with 2 there:
-/// round and deadline misses), the tree split over two hosts, and
+/// round and deadline misses; and with 4 there through a relay on each host), the tree split
+/// over two hosts (directly, and through relays), and
 /// the one-host iceoryx2 and all-Zenoh rows; each with plausible figures and the trace digest
 /// of `ptswarm sim`; the three issue-11 targets computed; nothing left behind (no namespace of
 /// the bench, no resource of any run). Speed is not asserted. Without root or network
@@ -701,7 +860,9 @@ fn bench_multihost_quick_has_every_row_works() {
                 ("paper", "two hosts", 0),
                 ("paper", "two hosts", 2),
                 ("paper", "two hosts", 4),
+                ("paper", "two hosts, relays", 4),
                 ("tree", "two hosts", 8), // the subtree under F2
+                ("tree", "two hosts, relays", 8),
             ]);
             let rtt = mh["rtt"].as_array().unwrap();
             let kinds: Vec<&str> = rtt

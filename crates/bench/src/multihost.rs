@@ -133,6 +133,20 @@ pub fn find_script(opts: &BenchOptions) -> Option<PathBuf> {
 /// at [`host_address`] port [`SCENARIO_PORT`], the plant and the leader on `a`, and the
 /// followers whose index (file order) `remote` accepts on `b`.
 pub fn on_two_hosts(text: &str, remote: impl Fn(usize) -> bool) -> Result<String, String> {
+    place_on_two_hosts(text, remote, false)
+}
+
+/// [`on_two_hosts`] with `relay = true` on both hosts: each host's edges to the other go
+/// through its relay.
+pub fn on_two_relayed_hosts(text: &str, remote: impl Fn(usize) -> bool) -> Result<String, String> {
+    place_on_two_hosts(text, remote, true)
+}
+
+fn place_on_two_hosts(
+    text: &str,
+    remote: impl Fn(usize) -> bool,
+    relay: bool,
+) -> Result<String, String> {
     if text.lines().any(|l| l.trim_start().starts_with("[[host]]")) {
         return Err("already has [[host]] tables: give a single-host scenario".into());
     }
@@ -153,6 +167,9 @@ pub fn on_two_hosts(text: &str, remote: impl Fn(usize) -> bool) -> Result<String
             "\n[[host]]\nname = \"{h}\"\nlisten = \"tcp/{}:{SCENARIO_PORT}\"\n",
             host_address(i)
         ));
+        if relay {
+            out.push_str("relay = true\n");
+        }
     }
     out.push_str(&format!(
         "\n[placement]\nplant = \"{0}\"\nleader = \"{0}\"\n",
@@ -195,15 +212,17 @@ fn read(path: &Path) -> Result<String, BenchError> {
     std::fs::read_to_string(path).map_err(crate::io_err("cannot read", path))
 }
 
-/// Writes `text` placed on two hosts by `remote` next to the other generated topologies.
+/// Writes `text` placed on two hosts by `remote` (with a relay on each if `relay`) next to the
+/// other generated topologies.
 fn write_two_hosts(
     ctx: &Ctx<'_>,
     source: &Path,
     text: &str,
     name: &str,
     remote: impl Fn(usize) -> bool,
+    relay: bool,
 ) -> Result<PathBuf, BenchError> {
-    let placed = on_two_hosts(text, remote).map_err(|reason| BenchError::Parse {
+    let placed = place_on_two_hosts(text, remote, relay).map_err(|reason| BenchError::Parse {
         path: source.to_path_buf(),
         reason,
     })?;
@@ -218,8 +237,14 @@ pub const PACED_REMOTE: usize = 2;
 /// Rate of the paced row, Hz.
 pub const PACED_RATE_HZ: f64 = 1000.0;
 
+/// Followers on host `b` in the paper row through relays.
+pub const RELAYED_REMOTE: usize = 4;
+
+/// The setup of the rows whose hosts have a relay each.
+pub const RELAYED: &str = "two hosts, relays";
+
 /// Steps of the multihost part (for the progress bar).
-pub const STEPS: usize = 2 + 2 + REMOTE_PAPER.len() + 1 + 1 + 2;
+pub const STEPS: usize = 2 + 2 + REMOTE_PAPER.len() + 1 + 1 + 1 + 2 + 1;
 
 fn note_run(progress: &Progress, r: &MultihostRun) {
     let f = &r.figures;
@@ -331,9 +356,14 @@ pub(crate) fn run(
         let remote = remote.min(n_paper);
         progress.step(&format!("multihost: paper, {remote} followers on host b"));
         let name = format!("mh-paper-two-hosts-{remote}");
-        let topo = write_two_hosts(ctx, &opts.topology, &paper_text, &name, |k| {
-            k >= n_paper - remote
-        })?;
+        let topo = write_two_hosts(
+            ctx,
+            &opts.topology,
+            &paper_text,
+            &name,
+            |k| k >= n_paper - remote,
+            false,
+        )?;
         let on = if remote > 0 { &HOSTS[..] } else { &HOSTS[..1] };
         let run = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name);
         match tolerate(ctx, progress, &mut mh.failed, run)? {
@@ -360,16 +390,45 @@ pub(crate) fn run(
         }
         progress.done();
     }
+    let remote = RELAYED_REMOTE.min(n_paper);
+    progress.step(&format!(
+        "multihost: paper, {remote} followers on host b, a relay on each host"
+    ));
+    let name = format!("mh-paper-two-relayed-hosts-{remote}");
+    let topo = write_two_hosts(
+        ctx,
+        &opts.topology,
+        &paper_text,
+        &name,
+        |k| k >= n_paper - remote,
+        true,
+    )?;
+    let run = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, secs, &name);
+    match tolerate(ctx, progress, &mut mh.failed, run)? {
+        Some(f) => record(&mut mh.runs, paper(RELAYED, remote, f)),
+        None => progress.done(),
+    }
     progress.step(&format!("multihost: tree of {n}, half on host b"));
     let tree_text = read(&tree)?;
     let remote = tree_remote(&tree)?;
+    let on_b = |k: usize| remote.contains(&k);
     let name = format!("mh-tree-{n}-two-hosts");
-    let topo = write_two_hosts(ctx, &tree, &tree_text, &name, |k| remote.contains(&k))?;
+    let topo = write_two_hosts(ctx, &tree, &tree_text, &name, on_b, false)?;
+    let relayed_name = format!("mh-tree-{n}-two-relayed-hosts");
+    let relayed = write_two_hosts(ctx, &tree, &tree_text, &relayed_name, on_b, true)?;
     progress.done();
     progress.step(&format!("multihost: tree of {n}, two hosts"));
     let run = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, s.multihost_64_s, &name);
     match tolerate(ctx, progress, &mut mh.failed, run)? {
         Some(f) => record(&mut mh.runs, tree_row("two hosts", remote.len(), f)),
+        None => progress.done(),
+    }
+    progress.step(&format!(
+        "multihost: tree of {n}, two hosts, a relay on each"
+    ));
+    let run = ctx.lockstep_hosts(&hosts, &HOSTS, &relayed, w, s.multihost_64_s, &relayed_name);
+    match tolerate(ctx, progress, &mut mh.failed, run)? {
+        Some(f) => record(&mut mh.runs, tree_row(RELAYED, remote.len(), f)),
         None => progress.done(),
     }
     drop(hosts);
@@ -415,6 +474,9 @@ mod tests {
         assert!(sut.contains("[placement]\nplant = \"a\"\nleader = \"a\""));
         assert!(on_two_hosts(&sut, |_| true).is_err());
         assert_eq!(followers_in(&sut), 2);
+        let relayed = on_two_relayed_hosts(text, |k| k == 1).unwrap();
+        assert_eq!(relayed.matches("relay = true").count(), 2);
+        assert!(!sut.contains("relay"));
     }
 
     #[test]
@@ -445,6 +507,13 @@ mod tests {
         let want = ptswarm_scenario::Scenario::load(root.join("paper-two-hosts.toml")).unwrap();
         assert_eq!(sut.hosts, want.hosts);
         assert!(sut.hosts.as_ref().unwrap().is_split());
+        let relayed = on_two_relayed_hosts(&paper, |k| k >= 2).unwrap();
+        let relayed = ptswarm_scenario::Scenario::from_toml_str(&relayed, Path::new("x.toml"))
+            .unwrap()
+            .hosts
+            .unwrap();
+        assert!(relayed.relayed(0) && relayed.relayed(1));
+        assert_eq!(relayed.followers, want.hosts.as_ref().unwrap().followers);
         let none = on_two_hosts(&paper, |_| false).unwrap();
         let none = ptswarm_scenario::Scenario::from_toml_str(&none, Path::new("x.toml")).unwrap();
         assert!(!none.hosts.unwrap().is_split());

@@ -479,6 +479,8 @@ impl<'a> Ctx<'a> {
                         listen: vec![format!("tcp/{own}:{RTT_PORT}")],
                         connect,
                         lease_ms: ptswarm_transport_zenoh::DEFAULT_LEASE_MS,
+                        // As a role's link to another role: one sample at a time.
+                        batch: false,
                     }
                     .to_env()
                 };

@@ -467,7 +467,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         } else {
             ""
         };
-        say!("launch: Zenoh links of this host{through}: lease {ms} ms (--zenoh-lease-ms to choose)");
+        say!(
+            "launch: Zenoh links of this host{through}: lease {ms} ms (--zenoh-lease-ms to choose)"
+        );
     }
     let started = Instant::now();
     let mut term_at: Option<Instant> = None;

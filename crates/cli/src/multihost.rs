@@ -112,6 +112,7 @@ pub fn single_host_env(scenario: &Scenario, lease_ms: u64) -> std::io::Result<Ve
                     .map(endpoint)
                     .collect(),
                 lease_ms,
+                batch: false,
             };
             (p, plan.to_env())
         })
@@ -131,7 +132,13 @@ pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed, lease_ms: u64) 
         .into_iter()
         .filter(|q| hosts.host_of(*q) != h)
         .collect();
-    let listed = |roles: Vec<Placed>| roles.into_iter().map(role_path).collect::<Vec<_>>().join(",");
+    let listed = |roles: Vec<Placed>| {
+        roles
+            .into_iter()
+            .map(role_path)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     if hosts.relayed(h) {
         return vec![
             (zenoh::HOST_ENV, hosts.hosts[h].name.clone()),
@@ -151,6 +158,10 @@ pub fn routed_env(scenario: &Scenario, hosts: &Hosts, p: Placed, lease_ms: u64) 
             .map(|q| hosts.connect_endpoint(q).to_string())
             .collect(),
         lease_ms,
+        // A relay carries a whole host's samples on this process's link to it.
+        batch: partners(scenario, p)
+            .into_iter()
+            .any(|q| hosts.host_of(q) != h && hosts.relayed(hosts.host_of(q))),
     };
     let mut env = plan.to_env();
     env.push((REMOTE_ENV, listed(remote)));
@@ -180,6 +191,7 @@ pub fn relay_env(scenario: &Scenario, hosts: &Hosts, h: usize, lease_ms: u64) ->
         listen: vec![hosts.relay_listen(h).to_string()],
         connect: connect.into_iter().collect(),
         lease_ms,
+        batch: true,
     }
     .to_env()
 }
@@ -208,12 +220,116 @@ pub fn relay_spec(scenario: &Scenario, hosts: &Hosts, h: usize, names: ServiceNa
     for i in 0..n {
         channels.push((Channel::State(i), vec![Role::Follower(i)]));
         channels.push((Channel::Cmd(i), vec![Role::Plant]));
-        channels.push((Channel::Share(Some(i)), followers(scenario.out_neighbours(i))));
+        channels.push((
+            Channel::Share(Some(i)),
+            followers(scenario.out_neighbours(i)),
+        ));
     }
     RelaySpec {
         names,
         swarm: Swarm::new(n, scenario.share_readers()),
         local: hosts.roles_on(h).into_iter().map(role_of).collect(),
         channels,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper scenario over two hosts (F3, F4 on b), with `relay = true` on `relayed`.
+    fn paper(relayed: &[&str]) -> (Scenario, Hosts) {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../topologies/paper-two-hosts.toml"
+        );
+        let mut text = std::fs::read_to_string(path).unwrap();
+        for (host, address) in [("a", "10.77.0.1"), ("b", "10.77.0.2")] {
+            if relayed.contains(&host) {
+                let table = format!("name = \"{host}\"\nlisten = \"tcp/{address}:7447\"\n");
+                text = text.replace(&table, &format!("{table}relay = true\n"));
+            }
+        }
+        let s = Scenario::from_toml_str(&text, std::path::Path::new(path)).unwrap();
+        let h = s.hosts.clone().unwrap();
+        (s, h)
+    }
+
+    fn get<'a>(env: &'a Env, key: &str) -> Option<&'a str> {
+        env.iter().find(|(k, _)| *k == key).map(|(_, v)| v.as_str())
+    }
+
+    #[test]
+    fn relayed_host_roles_get_no_zenoh_and_know_the_relayed_roles_works() {
+        let (s, h) = paper(&["b"]);
+        let f3 = routed_env(&s, &h, Placed::Follower(2), 100);
+        assert_eq!(get(&f3, REMOTE_ENV), Some(""));
+        assert_eq!(get(&f3, RELAYED_ENV), Some("plant,leader,uav/0,uav/1"));
+        assert_eq!(get(&f3, zenoh::LISTEN_ENV), None);
+        // Host a's plant no longer dials F3 and F4: b's relay dials it.
+        let plant = routed_env(&s, &h, Placed::Plant, 100);
+        assert_eq!(get(&plant, zenoh::LISTEN_ENV), Some("tcp/10.77.0.1:7447"));
+        assert_eq!(get(&plant, zenoh::CONNECT_ENV), Some(""));
+        assert_eq!(get(&plant, REMOTE_ENV), Some("uav/2,uav/3"));
+        // Its link to that relay carries host b's samples: batched.
+        assert_eq!(get(&plant, zenoh::BATCH_ENV), Some("1"));
+        let (s1, h1) = paper(&[]);
+        let direct = routed_env(&s1, &h1, Placed::Plant, 100);
+        assert_eq!(get(&direct, zenoh::BATCH_ENV), Some("0"));
+        // F1 (host a) had F3 as its out-neighbour: it is dialled too.
+        let f1 = routed_env(&s, &h, Placed::Follower(0), 100);
+        assert_eq!(get(&f1, zenoh::CONNECT_ENV), Some(""));
+    }
+
+    #[test]
+    fn relay_dials_the_partners_of_its_roles_works() {
+        // b relayed, a not: b's relay dials a's processes with a partner on b (plant, leader
+        // has none there, F1 -> F3, F2 -> F4) on their own ports.
+        let (s, h) = paper(&["b"]);
+        let relay = relay_env(&s, &h, 1, 250);
+        assert_eq!(get(&relay, zenoh::LISTEN_ENV), Some("tcp/10.77.0.2:7447"));
+        assert_eq!(
+            get(&relay, zenoh::CONNECT_ENV),
+            Some("tcp/10.77.0.1:7447,tcp/10.77.0.1:7449,tcp/10.77.0.1:7450")
+        );
+        assert_eq!(get(&relay, zenoh::LEASE_ENV), Some("250"));
+        assert_eq!(get(&relay, zenoh::BATCH_ENV), Some("1"));
+        // Both relayed: b's relay dials a's relay, and a's dials nothing (it comes first).
+        let (s, h) = paper(&["a", "b"]);
+        assert_eq!(
+            get(&relay_env(&s, &h, 1, 100), zenoh::CONNECT_ENV),
+            Some("tcp/10.77.0.1:7447")
+        );
+        assert_eq!(
+            get(&relay_env(&s, &h, 0, 100), zenoh::CONNECT_ENV),
+            Some("")
+        );
+    }
+
+    #[test]
+    fn relay_spec_lists_every_channel_with_its_readers_works() {
+        let (s, h) = paper(&["b"]);
+        let spec = relay_spec(&s, &h, 1, ServiceNames::new("r1").unwrap());
+        assert_eq!(
+            spec.local,
+            BTreeSet::from([Role::Follower(2), Role::Follower(3)])
+        );
+        let readers = |c: Channel| {
+            spec.channels
+                .iter()
+                .find(|(ch, _)| *ch == c)
+                .map(|(_, r)| r.clone())
+                .unwrap()
+        };
+        assert_eq!(readers(Channel::State(2)), [Role::Follower(2)]);
+        assert_eq!(readers(Channel::Cmd(3)), [Role::Plant]);
+        assert_eq!(readers(Channel::Share(Some(0))), [Role::Follower(2)]);
+        assert_eq!(
+            readers(Channel::Share(None)),
+            [Role::Follower(0), Role::Follower(1)]
+        );
+        assert_eq!(readers(Channel::Clock), [Role::Leader]);
+        // 4 states, 4 commands, 4 shares, the leader's share, the clock.
+        assert_eq!(spec.channels.len(), 14);
     }
 }

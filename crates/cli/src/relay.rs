@@ -74,8 +74,7 @@ pub fn relay(mut args: RelayArgs) -> ExitCode {
     }
     let result = relay.run(&stop);
     if let Some(dir) = &args.peer.drops_dir {
-        if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, "relay", &relay.drops())
-        {
+        if let Err(e) = ptswarm_runtime::drops::write_process_drops(dir, "relay", &relay.drops()) {
             tracing::warn!("dropped-sample counts not written: {e}");
         }
     }

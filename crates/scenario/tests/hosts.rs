@@ -156,3 +156,47 @@ fn duplicate_host_name_is_refused_works() {
         "already defined",
     );
 }
+
+#[test]
+fn relayed_host_needs_one_port_works() {
+    // Host a relayed: its 3 roles share the relay's base port, so b may take 7448 on the same
+    // address (which 3 roles of their own would overlap).
+    let text = edit(
+        &two_hosts(),
+        &[
+            (
+                "listen = \"tcp/10.77.0.1:7447\"",
+                "listen = \"tcp/10.77.0.1:7447\"\nrelay = true",
+            ),
+            (
+                "listen = \"tcp/0.0.0.0:7447\"\nconnect = \"tcp/10.77.0.2:7447\"",
+                "listen = \"tcp/10.77.0.1:7448\"",
+            ),
+        ],
+    );
+    let h = load(&text).unwrap().hosts.unwrap();
+    assert!(h.relayed(0) && !h.relayed(1));
+    assert_eq!((h.ports_of(0), h.ports_of(1)), (1, 1));
+    assert_eq!(h.relay_listen(0).to_string(), "tcp/10.77.0.1:7447");
+    assert_eq!(h.relay_connect(0).to_string(), "tcp/10.77.0.1:7447");
+    // Without the relay, a's roles take 7447-7449 and overlap b's 7448.
+    let unrelayed = text.replace("relay = true\n", "");
+    refused(
+        &unrelayed,
+        "listen = \"tcp/10.77.0.1:7448\"",
+        "host[1].listen",
+        "duplicate endpoints",
+    );
+}
+
+#[test]
+fn relay_must_be_a_boolean_works() {
+    let text = edit(
+        &two_hosts(),
+        &[(
+            "listen = \"tcp/10.77.0.1:7447\"",
+            "listen = \"tcp/10.77.0.1:7447\"\nrelay = \"yes\"",
+        )],
+    );
+    refused(&text, "relay = \"yes\"", "host[0].relay", "");
+}

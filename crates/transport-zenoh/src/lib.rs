@@ -8,7 +8,7 @@
 //! |---|---|
 //! | session | one per process ([`Plan`]: peer mode, multicast and gossip scouting off, explicit TCP listen/connect endpoints, link lease from [`LEASE_ENV`] (`launch` gives [`lease_for_load`]; default [`DEFAULT_LEASE_MS`]) with 4 keep-alives per lease), opened by the first node and kept for the process's life; a process that opens no Zenoh node opens no session |
 //! | node of a role | a liveliness token `ptswarm/<run-id>/alive/<host>/<zid>/<role>` (`zid`: the session's Zenoh id) and a liveliness subscriber on `ptswarm/<run-id>/**` (history on) that keeps the other sessions' live tokens |
-//! | publisher / subscriber of a [`Channel`] | key expression [`Channel::service_name`]; publishers express, real-time priority, drop on congestion; subscribers with a callback that files the sample in a bounded ring ([`QUEUE_CAPACITY`], the oldest dropped and counted as stale) and wakes the process's listener |
+//! | publisher / subscriber of a [`Channel`] | key expression [`Channel::service_name`]; publishers express (batched with [`BATCH_ENV`]), real-time priority, drop on congestion; subscribers with a callback that files the sample in a bounded ring ([`QUEUE_CAPACITY`], the oldest dropped and counted as stale) and wakes the process's listener |
 //! | payload | a 24-byte header ([`wire`]: magic, layout fingerprint, publisher id, sequence number) and the payload's raw `#[repr(C)]` bytes; a foreign header or length is `bad_layout` |
 //! | refresh | each subscriber declares a token `ptswarm/<run-id>/zsub/<channel>/<zid>-<n>`; a publisher re-sends its last sample when that set changes (late subscribers get history); a subscriber that already has that sample (same publisher, sequence not newer) drops the re-send silently |
 //! | sender proof | none ([`Sender::Unknown`]): the core checks the payload's own fields |
@@ -58,6 +58,14 @@ pub const LEASE_ENV: &str = "PTSWARM_ZENOH_LEASE_MS";
 /// its tokens with it. 100 ms detects a stopped host or a cut link in about 100-170 ms.
 /// The lease of a busy host is longer ([`lease_for_load`]).
 pub const DEFAULT_LEASE_MS: u64 = 100;
+/// Environment variable: `1` makes this process's publishers batched instead of express
+/// (`launch` sets it for a host's relay and for the processes whose partners sit behind
+/// one). An express sample takes a batch of its own: a relay's burst of a tick's samples
+/// (32 states or commands on one link, for a tree of 64 over two hosts) filled Zenoh's queue
+/// of 2 batches, and the sender waited up to 1 ms for room or dropped the sample. Batched, it
+/// shares the link's next batch; one sample alone costs about 40 µs more per round trip
+/// (raw round trip between two test hosts 142 against 102 µs, docs/performance-log.md).
+pub const BATCH_ENV: &str = "PTSWARM_ZENOH_BATCH";
 /// Environment variable: the threads of Zenoh's runtimes, read by Zenoh itself when the
 /// process's first session opens (RON: `(rx: (worker_threads: 1))`; unset: Zenoh's defaults).
 pub const RUNTIME_ENV: &str = zenoh_runtime::ZENOH_RUNTIME_ENV;
@@ -169,6 +177,8 @@ pub struct Plan {
     pub connect: Vec<String>,
     /// Link lease (ms).
     pub lease_ms: u64,
+    /// Batched publishers ([`BATCH_ENV`]).
+    pub batch: bool,
 }
 
 fn list_env(var: &'static str) -> Option<Vec<String>> {
@@ -199,8 +209,8 @@ pub fn free_local_port() -> std::io::Result<u16> {
 }
 
 impl Plan {
-    /// The plan of this process from [`HOST_ENV`], [`LISTEN_ENV`], [`CONNECT_ENV`] and
-    /// [`LEASE_ENV`] ([`RUNTIME_ENV`] checked too).
+    /// The plan of this process from [`HOST_ENV`], [`LISTEN_ENV`], [`CONNECT_ENV`],
+    /// [`LEASE_ENV`] and [`BATCH_ENV`] ([`RUNTIME_ENV`] checked too).
     pub fn from_env() -> Result<Plan, ZenohError> {
         check_runtime_env()?;
         let host = std::env::var(HOST_ENV).unwrap_or_else(|_| "local".into());
@@ -235,11 +245,23 @@ impl Plan {
                 })?,
             Err(_) => DEFAULT_LEASE_MS,
         };
+        let batch = match std::env::var(BATCH_ENV).as_deref() {
+            Err(_) | Ok("0") | Ok("") => false,
+            Ok("1") => true,
+            Ok(other) => {
+                return Err(ZenohError::Env {
+                    var: BATCH_ENV,
+                    value: other.to_owned(),
+                    reason: "expected 0 or 1".into(),
+                })
+            }
+        };
         Ok(Plan {
             host,
             listen,
             connect,
             lease_ms,
+            batch,
         })
     }
 
@@ -250,6 +272,7 @@ impl Plan {
             (LISTEN_ENV, self.listen.join(",")),
             (CONNECT_ENV, self.connect.join(",")),
             (LEASE_ENV, self.lease_ms.to_string()),
+            (BATCH_ENV, u8::from(self.batch).to_string()),
         ]
     }
 
@@ -271,10 +294,13 @@ impl Plan {
             ),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
             ("transport/link/tx/keep_alive", "4".into()),
-            // Samples written while the link's thread is busy share its next batch, and it
-            // never waits for more (Zenoh's default holds a batch up to 1 ms when it sees
-            // them come).
-            ("transport/link/tx/queue/batching/time_limit", "0".into()),
+            // Batched links: samples written while the link's thread is busy share its next
+            // batch, and it never waits for more (Zenoh's default holds a batch up to 1 ms
+            // when it sees them come).
+            (
+                "transport/link/tx/queue/batching/time_limit",
+                if self.batch { "0" } else { "1" }.into(),
+            ),
             ("timestamping/enabled", "false".into()),
         ];
         for (key, value) in settings {
@@ -760,7 +786,7 @@ impl BackendNode for ZenohNode {
             .process
             .session
             .declare_publisher(key.clone())
-            .express(false)
+            .express(!self.process.plan.batch)
             .priority(Priority::RealTime)
             .congestion_control(CongestionControl::Drop)
             .wait()

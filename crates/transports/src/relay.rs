@@ -58,13 +58,6 @@ pub const SPIN: Duration = Duration::from_micros(30);
 /// The relay exits once every role of its host it saw alive has been gone this long.
 pub const LINGER: Duration = Duration::from_secs(1);
 
-fn spin() -> Duration {
-    static S: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
-    *S.get_or_init(|| {
-        std::env::var("XSPIN").ok().and_then(|v| v.parse().ok()).map(Duration::from_micros).unwrap_or(SPIN)
-    })
-}
-
 /// What a relay is for: the run, its host's roles, and every channel of the run with its
 /// readers (the relay carries those whose writer and some reader are on different sides).
 #[derive(Debug, Clone)]
@@ -142,7 +135,9 @@ fn spawn_lister(
                 std::thread::sleep(MAINTENANCE.max(started.elapsed() * 20));
             }
         })
-        .map_err(|e| -> BackendError { format!("cannot start the relay's node lister: {e}").into() })?;
+        .map_err(|e| -> BackendError {
+            format!("cannot start the relay's node lister: {e}").into()
+        })?;
     Ok((stop, thread))
 }
 
@@ -249,7 +244,7 @@ impl Relay {
             }
             // A burst (a tick's states, its commands) comes sample by sample: keep looking
             // for a moment rather than sleep and be woken for each.
-            if busy.elapsed() < spin() {
+            if busy.elapsed() < SPIN {
                 std::thread::yield_now();
                 continue;
             }

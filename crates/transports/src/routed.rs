@@ -94,7 +94,10 @@ impl Backend for Routed {
         let remote = remote_roles(names)?;
         let relayed = relayed_roles(names)?;
         if !remote.is_empty() && !relayed.is_empty() {
-            return Err(format!("{REMOTE_ENV} and {RELAYED_ENV} are both set: a host has a relay or none").into());
+            return Err(format!(
+                "{REMOTE_ENV} and {RELAYED_ENV} are both set: a host has a relay or none"
+            )
+            .into());
         }
         // The listener polls the iceoryx2 wake-up with the Zenoh eventfd: an event service
         // has a descriptor, a futex slot has none. Behind a relay there is no Zenoh here.
@@ -207,10 +210,7 @@ impl BackendNode for RoutedNode {
 
     /// Behind a relay: the futex table's group slot for the targets of this host, and the
     /// relay's event once for all those of other hosts.
-    fn group_notifier(
-        &mut self,
-        targets: &[Role],
-    ) -> Result<Option<RoutedNotifier>, BackendError> {
+    fn group_notifier(&mut self, targets: &[Role]) -> Result<Option<RoutedNotifier>, BackendError> {
         if self.relayed.is_empty() {
             return Ok(None);
         }
