@@ -67,6 +67,12 @@ pub fn relay(mut args: RelayArgs) -> ExitCode {
         }
     };
     let who = format!("ptswarm relay {}", args.host);
+    // Lock-step: SCHED_OTHER whatever the roles run. A SCHED_FIFO relay woken for every
+    // sample took the CPU from the followers it feeds: both hosts of a tree of 64 relayed, 158-160
+    // ticks/s against 250-380 (docs/performance-log.md, "A relay per host").
+    if rate_hz.is_none() {
+        args.peer.rt.rt_priority = Some(0);
+    }
     args.peer.rt.resolve_default(rate_hz, wait, &who);
 
     if let Err(c) = args.peer.rt.apply(&who) {

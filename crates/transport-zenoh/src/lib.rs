@@ -6,7 +6,7 @@
 //!
 //! | interface | Zenoh |
 //! |---|---|
-//! | session | one per process ([`Plan`]: peer mode, multicast and gossip scouting off, explicit TCP listen/connect endpoints, link lease from [`LEASE_ENV`] (`launch` gives [`lease_for_load`]; default [`DEFAULT_LEASE_MS`]) with 4 keep-alives per lease), opened by the first node and kept for the process's life; a process that opens no Zenoh node opens no session |
+//! | session | one per process (a host's relay: one for the host) ([`Plan`]: peer mode, multicast and gossip scouting off, explicit TCP listen/connect endpoints, link lease from [`LEASE_ENV`] (`launch` gives [`lease_for_load`]; default [`DEFAULT_LEASE_MS`]) with 4 keep-alives per lease), opened by the first node and kept for the process's life; a process that opens no Zenoh node opens no session |
 //! | node of a role | a liveliness token `ptswarm/<run-id>/alive/<host>/<zid>/<role>` (`zid`: the session's Zenoh id) and a liveliness subscriber on `ptswarm/<run-id>/**` (history on) that keeps the other sessions' live tokens |
 //! | publisher / subscriber of a [`Channel`] | key expression [`Channel::service_name`]; publishers express (batched with [`BATCH_ENV`]), real-time priority, drop on congestion; subscribers with a callback that files the sample in a bounded ring ([`QUEUE_CAPACITY`], the oldest dropped and counted as stale) and wakes the process's listener |
 //! | payload | a 24-byte header ([`wire`]: magic, layout fingerprint, publisher id, sequence number) and the payload's raw `#[repr(C)]` bytes; a foreign header or length is `bad_layout` |

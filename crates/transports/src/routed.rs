@@ -17,6 +17,10 @@
 //! strategy works unchanged. The Zenoh session is opened only by a process that opens a
 //! remote port: with no remote role (the default), this is iceoryx2 and nothing else.
 //!
+//! Behind a host's relay ([`crate::relay`], [`RELAYED_ENV`]), a process has no remote role:
+//! every port is iceoryx2, its wake-ups of the host's roles go through the run's futex table,
+//! and those of the roles the relay stands for through the relay's one event.
+//!
 //! A remote plant whose token vanished is either dead or cut off by the network, and Zenoh
 //! cannot tell which (both end in an expired lease). The other roles keep it alive for
 //! [`REMOTE_PLANT_GRACE`] after its token went, so that a partition shorter than that heals
