@@ -352,25 +352,36 @@ pub(crate) fn run(
     let paper_text = read(&opts.topology)?;
     let n_paper = followers_in(&paper_text);
     let mut paced_topology = None;
-    for remote in REMOTE_PAPER {
+    // Then the same with a relay on each host.
+    let rows = REMOTE_PAPER
+        .into_iter()
+        .map(|r| (r, false))
+        .chain([(RELAYED_REMOTE, true)]);
+    for (remote, relay) in rows {
         let remote = remote.min(n_paper);
-        progress.step(&format!("multihost: paper, {remote} followers on host b"));
-        let name = format!("mh-paper-two-hosts-{remote}");
+        let (name, setup) = if relay {
+            (format!("mh-paper-two-relayed-hosts-{remote}"), RELAYED)
+        } else {
+            (format!("mh-paper-two-hosts-{remote}"), "two hosts")
+        };
+        progress.step(&format!(
+            "multihost: paper, {remote} followers on host b ({setup})"
+        ));
         let topo = write_two_hosts(
             ctx,
             &opts.topology,
             &paper_text,
             &name,
             |k| k >= n_paper - remote,
-            false,
+            relay,
         )?;
         let on = if remote > 0 { &HOSTS[..] } else { &HOSTS[..1] };
         let run = ctx.lockstep_hosts(&hosts, on, &topo, w, secs, &name);
         match tolerate(ctx, progress, &mut mh.failed, run)? {
-            Some(f) => record(&mut mh.runs, paper("two hosts", remote, f)),
+            Some(f) => record(&mut mh.runs, paper(setup, remote, f)),
             None => progress.done(),
         }
-        if remote == PACED_REMOTE.min(n_paper) {
+        if !relay && remote == PACED_REMOTE.min(n_paper) {
             paced_topology = Some(topo);
         }
     }
@@ -389,24 +400,6 @@ pub(crate) fn run(
             mh.paced = Some(p);
         }
         progress.done();
-    }
-    let remote = RELAYED_REMOTE.min(n_paper);
-    progress.step(&format!(
-        "multihost: paper, {remote} followers on host b, a relay on each host"
-    ));
-    let name = format!("mh-paper-two-relayed-hosts-{remote}");
-    let topo = write_two_hosts(
-        ctx,
-        &opts.topology,
-        &paper_text,
-        &name,
-        |k| k >= n_paper - remote,
-        true,
-    )?;
-    let run = ctx.lockstep_hosts(&hosts, &HOSTS, &topo, w, secs, &name);
-    match tolerate(ctx, progress, &mut mh.failed, run)? {
-        Some(f) => record(&mut mh.runs, paper(RELAYED, remote, f)),
-        None => progress.done(),
     }
     progress.step(&format!("multihost: tree of {n}, half on host b"));
     let tree_text = read(&tree)?;

@@ -478,14 +478,24 @@ impl Iceoryx2 {
         swarm: Swarm,
         wake: WakeKind,
     ) -> Result<Iceoryx2Node, BackendError> {
-        let name = names.node_name(role);
-        let node_name = NodeName::new(&name).map_err(Iceoryx2Error::name(&name))?;
+        Self::open_as(names, &names.node_name(role), Some(role), swarm, wake)
+    }
+
+    /// The node `name`, holding `role` (if any).
+    fn open_as(
+        names: &ServiceNames,
+        name: &str,
+        role: Option<Role>,
+        swarm: Swarm,
+        wake: WakeKind,
+    ) -> Result<Iceoryx2Node, BackendError> {
+        let node_name = NodeName::new(name).map_err(Iceoryx2Error::name(name))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| Iceoryx2Error::Node {
-                name: name.clone(),
+                name: name.to_owned(),
                 source: Box::new(e),
             })?;
         NODE_TABLE
@@ -500,7 +510,7 @@ impl Iceoryx2 {
         };
         Ok(Iceoryx2Node {
             names: names.clone(),
-            role: Some(role),
+            role,
             settings: SwarmServiceSettings::for_swarm(swarm),
             table,
             node,
@@ -578,28 +588,7 @@ impl Iceoryx2Node {
         swarm: Swarm,
         wake: WakeKind,
     ) -> Result<Iceoryx2Node, BackendError> {
-        let node_name = NodeName::new(name).map_err(Iceoryx2Error::name(name))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| Iceoryx2Error::Node {
-                name: name.to_owned(),
-                source: Box::new(e),
-            })?;
-        let table = match wake {
-            WakeKind::Futex => Some(
-                wake::WakeTable::open(names.run_id()).map_err(|e| Box::new(e) as BackendError)?,
-            ),
-            WakeKind::Event => None,
-        };
-        Ok(Iceoryx2Node {
-            names: names.clone(),
-            role: None,
-            settings: SwarmServiceSettings::for_swarm(swarm),
-            table,
-            node,
-        })
+        Iceoryx2::open_as(names, name, None, swarm, wake)
     }
 }
 
