@@ -257,11 +257,11 @@ fn bench_quick_writes_every_section_works() {
     let mh = &json["multihost"];
     assert_eq!(mh["failed"], serde_json::json!([]), "multihost rows failed");
     let runs = mh["runs"].as_array().expect("multihost.runs");
-    let two_hosts = if mh["skipped"].is_null() { 4 } else { 0 };
+    let two_hosts = if mh["skipped"].is_null() { 6 } else { 0 };
     assert_eq!(
         runs.len(),
         3 + two_hosts,
-        "3 one-host rows + 4 over two hosts: {mh}"
+        "3 one-host rows + 6 over two hosts (2 of them through relays): {mh}"
     );
     for i in 0..runs.len() {
         assert!(finite(&json, &format!("/multihost/runs/{i}/figures/round/p50_us")) > 0.0);
