@@ -267,10 +267,9 @@ fn bench_quick_writes_every_section_works() {
         assert!(finite(&json, &format!("/multihost/runs/{i}/figures/round/p50_us")) > 0.0);
         assert_eq!(mh["runs"][i]["digest_matches"], true, "multihost run {i}");
     }
-    assert_eq!(
-        mh["rtt"].as_array().expect("multihost.rtt").len(),
-        two_hosts / 2
-    );
+    // The raw round trips between the hosts: plain TCP and Zenoh.
+    let rtts = if two_hosts > 0 { 2 } else { 0 };
+    assert_eq!(mh["rtt"].as_array().expect("multihost.rtt").len(), rtts);
     let targets = json["targets"].as_array().expect("targets section");
     assert_eq!(targets.len(), 16, "13 of issue 12, 3 of issue 11");
     for (i, t) in targets.iter().enumerate() {
