@@ -74,7 +74,6 @@ pub fn relay(mut args: RelayArgs) -> ExitCode {
         args.peer.rt.rt_priority = Some(0);
     }
     args.peer.rt.resolve_default(rate_hz, wait, &who);
-
     if let Err(c) = args.peer.rt.apply(&who) {
         return c;
     }

@@ -547,11 +547,13 @@ impl Iceoryx2Node {
         &self.node
     }
 
-    /// A listener on the iceoryx2 event service `service` (a descriptor to poll), whatever
-    /// this node's [`WakeKind`]: a host's relay listens on [`ServiceNames::relay_wake`].
-    pub fn event_listener_on(&mut self, service: &str) -> Result<Iceoryx2Listener, BackendError> {
-        let name = service.to_owned();
-        let factory = open_event(&self.node, &name, &self.settings.wake)?;
+    /// A listener on the event service `name` with `settings` (a descriptor to poll).
+    fn event_listener(
+        &mut self,
+        name: String,
+        settings: &EventSettings,
+    ) -> Result<Iceoryx2Listener, BackendError> {
+        let factory = open_event(&self.node, &name, settings)?;
         let listener = factory
             .listener_builder()
             .create()
@@ -563,12 +565,13 @@ impl Iceoryx2Node {
         })
     }
 
-    /// A notifier on the iceoryx2 event service `service`, whatever this node's
-    /// [`WakeKind`]: the roles of a host with a relay wake it on
-    /// [`ServiceNames::relay_wake`].
-    pub fn event_notifier_on(&mut self, service: &str) -> Result<Iceoryx2Notifier, BackendError> {
-        let name = service.to_owned();
-        let factory = open_event(&self.node, &name, &self.settings.wake)?;
+    /// A notifier on the event service `name` with `settings`.
+    fn event_notifier(
+        &mut self,
+        name: String,
+        settings: &EventSettings,
+    ) -> Result<Iceoryx2Notifier, BackendError> {
+        let factory = open_event(&self.node, &name, settings)?;
         let notifier = factory
             .notifier_builder()
             .create()
@@ -580,8 +583,22 @@ impl Iceoryx2Node {
         })
     }
 
+    /// A listener on the event a host's relay waits on ([`ServiceNames::relay_wake`], a
+    /// descriptor to poll), whatever this node's [`WakeKind`].
+    pub fn relay_listener(&mut self) -> Result<Iceoryx2Listener, BackendError> {
+        let settings = self.settings.relay_wake;
+        self.event_listener(self.names.relay_wake(), &settings)
+    }
+
+    /// A notifier on the event of [`Iceoryx2Node::relay_listener`], whatever this node's
+    /// [`WakeKind`]: what a role of a host with a relay wakes a role of another host with.
+    pub fn relay_notifier(&mut self) -> Result<Iceoryx2Notifier, BackendError> {
+        let settings = self.settings.relay_wake;
+        self.event_notifier(self.names.relay_wake(), &settings)
+    }
+
     /// Opens the node `name`, which holds no role of the run (a host's relay), with the
-    /// wake-ups `wake`; it has no listener of its own ([`Iceoryx2Node::event_listener_on`]).
+    /// wake-ups `wake`; it has no listener of its own ([`Iceoryx2Node::relay_listener`]).
     pub fn open_named(
         names: &ServiceNames,
         name: &str,
@@ -649,8 +666,8 @@ impl BackendNode for Iceoryx2Node {
                     .map_err(|e| Box::new(e) as BackendError)?,
             ));
         }
-        let name = self.names.wake(target);
-        self.event_notifier_on(&name)
+        let settings = self.settings.wake;
+        self.event_notifier(self.names.wake(target), &settings)
     }
 
     /// The [wake-up table](wake)'s group slot when every target is a follower or the
@@ -677,8 +694,8 @@ impl BackendNode for Iceoryx2Node {
                     .map_err(|e| Box::new(e) as BackendError)?,
             ));
         }
-        let name = self.names.wake(role);
-        self.event_listener_on(&name)
+        let settings = self.settings.wake;
+        self.event_listener(self.names.wake(role), &settings)
     }
 
     fn peers(&self) -> Result<Vec<(Role, Liveness)>, BackendError> {

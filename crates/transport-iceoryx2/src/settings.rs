@@ -63,6 +63,9 @@ pub struct SwarmServiceSettings {
     pub bench: PubSubSettings,
     /// `<role>/wake`: anyone who sent a process data → that process.
     pub wake: EventSettings,
+    /// `relay/wake`: the roles of a host → its relay, one notifier per role of another host
+    /// each sends to.
+    pub relay_wake: EventSettings,
 }
 
 impl SwarmServiceSettings {
@@ -116,6 +119,15 @@ impl SwarmServiceSettings {
             },
             wake: EventSettings {
                 max_notifiers: n + 4,
+                max_listeners: 4,
+                max_nodes: n + 4,
+            },
+            // Every role of a host may wake its relay for each role of another host it sends
+            // to: the plant for each follower and the leader, the leader and each follower for
+            // the readers of its share and the plant. Sized by the followers alone: the plant
+            // opens it too, and knows no graph.
+            relay_wake: EventSettings {
+                max_notifiers: (n + 2) * (n + 2) + 4,
                 max_listeners: 4,
                 max_nodes: n + 4,
             },
@@ -214,6 +226,10 @@ mod tests {
         assert!(sut.state.max_nodes >= 64 + 4);
         assert!(sut.wake.max_notifiers >= 64 + 4);
         assert!(sut.wake.max_nodes >= 64 + 4);
+        // A relay's event: the plant notifies it once per follower and the leader (65),
+        // each of 64 followers once per reader of its share (up to 64) and the plant.
+        assert!(sut.relay_wake.max_notifiers >= 65 + 64 * 65);
+        assert!(sut.relay_wake.max_nodes >= 64 + 3);
         assert_eq!(sut, SwarmServiceSettings::for_swarm(64));
         assert_eq!(SwarmServiceSettings::for_swarm(0).state.max_nodes, 5);
     }

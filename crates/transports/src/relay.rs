@@ -199,7 +199,7 @@ impl Relay {
         }
         let here = Arc::new(Mutex::new(None));
         // The roles of this host wake it there when they send to a role of another host.
-        let listener = own.event_listener_on(&names.relay_wake())?;
+        let listener = own.relay_listener()?;
         Ok(Relay {
             names: names.clone(),
             swarm: spec.swarm,

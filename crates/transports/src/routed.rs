@@ -206,7 +206,7 @@ impl BackendNode for RoutedNode {
         Ok(RoutedNotifier(if self.is_remote(target) {
             Vec::new()
         } else if self.relayed.contains(&target) {
-            vec![self.local.event_notifier_on(&self.names.relay_wake())?]
+            vec![self.local.relay_notifier()?]
         } else {
             vec![self.local.notifier(target)?]
         }))
@@ -228,7 +228,7 @@ impl BackendNode for RoutedNode {
             }
         }
         if !far.is_empty() {
-            all.push(self.local.event_notifier_on(&self.names.relay_wake())?);
+            all.push(self.local.relay_notifier()?);
         }
         Ok(Some(RoutedNotifier(all)))
     }
