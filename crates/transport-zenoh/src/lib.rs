@@ -605,7 +605,14 @@ pub struct ZenohNode {
     wake: Arc<Wake>,
     tokens: Arc<Tokens>,
     _watch: zenoh::pubsub::Subscriber<()>,
-    _token: Option<Token>,
+    /// The role's own token ([`ZenohNode::open`]; none for [`ZenohNode::open_unannounced`]).
+    _token: Option<AliveToken>,
+}
+
+/// The key of `role`'s liveliness token declared by `process` in the run of `prefix`:
+/// `<prefix>alive/<host>/<zid>/<role>`.
+fn alive_key(prefix: &str, process: &Process, role: Role) -> String {
+    format!("{prefix}alive/{}/{}/{role}", process.plan.host, process.zid)
 }
 
 /// A role's liveliness token declared by a process that speaks for it ([`ZenohNode::announce`]):
@@ -618,18 +625,18 @@ impl ZenohNode {
     /// Opens the node of `role` in run `names` (and this process's session if needed); its
     /// subscribers signal `wake`.
     pub fn open(names: &ServiceNames, role: Role, wake: Arc<Wake>) -> Result<Self, BackendError> {
-        Self::open_as(names, role, wake, true)
+        let mut node = Self::open_unannounced(names, role, wake)?;
+        node._token = Some(node.announce(role)?);
+        Ok(node)
     }
 
-    /// [`ZenohNode::open`] without the role's token (`announce` false): a process that speaks
-    /// for several roles (a host's relay) opens one such node for its ports and its view of
-    /// the run, and declares each role's token with [`ZenohNode::announce`] while that role
-    /// lives.
-    pub fn open_as(
+    /// [`ZenohNode::open`] without the role's token: a process that speaks for several roles
+    /// (a host's relay) opens one such node for its ports and its view of the run, and
+    /// declares each role's token with [`ZenohNode::announce`] while that role lives.
+    pub fn open_unannounced(
         names: &ServiceNames,
         role: Role,
         wake: Arc<Wake>,
-        announce: bool,
     ) -> Result<Self, BackendError> {
         let process = process()?;
         let prefix = names.prefix();
@@ -667,12 +674,7 @@ impl ZenohNode {
             })
             .wait()
             .map_err(io_err("liveliness subscriber", &watched))?;
-        let alive_key = format!("{prefix}alive/{}/{}/{role}", process.plan.host, process.zid);
-        let token = if announce {
-            Some(declare_token(&process.session, &alive_key)?)
-        } else {
-            None
-        };
+        let alive_key = alive_key(&prefix, &process, role);
         Ok(Self {
             process,
             names: names.clone(),
@@ -681,17 +683,14 @@ impl ZenohNode {
             wake,
             tokens,
             _watch: watch,
-            _token: token,
+            _token: None,
         })
     }
 
     /// Declares `role`'s liveliness token from this process (the same key a process of that
     /// role declares): the other hosts see `role` alive until the token is dropped.
     pub fn announce(&self, role: Role) -> Result<AliveToken, BackendError> {
-        let key = format!(
-            "{}alive/{}/{}/{role}",
-            self.tokens.prefix, self.process.plan.host, self.process.zid
-        );
+        let key = alive_key(&self.tokens.prefix, &self.process, role);
         Ok(AliveToken {
             _token: declare_token(&self.process.session, &key)?,
         })

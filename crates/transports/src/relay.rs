@@ -169,7 +169,7 @@ impl Relay {
             .iter()
             .next()
             .ok_or("a relay needs a role on its host")?;
-        let mut hub = ZenohNode::open_as(names, speaker, wake.clone(), false)?;
+        let mut hub = ZenohNode::open_unannounced(names, speaker, wake.clone())?;
         let mut ghosts: Vec<Ghost> = Vec::new();
         let mut outbound: Vec<Box<dyn Outbound>> = Vec::new();
         let mut speaks_for: BTreeSet<Role> = BTreeSet::new();
