@@ -448,53 +448,60 @@ fn remote_follower_kill_and_stop_are_detected_works() {
 /// applied), that the partitioned followers wait for the plant meanwhile instead of exiting,
 /// and that they rejoin when the link returns: both launchers exit 0 and the run completes.
 /// Before the cut, every thread of F3 and of the plant runs SCHED_FIFO ([`assert_threads_fifo`]).
+/// Then the same through a relay on host b (its lease expires; F3 and F4 wait for the plant as
+/// the relay's node of it goes).
 #[test]
 fn partition_is_detected_and_followers_rejoin_works() {
     let _guard = serial();
-    let topo = topology("paper-two-hosts.toml");
-    let run_id = unique_run_id("2hpart");
-    let (dir_a, dir_b) = (RunDir::new("mh-pa"), RunDir::new("mh-pb"));
+    let dir = RunDir::new("mh-part");
     let Some(hosts) = TestHosts::up(&["a", "b"]) else {
         return;
     };
-    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
-    let (f3, plant) = (pid_of(&b, "F3"), pid_of(&a, "plant"));
-    std::thread::sleep(std::time::Duration::from_secs(4));
-    assert_threads_fifo(f3, "F3");
-    assert_threads_fifo(plant, "plant");
-    hosts.link("b", false);
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    hosts.link("b", true);
-    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
-    assert!(a.status.success(), "host a: {}", text(&a));
-    assert!(b.status.success(), "host b: {}", text(&b));
-    let s = summary(&dir_a.0);
-    assert_eq!(s["completed"], true, "{s}");
-    let faults = s["faults"].as_array().cloned().unwrap_or_default();
-    for f in ["F3", "F4"] {
-        let lost = faults
-            .iter()
-            .find(|x| x["target"] == f && x["kind"] == "dead")
-            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
-        assert!(
-            faults
+    for relayed in [&[][..], &["b"]] {
+        let topo = relayed_paper(&dir, relayed);
+        let run_id = unique_run_id("2hpart");
+        let (dir_a, dir_b) = (RunDir::new("mh-pa"), RunDir::new("mh-pb"));
+        let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "10");
+        let (f3, plant) = (pid_of(&b, "F3"), pid_of(&a, "plant"));
+        std::thread::sleep(std::time::Duration::from_secs(4));
+        if relayed.is_empty() {
+            // (Behind a relay F3 runs no Zenoh thread.)
+            assert_threads_fifo(f3, "F3");
+            assert_threads_fifo(plant, "plant");
+        }
+        hosts.link("b", false);
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        hosts.link("b", true);
+        let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+        assert!(a.status.success(), "host a ({relayed:?}): {}", text(&a));
+        assert!(b.status.success(), "host b ({relayed:?}): {}", text(&b));
+        let s = summary(&dir_a.0);
+        assert_eq!(s["completed"], true, "{s}");
+        let faults = s["faults"].as_array().cloned().unwrap_or_default();
+        for f in ["F3", "F4"] {
+            let lost = faults
                 .iter()
-                .any(|x| x["target"] == f && x["kind"] == "rejoined"),
-            "{f} did not rejoin: {faults:?}"
-        );
-        println!(
-            "partitioned {f} detected after {} ms, rejoined",
-            lost["detected_after_ms"]
-        );
+                .find(|x| x["target"] == f && x["kind"] == "dead")
+                .unwrap_or_else(|| panic!("{f} not detected as lost ({relayed:?}): {faults:?}"));
+            assert!(
+                faults
+                    .iter()
+                    .any(|x| x["target"] == f && x["kind"] == "rejoined"),
+                "{f} did not rejoin ({relayed:?}): {faults:?}"
+            );
+            println!(
+                "partitioned {f} (relay on {relayed:?}) detected after {} ms, rejoined",
+                lost["detected_after_ms"]
+            );
+        }
+        for f in ["F1", "F2"] {
+            assert!(
+                !faults.iter().any(|x| x["target"] == f),
+                "{f} (host a) was not partitioned: {faults:?}"
+            );
+        }
+        assert_clean(&run_id);
     }
-    for f in ["F1", "F2"] {
-        assert!(
-            !faults.iter().any(|x| x["target"] == f),
-            "{f} (host a) was not partitioned: {faults:?}"
-        );
-    }
-    drop(hosts);
-    assert_clean(&run_id);
 }
 
 /// Proves that when the plant's host is lost (every process on it SIGKILLed), the followers
@@ -648,11 +655,13 @@ fn relayed_hosts_paper_is_bit_identical_to_sim_works() {
     }
 }
 
-/// Proves a follower behind a relay that is SIGKILLed is detected as lost (dead, not hung) by
-/// the plant on the other host: the relay sees its node die and withdraws its token. The run
-/// completes on the plant's host.
+/// Proves a follower behind a relay that is SIGKILLed, and one that is SIGSTOPped for 2 s, are
+/// detected as lost (dead, not hung at the 3 s tick timeout) by the plant on the other host,
+/// as they are without a relay: the relay withdraws the token of a role whose process exited
+/// (it watches it) or has been stopped for the Zenoh lease. The stopped one rejoins when it
+/// runs again; the run completes on the plant's host.
 #[test]
-fn relayed_follower_kill_is_detected_works() {
+fn relayed_follower_kill_and_stop_are_detected_works() {
     let _guard = serial();
     let dir = RunDir::new("mh-rkill");
     let topo = relayed_paper(&dir, &["b"]);
@@ -661,34 +670,99 @@ fn relayed_follower_kill_is_detected_works() {
     let Some(hosts) = TestHosts::up(&["a", "b"]) else {
         return;
     };
-    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "8");
-    let f3 = pid_of(&b, "F3");
-    std::thread::sleep(std::time::Duration::from_secs(4));
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "10");
+    let (f3, f4) = (pid_of(&b, "F3"), pid_of(&b, "F4"));
+    std::thread::sleep(std::time::Duration::from_secs(3));
     signal(f3, libc::SIGKILL);
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    signal(f4, libc::SIGSTOP);
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    signal(f4, libc::SIGCONT);
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     assert!(a.status.success(), "host a: {}", text(&a));
     assert!(!b.status.success(), "host b (F3 was killed): {}", text(&b));
     let s = summary(&dir_a.0);
     assert_eq!(s["completed"], true);
     let faults = s["faults"].as_array().cloned().unwrap_or_default();
-    let lost = faults
-        .iter()
-        .find(|x| x["target"] == "F3" && x["kind"] == "dead")
-        .unwrap_or_else(|| panic!("F3 not detected as lost: {faults:?}"));
-    println!(
-        "F3 behind the relay (SIGKILL) detected after {} ms",
-        lost["detected_after_ms"]
+    for (f, how) in [("F3", "SIGKILL"), ("F4", "SIGSTOP")] {
+        let lost = faults
+            .iter()
+            .find(|x| x["target"] == f && x["kind"] == "dead")
+            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
+        println!(
+            "{f} behind the relay ({how}) detected after {} ms",
+            lost["detected_after_ms"]
+        );
+    }
+    assert!(
+        faults
+            .iter()
+            .any(|x| x["target"] == "F4" && x["kind"] == "rejoined"),
+        "F4 did not rejoin after SIGCONT: {faults:?}"
     );
     assert!(
         !faults.iter().any(|x| x["kind"] == "hung"),
         "a tick timeout, not the relay, caught it: {faults:?}"
     );
-    assert!(
-        !faults.iter().any(|x| x["target"] == "F4"),
-        "F4 lives: {faults:?}"
-    );
     drop(hosts);
     assert_clean(&run_id);
+}
+
+/// Proves a host's relay that is SIGKILLed mid-run is started again by its launcher, and that
+/// the host's followers, cut off meanwhile as by a partition, wait for the plant and rejoin:
+/// with a relay on host b, b's relay killed; with a relay on each host, the relay of the
+/// plant's host killed. Both launchers exit 0 and the run completes.
+#[test]
+fn relay_killed_is_restarted_and_followers_rejoin_works() {
+    let _guard = serial();
+    let dir = RunDir::new("mh-rrest");
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    for (relayed, killed) in [(&["b"][..], "b"), (&["a", "b"][..], "a")] {
+        let topo = relayed_paper(&dir, relayed);
+        let run_id = unique_run_id("2hrrest");
+        let (dir_a, dir_b) = (RunDir::new("mh-rra"), RunDir::new("mh-rrb"));
+        let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "8");
+        let relay = pid_of(if killed == "a" { &a } else { &b }, "relay");
+        std::thread::sleep(std::time::Duration::from_secs(3));
+        signal(relay, libc::SIGKILL);
+        let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+        assert!(a.status.success(), "host a ({relayed:?}): {}", text(&a));
+        assert!(b.status.success(), "host b ({relayed:?}): {}", text(&b));
+        let restarted = if killed == "a" { &a } else { &b };
+        let said = String::from_utf8_lossy(&restarted.stdout);
+        assert!(
+            said.contains(&format!("the relay (pid {relay}) exited"))
+                && said.contains("started it again"),
+            "host {killed}'s launcher: {said}"
+        );
+        // "..., started it again, pid N (1 of 3)": that relay is gone too.
+        let again: u32 = said
+            .split("started it again, pid ")
+            .nth(1)
+            .and_then(|rest| rest.split_whitespace().next())
+            .and_then(|pid| pid.parse().ok())
+            .unwrap_or_else(|| panic!("no new relay PID: {said}"));
+        // SAFETY: signal 0 only asks whether the process exists.
+        assert!(
+            unsafe { libc::kill(again as i32, 0) } != 0,
+            "relay {again} runs"
+        );
+        let s = summary(&dir_a.0);
+        assert_eq!(s["completed"], true, "{relayed:?}");
+        let faults = s["faults"].as_array().cloned().unwrap_or_default();
+        for f in ["F3", "F4"] {
+            for kind in ["dead", "rejoined"] {
+                assert!(
+                    faults.iter().any(|x| x["target"] == f && x["kind"] == kind),
+                    "{f} not {kind} ({relayed:?}, relay of {killed} killed): {faults:?}"
+                );
+            }
+        }
+        assert_processes_gone(&s);
+        assert_clean(&run_id);
+    }
 }
 
 /// Proves `launch --host` refuses what it cannot run with exit code 2 and starts nothing: a

@@ -475,6 +475,7 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
     let mut term_at: Option<Instant> = None;
     let mut plant_done_at: Option<Instant> = None;
     let mut plant_status = None;
+    let mut relay_restarts = 0;
     loop {
         let signals = shutdown.load(Ordering::SeqCst);
         if signals > 0 && term_at.is_none() {
@@ -493,6 +494,9 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
                 plant_status = Some(st);
                 plant_done_at = Some(Instant::now());
             }
+        }
+        if term_at.is_none() && plant_done_at.is_none() {
+            restart_dead_relay(&mut procs, &specs, &spec_env, &mut relay_restarts);
         }
         if procs
             .iter_mut()
@@ -576,6 +580,50 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
+    }
+}
+
+/// How many times `launch` starts a host's relay again after it died.
+const RELAY_RESTARTS: u32 = 3;
+
+/// Starts the host's relay again (at most [`RELAY_RESTARTS`] times) if it exited while other
+/// processes of the host run: until then the host is cut off, as by a partition, and its roles
+/// wait for the plant (`ptswarm_transports::routed::REMOTE_PLANT_GRACE`); the new relay brings
+/// them back (the plant takes its followers back as rejoining).
+fn restart_dead_relay(
+    procs: &mut [Proc],
+    specs: &[(String, Vec<String>, Option<usize>)],
+    spec_env: &[multihost::Env],
+    restarts: &mut u32,
+) {
+    let Some(k) = procs.iter().position(|p| p.role == "relay") else {
+        return;
+    };
+    let Ok(Some(status)) = procs[k].child.try_wait() else {
+        return;
+    };
+    let others_run = procs
+        .iter_mut()
+        .enumerate()
+        .any(|(j, p)| j != k && matches!(p.child.try_wait(), Ok(None)));
+    let Some(spec) = specs.iter().position(|(role, _, _)| role == "relay") else {
+        return;
+    };
+    if !others_run || *restarts >= RELAY_RESTARTS {
+        return;
+    }
+    *restarts += 1;
+    let pid = procs[k].child.id();
+    match spawn("relay", &specs[spec].1, &spec_env[spec]) {
+        Ok(p) => {
+            say!(
+                "launch: the relay (pid {pid}) exited ({status}) while its host's roles run; started it again, pid {} ({} of {RELAY_RESTARTS})",
+                p.child.id(),
+                *restarts
+            );
+            procs[k] = p;
+        }
+        Err(e) => tracing::error!("cannot start the relay again: {e}"),
     }
 }
 

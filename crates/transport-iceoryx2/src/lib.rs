@@ -59,7 +59,7 @@
 #![warn(missing_docs)]
 
 use core::fmt::Debug;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -448,14 +448,15 @@ impl Backend for Iceoryx2 {
 }
 
 /// The roles of run `names` whose node on this host is alive (every node of this process
-/// included), from a fresh listing of the host's nodes. A listing opens every node's files
-/// (about 1 ms for 66 nodes on a quiet machine): a relay asks it from a thread of its own, so
-/// that the samples it forwards never wait for it.
-pub fn live_roles(names: &ServiceNames) -> Result<BTreeSet<Role>, BackendError> {
+/// included), each with the process that created its node (when iceoryx2 tells it), from a
+/// fresh listing of the host's nodes. A listing opens every node's files (about 1 ms for 66
+/// nodes on a quiet machine): a relay asks it from a thread of its own, so that the samples
+/// it forwards never wait for it.
+pub fn live_roles(names: &ServiceNames) -> Result<BTreeMap<Role, Option<u32>>, BackendError> {
     Ok(list_nodes()?
         .into_iter()
         .filter(|n| n.alive)
-        .filter_map(|n| names.role_of_node(n.name.as_deref()?))
+        .filter_map(|n| Some((names.role_of_node(n.name.as_deref()?)?, n.pid)))
         .collect())
 }
 

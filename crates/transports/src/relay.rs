@@ -21,16 +21,23 @@
 //! So the roles of a relayed host open [`crate::Routed`] nodes with no remote role (iceoryx2
 //! with event wake-ups), and every check of the core holds unchanged: a sample from another
 //! host reaches a reader from the node that holds the writer's role (as over iceoryx2 on one
-//! host), a start-up barrier sees a reader only once it subscribed, a killed role's token
-//! vanishes when the relay sees its node dead. A sample that iceoryx2 does not prove (another
+//! host), a start-up barrier sees a reader only once it subscribed. A role's token lives as its
+//! own would: it vanishes when the role's process exits (the relay watches it through a
+//! `pidfd`) and when the process has been stopped (SIGSTOP, a debugger) for a Zenoh lease, as
+//! the lease of a stopped process's own session would expire; it returns when the process runs
+//! again. A sample that iceoryx2 does not prove (another
 //! node wrote L's channel) never leaves the host: it is counted as `untrusted_publisher` in
 //! the relay's [`Relay::drops`]. Samples are forwarded in order, none held back: a run through
 //! relays has the digest of the same run on one host.
 //!
-//! If the relay dies, its host is cut off: the other hosts lose its roles (their tokens go),
-//! and its roles lose every remote role.
+//! A remote role's node here lives exactly while its token does; the roles of this host give a
+//! vanished plant the grace they give a remote plant's token ([`REMOTE_PLANT_GRACE`]). If the
+//! relay dies, its host is cut off as by a partition: the other hosts lose its roles (their
+//! tokens go), its roles lose the remote roles but wait for the plant, and a relay started again
+//! (`ptswarm launch` restarts it) brings them back.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
+use std::os::fd::{AsFd, BorrowedFd, OwnedFd};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -45,9 +52,10 @@ use ptswarm_transport_iceoryx2::{
     Iceoryx2Subscriber, WakeKind,
 };
 use ptswarm_transport_zenoh::{
-    poll_readable, AliveToken, Wake, ZenohNode, ZenohPublisher, ZenohSubscriber,
+    poll_readable, AliveToken, Plan, Wake, ZenohNode, ZenohPublisher, ZenohSubscriber,
 };
 
+#[cfg(doc)]
 use crate::routed::REMOTE_PLANT_GRACE;
 
 /// How often the relay looks at the liveness of the roles and the subscribers of its ports
@@ -96,8 +104,10 @@ pub struct Relay {
     stats: RelayStats,
     seen_local: bool,
     none_local_since: Option<Instant>,
+    /// How long a role's process may be stopped before its token goes: the Zenoh lease.
+    lease: Duration,
     /// The roles alive on this host, as the lister thread last saw them.
-    here: Arc<Mutex<Option<BTreeSet<Role>>>>,
+    here: Arc<Mutex<Option<Listing>>>,
     lister: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
 }
 
@@ -110,13 +120,43 @@ impl Drop for Relay {
     }
 }
 
-/// Lists the host's nodes into `here` every [`MAINTENANCE`], or 20 times what a listing took
-/// if that is longer (one listing opens every node's files), under SCHED_BATCH (kept when the
-/// process goes SCHED_FIFO): a listing takes about a millisecond with many nodes, and in the
-/// relay's own thread it held back every sample of a paced run for that long, every 20 ms.
+/// A role's process on this host, as the lister last saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Seen {
+    /// The process that created the role's node (when iceoryx2 tells it).
+    pid: Option<u32>,
+    /// That process was stopped (SIGSTOP, a debugger's stop) when listed.
+    stopped: bool,
+}
+
+/// The roles of the run alive on this host.
+type Listing = BTreeMap<Role, Seen>;
+
+/// Whether process `pid` is stopped (`T`) or stopped by a tracer (`t`): the state field of
+/// `/proc/<pid>/stat`, after the command name in parentheses.
+fn process_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_some_and(|state| state == 'T' || state == 't')
+    })
+}
+
+/// The CPU time of the calling thread.
+fn thread_cpu_time() -> Duration {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
+}
+
+/// Lists the host's nodes into `here` every [`MAINTENANCE`], or 20 times the CPU time a
+/// listing took if that is longer (one listing opens every node's files), under SCHED_BATCH
+/// (kept when the process goes SCHED_FIFO): a listing takes about a millisecond with many
+/// nodes, and in the relay's own thread it held back every sample of a paced run for that long,
+/// every 20 ms. (The listing's wall time is no measure: preempted by the roles of a paced run,
+/// one took 15 ms, and the roles' liveness was then looked at every 300 ms.)
 fn spawn_lister(
     names: ServiceNames,
-    here: Arc<Mutex<Option<BTreeSet<Role>>>>,
+    here: Arc<Mutex<Option<Listing>>>,
 ) -> Result<(Arc<AtomicBool>, std::thread::JoinHandle<()>), BackendError> {
     let stop = Arc::new(AtomicBool::new(false));
     let stopped = stop.clone();
@@ -127,12 +167,20 @@ fn spawn_lister(
             // SAFETY: sched_setscheduler(2) on the calling thread with a valid param.
             unsafe { libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) };
             while !stopped.load(Ordering::Relaxed) {
-                let started = Instant::now();
+                let started = thread_cpu_time();
                 if let Ok(roles) = ptswarm_transport_iceoryx2::live_roles(&names) {
-                    *here.lock().unwrap_or_else(PoisonError::into_inner) = Some(roles);
+                    let listing: Listing = roles
+                        .into_iter()
+                        .map(|(role, pid)| {
+                            let stopped = pid.is_some_and(process_stopped);
+                            (role, Seen { pid, stopped })
+                        })
+                        .collect();
+                    *here.lock().unwrap_or_else(PoisonError::into_inner) = Some(listing);
                 }
                 // At most 5 % of a CPU, whatever a listing costs.
-                std::thread::sleep(MAINTENANCE.max(started.elapsed() * 20));
+                let cost = thread_cpu_time().saturating_sub(started);
+                std::thread::sleep(MAINTENANCE.max(cost * 20));
             }
         })
         .map_err(|e| -> BackendError {
@@ -148,10 +196,48 @@ struct Ghost {
     routes: Vec<Box<dyn Inbound>>,
 }
 
-/// A role of this host with an edge to another host: its token, while its node lives.
+/// A role of this host with an edge to another host: its token, while its node lives and its
+/// process runs.
 struct LocalRole {
     role: Role,
     token: Option<AliveToken>,
+    /// The process of the role's node, watched for its exit.
+    process: Option<Watched>,
+    /// Since when the lister has seen that process stopped.
+    stopped_since: Option<Instant>,
+}
+
+/// A process watched through a `pidfd`, which becomes readable when the process exits: the
+/// relay sees a role die at once, not at the lister's next listing.
+struct Watched {
+    pid: u32,
+    /// `None` once the process exited (or could not be watched: it was gone already).
+    fd: Option<OwnedFd>,
+}
+
+impl Watched {
+    fn new(pid: u32) -> Watched {
+        let fd = i32::try_from(pid)
+            .ok()
+            .and_then(rustix::process::Pid::from_raw)
+            .and_then(|p| {
+                rustix::process::pidfd_open(p, rustix::process::PidfdFlags::empty()).ok()
+            });
+        Watched { pid, fd }
+    }
+
+    fn exited(&self) -> bool {
+        self.fd.is_none()
+    }
+}
+
+/// The descriptors of the watched processes that have not exited.
+fn watched_fds(locals: &[LocalRole]) -> Vec<BorrowedFd<'_>> {
+    locals
+        .iter()
+        .filter_map(|l| l.process.as_ref()?.fd.as_ref())
+        .map(|fd| fd.as_fd())
+        .collect()
 }
 
 impl Relay {
@@ -198,6 +284,7 @@ impl Relay {
             }
         }
         let here = Arc::new(Mutex::new(None));
+        let lease = Duration::from_millis(Plan::from_env().map_err(Box::new)?.lease_ms);
         // The roles of this host wake it there when they send to a role of another host.
         let listener = own.relay_listener()?;
         Ok(Relay {
@@ -210,13 +297,19 @@ impl Relay {
             ghosts,
             locals: speaks_for
                 .into_iter()
-                .map(|role| LocalRole { role, token: None })
+                .map(|role| LocalRole {
+                    role,
+                    token: None,
+                    process: None,
+                    stopped_since: None,
+                })
                 .collect(),
             outbound,
             drops: DropCounters::default(),
             stats: RelayStats::default(),
             seen_local: false,
             none_local_since: None,
+            lease,
             lister: Some(spawn_lister(names.clone(), here.clone())?),
             here,
         })
@@ -259,7 +352,13 @@ impl Relay {
                 .listener
                 .fd()
                 .ok_or("the relay's iceoryx2 listener has no descriptor")?;
-            poll_readable(&[self.wake.fd(), local], MAINTENANCE)?;
+            // A role's exit wakes it too.
+            let mut fds = vec![self.wake.fd(), local];
+            fds.extend(watched_fds(&self.locals));
+            poll_readable(&fds, MAINTENANCE)?;
+            if fds.len() > 2 && !exited_processes(&self.locals)?.is_empty() {
+                maintained = None;
+            }
             self.wake.disarm();
             self.wake.drain();
             self.listener.drain()?;
@@ -310,9 +409,28 @@ impl Relay {
             .into_iter()
             .map(|(_, r, _)| r)
             .collect();
+        let exited = exited_processes(&self.locals)?;
         let mut any_local = false;
         for l in &mut self.locals {
-            let alive = here.contains(&l.role);
+            let seen = here.get(&l.role);
+            // A new process for the role (the first, or one restarted): watch it.
+            match seen.and_then(|s| s.pid) {
+                Some(pid) if l.process.as_ref().is_none_or(|w| w.pid != pid) => {
+                    l.process = Some(Watched::new(pid));
+                }
+                Some(_) => {}
+                None => l.process = None,
+            }
+            if let Some(w) = l.process.as_mut().filter(|w| exited.contains(&w.pid)) {
+                w.fd = None;
+            }
+            l.stopped_since = match (seen.is_some_and(|s| s.stopped), l.stopped_since) {
+                (true, since) => Some(since.unwrap_or_else(Instant::now)),
+                (false, _) => None,
+            };
+            let alive = seen.is_some()
+                && !l.process.as_ref().is_some_and(Watched::exited)
+                && l.stopped_since.is_none_or(|t| t.elapsed() < self.lease);
             any_local |= alive;
             match (alive, l.token.is_some()) {
                 (true, false) => l.token = Some(self.hub.announce(l.role)?),
@@ -336,22 +454,11 @@ impl Relay {
                 }
                 g.node = Some(node);
             } else if !alive && g.node.is_some() {
-                let grace = if g.role == Role::Plant {
-                    REMOTE_PLANT_GRACE
-                } else {
-                    Duration::ZERO
-                };
-                let lost = self
-                    .hub
-                    .absent_since(g.role)
-                    .is_none_or(|t| t.elapsed() >= grace);
-                if lost {
-                    // The ports first: they hold the node.
-                    for r in &mut g.routes {
-                        r.down();
-                    }
-                    g.node = None;
+                // The ports first: they hold the node.
+                for r in &mut g.routes {
+                    r.down();
                 }
+                g.node = None;
             }
             for r in &mut g.routes {
                 r.maintain(&mut self.hub)?;
@@ -362,6 +469,40 @@ impl Relay {
         }
         Ok(())
     }
+}
+
+/// The PIDs of the watched processes of `locals` that have exited (one `poll(2)` of their
+/// descriptors).
+fn exited_processes(locals: &[LocalRole]) -> Result<BTreeSet<u32>, BackendError> {
+    use rustix::event::{poll, PollFd, PollFlags};
+    let watched: Vec<(u32, BorrowedFd<'_>)> = locals
+        .iter()
+        .filter_map(|l| {
+            let w = l.process.as_ref()?;
+            Some((w.pid, w.fd.as_ref()?.as_fd()))
+        })
+        .collect();
+    if watched.is_empty() {
+        return Ok(BTreeSet::new());
+    }
+    let mut pfds: Vec<PollFd<'_>> = watched
+        .iter()
+        .map(|(_, fd)| PollFd::new(fd, PollFlags::IN))
+        .collect();
+    let zero = rustix::time::Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    match poll(&mut pfds, Some(&zero)) {
+        Ok(_) | Err(rustix::io::Errno::INTR) => {}
+        Err(e) => return Err(Box::new(std::io::Error::from(e))),
+    }
+    Ok(watched
+        .iter()
+        .zip(&pfds)
+        .filter(|(_, p)| !p.revents().is_empty())
+        .map(|((pid, _), _)| *pid)
+        .collect())
 }
 
 /// A channel from a remote writer to readers of this host.
@@ -522,5 +663,81 @@ fn outbound_route(
         Channel::Share(_) => route::<ShareMsg>(channel, hub, readers),
         Channel::Clock => route::<ClockMsg>(channel, hub, readers),
         other => Err(format!("a relay does not carry {other}").into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A child process that sleeps until killed.
+    fn sleeper() -> std::process::Child {
+        std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .expect("sleep(1)")
+    }
+
+    fn signal(child: &std::process::Child, sig: i32) {
+        // SAFETY: kill(2) on a child this test spawned and has not reaped.
+        unsafe { libc::kill(child.id() as i32, sig) };
+    }
+
+    /// Waits up to 2 s for `cond`.
+    fn eventually(cond: impl Fn() -> bool) -> bool {
+        let give_up = Instant::now() + Duration::from_secs(2);
+        while !cond() {
+            if Instant::now() > give_up {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        true
+    }
+
+    fn local(pid: u32) -> LocalRole {
+        LocalRole {
+            role: Role::Follower(0),
+            token: None,
+            process: Some(Watched::new(pid)),
+            stopped_since: None,
+        }
+    }
+
+    #[test]
+    fn a_stopped_process_is_told_stopped_and_running_again_works() {
+        let mut child = sleeper();
+        let pid = child.id();
+        assert!(!process_stopped(pid));
+        signal(&child, libc::SIGSTOP);
+        assert!(eventually(|| process_stopped(pid)), "not seen stopped");
+        signal(&child, libc::SIGCONT);
+        assert!(eventually(|| !process_stopped(pid)), "not seen running");
+        child.kill().unwrap();
+        child.wait().unwrap();
+        // Gone: not stopped (the relay sees the exit through the pidfd).
+        assert!(!process_stopped(pid));
+    }
+
+    #[test]
+    fn a_watched_process_is_seen_exited_once_it_dies_works() {
+        let mut child = sleeper();
+        let pid = child.id();
+        let locals = [local(pid)];
+        assert!(!locals[0].process.as_ref().unwrap().exited());
+        assert!(exited_processes(&locals).unwrap().is_empty());
+        // Stopped is not exited.
+        signal(&child, libc::SIGSTOP);
+        assert!(eventually(|| process_stopped(pid)));
+        assert!(exited_processes(&locals).unwrap().is_empty());
+        child.kill().unwrap();
+        // Readable at the exit, before the parent reaps it.
+        assert!(eventually(
+            || exited_processes(&locals).unwrap() == BTreeSet::from([pid])
+        ));
+        assert_eq!(watched_fds(&locals).len(), 1);
+        child.wait().unwrap();
+        // A process that is gone already cannot be watched: it counts as exited.
+        assert!(Watched::new(pid).exited());
     }
 }

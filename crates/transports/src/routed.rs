@@ -25,11 +25,13 @@
 //! cannot tell which (both end in an expired lease). The other roles keep it alive for
 //! [`REMOTE_PLANT_GRACE`] after its token went, so that a partition shorter than that heals
 //! (the plant takes the partitioned followers back as rejoining); after it, they report the
-//! plant lost and exit, as they do for a local plant that died.
+//! plant lost and exit, as they do for a local plant that died. Behind a relay, the plant's
+//! node on this host is the relay's mirror of its token (it goes when the token goes, or when
+//! the relay dies and is restarted): the roles there give it the same grace.
 
 use std::collections::BTreeSet;
-use std::sync::Arc;
-use std::time::Duration;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use ptswarm_msgs::{Message, Role, ServiceNames};
 use ptswarm_transport::backend::{
@@ -118,6 +120,7 @@ impl Backend for Routed {
             relayed,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
+            relayed_plant_gone: Mutex::new(None),
         })
     }
 
@@ -142,6 +145,8 @@ pub struct RoutedNode {
     relayed: BTreeSet<Role>,
     zenoh: Option<ZenohNode>,
     wake: Arc<Wake>,
+    /// Behind a relay: since when the plant's node (the relay's) has not been seen alive.
+    relayed_plant_gone: Mutex<Option<Instant>>,
 }
 
 impl RoutedNode {
@@ -259,7 +264,23 @@ impl BackendNode for RoutedNode {
     }
 
     fn liveness(&self, role: Role) -> Liveness {
-        if !self.is_remote(role) {
+        if role == Role::Plant && self.relayed.contains(&role) {
+            let seen = self.local.liveness(role);
+            let mut gone = self
+                .relayed_plant_gone
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner);
+            if seen == Liveness::Alive {
+                *gone = None;
+                return seen;
+            }
+            let since = *gone.get_or_insert_with(Instant::now);
+            if since.elapsed() < REMOTE_PLANT_GRACE {
+                Liveness::Alive
+            } else {
+                seen
+            }
+        } else if !self.is_remote(role) {
             self.local.liveness(role)
         } else if let Some(z) = &self.zenoh {
             let seen = z.liveness(role);
