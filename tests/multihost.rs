@@ -753,12 +753,17 @@ fn relay_killed_is_restarted_and_followers_rejoin_works() {
         assert_eq!(s["completed"], true, "{relayed:?}");
         let faults = s["faults"].as_array().cloned().unwrap_or_default();
         for f in ["F3", "F4"] {
-            for kind in ["dead", "rejoined"] {
-                assert!(
-                    faults.iter().any(|x| x["target"] == f && x["kind"] == kind),
-                    "{f} not {kind} ({relayed:?}, relay of {killed} killed): {faults:?}"
-                );
-            }
+            let at = |kind: &str| {
+                faults
+                    .iter()
+                    .find(|x| x["target"] == f && x["kind"] == kind)
+                    .and_then(|x| x["t"].as_f64())
+                    .unwrap_or_else(|| {
+                        panic!("{f} not {kind} ({relayed:?}, relay of {killed} killed): {faults:?}")
+                    })
+            };
+            let (lost, back) = (at("dead"), at("rejoined"));
+            println!("relay of {killed} killed: {f} lost at {lost:.3} s, rejoined at {back:.3} s");
         }
         assert_processes_gone(&s);
         assert_clean(&run_id);
