@@ -65,6 +65,10 @@ pub const MAINTENANCE: Duration = Duration::from_millis(5);
 pub const SPIN: Duration = Duration::from_micros(30);
 /// The relay exits once every role of its host it saw alive has been gone this long.
 pub const LINGER: Duration = Duration::from_secs(1);
+/// How often the relay lists the host's nodes once every role of its host it carries is
+/// alive (before: every [`MAINTENANCE`], or 20 times what a listing costs if that is longer).
+/// It then watches their processes, and the listing only finds roles that come (back).
+pub const STEADY_LISTING: Duration = Duration::from_millis(250);
 
 /// What a relay is for: the run, its host's roles, and every channel of the run with its
 /// readers (the relay carries those whose writer and some reader are on different sides).
@@ -106,18 +110,29 @@ pub struct Relay {
     none_local_since: Option<Instant>,
     /// How long a role's process may be stopped before its token goes: the Zenoh lease.
     lease: Duration,
-    /// The roles alive on this host, as the lister thread last saw them.
-    here: Arc<Mutex<Option<Listing>>>,
-    lister: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
+    /// What the lister thread saw, and how to ask it for more.
+    seen: Arc<Sightings>,
+    lister: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Drop for Relay {
     fn drop(&mut self) {
-        if let Some((stop, thread)) = self.lister.take() {
-            stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.lister.take() {
+            self.seen.stop.store(true, Ordering::Relaxed);
             let _ = thread.join();
         }
     }
+}
+
+/// What the lister thread shares with the relay's thread.
+#[derive(Default)]
+struct Sightings {
+    /// The roles alive on this host, as last seen (`None` before the first listing).
+    here: Mutex<Option<Listing>>,
+    /// Set by the relay when a role's process exited: list again soon (it may come back).
+    relist: AtomicBool,
+    /// Set when the relay drops: the lister ends.
+    stop: AtomicBool,
 }
 
 /// A role's process on this host, as the lister last saw it.
@@ -148,45 +163,75 @@ fn thread_cpu_time() -> Duration {
     Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
 }
 
-/// Lists the host's nodes into `here` every [`MAINTENANCE`], or 20 times the CPU time a
-/// listing took if that is longer (one listing opens every node's files), under SCHED_BATCH
-/// (kept when the process goes SCHED_FIFO): a listing takes about a millisecond with many
-/// nodes, and in the relay's own thread it held back every sample of a paced run for that long,
-/// every 20 ms. (The listing's wall time is no measure: preempted by the roles of a paced run,
-/// one took 15 ms, and the roles' liveness was then looked at every 300 ms.)
+/// A thread that lists the host's nodes into `seen`, under SCHED_BATCH (kept when the process
+/// goes SCHED_FIFO). A listing opens every node's files: about a millisecond of CPU with many
+/// nodes. In the relay's own thread it held back every sample of a paced run for that long,
+/// every 20 ms; in a thread of its own, it still took a CPU from the roles for that long
+/// (lock-step, 4 followers behind the relay: round p99 1 573 µs listing every 20 ms, 621-631
+/// every 500 ms). So it lists every [`MAINTENANCE`], or 20 times the CPU time of a listing if
+/// that is longer (its wall time is no measure: preempted by a paced run's roles, one took
+/// 15 ms), until every role of `wanted` is alive, then every [`STEADY_LISTING`], or sooner when
+/// the relay asks (`relist`). Between listings it reads whether the listed processes are
+/// stopped, every quarter `lease`.
 fn spawn_lister(
     names: ServiceNames,
-    here: Arc<Mutex<Option<Listing>>>,
-) -> Result<(Arc<AtomicBool>, std::thread::JoinHandle<()>), BackendError> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let stopped = stop.clone();
-    let thread = std::thread::Builder::new()
+    wanted: BTreeSet<Role>,
+    lease: Duration,
+    seen: Arc<Sightings>,
+) -> Result<std::thread::JoinHandle<()>, BackendError> {
+    let stop_check = (lease / 4).clamp(MAINTENANCE, STEADY_LISTING);
+    std::thread::Builder::new()
         .name("relay-nodes".into())
         .spawn(move || {
             let param = libc::sched_param { sched_priority: 0 };
             // SAFETY: sched_setscheduler(2) on the calling thread with a valid param.
             unsafe { libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) };
-            while !stopped.load(Ordering::Relaxed) {
-                let started = thread_cpu_time();
-                if let Ok(roles) = ptswarm_transport_iceoryx2::live_roles(&names) {
-                    let listing: Listing = roles
-                        .into_iter()
-                        .map(|(role, pid)| {
-                            let stopped = pid.is_some_and(process_stopped);
-                            (role, Seen { pid, stopped })
-                        })
-                        .collect();
-                    *here.lock().unwrap_or_else(PoisonError::into_inner) = Some(listing);
+            let mut listing: Option<Listing> = None;
+            let mut next_listing = Instant::now();
+            while !seen.stop.load(Ordering::Relaxed) {
+                if Instant::now() >= next_listing || seen.relist.swap(false, Ordering::Relaxed) {
+                    let started = thread_cpu_time();
+                    if let Ok(roles) = ptswarm_transport_iceoryx2::live_roles(&names) {
+                        listing = Some(
+                            roles
+                                .into_iter()
+                                .map(|(role, pid)| {
+                                    (
+                                        role,
+                                        Seen {
+                                            pid,
+                                            stopped: false,
+                                        },
+                                    )
+                                })
+                                .collect(),
+                        );
+                    }
+                    let steady = listing
+                        .as_ref()
+                        .is_some_and(|l| wanted.iter().all(|r| l.contains_key(r)));
+                    // At most 5 % of a CPU, whatever a listing costs.
+                    let cost = thread_cpu_time().saturating_sub(started);
+                    next_listing = Instant::now()
+                        + if steady {
+                            STEADY_LISTING
+                        } else {
+                            MAINTENANCE.max(cost * 20)
+                        };
                 }
-                // At most 5 % of a CPU, whatever a listing costs.
-                let cost = thread_cpu_time().saturating_sub(started);
-                std::thread::sleep(MAINTENANCE.max(cost * 20));
+                if let Some(l) = listing.as_mut() {
+                    for s in l.values_mut() {
+                        s.stopped = s.pid.is_some_and(process_stopped);
+                    }
+                    *seen.here.lock().unwrap_or_else(PoisonError::into_inner) = Some(l.clone());
+                }
+                let now = Instant::now();
+                std::thread::sleep(next_listing.saturating_duration_since(now).min(stop_check));
             }
         })
         .map_err(|e| -> BackendError {
             format!("cannot start the relay's node lister: {e}").into()
-        })?;
-    Ok((stop, thread))
+        })
 }
 
 /// A remote role as the roles of this host see it: a node with its name and its publishers.
@@ -208,7 +253,9 @@ struct LocalRole {
 }
 
 /// A process watched through a `pidfd`, which becomes readable when the process exits: the
-/// relay sees a role die at once, not at the lister's next listing.
+/// relay sees a role die at its next maintenance ([`MAINTENANCE`]), not at the lister's next
+/// listing. (Not in the relay's `poll` itself: with the pidfds there, the paced paper scenario's
+/// round p50 through a relay was 5-66 µs longer in 3 alternated pairs.)
 struct Watched {
     pid: u32,
     /// `None` once the process exited (or could not be watched: it was gone already).
@@ -229,15 +276,6 @@ impl Watched {
     fn exited(&self) -> bool {
         self.fd.is_none()
     }
-}
-
-/// The descriptors of the watched processes that have not exited.
-fn watched_fds(locals: &[LocalRole]) -> Vec<BorrowedFd<'_>> {
-    locals
-        .iter()
-        .filter_map(|l| l.process.as_ref()?.fd.as_ref())
-        .map(|fd| fd.as_fd())
-        .collect()
 }
 
 impl Relay {
@@ -283,10 +321,11 @@ impl Relay {
                 outbound.push(outbound_route(*channel, &mut hub, &there)?);
             }
         }
-        let here = Arc::new(Mutex::new(None));
+        let seen = Arc::new(Sightings::default());
         let lease = Duration::from_millis(Plan::from_env().map_err(Box::new)?.lease_ms);
         // The roles of this host wake it there when they send to a role of another host.
         let listener = own.relay_listener()?;
+        let lister = spawn_lister(names.clone(), speaks_for.clone(), lease, seen.clone())?;
         Ok(Relay {
             names: names.clone(),
             swarm: spec.swarm,
@@ -310,8 +349,8 @@ impl Relay {
             seen_local: false,
             none_local_since: None,
             lease,
-            lister: Some(spawn_lister(names.clone(), here.clone())?),
-            here,
+            lister: Some(lister),
+            seen,
         })
     }
 
@@ -352,13 +391,7 @@ impl Relay {
                 .listener
                 .fd()
                 .ok_or("the relay's iceoryx2 listener has no descriptor")?;
-            // A role's exit wakes it too.
-            let mut fds = vec![self.wake.fd(), local];
-            fds.extend(watched_fds(&self.locals));
-            poll_readable(&fds, MAINTENANCE)?;
-            if fds.len() > 2 && !exited_processes(&self.locals)?.is_empty() {
-                maintained = None;
-            }
+            poll_readable(&[self.wake.fd(), local], MAINTENANCE)?;
             self.wake.disarm();
             self.wake.drain();
             self.listener.drain()?;
@@ -395,6 +428,7 @@ impl Relay {
     fn maintain(&mut self) -> Result<(), BackendError> {
         // One look at each side per round: the host's nodes, the run's tokens.
         let Some(here) = self
+            .seen
             .here
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -423,6 +457,8 @@ impl Relay {
             }
             if let Some(w) = l.process.as_mut().filter(|w| exited.contains(&w.pid)) {
                 w.fd = None;
+                // It may come back (a restart): the lister looks again now, not in 250 ms.
+                self.seen.relist.store(true, Ordering::Relaxed);
             }
             l.stopped_since = match (seen.is_some_and(|s| s.stopped), l.stopped_since) {
                 (true, since) => Some(since.unwrap_or_else(Instant::now)),
@@ -735,7 +771,6 @@ mod tests {
         assert!(eventually(
             || exited_processes(&locals).unwrap() == BTreeSet::from([pid])
         ));
-        assert_eq!(watched_fds(&locals).len(), 1);
         child.wait().unwrap();
         // A process that is gone already cannot be watched: it counts as exited.
         assert!(Watched::new(pid).exited());
