@@ -255,7 +255,7 @@ struct LocalRole {
 /// A process watched through a `pidfd`, which becomes readable when the process exits: the
 /// relay sees a role die at its next maintenance ([`MAINTENANCE`]), not at the lister's next
 /// listing. (Not in the relay's `poll` itself: with the pidfds there, the paced paper scenario's
-/// round p50 through a relay was 5-66 µs longer in 3 alternated pairs.)
+/// round p50 through a relay was 28-66 µs longer in 3 alternated pairs.)
 struct Watched {
     pid: u32,
     /// `None` once the process exited (or could not be watched: it was gone already).
