@@ -120,7 +120,7 @@ impl Backend for Routed {
             relayed,
             zenoh: None,
             wake: Arc::new(Wake::new()?),
-            relayed_plant_gone: Mutex::new(None),
+            relayed_plant: Mutex::new((false, None)),
         })
     }
 
@@ -145,8 +145,9 @@ pub struct RoutedNode {
     relayed: BTreeSet<Role>,
     zenoh: Option<ZenohNode>,
     wake: Arc<Wake>,
-    /// Behind a relay: since when the plant's node (the relay's) has not been seen alive.
-    relayed_plant_gone: Mutex<Option<Instant>>,
+    /// Behind a relay, the plant's node (the relay's): whether it was seen alive, and since
+    /// when it has not been.
+    relayed_plant: Mutex<(bool, Option<Instant>)>,
 }
 
 impl RoutedNode {
@@ -266,12 +267,19 @@ impl BackendNode for RoutedNode {
     fn liveness(&self, role: Role) -> Liveness {
         if role == Role::Plant && self.relayed.contains(&role) {
             let seen = self.local.liveness(role);
-            let mut gone = self
-                .relayed_plant_gone
+            let mut plant = self
+                .relayed_plant
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner);
+            let (was_alive, gone) = &mut *plant;
             if seen == Liveness::Alive {
+                *was_alive = true;
                 *gone = None;
+                return seen;
+            }
+            // A plant not seen yet is not gone (it has not started); one that went gets the
+            // grace of a remote plant's token.
+            if !*was_alive {
                 return seen;
             }
             let since = *gone.get_or_insert_with(Instant::now);
@@ -418,5 +426,67 @@ impl Listen for RoutedListener {
             RoutedListener::Local(l) => l.block_for(timeout, missing),
             polled => polled.block(timeout),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Asks `node` for the plant's liveness until `want` (or 3 s pass); what it said last.
+    fn plant_until(node: &RoutedNode, want: Liveness) -> Liveness {
+        let give_up = std::time::Instant::now() + Duration::from_secs(3);
+        loop {
+            let now = node.liveness(Role::Plant);
+            if now == want || std::time::Instant::now() > give_up {
+                return now;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Behind a relay the plant's node is the relay's: a plant not seen yet is not alive (a
+    /// follower started before it waits, it does not lose it), one seen and gone stays alive
+    /// for the grace (the relay died and is started again, or the plant's token went).
+    #[test]
+    fn relayed_plant_gets_the_grace_only_once_seen_works() {
+        let names =
+            ServiceNames::new(&format!("routed-grace-{}", std::process::id())).expect("run id");
+        let swarm = Swarm::from(4);
+        let follower = RoutedNode {
+            names: names.clone(),
+            role: Role::Follower(2),
+            local: Iceoryx2::open_node_with(&names, Role::Follower(2), swarm, WakeKind::Futex)
+                .unwrap(),
+            remote: BTreeSet::new(),
+            relayed: BTreeSet::from([Role::Plant, Role::Leader]),
+            zenoh: None,
+            wake: Arc::new(Wake::new().unwrap()),
+            relayed_plant: Mutex::new((false, None)),
+        };
+        assert_ne!(
+            follower.liveness(Role::Plant),
+            Liveness::Alive,
+            "no plant yet"
+        );
+        let ghost = Iceoryx2::open_node_with(&names, Role::Plant, swarm, WakeKind::Event).unwrap();
+        assert_eq!(plant_until(&follower, Liveness::Alive), Liveness::Alive);
+        drop(ghost);
+        // iceoryx2 says the node is gone; the follower still counts the plant alive.
+        let give_up = std::time::Instant::now() + Duration::from_secs(3);
+        while follower.local.liveness(Role::Plant) == Liveness::Alive {
+            assert!(
+                std::time::Instant::now() < give_up,
+                "the plant's node stays"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(
+            follower.liveness(Role::Plant),
+            Liveness::Alive,
+            "within the grace"
+        );
+        // Other relayed roles get no grace.
+        assert_ne!(follower.liveness(Role::Leader), Liveness::Alive);
     }
 }
