@@ -771,7 +771,8 @@ fn relay_killed_is_restarted_and_followers_rejoin_works() {
 }
 
 /// Proves `launch --host` refuses what it cannot run with exit code 2 and starts nothing: a
-/// file without `[[host]]`, an unknown host, a missing `--run-id`.
+/// file without `[[host]]`, an unknown host, a missing `--run-id`, a lease without a Zenoh
+/// link, a fault the plant could not inject (its target or the plant on another host).
 #[test]
 fn launch_host_refusals_exit_2_works() {
     let dir = RunDir::new("mh-refuse");
@@ -796,6 +797,17 @@ fn launch_host_refusals_exit_2_works() {
             "paper.toml",
             vec!["--zenoh-lease-ms", "200"],
             "--zenoh-lease-ms: no Zenoh link here",
+        ),
+        // A fault is injected by the plant, into a process of its host: F3 runs on b.
+        (
+            "paper-two-hosts.toml",
+            vec!["--host", "a", "--run-id", "x4", "--fault", "kill:F3@1s"],
+            "kill:F3@1s: F3 runs on host b, and the plant (host a) can signal only",
+        ),
+        (
+            "paper-two-hosts.toml",
+            vec!["--host", "b", "--run-id", "x5", "--fault", "stop:F3@1s"],
+            "give --fault to `launch --host a`",
         ),
     ] {
         let out = ptswarm()

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 
+use ptswarm_runtime::faults::{FaultSpec, FaultTarget};
 use ptswarm_scenario::{Placed, Scenario};
 use ptswarm_transport::WaitStrategy;
 
@@ -148,6 +149,17 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
         Ok(p) => p,
         Err(c) => return c,
     };
+    let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
+        Ok(f) => f,
+        Err(e) => {
+            esay!("error: --fault: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = placement.check_faults(&faults, &scenario) {
+        esay!("error: --fault {e}");
+        return ExitCode::from(2);
+    }
     if args.zenoh_lease_ms.is_some() && placement.lease_ms.is_none() {
         esay!("error: --zenoh-lease-ms: no Zenoh link here (it needs --host or --transport zenoh)");
         return ExitCode::from(2);
@@ -183,13 +195,6 @@ pub fn launch(args: LaunchArgs) -> ExitCode {
             chosen
         }
         Err(c) => return c,
-    };
-    let faults = match ptswarm_runtime::faults::parse_faults(&args.faults, &scenario) {
-        Ok(f) => f,
-        Err(e) => {
-            esay!("error: --fault: {e}");
-            return ExitCode::from(2);
-        }
     };
     let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
     if let Err(e) = ptswarm_msgs::ServiceNames::new(&run_id) {
@@ -732,6 +737,42 @@ impl Placement {
                 .collect(),
             lease_ms: Some(lease_ms),
         })
+    }
+
+    /// Whether the plant of this launch can inject `faults`: it signals their targets by PID
+    /// at their tick, so across hosts a fault belongs to the launcher of the plant's host and
+    /// its target must run there too (a fault given to another launcher, or on a process of
+    /// another host, would be ignored). The message names the fault and where it could run.
+    fn check_faults(&self, faults: &[FaultSpec], scenario: &Scenario) -> Result<(), String> {
+        let (Some(here), Some(plant_host)) = (&self.host_name, &self.plant_host) else {
+            return Ok(());
+        };
+        for f in faults {
+            let name = f.target.name(scenario);
+            if !self.is_local(Placed::Plant) {
+                return Err(format!(
+                    "{}: the plant injects faults at their tick and runs on host {plant_host}: give --fault to `launch --host {plant_host}`",
+                    f.spec
+                ));
+            }
+            let target = match f.target {
+                FaultTarget::Plant => Placed::Plant,
+                FaultTarget::Leader => Placed::Leader,
+                FaultTarget::Follower(i) => Placed::Follower(i),
+            };
+            if !self.is_local(target) {
+                let there = self
+                    .remote
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .map_or("another host", |(_, h)| h.as_str());
+                return Err(format!(
+                    "{}: {name} runs on host {there}, and the plant (host {here}) can signal only the processes of its own host",
+                    f.spec
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn is_local(&self, p: Placed) -> bool {
