@@ -770,6 +770,66 @@ fn relay_killed_is_restarted_and_followers_rejoin_works() {
     }
 }
 
+/// Proves a launcher starts a relay that keeps dying again at most 3 times, then says its host
+/// is cut off: the followers behind it wait out the plant's grace and exit non-zero, host b's
+/// launcher exits non-zero, and the plant on host a completes the run with them lost.
+#[test]
+fn relay_that_keeps_dying_is_given_up_after_three_restarts_works() {
+    let _guard = serial();
+    let dir = RunDir::new("mh-rgive");
+    let topo = relayed_paper(&dir, &["b"]);
+    let run_id = unique_run_id("2hrgive");
+    let (dir_a, dir_b) = (RunDir::new("mh-rga"), RunDir::new("mh-rgb"));
+    let Some(hosts) = TestHosts::up(&["a", "b"]) else {
+        return;
+    };
+    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
+    let mut relay = pid_of(&b, "relay");
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    // The first relay and its 3 restarts: each killed once it is up.
+    for kill in 0..4 {
+        signal(relay, libc::SIGKILL);
+        if kill == 3 {
+            break;
+        }
+        let give_up = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        relay = loop {
+            if let Some((p, _)) = children_of(b.id())
+                .into_iter()
+                .find(|(p, id)| id == "relay" && *p != relay)
+            {
+                break p;
+            }
+            assert!(std::time::Instant::now() < give_up, "relay not restarted");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert!(a.status.success(), "host a: {}", text(&a));
+    assert!(!b.status.success(), "host b: {}", text(&b));
+    let said = text(&b);
+    assert_eq!(said.matches("started it again").count(), 3, "{said}");
+    assert!(
+        said.contains("again after 3 restarts; not starting it again"),
+        "{said}"
+    );
+    assert!(said.to_lowercase().contains("plant lost"), "{said}");
+    let s = summary(&dir_a.0);
+    assert_eq!(s["completed"], true);
+    let faults = s["faults"].as_array().cloned().unwrap_or_default();
+    for f in ["F3", "F4"] {
+        assert!(
+            faults
+                .iter()
+                .any(|x| x["target"] == f && x["kind"] == "dead"),
+            "{f} not lost: {faults:?}"
+        );
+    }
+    drop(hosts);
+    assert_clean(&run_id);
+}
+
 /// Proves `launch --host` refuses what it cannot run with exit code 2 and starts nothing: a
 /// file without `[[host]]`, an unknown host, a missing `--run-id`, a lease without a Zenoh
 /// link, a fault the plant could not inject (its target or the plant on another host).

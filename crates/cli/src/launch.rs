@@ -614,10 +614,17 @@ fn restart_dead_relay(
     let Some(spec) = specs.iter().position(|(role, _, _)| role == "relay") else {
         return;
     };
-    if !others_run || *restarts >= RELAY_RESTARTS {
+    if !others_run || *restarts > RELAY_RESTARTS {
         return;
     }
     *restarts += 1;
+    if *restarts > RELAY_RESTARTS {
+        esay!(
+            "launch: the relay (pid {}) exited ({status}) again after {RELAY_RESTARTS} restarts; not starting it again: this host is cut off from the others",
+            procs[k].child.id()
+        );
+        return;
+    }
     let pid = procs[k].child.id();
     match spawn("relay", &specs[spec].1, &spec_env[spec]) {
         Ok(p) => {
