@@ -13,7 +13,7 @@
 //!
 //! | what | inside the host (iceoryx2) | between hosts (Zenoh, the wire of [`crate::routed`]) |
 //! |---|---|---|
-//! | a remote role R that writes to this host | a node named as R's, alive while R's liveliness token is (the plant [`REMOTE_PLANT_GRACE`] longer), with R's publishers | the relay's subscribers of R's channels, open while some reader here has subscribed |
+//! | a remote role R that writes to this host | a node named as R's, alive while R's liveliness token is, with R's publishers | the relay's subscribers of R's channels, open while some reader here has subscribed |
 //! | a sample of R | published by R's node, then each reader here notified | received by the relay's subscriber |
 //! | a role L of this host | its own process and node | L's liveliness token, declared by the relay while L's node is alive |
 //! | a sample of L to another host | read by the relay's subscriber (woken by the wake-up L sends R); forwarded only when iceoryx2 proves L wrote it | sent by the relay's publisher of L's channel |
