@@ -220,7 +220,8 @@ fn spawn_lister(
                         };
                 }
                 if let Some(l) = listing.as_mut() {
-                    for s in l.values_mut() {
+                    // Only the roles it carries: the nodes of the remote roles are its own.
+                    for (_, s) in l.iter_mut().filter(|(r, _)| wanted.contains(r)) {
                         s.stopped = s.pid.is_some_and(process_stopped);
                     }
                     *seen.here.lock().unwrap_or_else(PoisonError::into_inner) = Some(l.clone());
