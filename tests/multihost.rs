@@ -173,6 +173,20 @@ fn assert_processes_gone(s: &serde_json::Value) {
     }
 }
 
+/// The first entry of a summary's `faults` for `target` of `kind` (`dead`, `rejoined`, ...);
+/// panics naming both, `context` and every fault if there is none.
+fn fault<'a>(
+    faults: &'a [serde_json::Value],
+    target: &str,
+    kind: &str,
+    context: &str,
+) -> &'a serde_json::Value {
+    faults
+        .iter()
+        .find(|x| x["target"] == target && x["kind"] == kind)
+        .unwrap_or_else(|| panic!("{target} not {kind} {context}: {faults:?}"))
+}
+
 /// Proves the paper scenario with F3 and F4 on a second host (own network and shared-memory
 /// namespace: the only way between the hosts is TCP) gives the same trace as the
 /// single-process run; the summary, written on the plant's host, says which host ran which
@@ -427,10 +441,7 @@ fn remote_follower_kill_and_stop_are_detected_works() {
     assert_eq!(s["completed"], true);
     let faults = s["faults"].as_array().cloned().unwrap_or_default();
     for f in ["F3", "F4"] {
-        let lost = faults
-            .iter()
-            .find(|x| x["target"] == f && x["kind"] == "dead")
-            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
+        let lost = fault(&faults, f, "dead", "(remote)");
         println!(
             "remote {f} ({}) detected after {} ms",
             if f == "F3" { "SIGKILL" } else { "SIGSTOP" },
@@ -479,16 +490,9 @@ fn partition_is_detected_and_followers_rejoin_works() {
         assert_eq!(s["completed"], true, "{s}");
         let faults = s["faults"].as_array().cloned().unwrap_or_default();
         for f in ["F3", "F4"] {
-            let lost = faults
-                .iter()
-                .find(|x| x["target"] == f && x["kind"] == "dead")
-                .unwrap_or_else(|| panic!("{f} not detected as lost ({relayed:?}): {faults:?}"));
-            assert!(
-                faults
-                    .iter()
-                    .any(|x| x["target"] == f && x["kind"] == "rejoined"),
-                "{f} did not rejoin ({relayed:?}): {faults:?}"
-            );
+            let context = format!("after the partition (relay on {relayed:?})");
+            let lost = fault(&faults, f, "dead", &context);
+            fault(&faults, f, "rejoined", &context);
             println!(
                 "partitioned {f} (relay on {relayed:?}) detected after {} ms, rejoined",
                 lost["detected_after_ms"]
@@ -685,21 +689,13 @@ fn relayed_follower_kill_and_stop_are_detected_works() {
     assert_eq!(s["completed"], true);
     let faults = s["faults"].as_array().cloned().unwrap_or_default();
     for (f, how) in [("F3", "SIGKILL"), ("F4", "SIGSTOP")] {
-        let lost = faults
-            .iter()
-            .find(|x| x["target"] == f && x["kind"] == "dead")
-            .unwrap_or_else(|| panic!("{f} not detected as lost: {faults:?}"));
+        let lost = fault(&faults, f, "dead", &format!("after {how} behind the relay"));
         println!(
             "{f} behind the relay ({how}) detected after {} ms",
             lost["detected_after_ms"]
         );
     }
-    assert!(
-        faults
-            .iter()
-            .any(|x| x["target"] == "F4" && x["kind"] == "rejoined"),
-        "F4 did not rejoin after SIGCONT: {faults:?}"
-    );
+    fault(&faults, "F4", "rejoined", "after SIGCONT");
     assert!(
         !faults.iter().any(|x| x["kind"] == "hung"),
         "a tick timeout, not the relay, caught it: {faults:?}"
@@ -753,14 +749,11 @@ fn relay_killed_is_restarted_and_followers_rejoin_works() {
         assert_eq!(s["completed"], true, "{relayed:?}");
         let faults = s["faults"].as_array().cloned().unwrap_or_default();
         for f in ["F3", "F4"] {
+            let context = format!("({relayed:?}, relay of {killed} killed)");
             let at = |kind: &str| {
-                faults
-                    .iter()
-                    .find(|x| x["target"] == f && x["kind"] == kind)
-                    .and_then(|x| x["t"].as_f64())
-                    .unwrap_or_else(|| {
-                        panic!("{f} not {kind} ({relayed:?}, relay of {killed} killed): {faults:?}")
-                    })
+                fault(&faults, f, kind, &context)["t"]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{f} {kind}: no t {context}"))
             };
             let (lost, back) = (at("dead"), at("rejoined"));
             println!("relay of {killed} killed: {f} lost at {lost:.3} s, rejoined at {back:.3} s");
@@ -819,12 +812,7 @@ fn relay_that_keeps_dying_is_given_up_after_three_restarts_works() {
     assert_eq!(s["completed"], true);
     let faults = s["faults"].as_array().cloned().unwrap_or_default();
     for f in ["F3", "F4"] {
-        assert!(
-            faults
-                .iter()
-                .any(|x| x["target"] == f && x["kind"] == "dead"),
-            "{f} not lost: {faults:?}"
-        );
+        fault(&faults, f, "dead", "(relay given up)");
     }
     drop(hosts);
     assert_clean(&run_id);
