@@ -66,7 +66,7 @@ pub const SPIN: Duration = Duration::from_micros(30);
 /// The relay exits once every role of its host it saw alive has been gone this long.
 pub const LINGER: Duration = Duration::from_secs(1);
 /// How often the relay lists the host's nodes once every role of its host it carries is
-/// alive (before: every [`MAINTENANCE`], or 20 times what a listing costs if that is longer).
+/// alive (until then: every [`MAINTENANCE`], or 20 times what a listing costs if that is longer).
 /// It then watches their processes, and the listing only finds roles that come (back).
 pub const STEADY_LISTING: Duration = Duration::from_millis(250);
 
