@@ -294,6 +294,34 @@ fn launch_refuses_a_bad_wait_rate_or_duration_and_starts_nothing_works() {
     }
 }
 
+/// Proves `launch` refuses an `--overrun` other than `skip` or `catch-up` (clap's check)
+/// before it starts a process: exit code 2, the option and the values it takes named, no
+/// output directory, no node or service of its run id.
+#[test]
+fn launch_refuses_a_bad_overrun_and_starts_nothing_works() {
+    let _guard = serial();
+    let dir = RunDir::new("launch-bad-overrun");
+    let run_id = unique_run_id("badovr");
+    let out_dir = dir.join("run");
+    let out = ptswarm()
+        .arg("launch")
+        .arg(topology("paper.toml"))
+        .arg("--out")
+        .arg(&out_dir)
+        .args(["--run-id", &run_id, "--no-report", "--rate", "1000"])
+        .args(["--overrun", "burst"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("'burst'") && stderr.contains("--overrun"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("skip, catch-up"), "{stderr}");
+    assert_started_nothing(&out_dir, &run_id);
+}
+
 /// Proves `ptswarm bench` refuses a `--paced-64-s` that is not a positive number of seconds
 /// before it measures anything: exit code 2, the option named, no output directory. Before,
 /// the bench's own check exited 1.

@@ -154,15 +154,23 @@ fn launch_every_wait_strategy_gives_the_same_trace_works() {
 }
 
 /// Proves a paced run is bit-identical to `sim` with the time-triggered wait and with the
-/// lock-step default, and that the plant reports the CPU of every process, whether it held
-/// `/dev/cpu_dma_latency` (`--no-dma-latency`: off) and its scheduling policy (SCHED_FIFO 20
-/// by default where permitted, `--rt-priority 0`: SCHED_OTHER).
+/// lock-step default, and under either overrun policy, and that the plant reports the CPU of
+/// every process, whether it held `/dev/cpu_dma_latency` (`--no-dma-latency`: off), its
+/// scheduling policy (SCHED_FIFO 20 by default where permitted, `--rt-priority 0`:
+/// SCHED_OTHER) and its overrun policy (`skip` by default, `--overrun catch-up`, which never
+/// skips a period).
 #[test]
 fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
     let _guard = serial();
     let topo = topology("paper.toml");
     let reference = sim_digest(&topo, Some("1"));
-    let defaults_off: &[&str] = &["--no-dma-latency", "--rt-priority", "0"];
+    let defaults_off: &[&str] = &[
+        "--no-dma-latency",
+        "--rt-priority",
+        "0",
+        "--overrun",
+        "catch-up",
+    ];
     for (wait, extra) in [("timed", None), ("hybrid", Some(defaults_off))] {
         let dir = RunDir::new("launch-paced");
         let run_id = unique_run_id(&format!("paced-{wait}"));
@@ -201,6 +209,14 @@ fn launch_paced_timed_is_bit_identical_and_reports_cpu_works() {
             assert_eq!(dma, "off");
         } else {
             assert!(dma == "held" || dma.starts_with("not permitted"), "{dma}");
+        }
+        let overrun = if extra.is_some() { "catch-up" } else { "skip" };
+        assert_eq!(s["overrun"], overrun, "{s}");
+        let latency: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.0.join("latency.json")).unwrap()).unwrap();
+        let skipped = latency["pacing"]["skipped_periods"].as_u64().unwrap();
+        if extra.is_some() {
+            assert_eq!(skipped, 0, "catch-up skips no period");
         }
         assert_clean(&run_id);
     }

@@ -136,13 +136,15 @@ pub const LEVER_LOCKSTEP: [(&str, &str, &[&str]); 4] = [
 ];
 
 /// The paced lever variants of the paper scenario, back to back: (lever, `--wait`, more
-/// `launch` arguments). The last runs SCHED_OTHER, against the SCHED_FIFO that `launch` picks
-/// for a small paced swarm when permitted.
-pub const LEVER_PACED: [(&str, &str, &[&str]); 4] = [
+/// `launch` arguments). `SCHED_OTHER` runs against the SCHED_FIFO that `launch` picks for a
+/// small paced swarm when permitted; `catch-up overrun` keeps every tick's absolute schedule
+/// after a stall, against the default that skips the periods a stall took.
+pub const LEVER_PACED: [(&str, &str, &[&str]); 5] = [
     ("baseline", DEFAULT_WAIT, &[]),
     ("no cpu affinity", DEFAULT_WAIT, &["--no-pin"]),
     ("hybrid wait", "hybrid", &[]),
     ("SCHED_OTHER", DEFAULT_WAIT, &["--rt-priority", "0"]),
+    ("catch-up overrun", DEFAULT_WAIT, &["--overrun", "catch-up"]),
 ];
 
 /// The wait strategies of every transport at the largest N of the scaling part (`spin` is left

@@ -311,6 +311,11 @@ pub struct PacedFigures {
     pub round: Stats,
     /// Rounds that ended after the next tick was due.
     pub deadline_misses: u64,
+    /// Periods with no tick of their own: skipped after stalls (`latency.json`
+    /// `pacing.skipped_periods`).
+    pub skipped_periods: u64,
+    /// The plant's overrun policy (`summary.json` `overrun`: `skip` or `catch-up`).
+    pub overrun: String,
     /// Scheduling policy the swarm ran under (`summary.json` `scheduling`: `SCHED_OTHER` or
     /// `SCHED_FIFO <prio>`, with a note when a priority was not permitted).
     pub sched: String,
@@ -636,14 +641,16 @@ impl BenchReport {
         let paced_note = |p: Option<&PacedFigures>, what: &str| {
             match p {
             Some(p) => format!(
-                "N={}, wait {}, dma latency {}, {} ticks: round p50 {:.1} / p99 {:.1} us, {} misses",
+                "N={}, wait {}, dma latency {}, overrun {}, {} ticks: round p50 {:.1} / p99 {:.1} us, {} misses, {} periods skipped",
                 p.n_followers,
                 p.wait,
                 p.dma_latency,
+                p.overrun,
                 p.ticks,
                 p.round.p50_us,
                 p.round.p99_us,
-                p.deadline_misses
+                p.deadline_misses,
+                p.skipped_periods
             ),
             None => not_run(what),
         }
@@ -1003,14 +1010,14 @@ impl BenchReport {
             .collect();
         if !paced_rows.is_empty() {
             let _ = writeln!(m, "## (d) Paced runs: the levers, back to back\n");
-            let _ = writeln!(m, "Round = state published → barrier complete; a miss = a round that ended after the next tick was due. CPU = every process of the swarm, from the end of tick 0.\n");
-            let _ = writeln!(m, "| run | N | wait | dma latency | ticks | round p50 | round p99 | start late p50 | start late p99 | misses | miss % | CPU µs/tick | cores |\n|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "Round = state published → barrier complete; a miss = a round that ended after the next tick was due; skipped = periods with no tick of their own, skipped after a stall (`--overrun skip`, the default: a stall costs one late tick, as cyclictest counts it, and the simulation falls that many periods behind the wall clock). CPU = every process of the swarm, from the end of tick 0.\n");
+            let _ = writeln!(m, "| run | N | wait | dma latency | ticks | round p50 | round p99 | start late p50 | start late p99 | misses | miss % | skipped | CPU µs/tick | cores |\n|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
             for p in paced_rows {
                 let _ = writeln!(
                     m,
-                    "| {} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {:.1} | {} | {:.2} | {} | {} | {} |",
                     p.name, p.n_followers, p.wait, p.dma_latency, p.ticks, p.round.p50_us, with_range(p.round.p99_us, &p.repeats, 1),
-                    p.start_late.p50_us, p.start_late.p99_us, p.deadline_misses, p.miss_pct,
+                    p.start_late.p50_us, p.start_late.p99_us, p.deadline_misses, p.miss_pct, p.skipped_periods,
                     opt(p.cpu_per_tick_us, 0), opt(p.cpu_cores, 2)
                 );
             }
@@ -1103,12 +1110,12 @@ impl BenchReport {
             let _ = writeln!(m);
         }
         if !lv.paced.is_empty() {
-            let _ = writeln!(m, "| paced lever | setting | N | round p50 | round p99 | start late p99 | misses | miss % | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "| paced lever | setting | N | round p50 | round p99 | start late p99 | misses | miss % | skipped | CPU µs/tick | cores |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
             for l in &lv.paced {
                 let p = &l.figures;
                 let _ = writeln!(
                     m,
-                    "| {} | `{}` | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} |",
+                    "| {} | `{}` | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} | {} |",
                     l.lever,
                     l.setting,
                     p.n_followers,
@@ -1117,6 +1124,7 @@ impl BenchReport {
                     p.start_late.p99_us,
                     p.deadline_misses,
                     p.miss_pct,
+                    p.skipped_periods,
                     opt(p.cpu_per_tick_us, 0),
                     opt(p.cpu_cores, 2)
                 );
@@ -1194,10 +1202,10 @@ impl BenchReport {
         }
         if let Some(p) = &mh.paced {
             let _ = writeln!(m, "The paper scenario paced at {:.0} Hz over the two hosts, {} followers on host b (wait `{}`, {}, as `launch` gives it): a miss = a round that ended after the next tick was due.\n", p.rate_hz, crate::multihost::PACED_REMOTE.min(p.n_followers), p.wait, p.sched);
-            let _ = writeln!(m, "| sim s | ticks | round p50 | round p99 | start late p99 | misses | miss % | CPU µs/tick (host a) |\n|---:|---:|---:|---:|---:|---:|---:|---:|");
+            let _ = writeln!(m, "| sim s | ticks | round p50 | round p99 | start late p99 | misses | miss % | skipped | CPU µs/tick (host a) |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
             let _ = writeln!(
                 m,
-                "| {} | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} |\n",
+                "| {} | {} | {:.1} | {:.1} | {:.1} | {} | {:.2} | {} | {} |\n",
                 p.duration_s,
                 p.ticks,
                 p.round.p50_us,
@@ -1205,6 +1213,7 @@ impl BenchReport {
                 p.start_late.p99_us,
                 p.deadline_misses,
                 p.miss_pct,
+                p.skipped_periods,
                 opt(p.cpu_per_tick_us, 0)
             );
         }

@@ -705,6 +705,8 @@ impl<'a> Ctx<'a> {
             early_starts: p.early_starts,
             round,
             deadline_misses,
+            skipped_periods: p.skipped_periods,
+            overrun: sum["overrun"].as_str().unwrap_or("unknown").to_string(),
             // What the swarm ran under (`launch` picks SCHED_FIFO for a small paced swarm
             // when permitted), else what was asked for.
             sched: sum["scheduling"]

@@ -148,12 +148,26 @@ pub fn steal_warning(steal_ms: u64, misses: u64, ticks: u64) -> Option<String> {
     })
 }
 
-/// The deadline misses of a paced run from `dir/latency.json` (`pacing.deadline_misses`);
+/// The deadline misses of a paced run and the periods it skipped after stalls, from
+/// `dir/latency.json` (`pacing.deadline_misses`, `pacing.skipped_periods`: 0 when absent);
 /// `None` for a lock-step run, or when the file is missing or unreadable.
-pub fn paced_misses(dir: &Path) -> Option<u64> {
+pub fn paced_misses(dir: &Path) -> Option<(u64, u64)> {
     let text = std::fs::read_to_string(dir.join("latency.json")).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v["pacing"]["deadline_misses"].as_u64()
+    let misses = v["pacing"]["deadline_misses"].as_u64()?;
+    Some((misses, v["pacing"]["skipped_periods"].as_u64().unwrap_or(0)))
+}
+
+/// The note for a paced run at `rate_hz` that skipped `skipped` periods after stalls
+/// (`--overrun skip`); `None` when it skipped none.
+pub fn skipped_note(skipped: u64, rate_hz: f64) -> Option<String> {
+    (skipped > 0).then(|| {
+        format!(
+            "{skipped} periods skipped after stalls (--overrun skip): the simulation ended \
+             {:.1} ms behind the wall clock (latency.json `pacing.skipped_periods`)",
+            skipped as f64 * 1e3 / rate_hz
+        )
+    })
 }
 
 /// Adds `entries` (key, value) to the top-level object of `dir/summary.json`.
@@ -197,6 +211,14 @@ mod tests {
     }
 
     #[test]
+    fn skipped_note_only_when_periods_were_skipped_works() {
+        assert_eq!(skipped_note(0, 1000.0), None);
+        let n = skipped_note(7, 500.0).expect("skipped");
+        assert!(n.starts_with("7 periods skipped"), "{n}");
+        assert!(n.contains("14.0 ms behind"), "{n}");
+    }
+
+    #[test]
     fn paced_misses_read_from_latency_json_works() {
         let dir = std::env::temp_dir().join(format!("ptswarm-misses-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -205,7 +227,14 @@ mod tests {
         assert_eq!(paced_misses(&dir), None, "lock-step: no pacing");
         let paced = r#"{"pacing": {"deadline_misses": 15, "ticks": 4999}}"#;
         std::fs::write(dir.join("latency.json"), paced).unwrap();
-        assert_eq!(paced_misses(&dir), Some(15));
+        assert_eq!(
+            paced_misses(&dir),
+            Some((15, 0)),
+            "written before skipped_periods"
+        );
+        let paced = r#"{"pacing": {"deadline_misses": 15, "skipped_periods": 4}}"#;
+        std::fs::write(dir.join("latency.json"), paced).unwrap();
+        assert_eq!(paced_misses(&dir), Some((15, 4)));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

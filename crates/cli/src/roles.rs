@@ -323,6 +323,7 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
     let opts = PlantOptions {
         run_id: args.peer.run_id.clone(),
         rate_hz,
+        overrun: args.peer.rt.overrun(&s),
         tick_timeout: tick_timeout(&args.peer, &s, rate_hz),
         startup_timeout: Duration::from_secs(30),
         shutdown,
@@ -355,8 +356,10 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
     });
     let cpu_end = cpu_end.unwrap_or_else(|| crate::cpu::CpuSample::take(&pids));
     pb.finish_and_clear();
+    let overrun = rate_hz.map(|_| opts.overrun.as_str());
     let mut entries = vec![
         ("dma_latency", serde_json::Value::from(dma.describe())),
+        ("overrun", serde_json::Value::from(overrun)),
         (
             "scheduling",
             serde_json::Value::from(crate::rt::describe_scheduling(args.peer.rt.rt_priority)),
@@ -373,10 +376,15 @@ pub fn plant(mut args: PlantArgs) -> ExitCode {
             esay!("plant: warning: {w}");
         }
         // And one whose misses came with the VM's host taking the CPUs away is told that.
-        let misses = crate::cpu::paced_misses(&args.out);
-        if let (Some(steal), Some(misses)) = (cpu["host_steal_ms"].as_u64(), misses) {
+        let paced = crate::cpu::paced_misses(&args.out);
+        if let (Some(steal), Some((misses, _))) = (cpu["host_steal_ms"].as_u64(), paced) {
             if let Some(w) = crate::cpu::steal_warning(steal, misses, ticks) {
                 esay!("plant: warning: {w}");
+            }
+        }
+        if let (Some(rate), Some((_, skipped))) = (rate_hz, paced) {
+            if let Some(n) = crate::cpu::skipped_note(skipped, rate) {
+                esay!("plant: {n}");
             }
         }
         entries.push(("cpu", cpu));

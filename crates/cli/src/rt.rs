@@ -16,7 +16,7 @@ use ptswarm_transport::WaitStrategy;
 /// `ptswarm-transports`).
 pub use ptswarm_transports::TransportKind;
 
-/// `--transport`, `--rt-priority`, `--cpu`, `--mlock`, `--no-dma-latency`.
+/// `--transport`, `--rt-priority`, `--cpu`, `--mlock`, `--no-dma-latency`, `--overrun`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RtArgs {
     /// Transport of the lock-step: iceoryx2 (shared memory), uds (Unix datagram sockets),
@@ -49,6 +49,14 @@ pub struct RtArgs {
     /// permitted: root or write access to the device; else a warning).
     #[arg(long)]
     pub no_dma_latency: bool,
+    /// Paced: what the plant does after a stall ran a tick past the start of the next period
+    /// too. `skip` (the default: the scenario's `[run] overrun`, itself `skip` unless set):
+    /// skip the periods that passed, as cyclictest does, so that a stall costs one late tick
+    /// and the simulation falls behind the wall clock by the skipped periods. `catch-up`: keep
+    /// every tick's absolute schedule, running the ticks after a stall back to back (each
+    /// late) until it has caught up. The trace is the same either way.
+    #[arg(long, value_parser = ["skip", "catch-up"])]
+    pub overrun: Option<String>,
     /// The SCHED_FIFO priority of the process's other threads (the transport's) when
     /// `rt_priority` is above 0; `None`: `rt_priority`. A follower sets it to the run's
     /// priority before taking its depth off (see [`fifo_every_thread`]).
@@ -75,7 +83,20 @@ impl RtArgs {
         if self.no_dma_latency {
             a.push("--no-dma-latency".into());
         }
+        if let Some(o) = &self.overrun {
+            a.extend(["--overrun".into(), o.clone()]);
+        }
         a
+    }
+
+    /// The overrun policy: `--overrun`, else the scenario's `[run] overrun`.
+    pub fn overrun(&self, scenario: &ptswarm_scenario::Scenario) -> ptswarm_scenario::Overrun {
+        use ptswarm_scenario::Overrun;
+        match self.overrun.as_deref() {
+            Some("catch-up") => Overrun::CatchUp,
+            Some(_) => Overrun::Skip,
+            None => scenario.run.overrun,
+        }
     }
 
     /// Applies `--cpu`, `--mlock` and `--rt-priority` to the calling process, in that order,
@@ -474,6 +495,7 @@ mod tests {
             cpu: None,
             mlock: false,
             no_dma_latency: false,
+            overrun: None,
             threads_rt_priority: None,
         };
         sut.resolve_default(Some(1000.0), Block, "test");
@@ -503,6 +525,7 @@ mod tests {
             cpu: Some("0-1".into()),
             mlock: true,
             no_dma_latency: true,
+            overrun: Some("catch-up".into()),
             threads_rt_priority: Some(12),
         };
         assert_eq!(
@@ -515,7 +538,9 @@ mod tests {
                 "--cpu",
                 "0-1",
                 "--mlock",
-                "--no-dma-latency"
+                "--no-dma-latency",
+                "--overrun",
+                "catch-up"
             ]
         );
     }

@@ -37,7 +37,8 @@
 //!     "start_late": STATS (actual - scheduled, ticks that started on time or late),
 //!     "start_late_histogram": [[lo_us, hi_us, count], ...]  (bins doubling from 1 us),
 //!     "early_starts": n, "max_early_us": x,
-//!     "round": STATS, "deadline_misses": n, "deadline_miss_ratio": x
+//!     "round": STATS, "deadline_misses": n, "deadline_miss_ratio": x,
+//!     "skipped_periods": n  (periods with no tick of their own: skipped after a stall)
 //!   }
 //! }
 //! STATS = {"count": n, "mean": us, "min": us, "p50": us, "p90": us, "p99": us, "p999": us,
@@ -47,7 +48,10 @@
 //! Per follower, `round` is BarrierDone - StatePublished of that vehicle; overall, it is one
 //! sample per tick, the latest BarrierDone minus the earliest StatePublished. A duration is
 //! recorded only when both of its stamps are non-zero (sim runs have none). A deadline is
-//! missed when `actual + round > scheduled + period`.
+//! missed when `actual + round > scheduled + period`. A tick scheduled more than a period after
+//! the one before it skipped the periods between (the plant's `[run] overrun = "skip"`, after
+//! a stall): they are counted in `skipped_periods`, and the simulation ended that many periods
+//! behind the wall clock.
 //!
 //! # Hops between hosts
 //!
@@ -434,6 +438,10 @@ pub struct PacingReport {
     pub deadline_misses: u64,
     /// `deadline_misses / ticks`.
     pub deadline_miss_ratio: f64,
+    /// Periods no tick was scheduled in: a tick scheduled k periods after the one before it
+    /// skipped k - 1 of them (after a stall, with `[run] overrun = "skip"`).
+    #[serde(default)]
+    pub skipped_periods: u64,
 }
 
 impl LatencyReport {
@@ -464,6 +472,9 @@ struct Pacing {
     max_early_ns: u64,
     round: Hist,
     misses: u64,
+    /// The previous tick's scheduled start, and the periods skipped so far.
+    last_scheduled_ns: Option<u64>,
+    skipped: u64,
 }
 
 /// Accumulates latency over a run: [`LatencyBuilder::observe`] every tick (recorded or not),
@@ -709,9 +720,16 @@ impl LatencyBuilder {
             max_early_ns: 0,
             round: Hist::new(OVERALL_DIGITS),
             misses: 0,
+            last_scheduled_ns: None,
+            skipped: 0,
         });
         p.ticks += 1;
         p.period_ns = period_ns;
+        if let Some(last) = p.last_scheduled_ns.filter(|_| period_ns > 0) {
+            let periods = (scheduled_ns.saturating_sub(last) + period_ns / 2) / period_ns;
+            p.skipped += periods.saturating_sub(1);
+        }
+        p.last_scheduled_ns = Some(scheduled_ns);
         match actual_ns.checked_sub(scheduled_ns) {
             Some(late) => p.late.record(late),
             None => {
@@ -766,6 +784,7 @@ impl LatencyBuilder {
             } else {
                 p.misses as f64 / p.ticks as f64
             },
+            skipped_periods: p.skipped,
         });
         LatencyReport {
             unit: "us".into(),
@@ -982,10 +1001,36 @@ mod tests {
         assert_eq!(p["start_late"]["count"], 99);
         assert_eq!(p["start_late"]["min"], 0.0);
         assert_eq!(p["deadline_misses"], 10);
+        assert_eq!(
+            p["skipped_periods"], 0,
+            "every tick a period after the one before"
+        );
         assert_eq!(p["round"]["max"], 1200.0);
         let bins = p["start_late_histogram"].as_array().unwrap();
         let counted: u64 = bins.iter().map(|b| b[2].as_u64().unwrap()).sum();
         assert_eq!(counted, 99);
+    }
+
+    #[test]
+    fn latency_pacing_counts_the_periods_a_stall_skipped_works() {
+        let mut sut = LatencyBuilder::new(names(1));
+        let period = 1_000_000;
+        // Ticks 0-9 on schedule; tick 10's round stalls 3.6 periods; tick 11 is scheduled at
+        // the start of the period it starts in (3 periods skipped), the rest a period apart.
+        let mut scheduled = 5_000_000;
+        for k in 0..20u64 {
+            if k == 11 {
+                scheduled += 3 * period;
+            }
+            let round = if k == 10 { 3_600_000 } else { 200_000 };
+            let late = if k == 11 { 600_000 } else { 10_000 };
+            sut.observe_pacing(scheduled, scheduled + late, round, period);
+            scheduled += period;
+        }
+        let p = sut.finish().pacing.unwrap();
+        assert_eq!(p.skipped_periods, 3);
+        assert_eq!(p.deadline_misses, 1, "the stalled tick only");
+        assert_eq!(p.ticks, 20);
     }
 
     #[test]

@@ -70,7 +70,7 @@ pub use generate::{generate, GraphKind};
 pub use graph::{eq22_k_bound, reachable_from_leader, Neighbour};
 pub use hosts::{Endpoint, HostSpec, Hosts, Placed};
 pub use network::{EdgeOverride, GilbertElliott, Impairment, Jitter, NetworkSettings};
-pub use run::{Failsafe, LeaderLoss, RunSettings, WaitSetting};
+pub use run::{Failsafe, LeaderLoss, Overrun, RunSettings, WaitSetting};
 
 use locate::Locator;
 

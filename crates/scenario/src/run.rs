@@ -71,6 +71,34 @@ pub enum LeaderLoss {
     Extrapolate,
 }
 
+/// What a paced plant does after a tick ran so late that the start of the next tick's period
+/// has passed as well (a stall: the VM's host took the CPU, a long kernel path).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Overrun {
+    /// Skip the periods that passed, as cyclictest does (the default): the next tick starts
+    /// at once, scheduled at the start of the period it starts in, and the ticks after it keep
+    /// the period's phase. A stall of k periods costs one late tick, not k + 1; the
+    /// simulation falls behind the wall clock by the skipped periods (`latency.json`
+    /// `pacing.skipped_periods`). Bit-identical to `catch-up`: the plant steps the same ticks.
+    #[default]
+    Skip,
+    /// Keep every tick's absolute schedule (tick k at tick 1's start + (k - 1) periods): the
+    /// ticks after a stall start at once, back to back, until the schedule has caught up, and
+    /// each of them ends after its successor was due.
+    CatchUp,
+}
+
+impl Overrun {
+    /// The spelling in the scenario file, on the command line and in `latency.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Overrun::Skip => "skip",
+            Overrun::CatchUp => "catch-up",
+        }
+    }
+}
+
 /// The `[run]` table: how the runtime paces, records and supervises a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -97,6 +125,8 @@ pub struct RunSettings {
     /// Pace the run at this tick rate in Hz (must be > 0); absent = lock-step as fast as
     /// possible (the default).
     pub rate_hz: Option<f64>,
+    /// Paced: what the plant does after a stall (default [`Overrun::Skip`]).
+    pub overrun: Overrun,
     /// Write `trace.mcap` (the Foxglove recording) beside `trace.bin` (default true).
     pub mcap: bool,
     /// Record one tick in `mcap_every` into `trace.mcap` (default 1 = every tick; must be
@@ -116,6 +146,7 @@ impl Default for RunSettings {
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,
+            overrun: Overrun::Skip,
             mcap: true,
             mcap_every: 1,
         }

@@ -3,7 +3,9 @@ use ptswarm_control::params::{
     Protocol, PtesoGains, Reading, Readings,
 };
 use ptswarm_model::params::{DisturbanceParams, QuadParams};
-use ptswarm_scenario::{Failsafe, LeaderLoss, Neighbour, RunSettings, Scenario, WaitSetting};
+use ptswarm_scenario::{
+    Failsafe, LeaderLoss, Neighbour, Overrun, RunSettings, Scenario, WaitSetting,
+};
 
 use crate::common::topologies_dir;
 
@@ -154,6 +156,7 @@ fn paper_toml_has_the_spec_numbers_works() {
             leader_loss: LeaderLoss::Hold,
             telemetry_every: 50,
             rate_hz: None,
+            overrun: Overrun::Skip,
             mcap: true,
             mcap_every: 1,
         }

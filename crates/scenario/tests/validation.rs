@@ -669,6 +669,23 @@ fn failsafe_spellings_and_default_works() {
 }
 
 #[test]
+fn overrun_spellings_and_default_works() {
+    use ptswarm_scenario::Overrun;
+    assert_eq!(load(BASE).unwrap().run.overrun, Overrun::Skip);
+    for want in [Overrun::Skip, Overrun::CatchUp] {
+        let text = format!("{BASE}\n[run]\noverrun = \"{}\"\n", want.as_str());
+        assert_eq!(load(&text).unwrap().run.overrun, want, "{}", want.as_str());
+    }
+    let text = format!("{BASE}\n[run]\noverrun = \"burst\"\n");
+    refused(
+        &text,
+        "overrun = \"burst\"",
+        "run.overrun",
+        "unknown variant `burst`",
+    );
+}
+
+#[test]
 fn failsafe_as_str_is_the_file_spelling_works() {
     use ptswarm_scenario::Failsafe;
     for f in [

@@ -28,6 +28,7 @@ use std::time::Duration;
 
 use crate::clock::{Clock, SystemClock};
 use crate::RunError;
+pub use ptswarm_scenario::Overrun;
 
 mod follower;
 mod leader;
@@ -70,6 +71,8 @@ pub struct PlantOptions {
     pub run_id: String,
     /// Paced real-time rate (ticks per second); `None` = lock-step as fast as possible.
     pub rate_hz: Option<f64>,
+    /// Paced: what the plant does after a stall ([`Overrun`]).
+    pub overrun: Overrun,
     /// A follower that has not answered within this time is declared hung.
     pub tick_timeout: Duration,
     /// Maximum wait for the first tick (processes starting up).

@@ -9,7 +9,7 @@ use ptswarm_msgs::{
     health, stamp, state_flags, ClockMsg, CmdMsg, Role, ServiceNames, StateMsg, TelemetryMsg,
     LAYOUT_VERSION,
 };
-use ptswarm_scenario::{Neighbour, Scenario};
+use ptswarm_scenario::{Neighbour, Overrun, Scenario};
 use ptswarm_trace::record::{TickRecord, VehicleStatus, STAGE_COUNT};
 use ptswarm_transport::{PlantTransport, RecvError};
 
@@ -119,6 +119,9 @@ pub struct Plant<'a> {
     period_ns: Option<u64>,
     /// Paced: when tick 1 started (ns), the origin of the schedule.
     t1_ns: u64,
+    /// Paced with [`Overrun::Skip`]: the periods skipped so far (tick k is scheduled at
+    /// `t1_ns + (k - 1 + skipped) * period`).
+    skipped: u64,
     wall0: Instant,
     completed: bool,
     cur: TickState,
@@ -182,6 +185,7 @@ impl<'a> Plant<'a> {
             rounds: hdrhistogram::Histogram::new(3).map_err(|e| RunError::Io(e.to_string()))?,
             period_ns: opts.rate_hz.map(|r| (1e9 / r) as u64),
             t1_ns: 0,
+            skipped: 0,
             wall0: now,
             completed: true,
             cur: TickState {
@@ -249,12 +253,20 @@ impl<'a> Plant<'a> {
         // state, milliseconds to seconds later); tick 1 starts as soon as it is over, tick k
         // at that instant t1 + (k - 1) / rate (absolute deadlines). Anchored at tick 0's start
         // instead, every tick until the schedule caught up with the start-up started late.
+        // With `Overrun::Skip`, a tick whose period has passed as well (the previous one ran
+        // past the start of the period after its own) is scheduled at the start of the period
+        // it starts in: the periods between are skipped, and the schedule keeps its phase.
         self.cur.scheduled = match self.period_ns {
             Some(p) if tick > 0 => {
                 if tick == 1 {
                     self.t1_ns = self.clock.now_ns();
                 }
-                let due = self.t1_ns + (tick - 1) * p;
+                let mut due = self.t1_ns + (tick - 1 + self.skipped) * p;
+                if self.opts.overrun == Overrun::Skip {
+                    let behind = self.clock.now_ns().saturating_sub(due) / p;
+                    self.skipped += behind;
+                    due += behind * p;
+                }
                 self.clock.sleep_until_ns(due);
                 Some(due)
             }

@@ -18,7 +18,9 @@ use ptswarm_transport::{
     RecvError, TransportError, WaitStrategy,
 };
 
-use super::{run_follower, run_leader, run_plant, system_clock, PeerOptions, PlantOptions};
+use super::{
+    run_follower, run_leader, run_plant, system_clock, Overrun, PeerOptions, PlantOptions,
+};
 use crate::faults::{parse_fault, FaultInjector, FaultKind, FaultSpec, FaultTarget};
 use crate::RunError;
 
@@ -80,6 +82,7 @@ fn plant_opts(run: &TestRun, tick_timeout: Duration) -> PlantOptions {
     PlantOptions {
         run_id: run.id.clone(),
         rate_hz: None,
+        overrun: Overrun::Skip,
         tick_timeout,
         startup_timeout: Duration::from_secs(10),
         shutdown: Arc::new(AtomicBool::new(false)),
@@ -854,6 +857,103 @@ impl crate::clock::Clock for JumpingClock {
     }
 }
 
+/// A [`JumpingClock`] that stalls once: the pacing sleep of tick `stall_tick` ends
+/// `stall_ns` late, as when the VM's host takes the CPU.
+#[derive(Debug, Default)]
+struct StallingClock {
+    jumping: JumpingClock,
+    stall_tick: usize,
+    stall_ns: u64,
+}
+
+impl crate::clock::Clock for StallingClock {
+    fn now(&self) -> Instant {
+        self.jumping.now()
+    }
+
+    fn now_ns(&self) -> u64 {
+        self.jumping.now_ns()
+    }
+
+    fn sleep_until_ns(&self, due_ns: u64) {
+        self.jumping.sleep_until_ns(due_ns);
+        // The first sleep is tick 1's.
+        if self.jumping.sleeps.lock().unwrap().len() == self.stall_tick {
+            self.jumping
+                .offset_ns
+                .fetch_add(self.stall_ns, Ordering::SeqCst);
+        }
+    }
+}
+
+/// The paper scenario paced at 5 Hz on a clock that stalls tick 10's start by 3.5 periods,
+/// under `overrun`: the deadlines the plant slept until, and `latency.json`'s pacing.
+fn paced_with_a_stall(overrun: Overrun, name: &str) -> (Vec<u64>, serde_json::Value) {
+    const PERIOD_NS: u64 = 200_000_000;
+    let s = paper(0.03);
+    let run = TestRun::new(name);
+    let n = s.followers.len();
+    let clock = Arc::new(StallingClock {
+        stall_tick: 10,
+        stall_ns: PERIOD_NS * 7 / 2,
+        ..Default::default()
+    });
+    let mut tp = Plant::<InProcess>::new(&run.id, n, WaitStrategy::Block).unwrap();
+    let leader = spawn_leader(&s, &run.id);
+    let followers: Vec<_> = (0..n)
+        .map(|i| spawn_follower(&s, &run.id, i, false))
+        .collect();
+    let opts = PlantOptions {
+        rate_hz: Some(1e9 / PERIOD_NS as f64),
+        overrun,
+        clock: clock.clone(),
+        ..plant_opts(&run, TICK_TIMEOUT)
+    };
+    let summary = run_plant(
+        &s,
+        &run.dir,
+        &opts,
+        &mut tp,
+        &mut crate::faults::NoInjector,
+        &mut |_| {},
+    )
+    .unwrap();
+    drop(tp);
+    assert!(leader.join().unwrap().is_ok());
+    for f in followers {
+        assert_eq!(f.join().unwrap().ok(), Some(30));
+    }
+    let sim = crate::sim::run_sim(&s, &run.dir.join("sim"), |_| {}).unwrap();
+    assert_eq!(summary.trace_digest, sim.trace_digest, "{overrun:?}");
+    let latency: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.dir.join("latency.json")).unwrap()).unwrap();
+    let sleeps = clock.jumping.sleeps.lock().unwrap().clone();
+    assert_eq!(sleeps.len(), 29, "ticks 1-29 are paced");
+    (sleeps, latency["pacing"].clone())
+}
+
+#[test]
+fn paced_plant_skips_the_periods_a_stall_took_works() {
+    const P: u64 = 200_000_000;
+    let (due, pacing) = paced_with_a_stall(Overrun::Skip, "skip");
+    // Tick 10 (sleeps[9]) starts 3.5 periods late and misses its deadline; tick 11 is due at
+    // the start of the period it starts in (two skipped), and the schedule keeps its phase.
+    for (k, w) in due.windows(2).enumerate() {
+        let expected = if k == 9 { 3 * P } else { P };
+        assert_eq!(w[1] - w[0], expected, "ticks {} and {}", k + 1, k + 2);
+    }
+    assert_eq!(pacing["skipped_periods"], 2, "{pacing}");
+    assert_eq!(pacing["deadline_misses"], 1, "{pacing}");
+
+    let (due, pacing) = paced_with_a_stall(Overrun::CatchUp, "catchup");
+    // Catching up: ticks 11 and 12 were due before tick 10 even started, and miss too.
+    for (k, w) in due.windows(2).enumerate() {
+        assert_eq!(w[1] - w[0], P, "ticks {} and {}", k + 1, k + 2);
+    }
+    assert_eq!(pacing["skipped_periods"], 0, "{pacing}");
+    assert_eq!(pacing["deadline_misses"], 3, "{pacing}");
+}
+
 #[test]
 fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
     let s = paper(0.3);
@@ -876,6 +976,9 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
     };
     let opts = PlantOptions {
         rate_hz: Some(100.0),
+        // The absolute schedule itself: a test thread held up for a period would otherwise
+        // skip one.
+        overrun: Overrun::CatchUp,
         clock: clock.clone(),
         ..plant_opts(&run, TICK_TIMEOUT)
     };
