@@ -236,7 +236,7 @@ fn bench_quick_writes_every_section_works() {
     assert!(ls[0]["setting"].as_str().unwrap().ends_with("--no-pin"));
     assert!(ls[1]["setting"].as_str().unwrap().ends_with("--pin"));
     let paced = lv["paced"].as_array().expect("levers.paced");
-    assert_eq!(paced.len(), 4);
+    assert_eq!(paced.len(), 5);
     // The paced default runs SCHED_FIFO where permitted; the SCHED_OTHER lever never does, and
     // the cyclictest it is compared with runs under the swarm's policy.
     let sched = |r: &serde_json::Value| r["figures"]["sched"].as_str().unwrap().to_string();
@@ -249,6 +249,11 @@ fn bench_quick_writes_every_section_works() {
     assert_eq!(sched(&paced[0]), expected);
     assert_eq!(paced[3]["lever"], "SCHED_OTHER");
     assert_eq!(sched(&paced[3]), "SCHED_OTHER");
+    // The overrun policy: skip by default, catch-up (which never skips) in its lever.
+    assert_eq!(paced[0]["figures"]["overrun"], "skip");
+    assert_eq!(paced[4]["lever"], "catch-up overrun");
+    assert_eq!(paced[4]["figures"]["overrun"], "catch-up");
+    assert_eq!(paced[4]["figures"]["skipped_periods"], 0);
     let head = json["jitter"]["paced"]["sched"].as_str().unwrap();
     if !json["jitter"]["cyclictest"].is_null() {
         let cyc = json["jitter"]["cyclictest"]["sched"].as_str().unwrap();
