@@ -225,15 +225,7 @@ impl LaggingLiveness {
 
     /// Runs the plant of `s` with `opts` to the end, without fault injection.
     fn run(mut self, s: &Scenario, run: &TestRun, opts: &PlantOptions) -> ptswarm_eval::RunSummary {
-        let plant = run_plant(
-            s,
-            &run.dir,
-            opts,
-            &mut self,
-            &mut crate::faults::NoInjector,
-            &mut |_| {},
-        )
-        .unwrap();
+        let plant = run_without_faults(s, run, opts, &mut self);
         drop(self);
         plant
     }
@@ -831,6 +823,24 @@ fn plant_waiting_for_a_late_follower_re_offers_tick_0_at_the_retransmit_period_w
     assert_eq!(plant.trace_digest, sim.trace_digest);
 }
 
+/// Runs the plant of `s` with `opts` over `tp` to the end, without fault injection.
+fn run_without_faults(
+    s: &Scenario,
+    run: &TestRun,
+    opts: &PlantOptions,
+    tp: &mut dyn ptswarm_transport::PlantTransport,
+) -> ptswarm_eval::RunSummary {
+    run_plant(
+        s,
+        &run.dir,
+        opts,
+        tp,
+        &mut crate::faults::NoInjector,
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
 /// A clock that jumps instead of sleeping: paced runs take no wall time, and every pacing
 /// deadline the plant asks for is recorded.
 #[derive(Debug, Default)]
@@ -909,15 +919,7 @@ fn paced_with_a_stall(overrun: Overrun, name: &str) -> (Vec<u64>, serde_json::Va
         clock: clock.clone(),
         ..plant_opts(&run, TICK_TIMEOUT)
     };
-    let summary = run_plant(
-        &s,
-        &run.dir,
-        &opts,
-        &mut tp,
-        &mut crate::faults::NoInjector,
-        &mut |_| {},
-    )
-    .unwrap();
+    let summary = run_without_faults(&s, &run, &opts, &mut tp);
     drop(tp);
     assert!(leader.join().unwrap().is_ok());
     for f in followers {
@@ -983,15 +985,7 @@ fn paced_plant_sleeps_until_absolute_deadlines_of_its_clock_works() {
         ..plant_opts(&run, TICK_TIMEOUT)
     };
     let t0 = Instant::now();
-    let summary = run_plant(
-        &s,
-        &run.dir,
-        &opts,
-        &mut tp,
-        &mut crate::faults::NoInjector,
-        &mut |_| {},
-    )
-    .unwrap();
+    let summary = run_without_faults(&s, &run, &opts, &mut tp);
     // 300 ticks at 100 Hz are 3 s of real time: the clock jumped instead.
     assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
     drop(tp);
