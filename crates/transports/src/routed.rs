@@ -30,6 +30,7 @@
 //! the relay dies and is restarted): the roles there give it the same grace.
 
 use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -121,6 +122,7 @@ impl Backend for Routed {
             zenoh: None,
             wake: Arc::new(Wake::new()?),
             relayed_plant: Mutex::new((false, None)),
+            plant_heard: Arc::new(AtomicBool::new(false)),
         })
     }
 
@@ -148,6 +150,11 @@ pub struct RoutedNode {
     /// Behind a relay, the plant's node (the relay's): whether it was seen alive, and since
     /// when it has not been.
     relayed_plant: Mutex<(bool, Option<Instant>)>,
+    /// Behind a relay: set by this node's subscribers once a sample of the plant came. A
+    /// role that runs its ticks never asks for the plant's liveness (it asks only when the
+    /// plant is silent), so the plant's node may never have been seen alive when the relay
+    /// first dies: the samples count as a sighting.
+    plant_heard: Arc<AtomicBool>,
 }
 
 impl RoutedNode {
@@ -203,6 +210,11 @@ impl BackendNode for RoutedNode {
     ) -> Result<RoutedSubscriber<M>, BackendError> {
         Ok(if self.is_remote(channel.writer()) {
             RoutedSubscriber::Remote(self.zenoh()?.subscriber::<M>(channel)?)
+        } else if channel.writer() == Role::Plant && self.relayed.contains(&Role::Plant) {
+            RoutedSubscriber::Relayed(
+                self.local.subscriber::<M>(channel)?,
+                self.plant_heard.clone(),
+            )
         } else {
             RoutedSubscriber::Local(self.local.subscriber::<M>(channel)?)
         })
@@ -272,6 +284,7 @@ impl BackendNode for RoutedNode {
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner);
             let (was_alive, gone) = &mut *plant;
+            *was_alive |= self.plant_heard.load(Ordering::Relaxed);
             if seen == Liveness::Alive {
                 *was_alive = true;
                 *gone = None;
@@ -361,6 +374,9 @@ pub enum RoutedSubscriber<M: Message> {
     Local(Iceoryx2Subscriber<M>),
     /// The writer runs on another host.
     Remote(ZenohSubscriber<M>),
+    /// The plant, behind this host's relay: a sample sets the node's flag that the plant was
+    /// heard from.
+    Relayed(Iceoryx2Subscriber<M>, Arc<AtomicBool>),
 }
 
 impl<M: Message> Subscribe<M> for RoutedSubscriber<M> {
@@ -368,6 +384,13 @@ impl<M: Message> Subscribe<M> for RoutedSubscriber<M> {
         match self {
             RoutedSubscriber::Local(s) => s.next(),
             RoutedSubscriber::Remote(s) => s.next(),
+            RoutedSubscriber::Relayed(s, heard) => {
+                let got = s.next();
+                if matches!(got, Ok(Some(_))) {
+                    heard.store(true, Ordering::Relaxed);
+                }
+                got
+            }
         }
     }
 }
@@ -445,9 +468,10 @@ mod tests {
         }
     }
 
-    /// Behind a relay the plant's node is the relay's: a plant not seen yet is not alive (a
-    /// follower started before it waits, it does not lose it), one seen and gone stays alive
-    /// for the grace (the relay died and is started again, or the plant's token went).
+    /// Behind a relay the plant's node is the relay's: a plant not seen yet (nor heard from)
+    /// is not alive (a follower started before it waits, it does not lose it), one seen or
+    /// heard from and gone stays alive for the grace (the relay died and is started again, or
+    /// the plant's token went).
     #[test]
     fn relayed_plant_gets_the_grace_only_once_seen_works() {
         let names =
@@ -463,6 +487,7 @@ mod tests {
             zenoh: None,
             wake: Arc::new(Wake::new().unwrap()),
             relayed_plant: Mutex::new((false, None)),
+            plant_heard: Arc::new(AtomicBool::new(false)),
         };
         assert_ne!(
             follower.liveness(Role::Plant),
@@ -488,5 +513,30 @@ mod tests {
         );
         // Other relayed roles get no grace.
         assert_ne!(follower.liveness(Role::Leader), Liveness::Alive);
+        // A role that got the plant's samples but never asked for its liveness while the
+        // relay's node of it lived (a follower running its ticks) gets the grace too; one that
+        // got nothing does not.
+        let other = |heard: bool| RoutedNode {
+            names: names.clone(),
+            role: Role::Follower(3),
+            local: Iceoryx2::open_node_with(&names, Role::Follower(3), swarm, WakeKind::Futex)
+                .unwrap(),
+            remote: BTreeSet::new(),
+            relayed: BTreeSet::from([Role::Plant, Role::Leader]),
+            zenoh: None,
+            wake: Arc::new(Wake::new().unwrap()),
+            relayed_plant: Mutex::new((false, None)),
+            plant_heard: Arc::new(AtomicBool::new(heard)),
+        };
+        assert_eq!(
+            other(true).liveness(Role::Plant),
+            Liveness::Alive,
+            "heard from: within the grace"
+        );
+        assert_ne!(
+            other(false).liveness(Role::Plant),
+            Liveness::Alive,
+            "never heard from, never seen: not started"
+        );
     }
 }
