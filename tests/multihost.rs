@@ -707,7 +707,13 @@ fn relayed_follower_kill_and_stop_are_detected_works() {
 /// Proves a host's relay that is SIGKILLed mid-run is started again by its launcher, and that
 /// the host's followers, cut off meanwhile as by a partition, wait for the plant and rejoin:
 /// with a relay on host b, b's relay killed; with a relay on each host, the relay of the
-/// plant's host killed. Both launchers exit 0 and the run completes.
+/// plant's host killed. Both launchers exit 0 (no follower lost the plant) and the run
+/// completes. With b's relay killed the plant, linked to b over Zenoh, sees F3's and F4's
+/// tokens go and records them dead, then rejoined. With the plant's own relay killed the
+/// plant sees them only through that relay's shared-memory nodes: the new relay's first node
+/// removes the dead ones (iceoryx2 cleans dead nodes up when a node is created), often before
+/// the plant's next node listing, and the plant then only waited for their commands. A
+/// follower recorded dead there must be recorded rejoined too.
 #[test]
 fn relay_killed_is_restarted_and_followers_rejoin_works() {
     let _guard = serial();
@@ -749,12 +755,23 @@ fn relay_killed_is_restarted_and_followers_rejoin_works() {
         assert_eq!(s["completed"], true, "{relayed:?}");
         let faults = s["faults"].as_array().cloned().unwrap_or_default();
         for f in ["F3", "F4"] {
-            let context = format!("({relayed:?}, relay of {killed} killed)");
+            let context = format!(
+                "({relayed:?}, relay of {killed} killed)\nhost a: {}\nhost b: {}",
+                text(&a),
+                text(&b)
+            );
             let at = |kind: &str| {
                 fault(&faults, f, kind, &context)["t"]
                     .as_f64()
                     .unwrap_or_else(|| panic!("{f} {kind}: no t {context}"))
             };
+            let seen_dead = faults
+                .iter()
+                .any(|x| x["target"] == f && x["kind"] == "dead");
+            if killed == "a" && !seen_dead {
+                println!("relay of {killed} killed: {f} never seen lost (its commands waited)");
+                continue;
+            }
             let (lost, back) = (at("dead"), at("rejoined"));
             println!("relay of {killed} killed: {f} lost at {lost:.3} s, rejoined at {back:.3} s");
         }
@@ -776,7 +793,7 @@ fn relay_that_keeps_dying_is_given_up_after_three_restarts_works() {
     let Some(hosts) = TestHosts::up(&["a", "b"]) else {
         return;
     };
-    let [a, b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
+    let [mut a, mut b] = paced(&hosts, &topo, &run_id, [&dir_a.0, &dir_b.0], "12");
     let mut relay = pid_of(&b, "relay");
     std::thread::sleep(std::time::Duration::from_secs(2));
     // The first relay and its 3 restarts: each killed once it is up.
@@ -793,7 +810,17 @@ fn relay_that_keeps_dying_is_given_up_after_three_restarts_works() {
             {
                 break p;
             }
-            assert!(std::time::Instant::now() < give_up, "relay not restarted");
+            if std::time::Instant::now() >= give_up {
+                let _ = a.kill();
+                let _ = b.kill();
+                let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+                panic!(
+                    "relay {relay} not restarted after kill {}\nhost b: {}\nhost a: {}",
+                    kill + 1,
+                    text(&b),
+                    text(&a)
+                );
+            }
             std::thread::sleep(std::time::Duration::from_millis(20));
         };
         std::thread::sleep(std::time::Duration::from_millis(500));
