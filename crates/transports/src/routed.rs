@@ -290,8 +290,8 @@ impl BackendNode for RoutedNode {
                 *gone = None;
                 return seen;
             }
-            // A plant not seen yet is not gone (it has not started); one that went gets the
-            // grace of a remote plant's token.
+            // A plant neither seen nor heard from yet is not gone (it has not started); one
+            // that went gets the grace of a remote plant's token.
             if !*was_alive {
                 return seen;
             }
