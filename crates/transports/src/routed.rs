@@ -477,18 +477,21 @@ mod tests {
         let names =
             ServiceNames::new(&format!("routed-grace-{}", std::process::id())).expect("run id");
         let swarm = Swarm::from(4);
-        let follower = RoutedNode {
+        // Follower `i` behind a relay that carries the plant and the leader; `heard`: the
+        // plant's samples came.
+        let relayed = |i: usize, heard: bool| RoutedNode {
             names: names.clone(),
-            role: Role::Follower(2),
-            local: Iceoryx2::open_node_with(&names, Role::Follower(2), swarm, WakeKind::Futex)
+            role: Role::Follower(i),
+            local: Iceoryx2::open_node_with(&names, Role::Follower(i), swarm, WakeKind::Futex)
                 .unwrap(),
             remote: BTreeSet::new(),
             relayed: BTreeSet::from([Role::Plant, Role::Leader]),
             zenoh: None,
             wake: Arc::new(Wake::new().unwrap()),
             relayed_plant: Mutex::new((false, None)),
-            plant_heard: Arc::new(AtomicBool::new(false)),
+            plant_heard: Arc::new(AtomicBool::new(heard)),
         };
+        let follower = relayed(2, false);
         assert_ne!(
             follower.liveness(Role::Plant),
             Liveness::Alive,
@@ -516,25 +519,13 @@ mod tests {
         // A role that got the plant's samples but never asked for its liveness while the
         // relay's node of it lived (a follower running its ticks) gets the grace too; one that
         // got nothing does not.
-        let other = |heard: bool| RoutedNode {
-            names: names.clone(),
-            role: Role::Follower(3),
-            local: Iceoryx2::open_node_with(&names, Role::Follower(3), swarm, WakeKind::Futex)
-                .unwrap(),
-            remote: BTreeSet::new(),
-            relayed: BTreeSet::from([Role::Plant, Role::Leader]),
-            zenoh: None,
-            wake: Arc::new(Wake::new().unwrap()),
-            relayed_plant: Mutex::new((false, None)),
-            plant_heard: Arc::new(AtomicBool::new(heard)),
-        };
         assert_eq!(
-            other(true).liveness(Role::Plant),
+            relayed(3, true).liveness(Role::Plant),
             Liveness::Alive,
             "heard from: within the grace"
         );
         assert_ne!(
-            other(false).liveness(Role::Plant),
+            relayed(3, false).liveness(Role::Plant),
             Liveness::Alive,
             "never heard from, never seen: not started"
         );
