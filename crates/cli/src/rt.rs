@@ -55,7 +55,9 @@ pub struct RtArgs {
     /// and the simulation falls behind the wall clock by the skipped periods. `catch-up`: keep
     /// every tick's absolute schedule, running the ticks after a stall back to back (each
     /// late) until it has caught up. The trace is the same either way.
-    #[arg(long, value_parser = ["skip", "catch-up"])]
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(
+        ptswarm_scenario::Overrun::ALL.map(ptswarm_scenario::Overrun::as_str)
+    ))]
     pub overrun: Option<String>,
     /// The SCHED_FIFO priority of the process's other threads (the transport's) when
     /// `rt_priority` is above 0; `None`: `rt_priority`. A follower sets it to the run's
@@ -91,12 +93,10 @@ impl RtArgs {
 
     /// The overrun policy: `--overrun`, else the scenario's `[run] overrun`.
     pub fn overrun(&self, scenario: &ptswarm_scenario::Scenario) -> ptswarm_scenario::Overrun {
-        use ptswarm_scenario::Overrun;
-        match self.overrun.as_deref() {
-            Some("catch-up") => Overrun::CatchUp,
-            Some(_) => Overrun::Skip,
-            None => scenario.run.overrun,
-        }
+        self.overrun
+            .as_deref()
+            .and_then(ptswarm_scenario::Overrun::from_name)
+            .unwrap_or(scenario.run.overrun)
     }
 
     /// Applies `--cpu`, `--mlock` and `--rt-priority` to the calling process, in that order,

@@ -90,12 +90,20 @@ pub enum Overrun {
 }
 
 impl Overrun {
+    /// Every policy, in the order `--help` lists them.
+    pub const ALL: [Overrun; 2] = [Overrun::Skip, Overrun::CatchUp];
+
     /// The spelling in the scenario file, on the command line and in `latency.json`.
     pub fn as_str(self) -> &'static str {
         match self {
             Overrun::Skip => "skip",
             Overrun::CatchUp => "catch-up",
         }
+    }
+
+    /// The policy spelled `name` ([`Overrun::as_str`]), if any.
+    pub fn from_name(name: &str) -> Option<Overrun> {
+        Overrun::ALL.into_iter().find(|o| o.as_str() == name)
     }
 }
 

@@ -672,10 +672,12 @@ fn failsafe_spellings_and_default_works() {
 fn overrun_spellings_and_default_works() {
     use ptswarm_scenario::Overrun;
     assert_eq!(load(BASE).unwrap().run.overrun, Overrun::Skip);
-    for want in [Overrun::Skip, Overrun::CatchUp] {
+    for want in Overrun::ALL {
         let text = format!("{BASE}\n[run]\noverrun = \"{}\"\n", want.as_str());
         assert_eq!(load(&text).unwrap().run.overrun, want, "{}", want.as_str());
+        assert_eq!(Overrun::from_name(want.as_str()), Some(want));
     }
+    assert_eq!(Overrun::from_name("burst"), None);
     let text = format!("{BASE}\n[run]\noverrun = \"burst\"\n");
     refused(
         &text,
