@@ -431,7 +431,7 @@ fn restarted_follower_rejoins_and_converges_works() {
     );
     assert!(
         closest.0 > 0.5,
-        "{:.3} m at tick {} between F{} and F{} after the rejoin",
+        "{:.3} m at tick {} between F{} and F{} after the rejoin; faults: {fs:?}",
         closest.0,
         closest.1,
         closest.2,

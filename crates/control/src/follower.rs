@@ -10,7 +10,7 @@ use crate::formation::{FormationSlot, FormationSpacing};
 use crate::params::{ControllerParams, PositionGains, Protocol};
 use crate::pteso::Pteso;
 use crate::ptsmac::{Ptsmac, PtsmacInput};
-use crate::reentry::ReEntry;
+use crate::reentry::{ReEntry, SlotOffset};
 
 /// What a vehicle shares with its out-neighbours each tick: `X1 = P - Delta`, `X2 = V - Delta'`
 /// (for the leader, `P_d` and `P_d'`).
@@ -93,6 +93,9 @@ pub struct FollowerController {
     obs: Option<Observers>,
     /// A re-entry in progress: its offset shifts the formation slot until it ends.
     reentry: Option<ReEntry>,
+    /// During a re-entry, the vehicle's offset from the re-entry's reference at the last tick
+    /// (its consensus errors): taken out of the share it publishes.
+    lag: Option<SlotOffset>,
 }
 
 impl FollowerController {
@@ -113,6 +116,7 @@ impl FollowerController {
             ptsmac: Ptsmac::new(p.attitude, p.readings, quad.inertia),
             obs: None,
             reentry: None,
+            lag: None,
         }
     }
 
@@ -126,11 +130,13 @@ impl FollowerController {
     /// consensus drives the vehicle along the re-entry path instead of straight to its slot.
     pub fn begin_reentry(&mut self, reentry: ReEntry) {
         self.reentry = Some(reentry);
+        self.lag = None;
     }
 
     /// Drops the re-entry in progress, if any.
     pub fn end_reentry(&mut self) {
         self.reentry = None;
+        self.lag = None;
     }
 
     /// The re-entry in progress, if any.
@@ -171,6 +177,23 @@ impl FollowerController {
         s
     }
 
+    /// The share to publish: [`share`](Self::share), but during a re-entry without the
+    /// vehicle's lag behind the re-entry's reference at the last tick. A vehicle that
+    /// re-enters lags its reference (by up to 2 m in the paper scenario, whose consensus gain
+    /// is low); with its own share its out-neighbours took that lag for the formation's
+    /// position and flew off their slots with it. This share is its in-neighbours' view of the
+    /// formation, one tick old, moved on by the vehicle's own motion since.
+    pub fn published_share(&self, t: f64, meas: &VehicleState) -> Share {
+        let mut s = self.share(t, meas);
+        if let (Some(_), Some(lag)) = (&self.reentry, &self.lag) {
+            for a in 0..3 {
+                s.x1[a] -= lag.p[a];
+                s.x2[a] -= lag.v[a];
+            }
+        }
+        s
+    }
+
     /// Outer loop: consensus errors over the in-neighbours' and leader's shares of this tick,
     /// intermediate control, attitude command (Eq. 4) from the ESO estimate.
     pub fn outer(
@@ -185,6 +208,12 @@ impl FollowerController {
         let obs = Self::observers(&mut self.obs, &self.p, self.quad.inertia, meas, own);
         let dhat_p = obs.eso.disturbance();
         let errors = ConsensusErrors::new(own, neighbours, leader);
+        if self.reentry.is_some() && errors.d > 0.0 {
+            self.lag = Some(SlotOffset {
+                p: errors.eta.map(|e| e / errors.d),
+                v: errors.zeta.map(|e| e / errors.d),
+            });
+        }
         let us = match self.p.protocol {
             Protocol::Proposed => self.bounded.control(&errors, &own.x2).u,
             Protocol::FixedTime => self.fixed.control(&errors),
@@ -267,9 +296,21 @@ impl FollowerController {
         if let Some(filter) = obs.filter.as_mut() {
             filter.step(dt, phi_d);
         }
+        if let Some(re) = self.reentry.as_mut() {
+            // The vehicle's offset from the re-entry's reference, as the shares tell it
+            // (unknown without a share: then it waits at the next corner).
+            let e = &outer.errors;
+            let error = if e.d > 0.0 {
+                e.eta.map(|x| x / e.d)
+            } else {
+                [f64::INFINITY; 3]
+            };
+            re.step(t, dt, error);
+        }
         if self.reentry.as_ref().is_some_and(|re| t + dt >= re.end()) {
             // Back in its slot: the formation's own law from the next tick on.
             self.reentry = None;
+            self.lag = None;
         }
         FollowerOutput {
             thrust,
@@ -311,5 +352,76 @@ impl FollowerController {
             filter: None,
             raw_prev: None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reentry::ReEntryParams;
+
+    /// During a re-entry the published share leaves out the vehicle's lag behind the
+    /// re-entry's reference (the consensus errors of the last tick); otherwise it is the share.
+    #[test]
+    fn published_share_leaves_out_the_reentry_lag_works() {
+        let params = ControllerParams::default();
+        let slot = FormationSlot {
+            delta0: [-3.0, 3.0, 2.0],
+            delta_inf: [-1.0, 1.0, 1.0],
+        };
+        let mut sut =
+            FollowerController::new(&params, &QuadParams::default(), slot, params.position);
+        let meas = VehicleState::at_rest([0.5, 0.5, 5.0], 0.1);
+        let t = 4.0;
+        // The leader's share: the vehicle is 1 m behind in x and at rest while it flies at 1.6 m/s.
+        let own = sut.share(t, &meas);
+        let leader = Share {
+            x1: [own.x1[0] + 1.0, own.x1[1], own.x1[2]],
+            x2: [own.x2[0] + 1.6, own.x2[1], own.x2[2]],
+        };
+        sut.step(t, 1e-3, &meas, &own, &[], Some(&leader));
+        assert_eq!(sut.published_share(t, &meas), sut.share(t, &meas));
+        let from = SlotOffset {
+            p: [-1.0, 0.0, 0.0],
+            v: [-1.6, 0.0, 0.0],
+        };
+        let others = [FormationSpacing::new(
+            FormationSlot {
+                delta0: [3.5, 3.5, 2.0],
+                delta_inf: [1.0, 1.0, 0.5],
+            },
+            params.formation,
+        )];
+        let plan = ReEntry::plan(
+            t,
+            from,
+            6.0,
+            sut.spacing(),
+            &others,
+            &ReEntryParams::default(),
+        );
+        sut.begin_reentry(plan);
+        // The re-entry's first share: on its reference, no lag known yet.
+        let own = sut.share(t, &meas);
+        assert_eq!(sut.published_share(t, &meas), own);
+        for (a, (o, l)) in own.x1.iter().zip(&leader.x1).enumerate() {
+            assert!((o - l).abs() < 1e-12, "x1[{a}]: {o} vs {l}");
+        }
+        // The leader moves on 0.1 m more than the vehicle: the lag of this tick is left out of
+        // the next share.
+        let ahead = Share {
+            x1: [leader.x1[0] + 0.1, leader.x1[1], leader.x1[2]],
+            ..leader
+        };
+        sut.step(t, 1e-3, &meas, &own, &[], Some(&ahead));
+        let t1 = t + 1e-3;
+        let (share, published) = (sut.share(t1, &meas), sut.published_share(t1, &meas));
+        assert!(
+            (share.x1[0] - published.x1[0] - (-0.1)).abs() < 1e-12,
+            "{share:?} {published:?}"
+        );
+        assert_eq!(share.x1[1], published.x1[1]);
+        sut.end_reentry();
+        assert_eq!(sut.published_share(t1, &meas), sut.share(t1, &meas));
     }
 }

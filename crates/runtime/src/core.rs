@@ -3,7 +3,7 @@
 //! transport operations. Same code, same operation order: bit-identical traces.
 
 use ptswarm_control::consensus::ConsensusErrors;
-use ptswarm_control::reentry::{ReEntry, ReEntryParams};
+use ptswarm_control::reentry::{ReEntry, ReEntryParams, SlotOffset};
 use ptswarm_control::{
     FollowerController, FollowerOutput, FormationSlot, FormationSpacing, LeaderTrajectory,
     OuterOutput, Share,
@@ -87,28 +87,32 @@ impl FollowerRole {
         }
     }
 
-    /// The vehicle's offset from its slot, `r0 = P - (P_d + Delta)`, as this tick's shares
-    /// tell it: the consensus error `eta / d` of `own` against `neighbours` and `leader`;
-    /// `None` without any share.
+    /// The vehicle's offset from its slot, `P - (P_d + Delta)` and `V - (P_d' + Delta')`, as
+    /// this tick's shares tell it: the consensus errors `eta / d`, `zeta / d` of `own` against
+    /// `neighbours` and `leader`; `None` without any share.
     pub fn offset_from_slot(
         &self,
         own: &Share,
         neighbours: &[Share],
         leader: Option<&Share>,
-    ) -> Option<[f64; 3]> {
+    ) -> Option<SlotOffset> {
         let ce = ConsensusErrors::new(own, neighbours, leader);
-        (ce.d > 0.0).then(|| ce.eta.map(|e| e / ce.d))
+        (ce.d > 0.0).then(|| SlotOffset {
+            p: ce.eta.map(|e| e / ce.d),
+            v: ce.zeta.map(|e| e / ce.d),
+        })
     }
 
     /// Starts a safe re-entry into the formation ([`ReEntry`]) at time `t` from the vehicle
-    /// `meas`, `r0` off its slot (see [`offset_from_slot`](Self::offset_from_slot)): from now
-    /// on its shares are those of the re-entry's shifted slot, so its consensus error starts
-    /// at zero and its out-neighbours see it where the formation expects it.
-    pub fn begin_reentry(&mut self, t: f64, meas: &VehicleState, r0: [f64; 3]) -> ReEntry {
+    /// `meas`, `from` off its slot (see [`offset_from_slot`](Self::offset_from_slot)): from
+    /// now on its shares are those of the re-entry's shifted slot, so its consensus errors
+    /// start at zero and its out-neighbours see it where, and as fast as, the formation
+    /// expects it.
+    pub fn begin_reentry(&mut self, t: f64, meas: &VehicleState, from: SlotOffset) -> ReEntry {
         let plan = ReEntry::plan(
             t,
-            r0,
-            meas.p[2] - r0[2],
+            from,
+            meas.p[2] - from.p[2],
             self.controller.spacing(),
             &self.others,
             &ReEntryParams::default(),
@@ -125,6 +129,12 @@ impl FollowerRole {
     /// The follower's share for this tick's measurement.
     pub fn share(&self, t: f64, meas: &VehicleState) -> Share {
         self.controller.share(t, meas)
+    }
+
+    /// The share to publish for this tick's measurement
+    /// ([`FollowerController::published_share`]).
+    pub fn published_share(&self, t: f64, meas: &VehicleState) -> Share {
+        self.controller.published_share(t, meas)
     }
 
     /// Outer loop (consensus, ESO, attitude command). `neighbours` are the follower

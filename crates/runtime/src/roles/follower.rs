@@ -3,6 +3,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use ptswarm_control::reentry::SlotOffset;
 use ptswarm_control::Share;
 use ptswarm_model::VehicleState;
 use ptswarm_msgs::{health, stamp, state_flags, CmdMsg, ShareMsg, StateMsg, LAYOUT_VERSION};
@@ -112,7 +113,7 @@ pub struct Follower<'a> {
     /// The last lost mask and whether it cut this follower off ([`Follower::cut_off`]).
     reach: Option<([u64; 2], bool)>,
     /// The vehicle's offset from its slot at the last tick computed while lost.
-    lost_offset: Option<[f64; 3]>,
+    lost_offset: Option<SlotOffset>,
     /// A re-entry into the formation is due at the next computed tick (reconnected, or taken
     /// back without a known offset): planned from that tick's shares.
     reentry_due: bool,
@@ -291,6 +292,7 @@ impl<'a> Follower<'a> {
             }
         }
         let own = self.role.share(t, &meas);
+        let published = self.role.published_share(t, &meas);
         let lost_mask = st.lost_mask;
         if st.flags & state_flags::LEADER_LOST != 0 && !self.leader_lost && self.role.hears_leader()
         {
@@ -314,8 +316,8 @@ impl<'a> Follower<'a> {
             sender: self.index as u32,
             run_tag: self.tag,
             tick,
-            x1: own.x1,
-            x2: own.x2,
+            x1: published.x1,
+            x2: published.x2,
             health,
             stamp_published_ns: self.clock.now_ns(),
             ..ShareMsg::default()
@@ -624,15 +626,15 @@ impl<'a> Follower<'a> {
 
     /// Starts a safe re-entry into the formation, `r0` off its slot (see
     /// [`FollowerRole::begin_reentry`](crate::core::FollowerRole::begin_reentry)).
-    fn begin_reentry(&mut self, tick: u64, t: f64, meas: &VehicleState, r0: [f64; 3]) {
-        let plan = self.role.begin_reentry(t, meas, r0);
+    fn begin_reentry(&mut self, tick: u64, t: f64, meas: &VehicleState, from: SlotOffset) {
+        let plan = self.role.begin_reentry(t, meas, from);
+        let [x, y, z] = from.p;
+        let [vx, vy, vz] = from.v;
         tracing::info!(
             tick,
-            "re-entering the formation from [{:.2}, {:.2}, {:.2}] m off its slot, clear of the \
-             others' altitudes; back in its slot in {:.1} s",
-            r0[0],
-            r0[1],
-            r0[2],
+            "re-entering the formation from [{x:.2}, {y:.2}, {z:.2}] m and [{vx:.2}, {vy:.2}, \
+             {vz:.2}] m/s off its slot, clear of the others' altitudes; back in its slot in \
+             {:.1} s at the earliest",
             plan.end() - plan.start()
         );
     }

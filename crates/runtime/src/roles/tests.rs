@@ -1035,34 +1035,47 @@ fn min_separation_from(dir: &std::path::Path, from: u64) -> (f64, u64, usize, us
     best
 }
 
-/// The paper's kill + rejoin: F2 killed at 3 s (its vehicle lands under the failsafe, F4 is cut
-/// off and holds), restarted with `--rejoin` at 3.5 s. The restarted F2 and the reconnected F4
-/// re-enter the formation clear of the others' altitudes: no pair comes within 0.5 m after the
-/// rejoin, and F2 ends in its slot.
+/// The paper's kill + rejoin, at 10 moments of the run: F2 killed at 1.5, 2, .., 6 s (its
+/// vehicle lands under the failsafe, F4 is cut off and holds), restarted with `--rejoin` 0.5 s
+/// later. The restarted F2 and the reconnected F4 re-enter the formation clear of the others'
+/// altitudes: no pair comes within 0.5 m after the rejoin, and F2 ends in its slot. With a
+/// re-entry that ran open loop (its reference did not wait for the vehicle, started at rest,
+/// and passed on the vehicle's lag to its out-neighbours) the kills at 1.5 and 5.5 s came
+/// within 0.47 and 0.38 m, and F2 ended 0.24 m off its slot after the kill at 4.5 s.
 #[test]
 fn killed_and_restarted_follower_reenters_without_close_approach_works() {
     let s = paper(14.0);
-    let run = TestRun::new("reentry");
-    let out = run_swarm(&s, &run, &["kill:F2@3000"], Some((3500, 1)));
-    assert!(out.plant.is_ok(), "{:?}", out.plant.err());
-    let back = out
-        .find("F2", "rejoined")
-        .unwrap_or_else(|| panic!("{:?}", out.faults));
-    let tick = back["tick"].as_u64().unwrap();
-    let (min, at, a, b) = min_separation_from(&run.dir, tick);
-    eprintln!(
-        "min separation after the rejoin at tick {tick}: {min:.3} m at tick {at} (F{} F{})",
-        a + 1,
-        b + 1
-    );
+    let mut failures = Vec::new();
+    for kill in (1500..=6000).step_by(500) {
+        let run = TestRun::new("reentry");
+        let out = run_swarm(
+            &s,
+            &run,
+            &[&format!("kill:F2@{kill}")],
+            Some((kill + 500, 1)),
+        );
+        assert!(out.plant.is_ok(), "{:?}", out.plant.err());
+        let back = out
+            .find("F2", "rejoined")
+            .unwrap_or_else(|| panic!("{:?}", out.faults));
+        let tick = back["tick"].as_u64().unwrap();
+        let (min, at, a, b) = min_separation_from(&run.dir, tick);
+        let summary = out.plant.as_ref().unwrap();
+        let f2 = summary.followers.iter().find(|f| f.name == "F2").unwrap();
+        let err = f2.final_position_error_m.unwrap_or(f64::INFINITY);
+        eprintln!(
+            "kill at tick {kill}, rejoin at tick {tick}: min separation {min:.3} m at tick {at} \
+             (F{} F{}), F2 ends {err:.3} m from its slot",
+            a + 1,
+            b + 1
+        );
+        if min <= 0.5 || err >= 0.2 {
+            failures.push((kill, min, at, a + 1, b + 1, err));
+        }
+    }
     assert!(
-        min > 0.5,
-        "{min} m at tick {at} between F{} and F{}",
-        a + 1,
-        b + 1
+        failures.is_empty(),
+        "(kill tick, min separation m, at tick, between F, and F, F2's final error m): \
+         {failures:?}"
     );
-    let summary = out.plant.as_ref().unwrap();
-    let f2 = summary.followers.iter().find(|f| f.name == "F2").unwrap();
-    let err = f2.final_position_error_m.unwrap_or(f64::INFINITY);
-    assert!(err < 0.2, "F2 ends {err} m from its slot");
 }
