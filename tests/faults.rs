@@ -338,8 +338,11 @@ fn ctrl_c_at_a_random_tick_stops_cleanly_works() {
 }
 
 /// Proves a restarted follower rejoins safely: in a swarm started role by role (as
-/// `scripts/spawn_swarm.sh` does), F2 is SIGKILLed at about 3 s (its vehicle lands, F4 is cut
-/// off and holds), then `ptswarm follower --rejoin` attaches a new F2; the plant takes it back,
+/// `scripts/spawn_swarm.sh` does), F2 is SIGKILLed at 3 s of simulated time (the plant's
+/// `--fault kill:F2@3s=PID`: a slow start cannot move the kill into the first seconds, while
+/// the formation still converges from the take-off points; its vehicle lands, F4 is cut off
+/// and holds), then, 0.5 s after F2's process is gone, `ptswarm follower --rejoin` attaches a
+/// new F2; the plant takes it back,
 /// F2 and the reconnected F4 re-enter the formation clear of the others' altitudes (no pair
 /// within 0.5 m after the rejoin), and F2 converges to its formation slot again.
 #[test]
@@ -373,6 +376,8 @@ fn restarted_follower_rejoins_and_converges_works() {
             "16",
             "--rate",
             "1000",
+            "--fault",
+            &format!("kill:F2@3s={}", followers[1].id()),
             "--out",
         ])
         .arg(&dir.0)
@@ -380,8 +385,6 @@ fn restarted_follower_rejoins_and_converges_works() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_secs(3));
-    kill(&followers[1], libc::SIGKILL);
     followers[1].wait().unwrap();
     std::thread::sleep(Duration::from_millis(500));
     let mut rejoined = role(&["follower", "--id", "F2", "--rejoin"]);
