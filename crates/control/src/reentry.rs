@@ -497,13 +497,9 @@ mod tests {
         assert!(kept_up.held() < 2.0 * dt, "{}", kept_up.held());
         // 1 m off in x until 40 s, but on the right altitude: leg 1 (vertical) ends at once,
         // leg 2 (horizontal) waits in its corner for the vehicle, until 40 s.
-        let (lagging, waits) = run(plan.clone(), &|t| {
-            if t < 40.0 {
-                [1.0, 0.0, 0.0]
-            } else {
-                [0.0; 3]
-            }
-        });
+        // `e` off the reference until `until`, on it after.
+        let lag = |until: f64, e: [f64; 3]| move |t: f64| if t < until { e } else { [0.0; 3] };
+        let (lagging, waits) = run(plan.clone(), &lag(40.0, [1.0, 0.0, 0.0]));
         let second = plan.waypoints()[2];
         let (first_wait, _) = waits[0];
         assert!(first_wait > corner_time(2) - 2.0 * dt, "{first_wait}");
@@ -519,13 +515,7 @@ mod tests {
         );
         assert!((lagging.end() - (nominal_end + lagging.held())).abs() < 1e-9);
         // 1 m off in z: waits at the first corner (the traverse altitude) instead.
-        let (_, waits) = run(plan.clone(), &|t| {
-            if t < 30.0 {
-                [0.0, 0.0, 1.0]
-            } else {
-                [0.0; 3]
-            }
-        });
+        let (_, waits) = run(plan.clone(), &lag(30.0, [0.0, 0.0, 1.0]));
         let first = plan.waypoints()[1];
         assert!(waits
             .iter()
