@@ -4,6 +4,7 @@
 use crate::follower::Share;
 use crate::laws::{sat_c1, sgn, sig, sigma_with_lambda};
 use crate::params::{FixedTimeGains, PositionGains, Readings};
+use crate::reentry::SlotOffset;
 
 /// Local consensus errors of Eqs. 16-17 for one follower.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -31,6 +32,15 @@ impl ConsensusErrors {
         }
         let d = (neighbours.len() + usize::from(leader.is_some())) as f64;
         Self { eta, zeta, d }
+    }
+
+    /// `eta / d` and `zeta / d`: the follower's offset from where its in-neighbours' shares
+    /// put its slot (a re-entry's offset from its reference); `None` without any share.
+    pub fn mean_offset(&self) -> Option<SlotOffset> {
+        (self.d > 0.0).then(|| SlotOffset {
+            p: self.eta.map(|e| e / self.d),
+            v: self.zeta.map(|e| e / self.d),
+        })
     }
 }
 

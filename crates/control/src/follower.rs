@@ -208,11 +208,8 @@ impl FollowerController {
         let obs = Self::observers(&mut self.obs, &self.p, self.quad.inertia, meas, own);
         let dhat_p = obs.eso.disturbance();
         let errors = ConsensusErrors::new(own, neighbours, leader);
-        if self.reentry.is_some() && errors.d > 0.0 {
-            self.lag = Some(SlotOffset {
-                p: errors.eta.map(|e| e / errors.d),
-                v: errors.zeta.map(|e| e / errors.d),
-            });
+        if let (Some(_), Some(lag)) = (&self.reentry, errors.mean_offset()) {
+            self.lag = Some(lag);
         }
         let us = match self.p.protocol {
             Protocol::Proposed => self.bounded.control(&errors, &own.x2).u,
@@ -299,12 +296,10 @@ impl FollowerController {
         if let Some(re) = self.reentry.as_mut() {
             // The vehicle's offset from the re-entry's reference, as the shares tell it
             // (unknown without a share: then it waits at the next corner).
-            let e = &outer.errors;
-            let error = if e.d > 0.0 {
-                e.eta.map(|x| x / e.d)
-            } else {
-                [f64::INFINITY; 3]
-            };
+            let error = outer
+                .errors
+                .mean_offset()
+                .map_or([f64::INFINITY; 3], |o| o.p);
             re.step(t, dt, error);
         }
         if self.reentry.as_ref().is_some_and(|re| t + dt >= re.end()) {

@@ -96,11 +96,7 @@ impl FollowerRole {
         neighbours: &[Share],
         leader: Option<&Share>,
     ) -> Option<SlotOffset> {
-        let ce = ConsensusErrors::new(own, neighbours, leader);
-        (ce.d > 0.0).then(|| SlotOffset {
-            p: ce.eta.map(|e| e / ce.d),
-            v: ce.zeta.map(|e| e / ce.d),
-        })
+        ConsensusErrors::new(own, neighbours, leader).mean_offset()
     }
 
     /// Starts a safe re-entry into the formation ([`ReEntry`]) at time `t` from the vehicle
