@@ -41,7 +41,14 @@
 //! What it does not know: where the other vehicles are. The plan keeps clear of their
 //! *slots*; early in a run, while the formation is still converging from the take-off points
 //! (the first 1.5 s of the paper scenario), or when two followers re-enter at the same time
-//! at one traverse altitude, the others are not at their slots.
+//! at one traverse altitude, the others are not at their slots. Both at once is the case
+//! measured to fail: in the paper scenario F2's loss cuts F4 off, and F4 re-enters in the
+//! tick F2 is back; for kills at 0.6-0.8 s and 1.4 s (rejoin 0.5 s later) the two traverse
+//! at the same altitude below the formation and come within 0.27-0.35 m of each other.
+//! Sending the cut-off follower over the top instead, or one clearance lower, was measured
+//! and is worse (0.14-0.37 m to F3 on the way up; 0.04-0.24 m to F2 or F3): a formation still
+//! converging is narrower than its slots, so a vertical leg in the current column passes
+//! next to another vehicle.
 //!
 //! Pure math: time is an argument, the other slots are data.
 //!
