@@ -48,7 +48,11 @@
 //! Sending the cut-off follower over the top instead, or one clearance lower, was measured
 //! and is worse (0.14-0.37 m to F3 on the way up; 0.04-0.24 m to F2 or F3): a formation still
 //! converging is narrower than its slots, so a vertical leg in the current column passes
-//! next to another vehicle.
+//! next to another vehicle. Traverse levels by heading (aviation's semicircular rule: a
+//! follower whose traverse heads towards `-x` of the formation frame goes one clearance
+//! further out) separate F2 from F4, but F4 still passes F3 within 0.37-0.39 m after the
+//! kills at 0.6 and 1.4 s, and the longer climb leaves F2 0.22-0.37 m off its slot at the
+//! end of the run after kills at 4.2-4.3 s (0.10-0.11 m without): not kept either.
 //!
 //! Pure math: time is an argument, the other slots are data.
 //!
