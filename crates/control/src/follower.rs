@@ -177,14 +177,14 @@ impl FollowerController {
         s
     }
 
-    /// The share to publish: [`share`](Self::share), but during a re-entry without the
-    /// vehicle's lag behind the re-entry's reference at the last tick. A vehicle that
-    /// re-enters lags its reference (by up to 2 m in the paper scenario, whose consensus gain
-    /// is low); with its own share its out-neighbours took that lag for the formation's
-    /// position and flew off their slots with it. This share is its in-neighbours' view of the
+    /// The share to publish, given this tick's [`share`](Self::share) `own`: `own`, but during
+    /// a re-entry without the vehicle's lag behind the re-entry's reference at the last tick.
+    /// A vehicle that re-enters lags its reference (by up to 2 m in the paper scenario, whose
+    /// consensus gain is low); with its own share its out-neighbours took that lag for the
+    /// formation's position and flew off their slots with it. This share is its in-neighbours' view of the
     /// formation, one tick old, moved on by the vehicle's own motion since.
-    pub fn published_share(&self, t: f64, meas: &VehicleState) -> Share {
-        let mut s = self.share(t, meas);
+    pub fn published_share(&self, own: &Share) -> Share {
+        let mut s = *own;
         if let (Some(_), Some(lag)) = (&self.reentry, &self.lag) {
             for a in 0..3 {
                 s.x1[a] -= lag.p[a];
@@ -375,7 +375,10 @@ mod tests {
             x2: [own.x2[0] + 1.6, own.x2[1], own.x2[2]],
         };
         sut.step(t, 1e-3, &meas, &own, &[], Some(&leader));
-        assert_eq!(sut.published_share(t, &meas), sut.share(t, &meas));
+        assert_eq!(
+            sut.published_share(&sut.share(t, &meas)),
+            sut.share(t, &meas)
+        );
         let from = SlotOffset {
             p: [-1.0, 0.0, 0.0],
             v: [-1.6, 0.0, 0.0],
@@ -398,7 +401,7 @@ mod tests {
         sut.begin_reentry(plan);
         // The re-entry's first share: on its reference, no lag known yet.
         let own = sut.share(t, &meas);
-        assert_eq!(sut.published_share(t, &meas), own);
+        assert_eq!(sut.published_share(&own), own);
         for (a, (o, l)) in own.x1.iter().zip(&leader.x1).enumerate() {
             assert!((o - l).abs() < 1e-12, "x1[{a}]: {o} vs {l}");
         }
@@ -410,13 +413,17 @@ mod tests {
         };
         sut.step(t, 1e-3, &meas, &own, &[], Some(&ahead));
         let t1 = t + 1e-3;
-        let (share, published) = (sut.share(t1, &meas), sut.published_share(t1, &meas));
+        let share = sut.share(t1, &meas);
+        let published = sut.published_share(&share);
         assert!(
             (share.x1[0] - published.x1[0] - (-0.1)).abs() < 1e-12,
             "{share:?} {published:?}"
         );
         assert_eq!(share.x1[1], published.x1[1]);
         sut.end_reentry();
-        assert_eq!(sut.published_share(t1, &meas), sut.share(t1, &meas));
+        assert_eq!(
+            sut.published_share(&sut.share(t1, &meas)),
+            sut.share(t1, &meas)
+        );
     }
 }

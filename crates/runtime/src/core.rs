@@ -127,10 +127,10 @@ impl FollowerRole {
         self.controller.share(t, meas)
     }
 
-    /// The share to publish for this tick's measurement
+    /// The share to publish, given this tick's [`share`](Self::share) `own`
     /// ([`FollowerController::published_share`]).
-    pub fn published_share(&self, t: f64, meas: &VehicleState) -> Share {
-        self.controller.published_share(t, meas)
+    pub fn published_share(&self, own: &Share) -> Share {
+        self.controller.published_share(own)
     }
 
     /// Outer loop (consensus, ESO, attitude command). `neighbours` are the follower

@@ -292,7 +292,7 @@ impl<'a> Follower<'a> {
             }
         }
         let own = self.role.share(t, &meas);
-        let published = self.role.published_share(t, &meas);
+        let published = self.role.published_share(&own);
         let lost_mask = st.lost_mask;
         if st.flags & state_flags::LEADER_LOST != 0 && !self.leader_lost && self.role.hears_leader()
         {
@@ -624,7 +624,7 @@ impl<'a> Follower<'a> {
         }
     }
 
-    /// Starts a safe re-entry into the formation, `r0` off its slot (see
+    /// Starts a safe re-entry into the formation, `from` off its slot (see
     /// [`FollowerRole::begin_reentry`](crate::core::FollowerRole::begin_reentry)).
     fn begin_reentry(&mut self, tick: u64, t: f64, meas: &VehicleState, from: SlotOffset) {
         let plan = self.role.begin_reentry(t, meas, from);
