@@ -53,6 +53,12 @@
 //! further out) separate F2 from F4, but F4 still passes F3 within 0.37-0.39 m after the
 //! kills at 0.6 and 1.4 s, and the longer climb leaves F2 0.22-0.37 m off its slot at the
 //! end of the run after kills at 4.2-4.3 s (0.10-0.11 m without): not kept either.
+//! Re-entering one at a time (a share bit says "re-entering"; the cut-off follower waits
+//! while an in-neighbour nearer the leader re-enters) was measured on the same 56 kills
+//! (0.5-6 s) and is worse both ways it can wait: holding its point, F4 falls 10-13 m behind
+//! the formation and is still 6-16 m off its slot at 14 s; keeping its place relative to the
+//! formation, it waits next to F3's slot and 31 of the 56 kills come within 0.5 m (F3-F4,
+//! down to 0.09 m), against 4.
 //!
 //! Pure math: time is an argument, the other slots are data.
 //!
