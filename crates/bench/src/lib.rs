@@ -65,6 +65,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 pub mod event;
+pub mod hotcode;
 pub mod multihost;
 pub mod plots;
 pub mod report;

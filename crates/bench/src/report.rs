@@ -458,6 +458,9 @@ pub struct Host {
     /// Runs of each lock-step and paced configuration of (b), (c) and (d)
     /// ([`BenchOptions::repeat`](crate::BenchOptions::repeat)).
     pub repeat: usize,
+    /// Where the hot functions of `build/hot-symbols.txt` lie in this binary (`None`: it
+    /// could not be read).
+    pub hot_code: Option<crate::hotcode::HotCode>,
 }
 
 /// `x` with `digits` decimals, followed by the range of `repeats` when the configuration ran
@@ -575,6 +578,7 @@ impl BenchReport {
                 loadavg_start: loadavg(),
                 loadavg_end: String::new(),
                 repeat: opts.repeat.max(1),
+                hot_code: crate::hotcode::of_this_binary(),
             },
             pingpong: Vec::new(),
             lockstep: Vec::new(),
@@ -910,6 +914,9 @@ impl BenchReport {
             h.scenario.display(),
             if h.quick { "; **quick mode**" } else { "" }
         );
+        if let Some(hot) = &h.hot_code {
+            let _ = writeln!(m, "Binary: {} (`build.rs`).\n", hot.describe());
+        }
         if h.repeat > 1 {
             let _ = writeln!(
                 m,
