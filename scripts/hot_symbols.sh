@@ -13,7 +13,8 @@
 # What it does: builds the release binary, profiles four runs (the tree of 64 paced and in
 # lock-step, the paper scenario paced and in lock-step) with `perf record -a -F 4999` for 6 s
 # each, and writes every function of the ptswarm binary that has a sample, ordered by its share
-# of the samples summed over the four runs.
+# of the samples summed over the four runs, then the functions of the previous file that the
+# binary still has (what this profile missed).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 cd "$here"
@@ -52,6 +53,16 @@ cat "$tmp"/[0-9].txt |
   sort -k1,1gr -k2 | awk '{ print $2 }' >"$tmp/hot-symbols.txt"
 n=$(wc -l <"$tmp/hot-symbols.txt")
 [ "$n" -ge 50 ] || { echo "hot_symbols: only $n symbols sampled; file left as it was" >&2; exit 1; }
+# A 6 s profile misses some of what runs rarely (a run samples 190-420 functions): keep, after
+# the new ones, the functions of the previous file that the binary still has.
+if [ -f build/hot-symbols.txt ] && command -v nm >/dev/null; then
+  nm --defined-only "$bin" | awk 'NF >= 3 { print $NF }' | sort -u >"$tmp/defined.txt"
+  awk 'NR == FNR { seen[$0] = 1; next } FILENAME == ARGV[2] { have[$0] = 1; next }
+       have[$0] && !seen[$0] { print; seen[$0] = 1 }' \
+    "$tmp/hot-symbols.txt" "$tmp/defined.txt" build/hot-symbols.txt >"$tmp/kept.txt"
+  cat "$tmp/kept.txt" >>"$tmp/hot-symbols.txt"
+fi
+n=$(wc -l <"$tmp/hot-symbols.txt")
 mkdir -p build
 mv "$tmp/hot-symbols.txt" build/hot-symbols.txt
 echo "hot_symbols: wrote build/hot-symbols.txt ($n functions); rebuild to link with it" >&2
